@@ -1,0 +1,76 @@
+"""Curricula over a level family: PATH, PATH:Random, PATH:Active, DR, PLR, Robust PLR and ACCEL.
+
+All share one interface (:class:`~pathcl.curricula.base.Curriculum`)::
+
+    cur = make_curriculum("path", family, batch_size=32, seed=0, **preset("minigrid", "path"))
+    batch = cur.sample()                       # batch.levels, batch.slots, batch.train
+    ...                                        # roll out batch.levels, update the policy if batch.train
+    cur.update(batch, returns=R, scores=S, episodes=K)   # per-slot numpy arrays of length B
+
+This package imports numpy only: any trainer (JAX, PyTorch, SB3, RLlib) can drive it.
+"""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any
+
+from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
+from pathcl.curricula.dr import DomainRandomization
+from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
+from pathcl.curricula.plr import ACCEL, PLR, RobustPLR
+from pathcl.curricula.presets import PRESETS, preset
+from pathcl.dag import LevelFamily
+
+CURRICULA: dict[str, type[Curriculum]] = {
+    "path": PathCurriculum,
+    "path-random": PathRandom,
+    "path-active": PathActive,
+    "dr": DomainRandomization,
+    "plr": PLR,
+    "robust-plr": RobustPLR,
+    "accel": ACCEL,
+}
+
+
+def hyperparameters(name: str) -> dict[str, Any]:
+    """The keyword hyperparameters of curriculum ``name`` and their defaults."""
+    cls = _lookup(name)
+    names: dict[str, Any] = {}
+    for klass in reversed(cls.__mro__):
+        if "__init__" not in vars(klass):
+            continue
+        for p in inspect.signature(klass.__init__).parameters.values():
+            if p.kind is p.KEYWORD_ONLY:
+                names[p.name] = p.default
+    return names
+
+
+def _lookup(name: str) -> type[Curriculum]:
+    try:
+        return CURRICULA[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown curriculum {name!r}; choose one of {', '.join(CURRICULA)}") from None
+
+
+def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: int = 0,
+                    **hparams: Any) -> Curriculum:
+    """Build curriculum ``name`` over ``family`` for ``batch_size`` workers.
+
+    Raises ValueError for an unknown name, an unknown hyperparameter or a bad value (the message names
+    the parameter and what is allowed).
+    """
+    cls = _lookup(name)
+    allowed = hyperparameters(name)
+    unknown = sorted(set(hparams) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {name!r}; "
+                         f"allowed: {', '.join(allowed) or 'none'}")
+    return cls(family, batch_size, seed, **hparams)
+
+
+__all__ = [
+    "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "DomainRandomization", "NOT_IN_BUFFER",
+    "PRESETS", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
+    "make_curriculum", "preset",
+]

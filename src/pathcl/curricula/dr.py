@@ -1,0 +1,27 @@
+"""Domain randomization: every batch is B uniform draws from Theta (Tobin et al., 2017)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
+from pathcl.dag import LevelFamily
+
+
+class DomainRandomization(Curriculum):
+    """``family.sample_uniform`` for every worker; feedback is ignored. No hyperparameters."""
+
+    name = "dr"
+
+    def __init__(self, family: LevelFamily, batch_size: int, seed: int):
+        super().__init__(family, batch_size, seed)
+
+    def _sample(self) -> Batch:
+        levels = [self.family.sample_uniform(self.rng) for _ in range(self.batch_size)]
+        return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=True, kind="new")
+
+    def _update(self, batch, returns, scores, episodes) -> None:
+        return None
+
+    def stats(self) -> dict:
+        return {**super().stats(), "phase": "random", "terminated_paths": 0}

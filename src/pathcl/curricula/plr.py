@@ -1,0 +1,234 @@
+"""Prioritized Level Replay (Jiang et al., 2021), Robust PLR (Jiang et al., 2021b) and ACCEL
+(Parker-Holder et al., 2022), following facebookresearch/dcd's level sampler.
+
+One rule for every batch: with probability ``replay_rate`` (once the buffer holds at least
+``min_fill * buffer_size`` levels) replay B buffer entries drawn from the PLR distribution
+(:mod:`pathcl.curricula.priority`), otherwise generate B new levels.
+
+- PLR trains on new levels (``train=True``) and scores them;
+- Robust PLR only scores new levels (``train=False``): gradients come from replayed levels only;
+- ACCEL is Robust PLR whose new levels are easy ones (``family.sample_easy`` if the family has it,
+  else a DAG source: ACCEL starts from empty rooms), and which, after every replay batch, edits levels
+  with ``num_edits`` calls of ``family.mutate`` and evaluates the children in the next batch
+  (``train=False``, ``kind="edit"``). ``edit_base="batch"`` edits the levels just replayed;
+  ``edit_base="easy"`` edits the B lowest-score (easiest) buffer entries.
+
+Insertion (dcd's rule): a scored new level fills a free slot; once full, it replaces the lowest-score
+entry only if its score is at least that entry's (ties between equal lowest scores: the entry sampled
+longest ago). A level already in the buffer is not duplicated: its score is updated instead.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number, level_key
+from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
+from pathcl.dag import LevelFamily
+
+__all__ = ["PLR", "RobustPLR", "ACCEL"]
+
+
+class PLR(Curriculum):
+    """Prioritized Level Replay.
+
+    Args:
+        family: level family; new levels are ``family.sample_uniform`` draws (DR).
+        batch_size: B, levels per batch (one per worker).
+        seed: seeds the curriculum's generator.
+        buffer_size: K, levels kept (Table 7: 4000 MiniGrid, 1000 BipedalWalker).
+        replay_rate: p, probability of a replay batch (Table 7, PLR: 0.5).
+        temperature: beta of the score transform (dcd MiniGrid: 0.3; BipedalWalker: 0.1).
+        staleness: rho, weight of the staleness distribution (dcd MiniGrid: 0.3; BipedalWalker: 0.5).
+        score_transform: ``"rank"`` (default, dcd), ``"power"`` or ``"proportional"``.
+        min_fill: fraction of the buffer that must be filled before replay starts (jaxued default 0.5).
+    """
+
+    name = "plr"
+    train_on_new = True
+
+    def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
+                 replay_rate: float = 0.5, temperature: float = 0.3, staleness: float = 0.3,
+                 score_transform: str = "rank", min_fill: float = 0.5):
+        super().__init__(family, batch_size, seed)
+        self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
+        if self.buffer_size < self.batch_size:
+            raise ValueError(f"buffer_size must be >= batch_size ({self.batch_size}), got {self.buffer_size}")
+        self.replay_rate = check_number("replay_rate", replay_rate, low=0.0, high=1.0)
+        self.temperature = check_number("temperature", temperature, low=0.0, low_open=True)
+        self.staleness = check_number("staleness", staleness, low=0.0, high=1.0)
+        self.score_transform = check_choice("score_transform", score_transform, SCORE_TRANSFORMS)
+        self.min_fill = check_number("min_fill", min_fill, low=0.0, high=1.0)
+        n = self.buffer_size
+        self.levels: list[Any] = [None] * n
+        self.scores = np.zeros(n, dtype=np.float64)
+        self.last_sampled = np.zeros(n, dtype=np.int64)
+        self.valid = np.zeros(n, dtype=bool)
+        self._index: dict[Any, int] = {}
+        self.clock = 0  # batches sampled so far: the staleness time unit
+        self.replays = 0
+
+    # --- buffer -----------------------------------------------------------------------------------
+    @property
+    def fill(self) -> int:
+        return int(self.valid.sum())
+
+    def can_replay(self) -> bool:
+        return self.fill >= max(self.batch_size, int(np.ceil(self.min_fill * self.buffer_size)))
+
+    def replay_probabilities(self) -> np.ndarray:
+        return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
+                                   self.score_transform, self.temperature, self.staleness)
+
+    def _insert(self, level: Any, score: float) -> int:
+        """dcd's insertion rule (module docstring); returns the slot or NOT_IN_BUFFER."""
+        key = level_key(self.family, level)
+        slot = self._index.get(key)
+        if slot is not None:
+            self.scores[slot] = score
+            return slot
+        if not self.valid.all():
+            slot = int(np.flatnonzero(~self.valid)[0])
+        else:
+            low = self.scores.min()
+            candidates = np.flatnonzero(self.scores == low)
+            slot = int(candidates[np.argmin(self.last_sampled[candidates])])
+            if score < low:
+                return NOT_IN_BUFFER
+            del self._index[level_key(self.family, self.levels[slot])]
+        self.levels[slot] = level
+        self.scores[slot] = score
+        self.last_sampled[slot] = self.clock
+        self.valid[slot] = True
+        self._index[key] = slot
+        return slot
+
+    # --- sampling ---------------------------------------------------------------------------------
+    def _new_level(self) -> Any:
+        return self.family.sample_uniform(self.rng)
+
+    def _sample(self) -> Batch:
+        self.clock += 1
+        if self.can_replay() and self.rng.random() < self.replay_rate:
+            slots = self.rng.choice(self.buffer_size, size=self.batch_size, p=self.replay_probabilities())
+            self.last_sampled[slots] = self.clock
+            self.replays += 1
+            return Batch([self.levels[s] for s in slots], slots, train=True, kind="replay")
+        levels = [self._new_level() for _ in range(self.batch_size)]
+        return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
+
+    def _update(self, batch, returns, scores, episodes) -> None:
+        if batch.kind == "replay":
+            # a slot drawn twice keeps the score of its last rollout in the batch
+            self.scores[batch.slots] = scores
+        else:
+            for level, score in zip(batch.levels, scores, strict=True):
+                self._insert(level, float(score))
+
+    # --- state ------------------------------------------------------------------------------------
+    def _state(self) -> dict:
+        valid = np.flatnonzero(self.valid)
+        return {
+            "slots": valid.tolist(),
+            "levels": self._encode_levels([self.levels[i] for i in valid]),
+            "scores": self.scores.tolist(),
+            "last_sampled": self.last_sampled.tolist(),
+            "clock": self.clock,
+            "replays": self.replays,
+        }
+
+    def _load_state(self, state: dict) -> None:
+        n = self.buffer_size
+        if len(state["scores"]) != n:
+            raise ValueError(f"state_dict buffer has {len(state['scores'])} entries, this curriculum {n}")
+        self.levels = [None] * n
+        self.valid = np.zeros(n, dtype=bool)
+        self._index = {}
+        for slot, level in zip(state["slots"], self._decode_levels(state["levels"]), strict=True):
+            self.levels[slot] = level
+            self.valid[slot] = True
+            self._index[level_key(self.family, level)] = slot
+        self.scores = np.asarray(state["scores"], dtype=np.float64)
+        self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
+        self.clock = int(state["clock"])
+        self.replays = int(state["replays"])
+
+    def stats(self) -> dict:
+        s = self.scores[self.valid]
+        return {
+            **super().stats(),
+            "phase": "active" if self.can_replay() else "random",
+            "terminated_paths": 0,
+            "buffer_fill": self.fill / self.buffer_size,
+            "replay_batches": self.replays,
+            "score_mean": float(s.mean()) if len(s) else 0.0,
+            "score_max": float(s.max()) if len(s) else 0.0,
+        }
+
+
+class RobustPLR(PLR):
+    """PLR that takes gradients only on replayed levels (Robust PLR, "PLR-perp")."""
+
+    name = "robust-plr"
+    train_on_new = False
+
+
+class ACCEL(RobustPLR):
+    """Robust PLR plus random edits of replayed levels (module docstring).
+
+    Extra args:
+        num_edits: ``family.mutate`` calls per child (Table 7: 5 MiniGrid, 3 BipedalWalker).
+        edit_base: ``"batch"`` (edit the replayed levels, dcd's default) or ``"easy"``.
+        generator: new levels are ``"easy"`` (default: ``family.sample_easy``, else a DAG source) or
+            ``"uniform"`` (``family.sample_uniform``; for DAGs with few distinct sources, where easy
+            levels would all be duplicates and the buffer would never fill).
+        replay_rate: Table 7, ACCEL: 0.8 MiniGrid, 0.9 BipedalWalker (default 0.8).
+    """
+
+    name = "accel"
+
+    def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, num_edits: int = 5,
+                 edit_base: str = "batch", generator: str = "easy", replay_rate: float = 0.8, **kwargs: Any):
+        super().__init__(family, batch_size, seed, replay_rate=replay_rate, **kwargs)
+        self.num_edits = check_number("num_edits", num_edits, low=1, integer=True)
+        self.edit_base = check_choice("edit_base", edit_base, ("batch", "easy"))
+        self.generator = check_choice("generator", generator, ("easy", "uniform"))
+        self._to_edit: list[Any] = []
+
+    def _new_level(self) -> Any:
+        if self.generator == "uniform":
+            return self.family.sample_uniform(self.rng)
+        easy = getattr(self.family, "sample_easy", None)
+        return easy(self.rng) if easy is not None else self.family.sample_source(self.rng)
+
+    def _edit(self, level: Any) -> Any:
+        for _ in range(self.num_edits):
+            level = self.family.mutate(level, self.rng)
+        return level
+
+    def _sample(self) -> Batch:
+        if self._to_edit:
+            self.clock += 1
+            children = [self._edit(level) for level in self._to_edit]
+            self._to_edit = []
+            return Batch(children, np.full(len(children), NOT_IN_BUFFER), train=False, kind="edit")
+        return super()._sample()
+
+    def _update(self, batch, returns, scores, episodes) -> None:
+        super()._update(batch, returns, scores, episodes)
+        if batch.kind == "replay":
+            if self.edit_base == "batch":
+                self._to_edit = list(batch.levels)
+            else:
+                valid = np.flatnonzero(self.valid)
+                easiest = valid[np.argsort(self.scores[valid], kind="stable")[: self.batch_size]]
+                self._to_edit = [self.levels[i] for i in easiest]
+
+    def _state(self) -> dict:
+        return {**super()._state(), "to_edit": self._encode_levels(self._to_edit)}
+
+    def _load_state(self, state: dict) -> None:
+        super()._load_state(state)
+        self._to_edit = self._decode_levels(state["to_edit"])

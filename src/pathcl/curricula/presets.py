@@ -1,0 +1,53 @@
+"""The paper's curriculum hyperparameters (Table "Hyperparameters for RL training and curriculum
+algorithms", Appendix B.4), per environment and curriculum, as keyword arguments of ``make_curriculum``.
+
+PLR's temperature and staleness are not in the table; they are dcd's defaults, the same as ACCEL's row.
+PATH's ``top_k`` is not given by the paper (our choice, see :mod:`pathcl.curricula.path`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+_MINIGRID_PLR = {"buffer_size": 4000, "replay_rate": 0.5, "temperature": 0.3, "staleness": 0.3,
+                 "score_transform": "rank"}
+_MINIGRID_PATH = {"buffer_size": 4000, "eps_es": 0.7, "eps_p": 25, "switch_after": 200,
+                  "switch_check_interval": 1000, "replay_rate": 0.8, "temperature": 0.3, "staleness": 0.3,
+                  "score_transform": "rank", "top_k": 8}
+_BIPEDAL_PLR = {"buffer_size": 1000, "replay_rate": 0.5, "temperature": 0.1, "staleness": 0.5,
+                "score_transform": "rank"}
+_BIPEDAL_PATH = {"buffer_size": 1000, "eps_es": 150.0, "eps_p": 20, "switch_after": 200,
+                 "switch_check_interval": 1000, "replay_rate": 0.9, "temperature": 0.1, "staleness": 0.5,
+                 "score_transform": "rank", "top_k": 8}
+
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "minigrid": {
+        "dr": {},
+        "plr": dict(_MINIGRID_PLR),
+        "robust-plr": dict(_MINIGRID_PLR),
+        "accel": {**_MINIGRID_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "batch"},
+        "path": dict(_MINIGRID_PATH),
+        "path-random": dict(_MINIGRID_PATH),
+        "path-active": dict(_MINIGRID_PATH),
+    },
+    "bipedal": {
+        "dr": {},
+        "plr": dict(_BIPEDAL_PLR),
+        "robust-plr": dict(_BIPEDAL_PLR),
+        "accel": {**_BIPEDAL_PLR, "replay_rate": 0.9, "num_edits": 3, "edit_base": "batch"},
+        "path": dict(_BIPEDAL_PATH),
+        "path-random": dict(_BIPEDAL_PATH),
+        "path-active": dict(_BIPEDAL_PATH),
+    },
+}
+PRESETS["maze"] = PRESETS["minigrid"]
+
+
+def preset(env: str, curriculum: str) -> dict[str, Any]:
+    """A copy of the paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal")."""
+    if env not in PRESETS:
+        raise ValueError(f"unknown preset environment {env!r}; choose one of {', '.join(sorted(PRESETS))}")
+    table = PRESETS[env]
+    if curriculum not in table:
+        raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(table)}")
+    return dict(table[curriculum])

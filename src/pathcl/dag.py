@@ -1,0 +1,504 @@
+"""Curriculum DAGs and the level-family protocol.
+
+A *level family* is everything a curriculum needs to know about an environment's level space Theta
+(DESIGN.md, "The level-family protocol"):
+
+- ``sample_source(rng)``: a source node of the curriculum DAG (PATH restarts here);
+- ``sample_successor(level, rng)``: follow one uniformly chosen outgoing edge (or K of them where the
+  family says so, Appendix B); ``is_sink(level)``: no outgoing edge;
+- ``sample_uniform(rng)``: a draw from the whole space Theta (DR, PLR's new levels, perturbation);
+- ``mutate(level, rng)``: one ACCEL edit;
+- ``encode(level)`` / ``decode(data)``: JSON-safe round trip, for buffers, checkpoints and reports;
+- ``complexity(level)``: a dict of the numbers the paper plots.
+
+``rng`` is always a :class:`numpy.random.Generator`; a family never keeps random state of its own,
+so a curriculum's whole state is its own data plus its generator.
+
+This module depends on numpy only.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Hashable, Iterable, Sequence
+from itertools import product
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "LevelFamily",
+    "ExplicitDAG",
+    "OnTheFlyDAG",
+    "AxisBucketDAG",
+    "KStepFamily",
+    "PerturbedFamily",
+    "CycleError",
+]
+
+
+@runtime_checkable
+class LevelFamily(Protocol):
+    """What a curriculum needs of an environment's level space (see module docstring)."""
+
+    def sample_source(self, rng: np.random.Generator) -> Any: ...
+
+    def sample_successor(self, level: Any, rng: np.random.Generator) -> Any: ...
+
+    def is_sink(self, level: Any) -> bool: ...
+
+    def sample_uniform(self, rng: np.random.Generator) -> Any: ...
+
+    def mutate(self, level: Any, rng: np.random.Generator) -> Any: ...
+
+    def encode(self, level: Any) -> Any: ...
+
+    def decode(self, data: Any) -> Any: ...
+
+    def complexity(self, level: Any) -> dict[str, float]: ...
+
+
+class CycleError(ValueError):
+    """The given edges contain a directed cycle (a curriculum must be a DAG)."""
+
+
+def _json_key(node: Hashable) -> Any:
+    """A JSON-safe form of a node; tuples become lists (and back in decode)."""
+    if isinstance(node, tuple):
+        return [_json_key(x) for x in node]
+    if isinstance(node, np.generic):
+        return node.item()
+    return node
+
+
+def _from_json_key(data: Any) -> Hashable:
+    if isinstance(data, list):
+        return tuple(_from_json_key(x) for x in data)
+    return data
+
+
+class ExplicitDAG:
+    """A curriculum DAG given by its edges, over any hashable nodes.
+
+    Args:
+        edges: iterable of ``(u, v)`` pairs meaning "training on u prepares for v".
+        nodes: extra isolated nodes (each is both a source and a sink).
+        k_max: a transition follows ``K ~ U{1..k_max}`` successive edges (Appendix B); default 1 edge.
+        mutate_fn: ``mutate_fn(node, rng) -> node`` for ACCEL; default: a random successor (a sink mutates
+            into a uniform source, so ACCEL never gets stuck).
+        complexity_fn: ``complexity_fn(node) -> dict``; default ``{"depth": longest path from a source}``.
+
+    Raises:
+        CycleError (a ``ValueError``) naming the nodes of one cycle, when the edges are not acyclic.
+
+    The whole level-family protocol is implemented, so every curriculum runs on an ExplicitDAG:
+    ``sample_uniform`` is a uniform node, ``sample_source`` a uniform source.
+    """
+
+    def __init__(
+        self,
+        edges: Iterable[tuple[Hashable, Hashable]],
+        nodes: Iterable[Hashable] = (),
+        *,
+        k_max: int = 1,
+        mutate_fn: Callable[[Hashable, np.random.Generator], Hashable] | None = None,
+        complexity_fn: Callable[[Hashable], dict[str, float]] | None = None,
+    ):
+        if int(k_max) != k_max or k_max < 1:
+            raise ValueError(f"k_max must be an integer >= 1, got {k_max!r}")
+        self.k_max = int(k_max)
+        self._mutate_fn = mutate_fn
+        self._complexity_fn = complexity_fn
+        succ: dict[Hashable, list[Hashable]] = {}
+        indeg: dict[Hashable, int] = {}
+        for n in nodes:
+            succ.setdefault(n, [])
+            indeg.setdefault(n, 0)
+        for edge in edges:
+            try:
+                u, v = edge
+            except (TypeError, ValueError):
+                raise ValueError(f"each edge must be a (u, v) pair, got {edge!r}") from None
+            if u == v:
+                raise CycleError(f"the curriculum graph has a cycle: {u!r} -> {u!r} (self-loop)")
+            succ.setdefault(u, [])
+            succ.setdefault(v, [])
+            indeg.setdefault(u, 0)
+            indeg.setdefault(v, 0)
+            if v not in succ[u]:
+                succ[u].append(v)
+                indeg[v] += 1
+        if not succ:
+            raise ValueError("ExplicitDAG needs at least one node or edge")
+        self._succ = {u: tuple(vs) for u, vs in succ.items()}
+        self._nodes: tuple[Hashable, ...] = tuple(succ)
+        self._order = self._topological_order(indeg)
+        self._sources = tuple(n for n in self._nodes if indeg[n] == 0)
+        self._sinks = tuple(n for n in self._nodes if not self._succ[n])
+        depth: dict[Hashable, int] = {n: 0 for n in self._nodes}
+        for u in self._order:
+            for v in self._succ[u]:
+                depth[v] = max(depth[v], depth[u] + 1)
+        self._depth = depth
+
+    def _topological_order(self, indeg: dict[Hashable, int]) -> list[Hashable]:
+        remaining = dict(indeg)
+        frontier = [n for n in self._nodes if remaining[n] == 0]
+        order: list[Hashable] = []
+        while frontier:
+            u = frontier.pop()
+            order.append(u)
+            for v in self._succ[u]:
+                remaining[v] -= 1
+                if remaining[v] == 0:
+                    frontier.append(v)
+        if len(order) < len(self._nodes):
+            raise CycleError(f"the curriculum graph has a cycle: {' -> '.join(map(repr, self._find_cycle()))}")
+        return order
+
+    def _find_cycle(self) -> list[Hashable]:
+        """One directed cycle, as its node list with the first node repeated at the end."""
+        color: dict[Hashable, int] = {}
+        for root in self._nodes:
+            if color.get(root):
+                continue
+            stack: list[tuple[Hashable, int]] = [(root, 0)]
+            path: list[Hashable] = []
+            while stack:
+                u, i = stack.pop()
+                if i == 0:
+                    color[u] = 1
+                    path.append(u)
+                children = self._succ[u]
+                if i < len(children):
+                    stack.append((u, i + 1))
+                    v = children[i]
+                    if color.get(v) == 1:
+                        return path[path.index(v) :] + [v]
+                    if not color.get(v):
+                        stack.append((v, 0))
+                else:
+                    color[u] = 2
+                    path.pop()
+        raise AssertionError("no cycle found")  # pragma: no cover - only called when one exists
+
+    # --- graph queries -------------------------------------------------------------------------
+    @property
+    def nodes(self) -> tuple[Hashable, ...]:
+        return self._nodes
+
+    @property
+    def sources(self) -> tuple[Hashable, ...]:
+        return self._sources
+
+    @property
+    def sinks(self) -> tuple[Hashable, ...]:
+        return self._sinks
+
+    def successors(self, node: Hashable) -> tuple[Hashable, ...]:
+        try:
+            return self._succ[node]
+        except KeyError:
+            raise ValueError(f"unknown node {node!r}") from None
+
+    def depth(self, node: Hashable) -> int:
+        """Length of the longest path from a source to ``node`` (sources have depth 0)."""
+        return self._depth[node]
+
+    def __len__(self) -> int:
+        return len(self._nodes)
+
+    # --- level-family protocol -----------------------------------------------------------------
+    def sample_source(self, rng: np.random.Generator) -> Hashable:
+        return self._sources[rng.integers(len(self._sources))]
+
+    def _one_edge(self, node: Hashable, rng: np.random.Generator) -> Hashable:
+        children = self._succ[node]
+        return children[rng.integers(len(children))]
+
+    def sample_successor(self, level: Hashable, rng: np.random.Generator) -> Hashable:
+        """K ~ U{1..k_max} successive uniform edges, stopping early at a sink."""
+        if self.is_sink(level):
+            raise ValueError(f"node {level!r} is a sink: it has no successor")
+        k = 1 if self.k_max == 1 else int(rng.integers(1, self.k_max + 1))
+        for _ in range(k):
+            if self.is_sink(level):
+                break
+            level = self._one_edge(level, rng)
+        return level
+
+    def is_sink(self, level: Hashable) -> bool:
+        return not self.successors(level)
+
+    def sample_uniform(self, rng: np.random.Generator) -> Hashable:
+        return self._nodes[rng.integers(len(self._nodes))]
+
+    def mutate(self, level: Hashable, rng: np.random.Generator) -> Hashable:
+        if self._mutate_fn is not None:
+            return self._mutate_fn(level, rng)
+        if self.is_sink(level):
+            return self.sample_source(rng)
+        return self._one_edge(level, rng)
+
+    def encode(self, level: Hashable) -> Any:
+        return _json_key(level)
+
+    def decode(self, data: Any) -> Hashable:
+        node = _from_json_key(data)
+        if node not in self._succ:
+            raise ValueError(f"decoded node {node!r} is not in this DAG")
+        return node
+
+    def complexity(self, level: Hashable) -> dict[str, float]:
+        if self._complexity_fn is not None:
+            return dict(self._complexity_fn(level))
+        return {"depth": float(self._depth[level])}
+
+
+class OnTheFlyDAG:
+    """A curriculum DAG given by functions, never enumerated (for huge spaces like the maze's).
+
+    Args:
+        source: ``source(rng) -> level``, a uniform source.
+        successor: ``successor(level, rng) -> level``, one uniformly chosen outgoing edge.
+        is_sink: ``is_sink(level) -> bool``.
+        uniform: ``uniform(rng) -> level`` over Theta; default: ``source``.
+        mutate: ``mutate(level, rng) -> level`` for ACCEL; default: one successor edge (a sink mutates
+            into a fresh source).
+        encode / decode: JSON round trip; default: identity (levels must already be JSON-safe).
+        complexity: ``complexity(level) -> dict``; default ``{}``.
+        k_max: a transition is ``K ~ U{1..k_max}`` successive edges (Appendix B).
+
+    Acyclicity is the user's promise: successors must strictly increase some measure (e.g. block count).
+    """
+
+    def __init__(
+        self,
+        source: Callable[[np.random.Generator], Any],
+        successor: Callable[[Any, np.random.Generator], Any],
+        is_sink: Callable[[Any], bool],
+        *,
+        uniform: Callable[[np.random.Generator], Any] | None = None,
+        mutate: Callable[[Any, np.random.Generator], Any] | None = None,
+        encode: Callable[[Any], Any] | None = None,
+        decode: Callable[[Any], Any] | None = None,
+        complexity: Callable[[Any], dict[str, float]] | None = None,
+        k_max: int = 1,
+    ):
+        if int(k_max) != k_max or k_max < 1:
+            raise ValueError(f"k_max must be an integer >= 1, got {k_max!r}")
+        self._source = source
+        self._successor = successor
+        self._is_sink = is_sink
+        self._uniform = uniform or source
+        self._mutate = mutate
+        self._encode = encode or (lambda x: x)
+        self._decode = decode or (lambda x: x)
+        self._complexity = complexity or (lambda x: {})
+        self.k_max = int(k_max)
+
+    def sample_source(self, rng: np.random.Generator) -> Any:
+        return self._source(rng)
+
+    def sample_successor(self, level: Any, rng: np.random.Generator) -> Any:
+        if self._is_sink(level):
+            raise ValueError("this level is a sink: it has no successor")
+        k = 1 if self.k_max == 1 else int(rng.integers(1, self.k_max + 1))
+        for _ in range(k):
+            if self._is_sink(level):
+                break
+            level = self._successor(level, rng)
+        return level
+
+    def is_sink(self, level: Any) -> bool:
+        return bool(self._is_sink(level))
+
+    def sample_uniform(self, rng: np.random.Generator) -> Any:
+        return self._uniform(rng)
+
+    def mutate(self, level: Any, rng: np.random.Generator) -> Any:
+        if self._mutate is not None:
+            return self._mutate(level, rng)
+        if self._is_sink(level):
+            return self._source(rng)
+        return self._successor(level, rng)
+
+    def encode(self, level: Any) -> Any:
+        return self._encode(level)
+
+    def decode(self, data: Any) -> Any:
+        return self._decode(data)
+
+    def complexity(self, level: Any) -> dict[str, float]:
+        return dict(self._complexity(level))
+
+
+class AxisBucketDAG:
+    """A DAG over buckets of a product of ordinal difficulty axes (Appendix "Leaper": 4 axes x 3 levels).
+
+    A node (level) is ``(bucket, item)`` where ``bucket`` is a tuple of axis indices and ``item`` is
+    drawn uniformly from ``items(bucket)`` (for example seeds or contexts that fall into that bucket).
+    An edge increments exactly one axis that is not yet at its maximum; the sources are the buckets with
+    every axis at 0; the sink is the all-maximum bucket.
+
+    Args:
+        axis_sizes: number of ordinal levels per axis, e.g. ``(3, 3, 3, 3)`` for 81 buckets.
+        items: ``items(bucket) -> Sequence`` of the concrete levels in a bucket; default: the bucket has
+            one item, ``0``.
+        k_max: a transition is ``K ~ U{1..k_max}`` successive increments.
+        axis_names: names used in ``complexity``; default ``axis0, axis1, ...``.
+    """
+
+    def __init__(
+        self,
+        axis_sizes: Sequence[int],
+        items: Callable[[tuple[int, ...]], Sequence[Any]] | None = None,
+        *,
+        k_max: int = 1,
+        axis_names: Sequence[str] | None = None,
+    ):
+        sizes = tuple(int(s) for s in axis_sizes)
+        if not sizes or any(s < 1 for s in sizes):
+            raise ValueError(f"axis_sizes must be a non-empty sequence of integers >= 1, got {axis_sizes!r}")
+        if int(k_max) != k_max or k_max < 1:
+            raise ValueError(f"k_max must be an integer >= 1, got {k_max!r}")
+        if axis_names is not None and len(axis_names) != len(sizes):
+            raise ValueError(f"axis_names must have {len(sizes)} names, got {len(axis_names)}")
+        self.axis_sizes = sizes
+        self.axis_names = tuple(axis_names) if axis_names else tuple(f"axis{i}" for i in range(len(sizes)))
+        self.k_max = int(k_max)
+        self._items = items or (lambda bucket: (0,))
+        self.buckets = tuple(product(*(range(s) for s in sizes)))
+
+    def _draw_item(self, bucket: tuple[int, ...], rng: np.random.Generator) -> tuple[tuple[int, ...], Any]:
+        pool = self._items(bucket)
+        if len(pool) == 0:
+            raise ValueError(f"bucket {bucket} has no items")
+        return (bucket, pool[int(rng.integers(len(pool)))])
+
+    def sample_source(self, rng: np.random.Generator) -> tuple[tuple[int, ...], Any]:
+        return self._draw_item(tuple(0 for _ in self.axis_sizes), rng)
+
+    def is_sink(self, level: tuple[tuple[int, ...], Any]) -> bool:
+        bucket = level[0]
+        return all(b == s - 1 for b, s in zip(bucket, self.axis_sizes, strict=True))
+
+    def _increment(self, bucket: tuple[int, ...], rng: np.random.Generator) -> tuple[int, ...]:
+        open_axes = [i for i, (b, s) in enumerate(zip(bucket, self.axis_sizes, strict=True)) if b < s - 1]
+        j = open_axes[int(rng.integers(len(open_axes)))]
+        return bucket[:j] + (bucket[j] + 1,) + bucket[j + 1 :]
+
+    def sample_successor(self, level: tuple[tuple[int, ...], Any], rng: np.random.Generator):
+        if self.is_sink(level):
+            raise ValueError(f"bucket {level[0]} is the sink: it has no successor")
+        bucket = level[0]
+        k = 1 if self.k_max == 1 else int(rng.integers(1, self.k_max + 1))
+        for _ in range(k):
+            if all(b == s - 1 for b, s in zip(bucket, self.axis_sizes, strict=True)):
+                break
+            bucket = self._increment(bucket, rng)
+        return self._draw_item(bucket, rng)
+
+    def sample_uniform(self, rng: np.random.Generator):
+        return self._draw_item(self.buckets[int(rng.integers(len(self.buckets)))], rng)
+
+    def mutate(self, level, rng: np.random.Generator):
+        """ACCEL edit: move one axis by -1, 0 or +1 (clipped), then redraw the item."""
+        bucket = list(level[0])
+        j = int(rng.integers(len(bucket)))
+        bucket[j] = int(np.clip(bucket[j] + int(rng.integers(-1, 2)), 0, self.axis_sizes[j] - 1))
+        return self._draw_item(tuple(bucket), rng)
+
+    def encode(self, level) -> Any:
+        return {"bucket": list(level[0]), "item": _json_key(level[1])}
+
+    def decode(self, data: Any):
+        try:
+            bucket = tuple(int(b) for b in data["bucket"])
+            item = _from_json_key(data["item"])
+        except (TypeError, KeyError, ValueError):
+            raise ValueError(f"not an encoded AxisBucketDAG level: {json.dumps(data)[:80]}") from None
+        if len(bucket) != len(self.axis_sizes) or any(
+            not 0 <= b < s for b, s in zip(bucket, self.axis_sizes, strict=True)
+        ):
+            raise ValueError(f"bucket {bucket} is outside axis sizes {self.axis_sizes}")
+        return (bucket, item)
+
+    def complexity(self, level) -> dict[str, float]:
+        out = {name: float(b) for name, b in zip(self.axis_names, level[0], strict=True)}
+        out["depth"] = float(sum(level[0]))
+        return out
+
+
+class _Wrapper:
+    """Forwards the level-family protocol to ``base`` (and any extra attribute, e.g. ``stack``)."""
+
+    def __init__(self, base: LevelFamily):
+        self.base = base
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.base, name)
+
+    def sample_source(self, rng):
+        return self.base.sample_source(rng)
+
+    def sample_successor(self, level, rng):
+        return self.base.sample_successor(level, rng)
+
+    def is_sink(self, level):
+        return self.base.is_sink(level)
+
+    def sample_uniform(self, rng):
+        return self.base.sample_uniform(rng)
+
+    def mutate(self, level, rng):
+        return self.base.mutate(level, rng)
+
+    def encode(self, level):
+        return self.base.encode(level)
+
+    def decode(self, data):
+        return self.base.decode(data)
+
+    def complexity(self, level):
+        return self.base.complexity(level)
+
+
+class KStepFamily(_Wrapper):
+    """A transition is ``K ~ U{1..k_max}`` successive one-edge transitions of ``base`` (Appendix B).
+
+    Stops early at a sink. ``base.sample_successor`` must follow exactly one edge.
+    """
+
+    def __init__(self, base: LevelFamily, k_max: int):
+        if int(k_max) != k_max or k_max < 1:
+            raise ValueError(f"k_max must be an integer >= 1, got {k_max!r}")
+        super().__init__(base)
+        self.k_max = int(k_max)
+
+    def sample_successor(self, level, rng):
+        k = int(rng.integers(1, self.k_max + 1))
+        for _ in range(k):
+            if self.base.is_sink(level):
+                break
+            level = self.base.sample_successor(level, rng)
+        return level
+
+
+class PerturbedFamily(_Wrapper):
+    """DAG misspecification (Appendix "Robustness to DAG Misspecification").
+
+    With probability ``p_perturb`` a successor draw returns ``base.sample_uniform(rng)`` - a uniform node
+    of Theta - instead of a curriculum successor. Everything else is ``base``'s.
+    """
+
+    def __init__(self, base: LevelFamily, p_perturb: float):
+        if not 0.0 <= float(p_perturb) <= 1.0:
+            raise ValueError(f"p_perturb must be in [0, 1], got {p_perturb!r}")
+        super().__init__(base)
+        self.p_perturb = float(p_perturb)
+
+    def sample_successor(self, level, rng):
+        if rng.random() < self.p_perturb:
+            return self.base.sample_uniform(rng)
+        return self.base.sample_successor(level, rng)

@@ -1,0 +1,422 @@
+"""Invariants of the seven curricula (Algorithm 2 for the PATH family, dcd's rules for PLR/ACCEL)."""
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pathcl.curricula import CURRICULA, NOT_IN_BUFFER, PRESETS, hyperparameters, make_curriculum, preset
+from pathcl.dag import ExplicitDAG
+
+ALL = list(CURRICULA)
+
+
+def layered_edges(layers=6, width=5, seed=0):
+    """Nodes (layer, j); every node has 2 children in the next layer; layer 0 = sources."""
+    rng = np.random.default_rng(seed)
+    edges = []
+    for layer in range(layers - 1):
+        for j in range(width):
+            for c in rng.choice(width, size=2, replace=False):
+                edges.append(((layer, j), (layer + 1, int(c))))
+    return edges
+
+
+def layered_dag(layers=6, width=5, seed=0, k_max=1):
+    return ExplicitDAG(layered_edges(layers, width, seed), k_max=k_max)
+
+
+def chain(n=50):
+    return ExplicitDAG([(i, i + 1) for i in range(n)])
+
+
+def small_kwargs(name, **extra):
+    kw = {} if name == "dr" else {"buffer_size": 16}
+    if name == "accel":
+        kw["generator"] = "uniform"
+    kw.update(extra)
+    return kw
+
+
+def feedback(rng, b, mastered_p=0.5):
+    returns = np.where(rng.random(b) < mastered_p, 1.0, 0.0)
+    return dict(returns=returns, scores=rng.random(b), episodes=rng.integers(0, 3, size=b))
+
+
+def drive(cur, steps, seed=0, mastered_p=0.5):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        batch = cur.sample()
+        out.append((batch.kind, batch.train, batch.slots.tolist(), json.dumps(cur.family.encode(batch.levels[0]))))
+        cur.update(batch, **feedback(rng, len(batch.levels), mastered_p))
+    return out
+
+
+# --- the interface -------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ALL)
+def test_every_curriculum_runs_on_an_explicit_dag(name):
+    g = layered_dag()
+    cur = make_curriculum(name, g, batch_size=4, seed=0, **small_kwargs(name))
+    for _ in range(60):
+        batch = cur.sample()
+        assert len(batch.levels) == 4 and batch.slots.shape == (4,) and batch.slots.dtype == np.int64
+        assert all(lv in g.nodes for lv in batch.levels)
+        cur.update(batch, **feedback(np.random.default_rng(1), 4))
+    stats = cur.stats()
+    assert stats["phase"] in ("random", "active") and "terminated_paths" in stats
+    json.dumps(stats)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_state_round_trip_gives_identical_next_samples(name):
+    g = layered_dag()
+    a = make_curriculum(name, g, batch_size=4, seed=3, **small_kwargs(name, **({} if name == "dr" else {})))
+    drive(a, 40, seed=0)
+    state = json.loads(json.dumps(a.state_dict()))  # JSON-safe
+    b = make_curriculum(name, g, batch_size=4, seed=99, **small_kwargs(name))
+    b.load_state_dict(state)
+    assert drive(a, 40, seed=5) == drive(b, 40, seed=5)
+    assert a.stats() == b.stats()
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_same_seed_same_run(name):
+    g = layered_dag()
+    runs = [drive(make_curriculum(name, g, batch_size=4, seed=7, **small_kwargs(name)), 50) for _ in range(2)]
+    assert runs[0] == runs[1]
+
+
+def test_state_dict_of_another_curriculum_rejected():
+    g = layered_dag()
+    plr = make_curriculum("plr", g, batch_size=4, seed=0, buffer_size=16)
+    path = make_curriculum("path", g, batch_size=4, seed=0, buffer_size=16)
+    with pytest.raises(ValueError, match="curriculum"):
+        path.load_state_dict(plr.state_dict())
+    with pytest.raises(ValueError, match="malformed"):
+        path.load_state_dict({"curriculum": "path"})
+
+
+def test_update_needs_the_latest_batch_and_right_shapes():
+    cur = make_curriculum("path", chain(), batch_size=4, seed=0, buffer_size=8)
+    batch = cur.sample()
+    with pytest.raises(RuntimeError):
+        cur.sample()
+    with pytest.raises(ValueError, match="shape"):
+        cur.update(batch, returns=np.zeros(3), scores=np.zeros(4), episodes=np.ones(4))
+    cur.update(batch, returns=np.zeros(4), scores=np.zeros(4), episodes=np.ones(4))
+    with pytest.raises(RuntimeError):
+        cur.update(batch, returns=np.zeros(4), scores=np.zeros(4), episodes=np.ones(4))
+
+
+@pytest.mark.parametrize(
+    "name,kwargs,param",
+    [
+        ("path", {"eps_p": -1}, "eps_p"),
+        ("path", {"eps_p": 2.5}, "eps_p"),
+        ("path", {"replay_rate": 1.5}, "replay_rate"),
+        ("path-active", {"replay_rate": -0.1}, "replay_rate"),
+        ("path", {"buffer_size": 2}, "buffer_size"),
+        ("path", {"switch_after": -3}, "switch_after"),
+        ("path", {"switch_check_interval": 0}, "switch_check_interval"),
+        ("path", {"top_k": 0}, "top_k"),
+        ("path", {"temperature": 0.0}, "temperature"),
+        ("path", {"staleness": 2.0}, "staleness"),
+        ("path", {"eps_es": "high"}, "eps_es"),
+        ("path", {"score_transform": "softmax"}, "score_transform"),
+        ("plr", {"replay_rate": 2}, "replay_rate"),
+        ("plr", {"buffer_size": 3}, "buffer_size"),
+        ("robust-plr", {"min_fill": 1.2}, "min_fill"),
+        ("accel", {"num_edits": 0}, "num_edits"),
+        ("accel", {"edit_base": "hard"}, "edit_base"),
+        ("dr", {"buffer_size": 10}, "buffer_size"),
+        ("plr", {"eps_es": 0.5}, "eps_es"),
+    ],
+)
+def test_bad_hyperparameters_raise_naming_the_parameter(name, kwargs, param):
+    with pytest.raises(ValueError, match=param):
+        make_curriculum(name, chain(), batch_size=4, seed=0, **kwargs)
+
+
+def test_unknown_curriculum_name_lists_the_choices():
+    with pytest.raises(ValueError, match="unknown curriculum 'pathx'.*path-random"):
+        make_curriculum("pathx", chain(), batch_size=4)
+    with pytest.raises(ValueError, match="batch_size"):
+        make_curriculum("dr", chain(), batch_size=0)
+
+
+def test_presets_are_the_papers_table():
+    assert preset("minigrid", "path") == PRESETS["minigrid"]["path"]
+    mg, bw = PRESETS["minigrid"], PRESETS["bipedal"]
+    assert (mg["path"]["eps_es"], mg["path"]["eps_p"], mg["path"]["switch_after"]) == (0.7, 25, 200)
+    assert (bw["path"]["eps_es"], bw["path"]["eps_p"], bw["path"]["replay_rate"]) == (150.0, 20, 0.9)
+    assert (mg["accel"]["num_edits"], bw["accel"]["num_edits"]) == (5, 3)
+    assert (mg["plr"]["replay_rate"], mg["plr"]["buffer_size"], bw["plr"]["buffer_size"]) == (0.5, 4000, 1000)
+    assert (bw["path"]["temperature"], bw["path"]["staleness"]) == (0.1, 0.5)
+    for env in ("minigrid", "bipedal"):
+        for name, kw in PRESETS[env].items():
+            assert set(kw) <= set(hyperparameters(name))
+            make_curriculum(name, chain(), batch_size=32, seed=0, **kw)
+    with pytest.raises(ValueError, match="unknown curriculum"):
+        preset("minigrid", "nope")
+
+
+# --- PATH: random phase --------------------------------------------------------------------------
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), mastered_p=st.floats(0, 1), eps_p=st.integers(1, 6))
+def test_pointers_move_along_edges_or_restart_at_sources(seed, mastered_p, eps_p):
+    g = layered_dag(seed=seed % 7, k_max=2)
+    cur = make_curriculum("path-random", g, batch_size=6, seed=seed, buffer_size=10, eps_p=eps_p)
+    rng = np.random.default_rng(seed)
+    reachable = {u: _reachable_within(g, u, 2) for u in g.nodes}
+    for _ in range(40):
+        before = list(cur.levels)
+        batch = cur.sample()
+        cur.update(batch, **feedback(rng, 6, mastered_p))
+        assert len(cur.levels) == 10
+        for old, new in zip(before, cur.levels, strict=True):
+            assert new == old or new in reachable[old] or new in g.sources
+        assert np.all(cur.weights >= 0)
+
+
+def _reachable_within(g, u, k):
+    out, frontier = set(), {u}
+    for _ in range(k):
+        frontier = {v for x in frontier for v in g.successors(x)}
+        out |= frontier
+    return out
+
+
+def test_patience_restart_at_exactly_eps_p():
+    cur = make_curriculum("path-random", chain(), batch_size=1, seed=0, buffer_size=1, eps_p=5, eps_es=0.7)
+    for k in range(1, 5):
+        batch = cur.sample()
+        assert batch.levels == [0] and batch.slots.tolist() == [0]
+        cur.update(batch, returns=[0.0], scores=[0.1], episodes=[1])
+        assert cur.counters[0] == k and cur.terminated_paths == 0
+    cur.update(cur.sample(), returns=[0.0], scores=[0.1], episodes=[1])
+    assert cur.counters[0] == 0 and cur.terminated_paths == 1 and cur.levels[0] == 0
+
+
+def test_early_stop_advances_and_sink_terminates():
+    cur = make_curriculum("path-random", chain(3), batch_size=1, seed=0, buffer_size=1, eps_p=25, eps_es=0.7)
+    visited = []
+    for _ in range(4):
+        batch = cur.sample()
+        visited.append(batch.levels[0])
+        cur.update(batch, returns=[0.9], scores=[0.1], episodes=[2])
+    assert visited == [0, 1, 2, 3]
+    assert cur.levels[0] == 0 and cur.terminated_paths == 1  # the sink ended the path
+    assert cur.stats()["advances"] == 3
+
+
+def test_zero_episode_slot_makes_no_early_stop_decision_but_counts_as_a_sample():
+    cur = make_curriculum("path-random", chain(), batch_size=1, seed=0, buffer_size=1, eps_p=3)
+    cur.update(cur.sample(), returns=[1.0], scores=[0.0], episodes=[0])
+    assert cur.levels[0] == 0 and cur.counters[0] == 1
+    cur.update(cur.sample(), returns=[1.0], scores=[0.0], episodes=[1])
+    assert cur.levels[0] == 1
+
+
+def test_mastery_at_the_patience_limit_advances():
+    cur = make_curriculum("path-random", chain(), batch_size=1, seed=0, buffer_size=1, eps_p=2)
+    cur.update(cur.sample(), returns=[0.0], scores=[0.0], episodes=[1])
+    cur.update(cur.sample(), returns=[0.9], scores=[0.0], episodes=[1])
+    assert cur.levels[0] == 1 and cur.terminated_paths == 0
+
+
+def test_pointer_drawn_twice_moves_at_most_once():
+    cur = make_curriculum("path-random", chain(), batch_size=8, seed=0, buffer_size=8, eps_p=25)
+    batch = cur.sample()
+    batch.slots = np.zeros(8, dtype=np.int64)  # pointer 0 drawn 8 times
+    batch.levels = [cur.levels[0]] * 8
+    cur.update(batch, returns=np.ones(8), scores=np.zeros(8), episodes=np.ones(8))
+    assert cur.levels[0] == 1 and cur.counters[0] == 0 and cur.stats()["advances"] == 1
+    assert cur.levels[1:] == [0] * 7
+
+
+def test_no_early_stop_samples_each_node_exactly_eps_p_times():
+    cur = make_curriculum("path-random", chain(4), batch_size=1, seed=0, buffer_size=1, eps_p=3, eps_es=None)
+    seen = []
+    for _ in range(15):
+        batch = cur.sample()
+        seen.append(batch.levels[0])
+        cur.update(batch, returns=[1.0], scores=[0.0], episodes=[1])  # returns are ignored
+    assert seen == [0, 0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4]
+    assert cur.terminated_paths == 1  # only the sink ending counts; patience advanced
+
+
+def test_terminated_paths_counts_sinks_and_patience_restarts():
+    g = chain(2)
+    cur = make_curriculum("path-random", g, batch_size=1, seed=0, buffer_size=1, eps_p=2)
+    for r in [0.9, 0.9, 0.9]:  # 0 -> 1 -> 2 -> sink restart
+        cur.update(cur.sample(), returns=[r], scores=[0.0], episodes=[1])
+    assert cur.terminated_paths == 1
+    for r in [0.0, 0.0]:  # patience restart
+        cur.update(cur.sample(), returns=[r], scores=[0.0], episodes=[1])
+    assert cur.terminated_paths == 2
+
+
+def test_switch_at_first_check_with_enough_terminated_paths():
+    # every update terminates exactly one path (patience 1, never mastered, one pointer, batch 1)
+    cur = make_curriculum("path", chain(), batch_size=1, seed=0, buffer_size=1, eps_p=1,
+                          switch_after=7, switch_check_interval=5)
+    phases = []
+    for _ in range(12):
+        cur.update(cur.sample(), returns=[0.0], scores=[0.3], episodes=[1])
+        phases.append(cur.phase)
+    # checks happen after updates 5 and 10; n = 5 < 7 at the first, n = 10 >= 7 at the second
+    assert phases[:9] == ["random"] * 9 and phases[9:] == ["active"] * 3
+    assert cur.stats()["switched_at"] == 10 and np.all(cur.weights[:] >= 0)
+
+
+def test_path_random_never_switches_and_path_active_starts_active():
+    cur = make_curriculum("path-random", chain(), batch_size=1, seed=0, buffer_size=1, eps_p=1,
+                          switch_after=0, switch_check_interval=1)
+    drive(cur, 20)
+    assert cur.phase == "random"
+    act = make_curriculum("path-active", chain(), batch_size=2, seed=0, buffer_size=4)
+    assert act.phase == "active" and act.sample().kind in ("replay", "fresh")
+
+
+# --- PATH: active phase --------------------------------------------------------------------------
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), mastered_p=st.floats(0, 1), top_k=st.integers(1, 5))
+def test_active_phase_buffer_size_and_weights(seed, mastered_p, top_k):
+    g = layered_dag(seed=seed % 5)
+    cur = make_curriculum("path-active", g, batch_size=4, seed=seed, buffer_size=12, top_k=top_k,
+                          replay_rate=0.7)
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        batch = cur.sample()
+        assert batch.train  # the fresh branch also gives a training batch
+        if batch.kind == "replay":
+            assert np.all((0 <= batch.slots) & (batch.slots < 12))
+        else:
+            assert batch.kind == "fresh" and np.all(batch.slots == NOT_IN_BUFFER)
+            assert all(lv in g.sources for lv in batch.levels)
+        cur.update(batch, **feedback(rng, 4, mastered_p))
+        assert len(cur.levels) == 12 and cur.weights.shape == (12,)
+        assert np.all(cur.weights >= 0)
+
+
+def test_active_replay_sets_weights_and_appends_top_k_successors():
+    g = chain(100)
+    cur = make_curriculum("path-active", g, batch_size=4, seed=0, buffer_size=8, replay_rate=1.0, top_k=1,
+                          score_transform="proportional", staleness=0.0)
+    cur.levels = [10, 20, 30, 40, 50, 60, 70, 80]
+    cur.weights = np.array([0.5, 0.1, 0.2, 0.3, 0.4, 0.05, 0.06, 0.07])
+    batch = cur.sample()
+    assert batch.kind == "replay"
+    # make the batch deterministic for the test: slots 0, 1, 2, 3
+    batch.slots = np.array([0, 1, 2, 3])
+    batch.levels = [cur.levels[i] for i in batch.slots]
+    cur.update(batch, returns=np.array([0.9, 0.9, 0.0, 0.0]), scores=np.array([0.6, 0.8, 0.9, 0.01]),
+               episodes=np.ones(4, dtype=int))
+    # weights of rolled-out entries are their scores; E = {slot 0 (0.6), slot 1 (0.8)}; top-1 = slot 1
+    # (level 20) -> 4 successors (level 21) with weight 1 replace the 4 lowest-weight entries
+    # (levels 40, 60, 70, 80 with weights 0.01, 0.05, 0.06, 0.07)
+    assert sorted(cur.levels) == [10, 20, 21, 21, 21, 21, 30, 50]
+    assert cur.weights[cur.levels.index(10)] == 0.6 and cur.weights[cur.levels.index(30)] == 0.9
+    assert sorted(cur.weights.tolist())[-5:] == [0.9, 1.0, 1.0, 1.0, 1.0]
+
+
+def test_eviction_ties_remove_the_oldest_entry():
+    cur = make_curriculum("path-active", chain(100), batch_size=2, seed=0, buffer_size=4, replay_rate=1.0,
+                          top_k=1)
+    cur.levels = [1, 2, 3, 4]
+    cur.weights = np.array([1.0, 1.0, 1.0, 1.0])
+    cur.born = np.array([0, 5, 3, 4])
+    cur.clock = 6
+    cur._insert_and_evict([50, 60], np.array([1.0, 1.0]))
+    assert cur.levels == [50, 2, 60, 4]
+
+
+def test_fresh_batch_is_trained_scored_and_mastered_sources_advance():
+    g = ExplicitDAG([("s", "a"), ("a", "b")])
+    cur = make_curriculum("path-active", g, batch_size=2, seed=0, buffer_size=4, replay_rate=0.0, top_k=2)
+    cur.weights[:] = 0.1
+    batch = cur.sample()
+    assert batch.kind == "fresh" and batch.train and batch.levels == ["s", "s"]
+    cur.update(batch, returns=np.array([1.0, 0.0]), scores=np.array([0.4, 0.2]), episodes=np.array([1, 1]))
+    # both fresh sources (weights 0.4, 0.2) and two successors "a" of the mastered one (weight 1) enter;
+    # the four old entries (weight 0.1) are evicted
+    assert sorted(cur.levels) == ["a", "a", "s", "s"]
+    assert sorted(cur.weights.tolist()) == [0.2, 0.4, 1.0, 1.0]
+
+
+# --- PLR / Robust PLR / ACCEL ----------------------------------------------------------------------
+def test_plr_replacement_rule():
+    g = chain(1000)
+    cur = make_curriculum("plr", g, batch_size=1, seed=0, buffer_size=3, replay_rate=0.0)
+    for level, score in [(5, 0.5), (6, 0.2), (7, 0.9)]:
+        cur._insert(level, score)
+    assert cur.fill == 3
+    assert cur._insert(8, 0.1) == NOT_IN_BUFFER  # below the lowest score (0.2): rejected
+    slot = cur._insert(9, 0.2)  # equal to the lowest: replaces it
+    assert cur.levels[slot] == 9 and 6 not in cur.levels
+    cur._insert(5, 0.05)  # already in the buffer: score updated, no duplicate
+    assert cur.levels.count(5) == 1 and cur.scores[cur.levels.index(5)] == 0.05
+
+
+def test_plr_replays_only_after_min_fill_and_trains_on_new_levels():
+    g = chain(1000)
+    cur = make_curriculum("plr", g, batch_size=2, seed=0, buffer_size=10, replay_rate=1.0, min_fill=0.5)
+    kinds = []
+    for _ in range(6):
+        batch = cur.sample()
+        kinds.append(batch.kind)
+        assert batch.train
+        cur.update(batch, returns=np.zeros(2), scores=np.ones(2), episodes=np.ones(2, dtype=int))
+    assert kinds[:3] == ["new"] * 3 and kinds[3:] == ["replay"] * 3
+
+
+def test_robust_plr_only_trains_on_replay():
+    cur = make_curriculum("robust-plr", chain(1000), batch_size=2, seed=0, buffer_size=10, replay_rate=0.5)
+    for _ in range(40):
+        batch = cur.sample()
+        assert batch.train == (batch.kind == "replay")
+        cur.update(batch, returns=np.zeros(2), scores=np.random.rand(2), episodes=np.ones(2, dtype=int))
+    assert cur.stats()["replay_batches"] > 0 and cur.num_updates == cur.stats()["replay_batches"]
+
+
+def test_replay_distribution_rank_and_staleness():
+    from pathcl.curricula.priority import replay_distribution
+
+    scores = np.array([0.1, 0.5, 0.3, 0.0])
+    valid = np.array([True, True, True, False])
+    p = replay_distribution(scores, np.zeros(4, dtype=int), 10, valid, "rank", 1.0, 0.0)
+    np.testing.assert_allclose(p, np.array([1 / 3, 1, 1 / 2, 0]) / (1 / 3 + 1 + 1 / 2))
+    p = replay_distribution(scores, np.array([0, 5, 10, 0]), 10, valid, "power", 0.5, 1.0)
+    np.testing.assert_allclose(p, [10 / 15, 5 / 15, 0, 0])
+    p = replay_distribution(np.zeros(4), np.zeros(4, dtype=int), 0, valid, "proportional", 1.0, 0.0)
+    np.testing.assert_allclose(p, [1 / 3, 1 / 3, 1 / 3, 0])
+
+
+def test_accel_edits_replayed_levels_and_scores_children_without_gradients():
+    g = chain(1000)
+    cur = make_curriculum("accel", g, batch_size=2, seed=0, buffer_size=4, replay_rate=1.0, min_fill=0.5,
+                          num_edits=3, generator="uniform")
+    seq, parents = [], []
+    for _ in range(8):
+        batch = cur.sample()
+        seq.append(batch.kind)
+        if batch.kind == "edit":
+            assert not batch.train
+            assert all(c - p == 3 for c, p in zip(batch.levels, parents, strict=True))  # 3 chain edits
+        if batch.kind == "replay":
+            list(batch.levels)
+        cur.update(batch, returns=np.zeros(2), scores=np.full(2, 5.0), episodes=np.ones(2, dtype=int))
+    assert seq[0] == "new" and "replay" in seq
+    for i, kind in enumerate(seq[:-1]):
+        if kind == "replay":
+            assert seq[i + 1] == "edit"
+
+
+def test_accel_new_levels_are_easy_sources():
+    g = layered_dag()
+    cur = make_curriculum("accel", g, batch_size=4, seed=0, buffer_size=8)
+    batch = cur.sample()
+    assert batch.kind == "new" and not batch.train and all(lv in g.sources for lv in batch.levels)
