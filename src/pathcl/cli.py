@@ -1,0 +1,143 @@
+"""The ``pathcl`` command line: argument parsing and error messages only.
+
+Every subcommand's work lives in the library; this module turns user mistakes (``ValueError``,
+``FileNotFoundError``, ``FileExistsError``) into one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), like every other pathcl error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def _add_bench(sub) -> None:
+    bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, maze throughput")
+    which = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
+    from pathcl.overhead import add_bench_overhead_arguments
+    from pathcl.sim import add_bench_curricula_arguments
+
+    add_bench_curricula_arguments(which.add_parser(
+        "curricula", help="simulated-student testbed: coverage vs budget for all seven curricula"))
+    add_bench_overhead_arguments(which.add_parser(
+        "overhead", help="time one sample()+update() per curriculum (N=4000, B=32)"))
+    maze = which.add_parser("maze", help="maze training throughput (rollout + PPO update)")
+    maze.add_argument("--preset", choices=("paper", "cpu"), default="paper")
+    maze.add_argument("--updates", type=_positive_int, default=5, help="timed updates after compilation")
+    maze.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+
+
+def _add_train(sub) -> None:
+    train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
+    train.add_argument("env", help="environment: maze")
+    train.add_argument("--curriculum", required=True,
+                       help="path, path-random, path-active, dr, plr, robust-plr or accel")
+    train.add_argument("--updates", type=_positive_int, required=True, help="total PPO updates")
+    train.add_argument("--seed", type=_nonneg_int, default=0)
+    train.add_argument("--out", required=True, help="run directory (must not exist, unless --resume)")
+    train.add_argument("--preset", choices=("paper", "cpu"), default="paper",
+                       help="paper: Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out up to --updates")
+    train.add_argument("--eval-interval", type=_nonneg_int, default=None,
+                       help="evaluate every k PPO updates (0: only at the end); default from the preset")
+    train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a curriculum hyperparameter, e.g. --set eps_es=0.5 (repeatable)")
+
+
+def _add_eval(sub) -> None:
+    ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites")
+    ev.add_argument("run_dir", nargs="?", help="run directory written by `pathcl train`")
+    ev.add_argument("--env", help="evaluate a reference policy without a run (maze)")
+    ev.add_argument("--suite", choices=("robustness", "generalization", "all"), default="all")
+    ev.add_argument("--policy", choices=("trained", "random", "oracle"), default=None,
+                    help="default: trained with a run directory, oracle with --env")
+    ev.add_argument("--episodes", type=_positive_int, default=100, help="robustness episodes per layout")
+    ev.add_argument("--layouts", type=_positive_int, default=1000, help="generalization layouts")
+    ev.add_argument("--max-steps", type=_positive_int, default=None,
+                    help="override the robustness layouts' own step limits")
+    ev.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
+
+
+def _add_demo(sub) -> None:
+    demo = sub.add_parser("demo", help="train PATH on the maze (cpu preset), evaluate, write a report")
+    demo.add_argument("--out", default="runs/demo")
+    demo.add_argument("--updates", type=_positive_int, default=None, help="default: the cpu preset's demo budget")
+    demo.add_argument("--seed", type=_nonneg_int, default=0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pathcl", description="Curriculum learning over explicit curriculum DAGs (PATH).")
+    from pathcl import __version__
+
+    parser.add_argument("--version", action="version", version=f"pathcl {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_bench(sub)
+    _add_train(sub)
+    _add_eval(sub)
+    _add_demo(sub)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.command == "bench":
+        if args.bench == "curricula":
+            from pathcl.sim import bench_curricula_main
+
+            return bench_curricula_main(args) or 0
+        if args.bench == "overhead":
+            from pathcl.overhead import bench_overhead_main
+
+            return bench_overhead_main(args) or 0
+        from pathcl.commands import bench_maze
+
+        return bench_maze(args)
+    from pathcl import commands
+
+    return {"train": commands.train, "eval": commands.evaluate, "demo": commands.demo}[args.command](args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as err:
+        msg = str(err) if not isinstance(err, OSError) or not err.filename else f"{err.strerror}: {err.filename}"
+        print(f"pathcl: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("pathcl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

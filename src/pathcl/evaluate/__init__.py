@@ -1,0 +1,1 @@
+"""Test suites -> results, and the metrics the paper reports (solved rate, IQM, bootstrap CIs)."""
