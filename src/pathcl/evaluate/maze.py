@@ -1,6 +1,7 @@
 """The paper's maze test suites (Appendix C.1) as pure results, plus their PNG and markdown views.
 
-- Robustness: the 10 hand-made layouts of Jiang et al. (2021b), start, goal and direction fixed; the
+- Robustness: the 10 hand-made layouts of Jiang et al. (2021b), start, goal and direction fixed (but for
+  SmallCorridor, whose goal dcd draws from 10 choices per environment: episode i uses choice i mod 10); the
   *stochastic* policy plays 100 episodes on each (each layout's own step limit unless overridden);
   reported as the solved rate (return > 0) per layout and their mean (Table "Solved rates after 20k PPO
   updates").
@@ -37,6 +38,7 @@ from pathcl.envs.maze import (
     reset,
     robustness_layouts,
     save_layout_grid,
+    small_corridor_variants,
     stack_levels,
     step,
     time_limit,
@@ -142,7 +144,10 @@ def robustness(policy: MazePolicy, *, episodes: int = ROBUSTNESS_EPISODES, max_s
     """Solved rate of the stochastic policy on each of the 10 robustness layouts, and their mean."""
     layouts = robustness_layouts()
     names = list(layouts)
-    levels = [_with_max_steps(layouts[n], max_steps) for n in names for _ in range(episodes)]
+    # SmallCorridor has 10 goal choices and dcd draws one per env instance: episode i uses choice i % 10
+    corridor = small_corridor_variants()
+    levels = [_with_max_steps(corridor[i % len(corridor)] if n == "SmallCorridor" else layouts[n], max_steps)
+              for n in names for i in range(episodes)]
     res = play(policy, levels, seed=seed, deterministic=False)
     solved = res["solved"].reshape(len(names), episodes)
     returns = res["returns"].reshape(len(names), episodes)
