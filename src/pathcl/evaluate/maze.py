@@ -44,8 +44,9 @@ from pathcl.envs.maze import (
     time_limit,
 )
 
-__all__ = ["MazePolicy", "random_policy", "oracle_policy", "trained_policy", "robustness", "generalization", "generalization_suite",
-           "markdown_table", "ROBUSTNESS_EPISODES", "GENERALIZATION_LAYOUTS", "GENERALIZATION_SEED"]
+__all__ = ["MazePolicy", "random_policy", "oracle_policy", "trained_policy", "robustness", "generalization",
+           "generalization_suite", "markdown_table", "ROBUSTNESS_EPISODES", "GENERALIZATION_LAYOUTS",
+           "GENERALIZATION_SEED"]
 
 ROBUSTNESS_EPISODES = 100  # Appendix C.1.1: 100 episodes per layout
 GENERALIZATION_LAYOUTS = 1000  # Appendix C.1.2: 1000 uniform layouts
@@ -116,8 +117,9 @@ def _first_episodes(act, policy_params, carry, levels, key, env_params: MazePara
 
 
 def play(policy: MazePolicy, levels: list[MazeLevel], *, seed: int, deterministic: bool,
-         env_params: MazeParams = MazeParams(), chunk: int = 1000) -> dict[str, np.ndarray]:
+         env_params: MazeParams | None = None, chunk: int = 1000) -> dict[str, np.ndarray]:
     """One episode on each level, in chunks of ``chunk`` environments; numpy arrays per level."""
+    env_params = MazeParams() if env_params is None else env_params
     out: dict[str, list[np.ndarray]] = {"returns": [], "lengths": [], "solved": []}
     key = jax.random.PRNGKey(seed)
     for start in range(0, len(levels), chunk):
