@@ -393,6 +393,9 @@ def test_replay_distribution_rank_and_staleness():
     np.testing.assert_allclose(p, [10 / 15, 5 / 15, 0, 0])
     p = replay_distribution(np.zeros(4), np.zeros(4, dtype=int), 0, valid, "proportional", 1.0, 0.0)
     np.testing.assert_allclose(p, [1 / 3, 1 / 3, 1 / 3, 0])
+    # ties share the best rank: equal scores, equal probability (ranks 1, 1, 3)
+    p = replay_distribution(np.array([1.0, 0.2, 1.0, 0.0]), np.zeros(4, dtype=int), 0, valid, "rank", 1.0, 0.0)
+    np.testing.assert_allclose(p, np.array([1, 1 / 3, 1, 0]) / (7 / 3))
 
 
 def test_accel_edits_replayed_levels_and_scores_children_without_gradients():
@@ -407,7 +410,7 @@ def test_accel_edits_replayed_levels_and_scores_children_without_gradients():
             assert not batch.train
             assert all(c - p == 3 for c, p in zip(batch.levels, parents, strict=True))  # 3 chain edits
         if batch.kind == "replay":
-            list(batch.levels)
+            parents = list(batch.levels)
         cur.update(batch, returns=np.zeros(2), scores=np.full(2, 5.0), episodes=np.ones(2, dtype=int))
     assert seq[0] == "new" and "replay" in seq
     for i, kind in enumerate(seq[:-1]):

@@ -7,7 +7,9 @@ PLR (Jiang et al., facebookresearch/dcd ``level_sampler.py``) samples a buffer e
 where ``P_S`` is a transform of the scores with temperature ``beta`` and ``P_C`` is proportional to
 staleness (time since the entry was last sampled). Transforms:
 
-- ``"rank"``: h_i = 1 / rank(score_i) ** (1 / beta), rank 1 = highest score (ties: lower index first);
+- ``"rank"``: h_i = 1 / rank(score_i) ** (1 / beta), rank 1 = highest score. Tied scores share the
+  best rank of the tie ("1224" competition ranking), so equal scores get equal probability. dcd breaks ties
+  by argsort order, which after PATH's switch (every weight 1) would put most of the mass on one entry;
 - ``"power"``: h_i = max(score_i, 0) ** (1 / beta);
 - ``"proportional"``: h_i = max(score_i, 0) (the literal ``p(i) = w_i / sum_j w_j`` of Algorithm 2).
 
@@ -29,10 +31,9 @@ def score_distribution(scores: np.ndarray, valid: np.ndarray, transform: str, te
         return out
     s = scores[valid]
     if transform == "rank":
-        # stable descending order: the highest score gets rank 1, ties keep buffer order
-        order = np.argsort(-s, kind="stable")
-        ranks = np.empty(len(s), dtype=np.float64)
-        ranks[order] = np.arange(1, len(s) + 1)
+        # rank = 1 + number of strictly higher scores (ties share the best rank)
+        ascending = np.sort(s)
+        ranks = (len(s) - np.searchsorted(ascending, s, side="right") + 1).astype(np.float64)
         h = ranks ** (-1.0 / temperature)
     elif transform == "power":
         h = np.clip(s, 0.0, None) ** (1.0 / temperature)

@@ -1,0 +1,1198 @@
+"""The simulated-student testbed: curricula on large curriculum DAGs in milliseconds (paper Section 3.4).
+
+Section 3.4 ("From Random to Active Path Allocation") models learning on a curriculum DAG as *coverage*:
+training on a node ``u`` masters an unknown set ``G(u)`` inside the graph-local ball
+``B_t(u) = {v : d(u, v) <= t}`` (``d`` = shortest-path length in the undirected graph), and a node costs at
+most ``m`` interactions once a predecessor is mastered (Section 2.2, "Curriculum as prerequisite
+structure"). This module turns that model into a fast stand-in for an RL student, so any curriculum of
+:mod:`pathcl.curricula` can be run for thousands of "PPO updates" on graphs of 10^5+ nodes in seconds.
+
+Pieces:
+
+- :class:`LayeredDAG`: ``layers x width`` nodes (ids ``layer * width + index``); each node has a few
+  children in the next layer within a local window. Enumerated once with numpy (10^5 nodes in ~0.1 s).
+- :class:`BlockGridDAG`: nodes are sets of blocks on a ``rows x cols`` grid (int bitmasks); an edge adds
+  one block; sinks hold ``max_blocks`` blocks. Never enumerated (5x5, 6 blocks: 245,506 nodes).
+- :class:`SimulatedStudent`: mastery, costs, generalization sets, noisy returns and regret-score proxies.
+- :func:`run_coverage`: one curriculum through the public API (``make_curriculum`` / ``sample`` /
+  ``update``), coverage at checkpoints of the training budget.
+- :func:`coverage_benchmark`: all curricula x budgets x seeds; mean +- standard error, a table, a JSON-safe
+  dict and a PNG like the paper's conceptual figure (coverage versus training budget).
+- :func:`add_bench_curricula_arguments` / :func:`bench_curricula_main`: the ``pathcl bench curricula`` CLI.
+
+The student model (all numbers per *interaction* = one rollout of one worker on one level):
+
+- mastery progress ``q(v)`` in [0, 1]; ``v`` is mastered once ``q(v) = 1``;
+- cost: a rollout on an unmastered ``v`` adds ``1 / cost(v)`` to ``q(v)``. ``cost(v) = m_cheap`` (default
+  4) if ``v`` is a source or has a mastered predecessor, else ``m_expensive`` (default 100). A fixed random
+  ``hard_frac`` (default 10%) of the non-source nodes are *hard*: ``m_hard`` (default 50, twice the
+  MiniGrid patience eps_p = 25) even with a mastered predecessor. They play the capability frontier of
+  Section 3.4 ("once a node fails to reach eps_es, the successor region beyond it becomes effectively
+  unreachable"): PATH's random paths end there by patience, which is what makes ``n`` grow to T_switch;
+- generalization: when training masters ``u``, every node of ``G(u)`` is mastered too.
+  ``G(u) = {u} + {v in B_t(u) \\ {u} : h(u, v, seed) < gen_frac}`` with ``h`` a 64-bit hash in [0, 1):
+  fixed for the student's seed, unknown to the curriculum, never the whole ball for ``gen_frac < 1``.
+  Nodes mastered by generalization do not generalize further (no cascades);
+- returns (the early-stop signal): ``1`` if mastered else ``partial_return * q``, plus Gaussian noise of
+  std ``return_noise / sqrt(episodes)``, clipped to [0, 1]. With ``partial_return = 0.5`` and the MiniGrid
+  early-stop threshold ``eps_es = 0.7`` (Table 7) a node is passed when mastered, rarely before;
+- scores (the regret proxy), default ``score="pvl"``: the positive value loss of a lagging per-node critic,
+  ``max(R - V(v) + N(0, score_noise), 0)``, where ``V`` moves half-way to each *training* return and
+  starts, for a node never trained on, at its current mean return (a critic that generalizes like the
+  policy). So the score is high exactly where returns rise faster than the critic: while a node is being
+  learned and just after training masters it; ~0 on hopeless nodes, on long-mastered ones and on nodes
+  mastered by generalization. Alternatives: ``"progress"`` (learnability ``m_cheap / cost(v)``, 0 when
+  mastered) and ``"regret"`` (the mastery gap ``1 - q``, high on hopeless nodes too);
+- returns and scores describe the rollout, i.e. the student *before* this update's training (as in PPO);
+- optional forgetting: after each training batch every mastered node is forgotten (``q = 0``) with
+  probability ``forget_rate`` (default 0: coverage never decreases).
+
+Coverage is the exact fraction of all graph nodes that are mastered (``num_mastered / num_nodes``): both
+families know their node count, and the student stores only the nodes it touched, so nothing is
+enumerated for coverage either.
+
+Budget: ``run_coverage`` counts *training* batches (``batch.train``), the "PPO updates" of the paper's
+x-axes. Exploratory batches (Robust PLR's new levels, ACCEL's edits: ``train=False``) are evaluated -
+returns and scores come back to the curriculum - but the student does not learn from them and they do
+not count against the budget.
+
+This module depends on numpy (matplotlib only for :func:`plot_coverage`, imported lazily).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CURRICULA",
+    "LayeredDAG",
+    "BlockGridDAG",
+    "make_graph",
+    "SimulatedStudent",
+    "CoverageCurve",
+    "run_coverage",
+    "coverage_benchmark",
+    "format_coverage_table",
+    "plot_coverage",
+    "add_bench_curricula_arguments",
+    "bench_curricula_main",
+    "DEFAULT_HPARAMS",
+    "DEFAULT_BUDGETS",
+    "DEFAULT_GRAPH",
+    "DEFAULT_STUDENT",
+    "SCORES",
+    "curriculum_hparams",
+]
+
+#: The seven curricula of the paper, in the order tables and plots list them.
+CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+
+_MASK64 = (1 << 64) - 1
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+
+
+def _splitmix_int(x: int) -> int:
+    """splitmix64 on a Python int (exact 64-bit arithmetic, no numpy overflow warnings)."""
+    x = (x + 0x9E3779B97F4A7C15) & _MASK64
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return x ^ (x >> 31)
+
+
+def _mix_array(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finalizer on a uint64 array (wrap-around multiplication is intended)."""
+    x = x ^ (x >> np.uint64(30))
+    x = x * _M1
+    x = x ^ (x >> np.uint64(27))
+    x = x * _M2
+    return x ^ (x >> np.uint64(31))
+
+
+def _unit_hash(seed: int, u: int, vs: np.ndarray) -> np.ndarray:
+    """Deterministic uniforms in [0, 1), one per ``v`` in ``vs``, keyed by ``(seed, u, v)``."""
+    key = np.uint64(_splitmix_int(_splitmix_int(seed & _MASK64) ^ (u & _MASK64)))
+    h = _mix_array(np.asarray(vs, dtype=np.int64).astype(np.uint64) ^ key)
+    return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+
+
+def _gather(indptr: np.ndarray, indices: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Concatenated CSR rows ``indices[indptr[n]:indptr[n+1]]`` for all ``nodes``, without a Python loop."""
+    starts = indptr[nodes]
+    lens = indptr[nodes + 1] - starts
+    total = int(lens.sum())
+    if total == 0:
+        return np.empty(0, dtype=np.int64)
+    excl = np.cumsum(lens) - lens
+    return indices[np.repeat(starts - excl, lens) + np.arange(total)]
+
+
+def _csr(src: np.ndarray, dst: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(src, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+    return indptr, dst[order].astype(np.int64)
+
+
+def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low or (
+        high is not None and value > high
+    ):
+        allowed = f">= {low}" + (f" and <= {high}" if high is not None else "")
+        raise ValueError(f"{name} must be an integer {allowed}, got {value!r}")
+    return int(value)
+
+
+def _check_float(name: str, value: Any, low: float, high: float | None = None, *, low_open: bool = False) -> float:
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and (value > low if low_open else value >= low)
+    ok = ok and (high is None or value <= high)
+    if not ok:
+        allowed = f"{'>' if low_open else '>='} {low}" + (f" and <= {high}" if high is not None else "")
+        raise ValueError(f"{name} must be a number {allowed}, got {value!r}")
+    return float(value)
+
+
+def _check_mutate_mode(value: str) -> str:
+    if value not in ("neighbour", "successor"):
+        raise ValueError(f"mutate_mode must be 'neighbour' or 'successor', got {value!r}")
+    return value
+
+
+# ---------------------------------------------------------------------------------------------------
+# Graph families
+# ---------------------------------------------------------------------------------------------------
+class LayeredDAG:
+    """A layered random curriculum DAG, enumerated once with numpy; implements the level-family protocol.
+
+    Node ``layer * width + index`` (a Python int) sits in ``layer`` 0..layers-1. Every node of a
+    non-final layer has ``children`` distinct children in the next layer, drawn uniformly from the
+    ``2 * window + 1`` indices around its own (wrapping around; ``window >= width // 2`` means anywhere in
+    the next layer). A node of layer >= 1 that received no parent gets one extra edge from a parent in
+    its window, so the sources are exactly layer 0 and the sinks exactly the last layer. Edges only go
+    from layer ``l`` to ``l + 1``: acyclic by construction.
+
+    Args:
+        layers: number of layers L (default 50); the longest path has L - 1 edges.
+        width: nodes per layer W (default 2000; 50 x 2000 = 10^5 nodes).
+        children: out-degree of non-sink nodes before the orphan fix (default 3).
+        window: children are within +-window of the parent's index (default 8). Smaller windows make
+            neighbouring paths overlap more (the "saturation" regime of Section 3.4 comes sooner).
+        graph_seed: seeds the edges (default 0); the same seed gives the same graph.
+        mutate_mode: ACCEL's edit. ``"neighbour"`` (default): a uniform undirected neighbour (child or
+            parent), like ACCEL's random add/remove edits; ``"successor"``: a uniform child (a sink mutates
+            into a uniform source).
+
+    Graph queries used by :class:`SimulatedStudent`: ``num_nodes``, ``is_source``, ``successors``,
+    ``predecessors``, ``ball(u, t)``.
+    """
+
+    def __init__(
+        self,
+        layers: int = 50,
+        width: int = 2000,
+        children: int = 3,
+        window: int = 8,
+        *,
+        graph_seed: int = 0,
+        mutate_mode: str = "neighbour",
+    ):
+        self.layers = _check_int("layers", layers, 2)
+        self.width = _check_int("width", width, 1)
+        self.window = _check_int("window", window, 0)
+        span = min(self.width, 2 * self.window + 1)
+        self.children = _check_int("children", children, 1, span)
+        self.graph_seed = _check_int("graph_seed", graph_seed, 0)
+        self.mutate_mode = _check_mutate_mode(mutate_mode)
+        self.num_nodes = self.layers * self.width
+        rng = np.random.default_rng([self.graph_seed, 0x1A7E])
+        n_par = (self.layers - 1) * self.width
+        parents = np.arange(n_par, dtype=np.int64)
+        # Distinct offsets in [0, span) per parent: draw r in [0, span - j) and shift it past the offsets
+        # already chosen (ascending), the vectorized form of sampling without replacement.
+        chosen = np.empty((n_par, 0), dtype=np.int64)
+        for j in range(self.children):
+            r = rng.integers(0, span - j, size=n_par)
+            for col in np.sort(chosen, axis=1).T:
+                r += r >= col
+            chosen = np.column_stack((chosen, r))
+        index = parents % self.width
+        if span < self.width:
+            child_index = (index[:, None] + chosen - self.window) % self.width
+        else:
+            child_index = chosen
+        src = np.repeat(parents, self.children)
+        dst = ((parents // self.width + 1) * self.width)[:, None] + child_index
+        dst = dst.reshape(-1)
+        indeg = np.bincount(dst, minlength=self.num_nodes)
+        orphans = np.flatnonzero(indeg[self.width :] == 0) + self.width
+        if orphans.size:
+            o_index = orphans % self.width
+            if span < self.width:
+                p_index = (o_index + rng.integers(-self.window, self.window + 1, size=orphans.size)) % self.width
+            else:
+                p_index = rng.integers(0, self.width, size=orphans.size)
+            src = np.concatenate((src, (orphans // self.width - 1) * self.width + p_index))
+            dst = np.concatenate((dst, orphans))
+        self.num_edges = int(src.size)
+        self._fwd_ptr, self._fwd = _csr(src, dst, self.num_nodes)
+        self._rev_ptr, self._rev = _csr(dst, src, self.num_nodes)
+
+    def __repr__(self) -> str:
+        return (f"LayeredDAG(layers={self.layers}, width={self.width}, children={self.children}, "
+                f"window={self.window}, graph_seed={self.graph_seed})")
+
+    # --- graph queries ---------------------------------------------------------------------------
+    def _check(self, level: Any) -> int:
+        v = int(level)
+        if not 0 <= v < self.num_nodes:
+            raise ValueError(f"node {level!r} is outside this LayeredDAG (0..{self.num_nodes - 1})")
+        return v
+
+    def layer(self, level: int) -> int:
+        return int(level) // self.width
+
+    def is_source(self, level: int) -> bool:
+        return int(level) < self.width
+
+    def successors(self, level: int) -> np.ndarray:
+        v = self._check(level)
+        return self._fwd[self._fwd_ptr[v] : self._fwd_ptr[v + 1]]
+
+    def predecessors(self, level: int) -> np.ndarray:
+        v = self._check(level)
+        return self._rev[self._rev_ptr[v] : self._rev_ptr[v + 1]]
+
+    def ball(self, u: int, t: int) -> np.ndarray:
+        """``B_t(u)``: sorted int64 array of the nodes within ``t`` undirected edges of ``u`` (``u`` included)."""
+        visited = np.array([self._check(u)], dtype=np.int64)
+        frontier = visited
+        for _ in range(int(t)):
+            nb = np.concatenate((_gather(self._fwd_ptr, self._fwd, frontier),
+                                 _gather(self._rev_ptr, self._rev, frontier)))
+            frontier = np.setdiff1d(nb, visited)
+            if frontier.size == 0:
+                break
+            visited = np.union1d(visited, frontier)
+        return visited
+
+    # --- level-family protocol -------------------------------------------------------------------
+    def sample_source(self, rng: np.random.Generator) -> int:
+        return int(rng.integers(self.width))
+
+    def sample_successor(self, level: int, rng: np.random.Generator) -> int:
+        kids = self.successors(level)
+        if kids.size == 0:
+            raise ValueError(f"node {level!r} is a sink: it has no successor")
+        return int(kids[rng.integers(kids.size)])
+
+    def is_sink(self, level: int) -> bool:
+        return int(level) >= self.num_nodes - self.width
+
+    def sample_uniform(self, rng: np.random.Generator) -> int:
+        return int(rng.integers(self.num_nodes))
+
+    def mutate(self, level: int, rng: np.random.Generator) -> int:
+        v = self._check(level)
+        kids = self._fwd[self._fwd_ptr[v] : self._fwd_ptr[v + 1]]
+        if self.mutate_mode == "successor":
+            return self.sample_source(rng) if kids.size == 0 else int(kids[rng.integers(kids.size)])
+        pars = self._rev[self._rev_ptr[v] : self._rev_ptr[v + 1]]
+        j = int(rng.integers(kids.size + pars.size))
+        return int(kids[j]) if j < kids.size else int(pars[j - kids.size])
+
+    def encode(self, level: int) -> int:
+        return int(level)
+
+    def decode(self, data: Any) -> int:
+        if isinstance(data, bool) or not isinstance(data, int | np.integer):
+            raise ValueError(f"an encoded LayeredDAG level is an int, got {data!r}")
+        return self._check(data)
+
+    def complexity(self, level: int) -> dict[str, float]:
+        layer = float(int(level) // self.width)
+        return {"layer": layer, "depth": layer}
+
+
+def _popcount(a: np.ndarray) -> np.ndarray:
+    if hasattr(np, "bitwise_count"):  # numpy >= 2.0
+        return np.bitwise_count(a)
+    table = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)  # pragma: no cover
+    return table[a.astype(np.uint64).view(np.uint8).reshape(-1, 8)].sum(axis=1)  # pragma: no cover
+
+
+class BlockGridDAG:
+    """The block-adding DAG of a small grid, on the fly; implements the level-family protocol.
+
+    A level is an int bitmask over the ``rows * cols`` cells (bit ``r * cols + c`` = a block at (r, c)).
+    The single source is the empty grid (0); an edge adds one block to an empty cell; the sinks hold
+    ``max_blocks`` blocks. Every edge adds a block, so the graph is acyclic; the undirected distance
+    between two levels is their Hamming distance, so ``B_t(u)`` is every mask within ``t`` flips of ``u``
+    that holds at most ``max_blocks`` blocks. Only the geometry-free structure matters to the student;
+    the grid is the maze's block-adding curriculum (Section 4.1) in miniature.
+
+    Args:
+        rows, cols: grid size (default 5 x 5; rows * cols <= 62).
+        max_blocks: the block count of the sinks (default 6; 5x5 with 6 blocks has 245,506 nodes).
+        mutate_mode: ``"neighbour"`` (default): toggle a uniform cell among the allowed ones (ACCEL's
+            random add/remove edit); ``"successor"``: add a block (a sink mutates into the empty grid).
+        easy_blocks: ``sample_easy`` (ACCEL's generator of new, easy levels) draws a uniform level with at
+            most this many blocks (default 3: 2,626 distinct levels on 5x5). The single source alone would
+            not do: ACCEL's buffer dedups levels and must fill half of its 1000 slots before replaying.
+
+    ``sample_uniform`` is uniform over all nodes (block count ``k`` with probability
+    ``C(n, k) / num_nodes``, then a uniform ``k``-subset), so DR sees the space as it is: mostly near-sinks.
+    """
+
+    def __init__(self, rows: int = 5, cols: int = 5, max_blocks: int = 6, *, mutate_mode: str = "neighbour",
+                 easy_blocks: int = 3, graph_seed: int = 0):
+        self.rows = _check_int("rows", rows, 1)
+        self.cols = _check_int("cols", cols, 1)
+        self.cells = self.rows * self.cols
+        if self.cells > 62:
+            raise ValueError(f"rows * cols must be <= 62 (levels are int64 bitmasks), got {self.cells}")
+        self.max_blocks = _check_int("max_blocks", max_blocks, 1, self.cells)
+        self.mutate_mode = _check_mutate_mode(mutate_mode)
+        self.easy_blocks = _check_int("easy_blocks", easy_blocks, 0, self.max_blocks)
+        self.graph_seed = _check_int("graph_seed", graph_seed, 0)  # the graph is fixed; kept for make_graph
+        counts = [math.comb(self.cells, k) for k in range(self.max_blocks + 1)]
+        self.num_nodes = int(sum(counts))
+        self._count_p = np.asarray(counts, dtype=np.float64) / self.num_nodes
+        easy = np.asarray(counts[: self.easy_blocks + 1], dtype=np.float64)
+        self._easy_p = easy / easy.sum()
+        self._patterns: dict[int, np.ndarray] = {}
+
+    def __repr__(self) -> str:
+        return f"BlockGridDAG(rows={self.rows}, cols={self.cols}, max_blocks={self.max_blocks})"
+
+    def _check(self, level: Any) -> int:
+        v = int(level)
+        if v < 0 or v >> self.cells or v.bit_count() > self.max_blocks:
+            raise ValueError(f"level {level!r} is not a mask of <= {self.max_blocks} blocks on {self.cells} cells")
+        return v
+
+    # --- graph queries ---------------------------------------------------------------------------
+    def is_source(self, level: int) -> bool:
+        return int(level) == 0
+
+    def _cells(self, level: int, filled: bool) -> list[int]:
+        v = int(level)
+        return [c for c in range(self.cells) if bool(v >> c & 1) == filled]
+
+    def successors(self, level: int) -> np.ndarray:
+        v = self._check(level)
+        if v.bit_count() >= self.max_blocks:
+            return np.empty(0, dtype=np.int64)
+        return np.array([v | (1 << c) for c in self._cells(v, False)], dtype=np.int64)
+
+    def predecessors(self, level: int) -> np.ndarray:
+        v = self._check(level)
+        return np.array([v & ~(1 << c) for c in self._cells(v, True)], dtype=np.int64)
+
+    def ball(self, u: int, t: int) -> np.ndarray:
+        """``B_t(u)``: sorted int64 array of the masks within Hamming distance ``t`` with <= max_blocks blocks."""
+        u = self._check(u)
+        t = min(int(t), self.cells)
+        pats = self._patterns.get(t)
+        if pats is None:
+            masks = [sum(1 << c for c in combo) for k in range(t + 1) for combo in combinations(range(self.cells), k)]
+            pats = self._patterns[t] = np.array(masks, dtype=np.uint64)
+        out = pats ^ np.uint64(u)
+        out = out[_popcount(out) <= self.max_blocks].astype(np.int64)
+        out.sort()
+        return out
+
+    # --- level-family protocol -------------------------------------------------------------------
+    def sample_source(self, rng: np.random.Generator) -> int:
+        return 0
+
+    def sample_successor(self, level: int, rng: np.random.Generator) -> int:
+        v = self._check(level)
+        if v.bit_count() >= self.max_blocks:
+            raise ValueError(f"level {level!r} is a sink ({self.max_blocks} blocks): it has no successor")
+        empty = self._cells(v, False)
+        return v | (1 << empty[int(rng.integers(len(empty)))])
+
+    def is_sink(self, level: int) -> bool:
+        return int(level).bit_count() >= self.max_blocks
+
+    def _sample_with_counts(self, rng: np.random.Generator, p: np.ndarray) -> int:
+        k = int(rng.choice(len(p), p=p))
+        cells = rng.choice(self.cells, size=k, replace=False)
+        return int(sum(1 << int(c) for c in cells))
+
+    def sample_uniform(self, rng: np.random.Generator) -> int:
+        return self._sample_with_counts(rng, self._count_p)
+
+    def sample_easy(self, rng: np.random.Generator) -> int:
+        """A uniform level with at most ``easy_blocks`` blocks (ACCEL's new levels)."""
+        return self._sample_with_counts(rng, self._easy_p)
+
+    def mutate(self, level: int, rng: np.random.Generator) -> int:
+        v = self._check(level)
+        k = v.bit_count()
+        if self.mutate_mode == "successor":
+            return 0 if k >= self.max_blocks else self.sample_successor(v, rng)
+        filled = self._cells(v, True)
+        empty = self._cells(v, False) if k < self.max_blocks else []
+        j = int(rng.integers(len(filled) + len(empty)))
+        return v & ~(1 << filled[j]) if j < len(filled) else v | (1 << empty[j - len(filled)])
+
+    def encode(self, level: int) -> int:
+        return int(level)
+
+    def decode(self, data: Any) -> int:
+        if isinstance(data, bool) or not isinstance(data, int | np.integer):
+            raise ValueError(f"an encoded BlockGridDAG level is an int bitmask, got {data!r}")
+        return self._check(data)
+
+    def complexity(self, level: int) -> dict[str, float]:
+        blocks = float(int(level).bit_count())
+        return {"blocks": blocks, "depth": blocks}
+
+
+def make_graph(graph: str = "layered", **params: Any) -> LayeredDAG | BlockGridDAG:
+    """``"layered"`` -> :class:`LayeredDAG` (layers, width, children, window, graph_seed, mutate_mode);
+    ``"grid"`` -> :class:`BlockGridDAG` (rows, cols, max_blocks, mutate_mode). Unused keys are rejected."""
+    if graph == "layered":
+        return LayeredDAG(**params)
+    if graph == "grid":
+        return BlockGridDAG(**params)
+    raise ValueError(f"graph must be 'layered' or 'grid', got {graph!r}")
+
+
+# ---------------------------------------------------------------------------------------------------
+# The student
+# ---------------------------------------------------------------------------------------------------
+class _NodeSet:
+    """A set of ints with O(1) add, remove and uniform random removal (for forgetting)."""
+
+    def __init__(self) -> None:
+        self._pos: dict[int, int] = {}
+        self._items: list[int] = []
+
+    def __contains__(self, v: int) -> bool:
+        return v in self._pos
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def add(self, v: int) -> bool:
+        if v in self._pos:
+            return False
+        self._pos[v] = len(self._items)
+        self._items.append(v)
+        return True
+
+    def remove_at(self, i: int) -> int:
+        v = self._items[i]
+        last = self._items.pop()
+        if i < len(self._items):
+            self._items[i] = last
+            self._pos[last] = i
+        del self._pos[v]
+        return v
+
+
+SCORES = ("pvl", "progress", "regret")
+
+
+class SimulatedStudent:
+    """A stand-in for an RL student on a curriculum DAG (module docstring, "The student model").
+
+    Args:
+        graph: a :class:`LayeredDAG` or :class:`BlockGridDAG` (anything with ``num_nodes``, ``is_source``,
+            ``predecessors`` and ``ball``).
+        t: radius of the generalization ball ``B_t(u)`` in undirected edges (default 2).
+        gen_frac: probability that a node of ``B_t(u) \\ {u}`` is in ``G(u)`` (default 0.5).
+        m_cheap: interactions (rollouts) to master a node with a mastered predecessor, or a source
+            (default 4, well below the MiniGrid sampling patience eps_p = 25 of Table 7).
+        m_expensive: interactions to master a node without one (default 100 >> m_cheap).
+        hard_frac: fraction of non-source nodes that are *hard*: they need ``m_hard`` interactions even with
+            a mastered predecessor (default 0.1). Hard nodes are the student's capability frontier of
+            Section 3.4: a path that meets one usually runs out of patience there.
+        m_hard: interactions for a hard node with a mastered predecessor (default 50 = 2 x eps_p).
+        return_noise: std of the per-episode return noise (default 0.1).
+        score_noise: std of the score noise (default 0.05).
+        partial_return: mean return of an unmastered node at progress q is ``partial_return * q``
+            (default 0.5, below eps_es = 0.7 so unmastered nodes rarely pass early stop).
+        episodes: episodes completed per rollout, reported to the curriculum; the return is their mean,
+            so its noise is ``return_noise / sqrt(episodes)`` (default 1).
+        forget_rate: per training batch, each mastered node is forgotten with this probability
+            (default 0.0).
+        score: the regret proxy (default ``"pvl"``): ``"pvl"`` is the positive value loss of a lagging
+            per-node critic, ``max(R - V(v) + noise, 0)``; ``V`` starts at ``value_init`` and moves
+            ``value_lr`` of the way to each *training* return (a critic only learns from gradient steps).
+            It is high where returns rise faster than the critic: while a node is being learned, just after
+            it is mastered, and on the first visits of nodes mastered by generalization; ~0 on hopeless
+            and on long-mastered nodes. ``"progress"``: learnability, ``m_cheap / cost(v)`` if unmastered
+            else 0. ``"regret"``: the mastery gap ``1 - q`` (high on hopeless nodes too).
+        value_lr: the critic's step size for ``"pvl"`` (default 0.5).
+        value_init: the critic's estimate for a node it never trained on. ``None`` (default): the node's
+            current mean return - a critic that generalizes like the policy, so a node mastered by
+            generalization is not a surprise; a number in [0, 1]: that fixed estimate (0.0 makes every
+            first visit of a mastered node look like high regret).
+        seed: fixes ``G(u)`` and the hard nodes (the unknown structure) and seeds the noise (default 0).
+
+    The student stores only touched nodes (dicts + a set): a batch of 32 rollouts costs ~0.2 ms, plus
+    ~20-100 us per node mastered by training (computing ``G(u)``).
+    """
+
+    def __init__(
+        self,
+        graph: Any,
+        *,
+        t: int = 2,
+        gen_frac: float = 0.5,
+        m_cheap: int = 4,
+        m_expensive: int = 100,
+        hard_frac: float = 0.1,
+        m_hard: int = 50,
+        return_noise: float = 0.1,
+        score_noise: float = 0.05,
+        partial_return: float = 0.5,
+        episodes: int = 1,
+        forget_rate: float = 0.0,
+        score: str = "pvl",
+        value_lr: float = 0.5,
+        value_init: float | None = None,
+        seed: int = 0,
+    ):
+        self.graph = graph
+        self.t = _check_int("t", t, 0)
+        self.gen_frac = _check_float("gen_frac", gen_frac, 0.0, 1.0)
+        self.m_cheap = _check_int("m_cheap", m_cheap, 1)
+        self.m_expensive = _check_int("m_expensive", m_expensive, self.m_cheap)
+        self.hard_frac = _check_float("hard_frac", hard_frac, 0.0, 1.0)
+        self.m_hard = _check_int("m_hard", m_hard, self.m_cheap)
+        self.return_noise = _check_float("return_noise", return_noise, 0.0)
+        self.score_noise = _check_float("score_noise", score_noise, 0.0)
+        self.partial_return = _check_float("partial_return", partial_return, 0.0, 1.0)
+        self.episodes = _check_int("episodes", episodes, 1)
+        self.forget_rate = _check_float("forget_rate", forget_rate, 0.0, 1.0)
+        if score not in SCORES:
+            raise ValueError(f"score must be one of {', '.join(map(repr, SCORES))}, got {score!r}")
+        self.score = score
+        self.value_lr = _check_float("value_lr", value_lr, 0.0, 1.0)
+        self.value_init = None if value_init is None else _check_float("value_init", value_init, 0.0, 1.0)
+        self.seed = _check_int("seed", seed, 0)
+        self._hard_key = _splitmix_int(_splitmix_int(self.seed) ^ 0x4A7D)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget everything; reseed the noise with ``seed`` (default: the student's seed). ``G`` stays."""
+        self._q: dict[int, float] = {}
+        self._value: dict[int, float] = {}
+        self._mastered = _NodeSet()
+        noise_seed = self.seed if seed is None else _check_int("seed", seed, 0)
+        self.rng = np.random.default_rng([noise_seed, 0x57D])
+        self.interactions = 0  # training rollouts so far
+        self.evaluations = 0  # rollouts of exploratory (train=False) batches
+
+    # --- queries ---------------------------------------------------------------------------------
+    @property
+    def num_mastered(self) -> int:
+        return len(self._mastered)
+
+    def coverage(self) -> float:
+        """Fraction of all graph nodes mastered, in [0, 1]."""
+        return len(self._mastered) / self.graph.num_nodes
+
+    def is_mastered(self, level: int) -> bool:
+        return int(level) in self._mastered
+
+    def mastery(self, level: int) -> float:
+        """Progress ``q`` in [0, 1] (1 = mastered)."""
+        v = int(level)
+        return 1.0 if v in self._mastered else self._q.get(v, 0.0)
+
+    def is_hard(self, level: int) -> bool:
+        """Whether ``level`` is one of the hard nodes (fixed by the seed; sources never are)."""
+        v = int(level)
+        if self.hard_frac <= 0.0 or self.graph.is_source(v):
+            return False
+        return (_splitmix_int(self._hard_key ^ (v & _MASK64)) >> 11) * (1.0 / (1 << 53)) < self.hard_frac
+
+    def has_prerequisite(self, level: int) -> bool:
+        """True for a source or a node with a mastered predecessor (Section 2.2's cheap case)."""
+        v = int(level)
+        if self.graph.is_source(v):
+            return True
+        mastered = self._mastered._pos  # the dict itself: this is the hot loop of a rollout
+        return any(p in mastered for p in self.graph.predecessors(v).tolist())
+
+    def cost(self, level: int) -> int:
+        """Interactions a fresh ``level`` needs from here: ``m_cheap`` (``m_hard`` for a hard node) with a
+        mastered prerequisite, else ``max(that, m_expensive)``."""
+        base = self.m_hard if self.is_hard(level) else self.m_cheap
+        return base if self.has_prerequisite(level) else max(base, self.m_expensive)
+
+    def ball(self, level: int) -> np.ndarray:
+        return self.graph.ball(int(level), self.t)
+
+    def generalization_set(self, level: int) -> np.ndarray:
+        """``G(u)``: the nodes mastered when training masters ``u`` (sorted; a subset of ``B_t(u)``, has u)."""
+        u = int(level)
+        ball = self.graph.ball(u, self.t)
+        keep = (ball == u) | (_unit_hash(self.seed, u, ball) < self.gen_frac)
+        return ball[keep]
+
+    def _mean_return(self, v: int) -> float:
+        if v in self._mastered._pos:
+            return 1.0
+        return self.partial_return * self._q.get(v, 0.0)
+
+    def value(self, level: int) -> float:
+        """The critic's current estimate ``V(level)`` (used by ``score="pvl"``)."""
+        v = int(level)
+        if v in self._value:
+            return self._value[v]
+        return self._mean_return(v) if self.value_init is None else self.value_init
+
+    # --- one PPO update --------------------------------------------------------------------------
+    def observe(self, levels: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rollout results of the current student: ``(returns, scores, episodes)``, each of shape (B,).
+
+        Pure observation: the student does not change (apart from its noise generator)."""
+        b = len(levels)
+        vs = [int(lv) for lv in levels]
+        ret_mean = np.empty(b)
+        base = np.empty(b)  # pvl: the critic's estimate; progress / regret: the noiseless score
+        mastered = self._mastered._pos
+        for i, v in enumerate(vs):
+            done = v in mastered
+            q = 1.0 if done else self._q.get(v, 0.0)
+            ret_mean[i] = 1.0 if done else self.partial_return * q
+            if self.score == "pvl":
+                base[i] = self.value(v)
+            elif self.score == "progress":
+                base[i] = 0.0 if done else self.m_cheap / self.cost(v)
+            else:
+                base[i] = 1.0 - q
+        noise = self.rng.standard_normal((2, b))
+        returns = np.clip(ret_mean + noise[0] * (self.return_noise / math.sqrt(self.episodes)), 0.0, 1.0)
+        raw = returns - base if self.score == "pvl" else base
+        scores = np.maximum(raw + noise[1] * self.score_noise, 0.0)
+        return returns, scores, np.full(b, self.episodes, dtype=np.int64)
+
+    def train(self, levels: Iterable[int], returns: Iterable[float] | None = None) -> int:
+        """One training rollout on each level, in order (duplicates train twice).
+
+        ``returns`` (the observed returns of these rollouts) move the critic; without them only mastery
+        changes. Returns how many nodes became mastered."""
+        newly = 0
+        levels = [int(lv) for lv in levels]
+        if returns is not None:
+            for v, r in zip(levels, returns, strict=True):
+                old = self.value(v)
+                self._value[v] = old + self.value_lr * (float(r) - old)
+        for v in levels:
+            self.interactions += 1
+            if v in self._mastered:
+                continue
+            q = self._q.get(v, 0.0) + 1.0 / self.cost(v)
+            if q < 1.0 - 1e-9:
+                self._q[v] = q
+                continue
+            for w in self.generalization_set(v).tolist():
+                if self._mastered.add(w):
+                    self._q.pop(w, None)
+                    newly += 1
+        if self.forget_rate > 0.0 and len(self._mastered):
+            k = int(self.rng.binomial(len(self._mastered), self.forget_rate))
+            for _ in range(k):
+                self._mastered.remove_at(int(self.rng.integers(len(self._mastered))))
+        return newly
+
+    def step(self, levels: Sequence[int], train: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observe the rollouts (the pre-update student, as in PPO), then train on them if ``train``."""
+        out = self.observe(levels)
+        if train:
+            self.train(levels, out[0])
+        else:
+            self.evaluations += len(levels)
+        return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# Driver
+# ---------------------------------------------------------------------------------------------------
+#: Testbed overrides of the paper's MiniGrid hyperparameters (``pathcl.curricula.preset("minigrid", name)``,
+#: Table 7). A testbed run is ~10^3 updates, not 2 x 10^4, so the buffer and the switch check are scaled
+#: down: a 4000-pointer buffer would see each pointer only ~10 times in a whole run, and Algorithm 2's
+#: check every 1000 updates would allow one or two switch points.
+DEFAULT_HPARAMS: dict[str, Any] = {
+    "buffer_size": 1000,  # Table 7: 4000 (MiniGrid), 1000 (BipedalWalker)
+    "switch_check_interval": 50,  # Algorithm 2: 1000
+}
+
+
+def curriculum_hparams(name: str, hparams: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Keyword hyperparameters for curriculum ``name`` in the testbed.
+
+    The paper's MiniGrid preset for ``name`` (eps_es 0.7, eps_p 25, T_switch 200, replay rates 0.5 for
+    PLR and 0.8 for PATH and ACCEL, ...), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values
+    are dropped and only the keys the curriculum takes are kept, so one shared dict serves all seven.
+    """
+    from pathcl.curricula import hyperparameters, preset
+
+    allowed = hyperparameters(name)
+    out = {k: v for k, v in preset("minigrid", name).items() if k in allowed}
+    for src in (DEFAULT_HPARAMS, hparams or {}):
+        out.update({k: v for k, v in src.items() if k in allowed and v is not None})
+    return out
+
+
+@dataclass
+class CoverageCurve:
+    """One curriculum run: coverage at each checkpoint of the training budget.
+
+    Attributes:
+        curriculum: the curriculum name.
+        checkpoints: int array, training batches ("PPO updates") at which coverage was measured.
+        coverage: float array, fraction of graph nodes mastered at each checkpoint, in [0, 1].
+        switch_update: training batch at which PATH switched to its active phase (None if it did not or
+            the curriculum has no phases).
+        train_batches / total_batches: training batches run / all batches (including exploratory ones).
+        wall_s: seconds for the run; curriculum_s: of which in ``sample`` + ``update``.
+        final_stats: ``cur.stats()`` at the end.
+    """
+
+    curriculum: str
+    checkpoints: np.ndarray
+    coverage: np.ndarray
+    switch_update: int | None = None
+    train_batches: int = 0
+    total_batches: int = 0
+    wall_s: float = 0.0
+    curriculum_s: float = 0.0
+    final_stats: dict[str, Any] = field(default_factory=dict)
+
+
+def _checkpoints(budget: int, checkpoints: Iterable[int] | None) -> np.ndarray:
+    if checkpoints is None:
+        return np.unique(np.linspace(0, budget, 11).round().astype(np.int64))
+    cps = np.unique(np.asarray(list(checkpoints), dtype=np.int64))
+    if cps.size == 0 or cps[0] < 0 or cps[-1] > budget:
+        raise ValueError(f"checkpoints must be integers in [0, budget={budget}], got {list(cps)}")
+    return cps
+
+
+def run_coverage(
+    curriculum_name: str,
+    family: Any,
+    student: SimulatedStudent,
+    budget: int,
+    batch_size: int = 32,
+    seed: int = 0,
+    checkpoints: Iterable[int] | None = None,
+    *,
+    max_batches_per_update: int = 50,
+    **hparams: Any,
+) -> CoverageCurve:
+    """Run one curriculum against the simulated student for ``budget`` training batches.
+
+    Uses only the public curriculum API: ``cur = make_curriculum(curriculum_name, family,
+    batch_size=batch_size, seed=seed, **hparams)``; then ``batch = cur.sample()``, the student observes
+    the batch (and trains on it iff ``batch.train``), ``cur.update(batch, returns=, scores=, episodes=)``.
+
+    Args:
+        curriculum_name: one of :data:`CURRICULA` (any name ``make_curriculum`` knows).
+        family: the level family the curriculum samples from (usually ``student.graph``, possibly wrapped,
+            e.g. in :class:`pathcl.dag.PerturbedFamily`).
+        student: reset first (``student.reset(seed)``), so one student object can serve several runs.
+        budget: training batches ("PPO updates"); exploratory batches do not count.
+        batch_size: B levels per batch (default 32, Table 7's MiniGrid worker count).
+        seed: seeds the curriculum and the student's noise.
+        checkpoints: training-batch counts at which to measure coverage (default: 11 evenly spaced,
+            0 and ``budget`` included).
+        max_batches_per_update: safety stop - raise ``RuntimeError`` if a curriculum produces more than
+            this many batches per training batch on average (it would never spend the budget).
+        **hparams: passed to ``make_curriculum`` as they are.
+
+    Returns:
+        a :class:`CoverageCurve`.
+    """
+    from pathcl.curricula import make_curriculum  # lazy: keeps the graphs and the student importable alone
+
+    budget = _check_int("budget", budget, 0)
+    cps = _checkpoints(budget, checkpoints)
+    cur = make_curriculum(curriculum_name, family, batch_size=batch_size, seed=seed, **hparams)
+    student.reset(seed)
+    track_phase = curriculum_name == "path"
+    coverage = np.zeros(cps.size)
+    k = 0
+    while k < cps.size and cps[k] == 0:
+        coverage[k] = student.coverage()
+        k += 1
+    updates = batches = 0
+    switch_update = None
+    cur_s = 0.0
+    max_batches = max_batches_per_update * max(budget, 1) + 1000
+    t0 = time.perf_counter()
+    while updates < budget:
+        c0 = time.perf_counter()
+        batch = cur.sample()
+        cur_s += time.perf_counter() - c0
+        returns, scores, episodes = student.step(batch.levels, train=batch.train)
+        c0 = time.perf_counter()
+        cur.update(batch, returns=returns, scores=scores, episodes=episodes)
+        cur_s += time.perf_counter() - c0
+        batches += 1
+        if batches > max_batches:
+            raise RuntimeError(f"{curriculum_name}: {batches} batches but only {updates} training batches; "
+                               "the curriculum does not spend the training budget")
+        if not batch.train:
+            continue
+        updates += 1
+        if track_phase and switch_update is None and cur.stats().get("phase") == "active":
+            switch_update = updates
+        while k < cps.size and cps[k] == updates:
+            coverage[k] = student.coverage()
+            k += 1
+    return CoverageCurve(
+        curriculum=curriculum_name,
+        checkpoints=cps,
+        coverage=coverage,
+        switch_update=switch_update,
+        train_batches=updates,
+        total_batches=batches,
+        wall_s=time.perf_counter() - t0,
+        curriculum_s=cur_s,
+        final_stats=_json_safe(cur.stats()),
+    )
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+# ---------------------------------------------------------------------------------------------------
+# Benchmark
+# ---------------------------------------------------------------------------------------------------
+#: Default testbed of ``pathcl bench curricula``: 7 curricula x 5 budgets x 3 seeds in about a minute
+#: on a 2-core laptop.
+DEFAULT_BUDGETS = (500, 1000, 2000, 3000, 4000)
+DEFAULT_GRAPH: dict[str, Any] = {"layers": 50, "width": 2000, "children": 3, "window": 8}
+DEFAULT_STUDENT: dict[str, Any] = {"t": 2, "gen_frac": 0.5, "m_cheap": 4, "m_expensive": 100,
+                                   "hard_frac": 0.1, "m_hard": 50, "return_noise": 0.1, "score_noise": 0.05,
+                                   "partial_return": 0.5, "episodes": 1, "forget_rate": 0.0, "score": "pvl",
+                                   "value_lr": 0.5, "value_init": None}
+
+
+def _benchmark_task(task: tuple) -> CoverageCurve:
+    """One (curriculum, seed) run in a worker process (a top-level function, so it pickles)."""
+    name, seed, graph, gparams, sparams, top, batch_size, curve_x, hp = task
+    family = make_graph(graph, graph_seed=seed, **gparams)
+    student = SimulatedStudent(family, seed=seed, **sparams)
+    return run_coverage(name, family, student, top, batch_size, seed, curve_x, **hp)
+
+
+def coverage_benchmark(
+    curricula: Sequence[str] = CURRICULA,
+    budgets: Sequence[int] = DEFAULT_BUDGETS,
+    seeds: Sequence[int] = (0, 1, 2),
+    *,
+    graph: str = "layered",
+    graph_params: dict[str, Any] | None = None,
+    student_params: dict[str, Any] | None = None,
+    batch_size: int = 32,
+    hparams: dict[str, Any] | None = None,
+    curve_points: int = 21,
+    out_png: str | None = None,
+    verbose: bool = True,
+    workers: int = 1,
+) -> dict[str, Any]:
+    """Coverage versus training budget for several curricula, mean +- standard error over seeds.
+
+    Each seed builds its own graph (``graph_seed = seed``), student (``seed = seed``; fixes ``G``) and
+    curriculum (``seed = seed``); all curricula see the same graph and ``G`` for a given seed, so the
+    comparison is paired. Each (curriculum, seed) is one run to ``max(budgets)`` with coverage recorded
+    at every budget (and at ``curve_points`` evenly spaced points for the plot).
+
+    Args:
+        curricula: names (default all seven).
+        budgets: training batches at which the table reports coverage.
+        seeds: one run per seed (default 0, 1, 2).
+        graph: ``"layered"`` or ``"grid"``; graph_params: its keyword arguments (defaults:
+            :data:`DEFAULT_GRAPH` for layered, the :class:`BlockGridDAG` defaults for grid).
+        student_params: :class:`SimulatedStudent` keywords over :data:`DEFAULT_STUDENT`.
+        batch_size: B (default 32).
+        hparams: curriculum hyperparameters over the MiniGrid preset and :data:`DEFAULT_HPARAMS`
+            (:func:`curriculum_hparams`); each curriculum gets the keys it takes, ``None`` means "default".
+        out_png: write the coverage-versus-budget figure there (default: no figure).
+        verbose: print one line per run to stderr.
+        workers: processes for the (curriculum, seed) runs (default 1); results do not depend on it.
+
+    Returns:
+        a JSON-safe dict: ``config``, ``budgets``, ``seeds``, ``curve_x`` and per curriculum ``mean``,
+        ``se`` (at ``budgets``), ``runs`` (per seed), ``curve_mean``, ``curve_se``, ``switch_update``,
+        ``wall_s``, ``curriculum_ms_per_batch``; and ``wall_s`` in total.
+    """
+    budgets = sorted({_check_int("budget", b, 1) for b in budgets})
+    if not budgets:
+        raise ValueError("budgets must name at least one budget")
+    seeds = [_check_int("seed", s, 0) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must name at least one seed")
+    if not curricula:
+        raise ValueError("curricula must name at least one curriculum")
+    gparams = dict(DEFAULT_GRAPH if graph == "layered" else {}, **(graph_params or {}))
+    sparams = dict(DEFAULT_STUDENT, **(student_params or {}))
+    hp = {k: v for k, v in (hparams or {}).items() if v is not None}
+    top = budgets[-1]
+    curve_x = np.unique(np.concatenate((np.linspace(0, top, curve_points).round().astype(np.int64), budgets)))
+    at_budget = np.searchsorted(curve_x, budgets)
+    workers = _check_int("workers", workers, 1)
+    t0 = time.perf_counter()
+    curves: dict[str, list[CoverageCurve]] = {name: [] for name in curricula}
+
+    def report(run: CoverageCurve, seed: int) -> None:
+        curves[run.curriculum].append(run)
+        if verbose:
+            print(f"  {run.curriculum:<12} seed {seed}: coverage {run.coverage[-1]:.3f} at {top} updates "
+                  f"({run.wall_s:.1f} s)", file=sys.stderr)
+
+    if workers == 1:
+        for seed in seeds:
+            family = make_graph(graph, graph_seed=seed, **gparams)
+            student = SimulatedStudent(family, seed=seed, **sparams)
+            for name in curricula:
+                report(run_coverage(name, family, student, top, batch_size, seed, curve_x,
+                                    **curriculum_hparams(name, hp)), seed)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        tasks = [(name, seed, graph, gparams, sparams, top, batch_size, curve_x, curriculum_hparams(name, hp))
+                 for seed in seeds for name in curricula]
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            # map keeps the task order, so results (and the per-seed lists) do not depend on scheduling
+            for task, run in zip(tasks, pool.map(_benchmark_task, tasks), strict=True):
+                report(run, task[1])
+    results: dict[str, Any] = {
+        "config": {"graph": graph, "graph_params": gparams, "student_params": sparams,
+                   "hparams": {name: curriculum_hparams(name, hp) for name in curricula},
+                   "batch_size": batch_size, "num_nodes": int(make_graph(graph, **gparams).num_nodes)},
+        "budgets": list(budgets),
+        "seeds": seeds,
+        "curve_x": curve_x.tolist(),
+        "curricula": {},
+    }
+    for name, runs in curves.items():
+        cov = np.stack([r.coverage for r in runs])  # (seeds, points)
+        mean = cov.mean(axis=0)
+        se = cov.std(axis=0, ddof=1) / math.sqrt(len(runs)) if len(runs) > 1 else np.zeros_like(mean)
+        batches = sum(r.total_batches for r in runs)
+        results["curricula"][name] = {
+            "mean": mean[at_budget].tolist(),
+            "se": se[at_budget].tolist(),
+            "runs": cov[:, at_budget].tolist(),
+            "curve_mean": mean.tolist(),
+            "curve_se": se.tolist(),
+            "switch_update": [r.switch_update for r in runs],
+            "wall_s": [round(r.wall_s, 3) for r in runs],
+            "curriculum_ms_per_batch": 1e3 * sum(r.curriculum_s for r in runs) / max(batches, 1),
+        }
+    results["wall_s"] = time.perf_counter() - t0
+    if out_png:
+        plot_coverage(results, out_png)
+    return results
+
+
+def format_coverage_table(results: dict[str, Any]) -> str:
+    """A plain-text table: one row per curriculum, coverage mean +- s.e. at each budget."""
+    budgets = results["budgets"]
+    cfg = results["config"]
+    head = (f"coverage (fraction of {cfg['num_nodes']:,} nodes mastered) vs training batches; "
+            f"mean +- s.e. over {len(results['seeds'])} seeds; graph={cfg['graph']}, B={cfg['batch_size']}")
+    width = 15
+    lines = [head, f"{'curriculum':<12}" + "".join(f"{b:>{width}}" for b in budgets) + "   switch@"]
+    for name, row in results["curricula"].items():
+        cells = "".join(f"{f'{m:.3f}+-{s:.3f}':>{width}}" for m, s in zip(row["mean"], row["se"], strict=True))
+        sw = [s for s in row["switch_update"] if s is not None]
+        switch = f"   {np.mean(sw):.0f}" if sw else ""
+        lines.append(f"{name:<12}{cells}{switch}")
+    return "\n".join(lines)
+
+
+def plot_coverage(results: dict[str, Any], path: str) -> str:
+    """Coverage versus training budget, one line per curriculum with +-1 s.e. bands (the paper's
+    conceptual figure, Section 3.4), PATH's mean switch update dashed. Writes a PNG; returns ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.asarray(results["curve_x"])
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    for name, row in results["curricula"].items():
+        mean, se = np.asarray(row["curve_mean"]), np.asarray(row["curve_se"])
+        (line,) = ax.plot(x, mean, label=name, lw=2.2 if name == "path" else 1.4)
+        ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.2, lw=0)
+        sw = [s for s in row["switch_update"] if s is not None]
+        if name == "path" and sw:
+            ax.axvline(float(np.mean(sw)), color=line.get_color(), ls="--", lw=1)
+    cfg = results["config"]
+    ax.set_xlabel("training budget (PPO updates)")
+    ax.set_ylabel("coverage (fraction of nodes mastered)")
+    ax.set_title(f"Simulated student, {cfg['graph']} DAG ({cfg['num_nodes']:,} nodes)", fontsize=10)
+    ax.set_xlim(0, x[-1])
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------------
+# CLI (the lead's cli.py registers ``pathcl bench curricula`` with these two functions)
+# ---------------------------------------------------------------------------------------------------
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def _name_list(text: str) -> list[str]:
+    return [x for x in text.replace(",", " ").split() if x]
+
+
+def add_bench_curricula_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add every testbed parameter of :func:`coverage_benchmark` to ``parser`` (defaults as documented)."""
+    g = parser.add_argument_group("run")
+    g.add_argument("--curricula", type=_name_list, default=list(CURRICULA),
+                   help=f"comma-separated curricula (default: {','.join(CURRICULA)})")
+    g.add_argument("--budgets", type=_int_list, default=list(DEFAULT_BUDGETS),
+                   help="comma-separated training budgets in PPO updates (default: %(default)s)")
+    g.add_argument("--seeds", type=int, default=3, help="number of seeds, 0..N-1 (default: %(default)s)")
+    g.add_argument("--seed-offset", type=int, default=0, help="first seed (default: %(default)s)")
+    g.add_argument("--batch-size", type=int, default=32, help="levels per batch B (default: %(default)s)")
+    g.add_argument("--out", default="curricula_coverage.png",
+                   help="PNG of coverage vs budget; '' for none (default: %(default)s)")
+    g.add_argument("--json", action="store_true", help="print the results as JSON instead of a table")
+    g.add_argument("--quiet", action="store_true", help="no per-run progress lines on stderr")
+    g.add_argument("--workers", type=int, default=1,
+                   help="processes running (curriculum, seed) pairs in parallel; same results (default: %(default)s)")
+    g = parser.add_argument_group("graph")
+    g.add_argument("--graph", choices=("layered", "grid"), default="layered", help="graph family (default: layered)")
+    g.add_argument("--layers", type=int, default=DEFAULT_GRAPH["layers"], help="layered: layers (default: %(default)s)")
+    g.add_argument("--width", type=int, default=DEFAULT_GRAPH["width"],
+                   help="layered: nodes per layer (default: %(default)s)")
+    g.add_argument("--children", type=int, default=DEFAULT_GRAPH["children"],
+                   help="layered: out-degree (default: %(default)s)")
+    g.add_argument("--window", type=int, default=DEFAULT_GRAPH["window"],
+                   help="layered: children within +-window (default: %(default)s)")
+    g.add_argument("--rows", type=int, default=5, help="grid: rows (default: %(default)s)")
+    g.add_argument("--cols", type=int, default=5, help="grid: columns (default: %(default)s)")
+    g.add_argument("--max-blocks", type=int, default=6, help="grid: blocks of a sink (default: %(default)s)")
+    g.add_argument("--easy-blocks", type=int, default=3,
+                   help="grid: ACCEL's new levels hold at most this many blocks (default: %(default)s)")
+    g.add_argument("--mutate-mode", choices=("neighbour", "successor"), default="neighbour",
+                   help="ACCEL edit: undirected neighbour or successor (default: %(default)s)")
+    g = parser.add_argument_group("student")
+    s = DEFAULT_STUDENT
+    g.add_argument("--t", type=int, default=s["t"], help="generalization ball radius (default: %(default)s)")
+    g.add_argument("--gen-frac", type=float, default=s["gen_frac"],
+                   help="fraction of the t-ball in G(u) (default: %(default)s)")
+    g.add_argument("--m-cheap", type=int, default=s["m_cheap"],
+                   help="rollouts to master a node with a mastered predecessor (default: %(default)s)")
+    g.add_argument("--m-expensive", type=int, default=s["m_expensive"],
+                   help="rollouts to master a node without one (default: %(default)s)")
+    g.add_argument("--hard-frac", type=float, default=s["hard_frac"],
+                   help="fraction of hard nodes (default: %(default)s)")
+    g.add_argument("--m-hard", type=int, default=s["m_hard"],
+                   help="rollouts to master a hard node with a mastered predecessor (default: %(default)s)")
+    g.add_argument("--return-noise", type=float, default=s["return_noise"],
+                   help="std of episode return noise (default: %(default)s)")
+    g.add_argument("--score-noise", type=float, default=s["score_noise"],
+                   help="std of score noise (default: %(default)s)")
+    g.add_argument("--partial-return", type=float, default=s["partial_return"],
+                   help="return of an unmastered node at progress q is this * q (default: %(default)s)")
+    g.add_argument("--episodes", type=int, default=s["episodes"], help="episodes per rollout (default: %(default)s)")
+    g.add_argument("--forget-rate", type=float, default=s["forget_rate"],
+                   help="per-update forgetting probability of a mastered node (default: %(default)s)")
+    g.add_argument("--score", choices=SCORES, default=s["score"], help="regret-score proxy (default: %(default)s)")
+    g.add_argument("--value-lr", type=float, default=s["value_lr"],
+                   help="pvl: critic step size (default: %(default)s)")
+    g.add_argument("--value-init", type=float, default=s["value_init"],
+                   help="pvl: critic estimate of unseen nodes (default: their mean return)")
+    g = parser.add_argument_group("curricula")
+    h = DEFAULT_HPARAMS
+    g.add_argument("--buffer-size", type=int, default=h["buffer_size"],
+                   help="buffer size N for PLR, ACCEL and PATH (default: %(default)s)")
+    g.add_argument("--eps-es", type=float, default=None, help="PATH early-stop return (default: preset, 0.7)")
+    g.add_argument("--eps-p", type=int, default=None, help="PATH sampling patience (default: preset, 25)")
+    g.add_argument("--switch-after", type=int, default=None,
+                   help="PATH: terminated paths before the switch, T_switch (default: preset, 200)")
+    g.add_argument("--switch-check-interval", type=int, default=h["switch_check_interval"],
+                   help="PATH: updates between switch checks (default: %(default)s)")
+    g.add_argument("--replay-rate", type=float, default=None,
+                   help="replay rate p (default: preset, 0.5 PLR, 0.8 PATH and ACCEL)")
+    g.add_argument("--temperature", type=float, default=None, help="rank temperature (default: preset, 0.3)")
+    g.add_argument("--staleness", type=float, default=None, help="staleness coefficient (default: preset, 0.3)")
+    g.add_argument("--top-k", type=int, default=None, help="PATH:Active top-k (default: preset, 8)")
+    g.add_argument("--num-edits", type=int, default=None, help="ACCEL edits per child (default: preset, 5)")
+    return parser
+
+
+def bench_curricula_main(args: argparse.Namespace) -> int:
+    """Run :func:`coverage_benchmark` from parsed arguments; print a table (or JSON with ``--json``)."""
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.graph == "layered":
+        gparams = {"layers": args.layers, "width": args.width, "children": args.children, "window": args.window,
+                   "mutate_mode": args.mutate_mode}
+    else:
+        gparams = {"rows": args.rows, "cols": args.cols, "max_blocks": args.max_blocks,
+                   "easy_blocks": args.easy_blocks, "mutate_mode": args.mutate_mode}
+    sparams = {"t": args.t, "gen_frac": args.gen_frac, "m_cheap": args.m_cheap, "m_expensive": args.m_expensive,
+               "return_noise": args.return_noise, "score_noise": args.score_noise,
+               "partial_return": args.partial_return, "episodes": args.episodes,
+               "forget_rate": args.forget_rate, "score": args.score, "hard_frac": args.hard_frac,
+               "m_hard": args.m_hard, "value_lr": args.value_lr, "value_init": args.value_init}
+    hparams = {"buffer_size": args.buffer_size, "eps_es": args.eps_es, "eps_p": args.eps_p,
+               "switch_after": args.switch_after, "switch_check_interval": args.switch_check_interval,
+               "replay_rate": args.replay_rate, "temperature": args.temperature, "staleness": args.staleness,
+               "top_k": args.top_k, "num_edits": args.num_edits}
+    results = coverage_benchmark(
+        curricula=args.curricula,
+        budgets=args.budgets,
+        seeds=range(args.seed_offset, args.seed_offset + args.seeds),
+        graph=args.graph,
+        graph_params=gparams,
+        student_params=sparams,
+        batch_size=args.batch_size,
+        hparams=hparams,
+        out_png=args.out or None,
+        verbose=not args.quiet,
+        workers=args.workers,
+    )
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(format_coverage_table(results))
+        print(f"({results['wall_s']:.1f} s)")
+    if args.out:
+        print(f"wrote {args.out}", file=sys.stderr)
+    return 0
