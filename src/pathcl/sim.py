@@ -61,6 +61,8 @@ This module depends on numpy (matplotlib only for :func:`plot_coverage`, importe
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import argparse
 import json
 import math
@@ -1059,6 +1061,7 @@ def plot_coverage(results: dict[str, Any], path: str) -> str:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -1088,7 +1091,7 @@ def add_bench_curricula_arguments(parser: argparse.ArgumentParser) -> argparse.A
     g.add_argument("--seeds", type=int, default=3, help="number of seeds, 0..N-1 (default: %(default)s)")
     g.add_argument("--seed-offset", type=int, default=0, help="first seed (default: %(default)s)")
     g.add_argument("--batch-size", type=int, default=32, help="levels per batch B (default: %(default)s)")
-    g.add_argument("--out", default="curricula_coverage.png",
+    g.add_argument("--out", default="runs/bench/curricula_coverage.png",
                    help="PNG of coverage vs budget; '' for none (default: %(default)s)")
     g.add_argument("--json", action="store_true", help="print the results as JSON instead of a table")
     g.add_argument("--quiet", action="store_true", help="no per-run progress lines on stderr")
