@@ -61,8 +61,6 @@ This module depends on numpy (matplotlib only for :func:`plot_coverage`, importe
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import argparse
 import json
 import math
@@ -71,6 +69,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
+from pathlib import Path
 from typing import Any
 
 import numpy as np
