@@ -140,11 +140,11 @@ def add_bench_overhead_arguments(parser: argparse.ArgumentParser) -> argparse.Ar
 
 
 def bench_overhead_main(args: argparse.Namespace) -> int:
-    """Run :func:`measure_overhead` from parsed arguments; print a table, or JSON name -> median ms."""
+    """Run :func:`measure_overhead` from parsed arguments; print a table, or JSON name -> {"sample_update_ms": median, ...}."""
     results = measure_overhead(args.curricula, buffer_size=args.buffer_size, batch_size=args.batch_size,
                                repeats=args.repeats, seed=args.seed)
     if args.json:
-        print(json.dumps({name: row["sample_update_ms"] for name, row in results.items()}))
+        print(json.dumps(results))
     else:
         print(format_overhead_table(results, args.buffer_size, args.batch_size))
     return 0
