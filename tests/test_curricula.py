@@ -122,6 +122,7 @@ def test_update_needs_the_latest_batch_and_right_shapes():
         ("path", {"switch_after": -3}, "switch_after"),
         ("path", {"switch_check_interval": 0}, "switch_check_interval"),
         ("path", {"top_k": 0}, "top_k"),
+        ("path-active", {"new_weight": -1.0}, "new_weight"),
         ("path", {"temperature": 0.0}, "temperature"),
         ("path", {"staleness": 2.0}, "staleness"),
         ("path", {"eps_es": "high"}, "eps_es"),

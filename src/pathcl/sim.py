@@ -1155,6 +1155,8 @@ def add_bench_curricula_arguments(parser: argparse.ArgumentParser) -> argparse.A
     g.add_argument("--staleness", type=float, default=None, help="staleness coefficient (default: preset, 0.3)")
     g.add_argument("--top-k", type=int, default=None, help="PATH:Active top-k (default: preset, 8)")
     g.add_argument("--num-edits", type=int, default=None, help="ACCEL edits per child (default: preset, 5)")
+    g.add_argument("--new-weight", type=float, default=None,
+                   help="PATH:Active weight of a new successor entry (default: Algorithm 2's 1)")
     return parser
 
 
@@ -1176,7 +1178,7 @@ def bench_curricula_main(args: argparse.Namespace) -> int:
     hparams = {"buffer_size": args.buffer_size, "eps_es": args.eps_es, "eps_p": args.eps_p,
                "switch_after": args.switch_after, "switch_check_interval": args.switch_check_interval,
                "replay_rate": args.replay_rate, "temperature": args.temperature, "staleness": args.staleness,
-               "top_k": args.top_k, "num_edits": args.num_edits}
+               "top_k": args.top_k, "num_edits": args.num_edits, "new_weight": args.new_weight}
     results = coverage_benchmark(
         curricula=args.curricula,
         budgets=args.budgets,

@@ -83,6 +83,9 @@ class PathCurriculum(Curriculum):
         temperature: beta of the score transform (0.3; BipedalWalker 0.1).
         staleness: rho (0.3; BipedalWalker 0.5).
         score_transform: ``"rank"``, ``"power"`` or ``"proportional"``.
+        new_weight: weight of a newly appended successor (Algorithm 2: 1). Its meaning depends on the
+            score's scale: with the maze's positive value loss (well below 1) new entries outrank every
+            scored one; with the walker's (returns in the hundreds) they rank low.
     """
 
     name = "path"
@@ -92,7 +95,8 @@ class PathCurriculum(Curriculum):
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
                  eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int = 200,
                  switch_check_interval: int = 1000, replay_rate: float = 0.8, top_k: int = 8,
-                 temperature: float = 0.3, staleness: float = 0.3, score_transform: str = "rank"):
+                 temperature: float = 0.3, staleness: float = 0.3, score_transform: str = "rank",
+                 new_weight: float = 1.0):
         super().__init__(family, batch_size, seed)
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
         if self.buffer_size < self.batch_size:
@@ -107,6 +111,7 @@ class PathCurriculum(Curriculum):
         self.temperature = check_number("temperature", temperature, low=0.0, low_open=True)
         self.staleness = check_number("staleness", staleness, low=0.0, high=1.0)
         self.score_transform = check_choice("score_transform", score_transform, SCORE_TRANSFORMS)
+        self.new_weight = check_number("new_weight", new_weight, low=0.0)
 
         n = self.buffer_size
         self.levels: list[Any] = [self.family.sample_source(self.rng) for _ in range(n)]
@@ -218,7 +223,7 @@ class PathCurriculum(Curriculum):
                 else:
                     new_levels.append(self.family.sample_successor(level, self.rng))
                     self.advances += 1
-                new_weights.append(1.0)
+                new_weights.append(self.new_weight)
         self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64))
         self.steps += 1
 
