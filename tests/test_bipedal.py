@@ -438,3 +438,37 @@ def test_render_helpers(tmp_path):
     assert len(fig.axes[0].lines) == 15
     with pytest.raises(ValueError, match="radar_plot"):
         render.radar_plot([([1.0, 2.0], True)])
+
+
+def test_reset_is_reproducible_in_a_reused_env():
+    # Gymnasium's BipedalWalker rebuilds its bodies in the same Box2D world on reset; that world's history
+    # (e.g. an episode on another level in between) used to change a later episode with the same level and
+    # seed. Each reset now builds a fresh world.
+    import gymnasium
+
+    levels = [
+        {"params": [2.0, 0, 1.0, 0, 0.5, 0, 0.5, 2], "seed": 5},
+        {"params": [5.0, 2, 3.0, 1, 2.5, 1, 2.5, 5], "seed": 9},
+        {"params": [0.0, 0, 0, 0, 0, 0, 0, 1], "seed": 1},
+    ]
+
+    def episode(env, level, steps=2000):
+        obs, _ = env.reset(seed=3, options={"level": level})
+        trace = [obs]
+        for _ in range(steps):
+            obs, reward, term, trunc, _ = env.step(np.zeros(4, np.float32))
+            trace.append(np.append(obs, reward))
+            if term or trunc:
+                break
+        return np.concatenate(trace)
+
+    fresh = gymnasium.make(bw.ENV_ID)
+    reference = episode(fresh, levels[2])
+    fresh.close()
+    env = gymnasium.make(bw.ENV_ID)
+    for other in levels:  # with a reused world, this history changed the flat level's episode (3 more steps)
+        episode(env, other, steps=200)
+    again = episode(env, levels[2])
+    env.close()
+    assert again.shape == reference.shape
+    np.testing.assert_array_equal(again, reference)

@@ -5,7 +5,9 @@ generation, so physics, the 24-dim observation, the 4-dim action, the reward (fo
 cost, -100 on a fall) and termination are Gymnasium's. The terrain comes from
 :func:`pathcl.envs.bipedal.terrain.generate_terrain`, seeded by the level's seed alone; the env's
 ``np_random`` (seeded by ``reset(seed=...)``) still draws the walker's initial push and the clouds, so
-pass both a level and a reset seed to reproduce an episode exactly.
+pass both a level and a reset seed to reproduce an episode exactly. Every ``reset`` builds a fresh Box2D
+world, so an episode is reproducible in a reused environment too (Gymnasium's own env reuses its world,
+whose internal state then depends on earlier episodes).
 
 Giving a level (registered as ``pathcl/BipedalWalkerTerrain-v0`` with a 2000-step ``TimeLimit``)::
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import Box2D
 from gymnasium.envs.box2d.bipedal_walker import BipedalWalker
 from gymnasium.utils import EzPickle
 
@@ -80,6 +83,13 @@ class BipedalWalkerTerrain(BipedalWalker):
         """
         if options is not None and "level" in options:
             self.level = options["level"]
+        # A fresh Box2D world per episode. Gymnasium destroys the old bodies and builds the new ones in the
+        # *same* world, whose broad-phase tree and contact lists keep their history (proxy ids, pair order),
+        # so the same level and seed could give a different episode in a reused env (e.g. after an episode
+        # on another level, as in a vector env's worker). A new world makes each episode depend only on
+        # (level, reset seed, actions).
+        self._destroy()
+        self.world = Box2D.b2World()
         return super().reset(seed=seed, options=options)
 
     def _generate_terrain(self, hardcore: bool) -> None:
