@@ -1,0 +1,248 @@
+"""The run directory of one training run (DESIGN.md, "Run directory").
+
+::
+
+    <run>/config.json     {"config": resolved configuration, "pathcl_version", "jax_version", "git_commit",
+                           "created", "resumed": [times]}
+    <run>/metrics.jsonl   one JSON object per log interval
+    <run>/eval/update_<N>.json
+    <run>/tb/             TensorBoard event files (tensorboardX)
+    <run>/ckpt/latest.npz the latest checkpoint (pathcl.train.checkpoint), replaced atomically
+
+Reports and sweeps read only these files. Every file written here is written whole to a temporary file
+and moved into place with ``os.replace`` (atomic on POSIX), except ``metrics.jsonl``, which is appended
+line by line; a checkpoint records its size so a resumed run can cut off lines logged after it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "RunDir",
+    "RunDirExistsError",
+    "config_diff",
+    "git_commit",
+    "read_metrics",
+    "write_json_atomic",
+]
+
+
+_MISSING = object()
+
+
+class RunDirExistsError(FileExistsError, ValueError):
+    """The run directory already holds a run and ``resume`` was not requested."""
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``path`` via a temporary file and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=2, sort_keys=False)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def git_commit(start: str | os.PathLike | None = None) -> str | None:
+    """The commit hash of the git checkout containing ``start`` (default: this package), or None."""
+    where = Path(start) if start is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=5, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = out.stdout.strip()
+    return commit if out.returncode == 0 and commit else None
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_diff(saved: Mapping[str, Any], new: Mapping[str, Any], ignore: Iterable[str] = ("updates",)) -> list[str]:
+    """Dotted keys whose values differ between two (nested) config dicts, ignoring ``ignore``."""
+    a, b = _flatten(saved), _flatten(new)
+    skip = set(ignore)
+    return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k, _MISSING) != b.get(k, _MISSING))
+
+
+
+def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """All lines of a ``metrics.jsonl`` (a run directory or the file itself) as dicts."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "metrics.jsonl"
+    if not path.exists():
+        raise FileNotFoundError(f"no metrics file at {path}")
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+class RunDir:
+    """Paths and writers of one run directory; create it with :meth:`open`."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.config_path = self.path / "config.json"
+        self.metrics_path = self.path / "metrics.jsonl"
+        self.eval_dir = self.path / "eval"
+        self.ckpt_dir = self.path / "ckpt"
+        self.tb_dir = self.path / "tb"
+
+    @classmethod
+    def open(cls, path: str | os.PathLike, config: Mapping[str, Any], *, resume: bool) -> RunDir:
+        """Create a fresh run directory, or reopen one to resume.
+
+        Args:
+            config: the resolved configuration as a JSON-safe dict.
+            resume: False: ``path`` must not exist or be empty (never overwrites a run). True: ``path`` must
+                hold a run whose saved configuration equals ``config`` except for ``updates``; nothing is
+                written until :meth:`mark_resumed`.
+
+        Raises:
+            RunDirExistsError: not resuming and ``path`` is a non-empty directory (or a file).
+            FileNotFoundError: resuming and ``path`` has no ``config.json``.
+            ValueError: resuming with a different configuration (the message names the keys).
+        """
+        run = cls(path)
+        if not resume:
+            if run.path.exists() and (not run.path.is_dir() or any(run.path.iterdir())):
+                raise RunDirExistsError(
+                    f"run directory {run.path} already exists and is not empty; pass resume=True "
+                    "(CLI: --resume) to continue it, or choose another output directory"
+                )
+            run.path.mkdir(parents=True, exist_ok=True)
+            for d in (run.eval_dir, run.ckpt_dir, run.tb_dir):
+                d.mkdir(exist_ok=True)
+            write_json_atomic(
+                run.config_path,
+                {
+                    "config": dict(config),
+                    **_provenance(),
+                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    "resumed": [],
+                },
+            )
+            run.metrics_path.touch()
+            return run
+
+        if not run.config_path.exists():
+            raise FileNotFoundError(
+                f"cannot resume: {run.config_path} does not exist (is {run.path} a pathcl run directory?)"
+            )
+        try:
+            with open(run.config_path) as f:
+                saved = json.load(f)
+            saved_config = saved["config"]
+        except (json.JSONDecodeError, KeyError, TypeError) as err:
+            raise ValueError(f"cannot resume: {run.config_path} is not a valid run config ({err})") from None
+        diff = config_diff(saved_config, config)
+        if diff:
+            details = ", ".join(f"{k} (saved {_get(saved_config, k)!r}, now {_get(config, k)!r})" for k in diff)
+            raise ValueError(
+                f"cannot resume {run.path}: the configuration differs from the saved one in {details}; "
+                "only 'updates' may change on resume"
+            )
+        return run
+
+    def mark_resumed(self, config: Mapping[str, Any]) -> None:
+        """Record a resume in ``config.json`` (new ``updates`` and the time); call once the checkpoint loaded."""
+        with open(self.config_path) as f:
+            saved = json.load(f)
+        saved["config"] = dict(config)
+        saved.setdefault("resumed", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        write_json_atomic(self.config_path, saved)
+        for d in (self.eval_dir, self.ckpt_dir, self.tb_dir):
+            d.mkdir(exist_ok=True)
+        self.metrics_path.touch()
+
+    # --- metrics ---------------------------------------------------------------------------------
+    def append_metrics(self, row: Mapping[str, Any]) -> None:
+        """Append one JSON line (flushed and fsynced, so a checkpoint's recorded size is on disk)."""
+        with open(self.metrics_path, "a") as f:
+            f.write(json.dumps(row, allow_nan=True) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def metrics_size(self) -> int:
+        return self.metrics_path.stat().st_size if self.metrics_path.exists() else 0
+
+    def truncate_metrics(self, size: int) -> None:
+        """Cut ``metrics.jsonl`` back to ``size`` bytes (lines logged after the checkpoint being resumed)."""
+        current = self.metrics_size()
+        if size > current:
+            raise ValueError(
+                f"{self.metrics_path} is shorter ({current} bytes) than when the checkpoint was written "
+                f"({size} bytes): the run directory was modified"
+            )
+        with open(self.metrics_path, "r+") as f:
+            f.truncate(size)
+
+    def read_metrics(self) -> list[dict[str, Any]]:
+        return read_metrics(self.metrics_path)
+
+    # --- evaluation ------------------------------------------------------------------------------
+    def eval_path(self, update: int) -> Path:
+        return self.eval_dir / f"update_{update}.json"
+
+    def write_eval(self, update: int, results: Mapping[str, Any]) -> Path:
+        path = self.eval_path(update)
+        write_json_atomic(path, dict(results))
+        return path
+
+    def remove_evals_after(self, update: int) -> None:
+        """Delete evaluation files of updates after ``update`` (written after the checkpoint resumed)."""
+        for p in self.eval_dir.glob("update_*.json"):
+            try:
+                n = int(p.stem.split("_", 1)[1])
+            except ValueError:
+                continue
+            if n > update:
+                p.unlink()
+
+
+def _get(d: Mapping[str, Any], dotted: str) -> Any:
+    cur: Any = d
+    for part in dotted.split("."):
+        if not isinstance(cur, Mapping) or part not in cur:
+            return None
+        cur = cur[part]
+    return cur
+
+
+def _provenance() -> dict[str, Any]:
+    import pathcl
+
+    out: dict[str, Any] = {"pathcl_version": pathcl.__version__, "git_commit": git_commit()}
+    try:
+        import jax
+
+        out["jax_version"] = jax.__version__
+    except ImportError:  # pragma: no cover - jax is a dependency
+        out["jax_version"] = None
+    return out

@@ -1,0 +1,188 @@
+"""The maze training loop: run directory, exact resume, errors (pathcl.train.maze)."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from flax import serialization
+
+from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
+from pathcl.train.maze import PRESETS, TIMING_KEYS, TrainConfig, load_run, train
+from pathcl.train.rundir import RunDirExistsError, config_diff, read_metrics
+
+
+def tiny(curriculum="path", updates=4, **overrides):
+    """4 workers x 16 steps, LSTM 16, 2 epochs: compiles in seconds, trains in milliseconds."""
+    hparams = {"buffer_size": 16} if curriculum != "dr" else {}
+    hparams.update(overrides.pop("curriculum_hparams", {}))
+    return TrainConfig.from_preset(
+        "cpu",
+        curriculum=curriculum,
+        curriculum_hparams=hparams,
+        updates=updates,
+        log_interval=2,
+        eval_interval=2,
+        checkpoint_interval=2,
+        ppo={"num_workers": 4, "rollout_len": 16, "epochs": 2},
+        network={"lstm_features": 16},
+        **overrides,
+    )
+
+
+def fake_eval(params):
+    """A deterministic stand-in for the lead's suites: a function of the parameters."""
+    leaves = jax.tree.leaves(params)
+    return {"param_sum": float(sum(np.asarray(x, np.float64).sum() for x in leaves)), "nested": {"n": len(leaves)}}
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in rows]
+
+
+def _params_bytes(result):
+    return serialization.to_bytes(jax.device_get(result.train_state.params))
+
+
+def test_fresh_run_writes_the_run_directory(tmp_path):
+    out = tmp_path / "run"
+    res = train(tiny(), out, evaluate_fn=fake_eval, progress=False)
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["config"]["ppo"]["gamma"] == 0.995 and saved["config"]["network"]["lstm_features"] == 16
+    # every curriculum hyperparameter is written out: the paper's preset, then the defaults
+    hp = saved["config"]["curriculum_hparams"]
+    assert hp["eps_es"] == 0.7 and hp["eps_p"] == 25 and hp["buffer_size"] == 16
+    assert saved["pathcl_version"] and "git_commit" in saved and saved["jax_version"] == jax.__version__
+    rows = read_metrics(out)
+    assert [r["update"] for r in rows] == [2, 4]
+    assert rows[-1]["env_steps"] == 4 * 4 * 16 and rows[-1]["exploratory_batches"] == 0
+    for key in ("loss", "policy_loss", "value_loss", "entropy"):
+        assert all(np.isfinite(r[key]) for r in rows), key
+    for key in ("phase", "terminated_paths", "level_blocks", "level_shortest_path", "updates_per_s",
+                "env_steps_per_s", "score_mean", "curriculum"):
+        assert key in rows[-1], key
+    assert sorted(p.name for p in (out / "eval").iterdir()) == ["update_2.json", "update_4.json"]
+    ev = json.loads((out / "eval" / "update_4.json").read_text())
+    assert ev["update"] == 4 and ev["param_sum"] == pytest.approx(fake_eval(res.train_state.params)["param_sum"])
+    assert any((out / "tb").iterdir())
+    assert checkpoint_path(out / "ckpt").exists()
+    assert res.counters == {"update": 4, "env_steps": 256, "exploratory_batches": 0}
+    config, network, params, counters = load_run(out)
+    assert config == tiny().resolved() and counters["update"] == 4 and network.lstm_features == 16
+    assert serialization.to_bytes(params) == _params_bytes(res)
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    # 5 updates in one go == 3 (stopping inside a log interval) + resume to 5
+    full = train(tiny(updates=5), tmp_path / "full", evaluate_fn=fake_eval, progress=False)
+    assert [r["update"] for r in full.metrics] == [2, 4, 5]  # the last line: the partial interval
+    split = train(tiny(updates=3), tmp_path / "split", evaluate_fn=fake_eval, progress=False)
+    assert [r["update"] for r in split.metrics] == [2, 3]
+    resumed = train(tiny(updates=5), tmp_path / "split", resume=True, evaluate_fn=fake_eval, progress=False)
+    assert _params_bytes(resumed) == _params_bytes(full)
+    assert _strip(resumed.metrics) == _strip(full.metrics)
+    assert resumed.counters == full.counters
+    for name in ("update_2.json", "update_4.json"):
+        assert (tmp_path / "split" / "eval" / name).read_text() == (tmp_path / "full" / "eval" / name).read_text()
+    # the optimizer state and the curriculum state too
+    a = load_checkpoint(tmp_path / "full" / "ckpt", train_state_template=full.train_state)
+    b = load_checkpoint(tmp_path / "split" / "ckpt", train_state_template=full.train_state)
+    assert serialization.to_bytes(a.train_state) == serialization.to_bytes(b.train_state)
+    assert json.dumps(a.meta["curriculum"], sort_keys=True, default=str) == json.dumps(
+        b.meta["curriculum"], sort_keys=True, default=str)
+    assert np.array_equal(jax.random.key_data(a.rng), jax.random.key_data(b.rng))
+    assert len(json.loads((tmp_path / "split" / "config.json").read_text())["resumed"]) == 1
+
+
+def test_exploratory_batches_are_not_ppo_updates_and_resume_exactly(tmp_path):
+    # Robust PLR: batches of new levels take no gradient step
+    cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 0.5})
+    full = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "full", progress=False)
+    assert full.counters["update"] == 5 and full.counters["exploratory_batches"] > 0
+    rows = full.metrics
+    assert rows[-1]["env_steps"] == (5 + rows[-1]["exploratory_batches"]) * 4 * 16
+    train(tiny("robust-plr", updates=3, **cfg), tmp_path / "split", progress=False)
+    resumed = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "split", resume=True, progress=False)
+    assert _params_bytes(resumed) == _params_bytes(full)
+    assert _strip(resumed.metrics) == _strip(full.metrics)
+
+
+def test_keyboard_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path):
+    full = train(tiny(updates=4), tmp_path / "full", progress=False)
+    calls = []
+
+    def interrupting_eval(params):
+        calls.append(1)
+        raise KeyboardInterrupt  # Ctrl-C during the evaluation at update 2
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny(updates=4), tmp_path / "cut", evaluate_fn=interrupting_eval, progress=False)
+    ckpt = load_checkpoint(tmp_path / "cut" / "ckpt", train_state_template=full.train_state)
+    assert ckpt.meta["counters"]["update"] == 2 and calls == [1]
+    resumed = train(tiny(updates=4), tmp_path / "cut", resume=True, progress=False)
+    assert _params_bytes(resumed) == _params_bytes(full)
+    assert _strip(resumed.metrics) == _strip(full.metrics)
+
+
+def test_resume_cuts_off_what_was_written_after_the_checkpoint(tmp_path):
+    full = train(tiny(updates=4), tmp_path / "full", progress=False)
+    train(tiny(updates=2), tmp_path / "run", progress=False)
+    # a crash after the checkpoint: a line and an evaluation the checkpoint does not know about
+    with open(tmp_path / "run" / "metrics.jsonl", "a") as f:
+        f.write('{"update": 3, "torn": tr')
+    (tmp_path / "run" / "eval" / "update_3.json").write_text("{}")
+    resumed = train(tiny(updates=4), tmp_path / "run", resume=True, progress=False)
+    assert _strip(resumed.metrics) == _strip(full.metrics)
+    assert not (tmp_path / "run" / "eval" / "update_3.json").exists()
+
+
+def test_resume_rejects_a_different_config(tmp_path):
+    train(tiny(updates=2), tmp_path / "run", progress=False)
+    with pytest.raises(ValueError, match=r"seed.*lr|lr.*seed") as err:
+        cfg = tiny(updates=4, seed=1)
+        cfg = TrainConfig.from_dict({**cfg.to_dict(), "ppo": {**cfg.to_dict()["ppo"], "lr": 1e-3}})
+        train(cfg, tmp_path / "run", resume=True, progress=False)
+    assert "updates" not in str(err.value).split("differs")[1].split(";")[0]
+
+
+def test_never_overwrites_a_run(tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "notes.txt").write_text("mine")
+    with pytest.raises(RunDirExistsError, match="resume"):
+        train(tiny(updates=1), tmp_path / "run", progress=False)
+    assert isinstance(RunDirExistsError("x"), ValueError)
+    assert (tmp_path / "run" / "notes.txt").read_text() == "mine"
+
+
+def test_missing_and_corrupt_checkpoints(tmp_path):
+    with pytest.raises(FileNotFoundError, match="config.json"):
+        train(tiny(updates=2), tmp_path / "nothing", resume=True, progress=False)
+    train(tiny(updates=2), tmp_path / "run", progress=False)
+    path = checkpoint_path(tmp_path / "run" / "ckpt")
+    good = path.read_bytes()
+    path.write_bytes(good[: len(good) // 2])
+    with pytest.raises(ValueError, match="corrupt checkpoint"):
+        train(tiny(updates=4), tmp_path / "run", resume=True, progress=False)
+    flipped = bytearray(good)
+    flipped[len(flipped) // 3] ^= 0xFF
+    path.write_bytes(bytes(flipped))
+    with pytest.raises(ValueError, match="checkpoint"):
+        train(tiny(updates=4), tmp_path / "run", resume=True, progress=False)
+    path.unlink()
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(tiny(updates=4), tmp_path / "run", resume=True, progress=False)
+
+
+def test_config_round_trip_and_validation():
+    cfg = tiny().resolved()
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    assert PRESETS["paper"].ppo.num_workers == 32 and PRESETS["paper"].network.lstm_features == 256
+    with pytest.raises(ValueError, match="unknown curriculum"):
+        TrainConfig(curriculum="nope").resolved()
+    with pytest.raises(ValueError, match="unknown hyperparameter"):
+        TrainConfig(curriculum="dr", curriculum_hparams={"eps_es": 1.0}).resolved()
+    with pytest.raises(ValueError, match="preset"):
+        TrainConfig.from_preset("gpu")
+    with pytest.raises(ValueError, match="updates"):
+        TrainConfig(updates=0)
+    assert config_diff({"a": 1, "b": {"c": 2}, "updates": 3}, {"a": 1, "b": {"c": 5}, "updates": 9}) == ["b.c"]
