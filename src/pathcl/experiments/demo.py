@@ -1,0 +1,143 @@
+"""``pathcl demo``: PATH on the maze with the cpu preset, both test suites, and a short report.
+
+Re-running the demo continues (or keeps) the run already in ``--out``: nothing is overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: PPO updates of the demo: the cpu preset's budget, about 10 minutes of training on 2 cores
+DEMO_UPDATES = 2000
+
+
+
+def learning_curve_png(metrics: list[dict[str, Any]], evals: list[dict[str, Any]], path: Path) -> Path:
+    """Training return / solved rate, sampled-level complexity and robustness over PPO updates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def series(key: str) -> tuple[np.ndarray, np.ndarray]:
+        rows = [(m["update"], m[key]) for m in metrics if m.get(key) is not None]
+        return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows])) if rows else (np.zeros(0),) * 2
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for key, label in (("mean_return", "mean return"), ("solved_rate", "solved rate")):
+        x, y = series(key)
+        axes[0].plot(x, y, label=label)
+    axes[0].set_title("training levels")
+    for key, label in (("level_blocks", "blocks"), ("level_shortest_path", "shortest path")):
+        x, y = series(key)
+        axes[1].plot(x, y, label=label)
+    axes[1].set_title("complexity of sampled levels")
+    if evals:
+        x = [e["update"] for e in evals]
+        axes[2].plot(x, [e["robustness"]["mean_solved_rate"] for e in evals], "o-", label="robustness (mean)")
+        axes[2].plot(x, [e["generalization"]["solved_rate"] for e in evals], "s-", label="generalization")
+        axes[2].set_ylim(0, 1.02)
+    axes[2].set_title("test suites: solved rate")
+    for ax in axes:
+        ax.set_xlabel("PPO updates")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _read_evals(run: Path) -> list[dict[str, Any]]:
+    evals = []
+    for p in (run / "eval").glob("update_*.json"):
+        evals.append(json.loads(p.read_text()))
+    return sorted(evals, key=lambda e: e["update"])
+
+
+def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
+    from pathcl.experiments.paper_numbers import reference
+    from pathcl.train.rundir import read_metrics
+
+    # the paper's PATH after 20k updates with the paper preset: a reference, not a result of this run
+    paper_rob = reference("tab:mg_envwise_solved")["values"]["path"]["Mean"][0]
+    paper_gen = reference("tab:mg_solved_rates")["values"]["path"]["solved_rate"][0]
+
+    config = json.loads((run / "config.json").read_text())
+    metrics = read_metrics(run / "metrics.jsonl")
+    evals = _read_evals(run)
+    learning_curve_png(metrics, evals, run / "learning_curve.png")
+    last = metrics[-1] if metrics else {}
+    done = json.loads((run / "done.json").read_text())
+    cfg = config["config"]
+    rob = {"trained": trained["robustness"], **{k: v["robustness"] for k, v in references.items()}}
+    gen = {"trained": trained["generalization"], **{k: v["generalization"] for k, v in references.items()}}
+    cols = list(rob)
+    lines = [
+        "# pathcl demo: PATH on the MiniGrid maze (cpu preset)",
+        "",
+        f"- curriculum `{cfg['curriculum']}`, preset `{cfg['preset']}`, seed {cfg['seed']}, "
+        f"{done['counters']['update']} PPO updates, {done['counters']['env_steps']:,} environment steps, "
+        f"training wall time {done['wall_s'] / 60:.1f} min (pathcl {config.get('pathcl_version')}, "
+        f"commit {config.get('git_commit')})",
+        f"- last logged interval: mean training return {last.get('mean_return', float('nan')):.3f}, "
+        f"phase {last.get('phase')}, terminated paths {last.get('terminated_paths')}",
+        "",
+        "![learning curve](learning_curve.png)",
+        "",
+        "## Robustness: solved rate on the 10 layouts (100 stochastic episodes each)",
+        "",
+        "| Layout | " + " | ".join(cols) + " |",
+        "|---|" + "---|" * len(cols),
+    ]
+    for name in rob["trained"]["solved_rate"]:
+        lines.append(f"| {name} | " + " | ".join(f"{rob[c]['solved_rate'][name]:.2f}" for c in cols) + " |")
+    lines.append("| **Mean** | " + " | ".join(f"**{rob[c]['mean_solved_rate']:.3f}**" for c in cols) + " |")
+    lines += [
+        "",
+        "## Generalization: solved rate on 1000 uniform valid layouts (deterministic, one episode each)",
+        "",
+        "| " + " | ".join(cols) + " |",
+        "|" + "---|" * len(cols),
+        "| " + " | ".join(f"{gen[c]['solved_rate']:.3f}" for c in cols) + " |",
+        "",
+        f"Reference, not a result of this run: the paper's PATH after 20k updates with the paper preset "
+        f"solves {paper_rob:.2f} of the robustness episodes on average and "
+        f"{paper_gen:.3f} of the generalization layouts. `random` is the floor, `oracle` "
+        "(BFS with full knowledge) the ceiling.",
+        "",
+        "## Layouts (final policy; green frame: solved rate >= 0.5)",
+        "",
+        "![robustness layouts](eval/robustness_trained.png)",
+        "",
+        "![generalization layouts](eval/generalization_trained.png)",
+        "",
+    ]
+    path = run / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def run_demo(out: Path, updates: int | None = None, seed: int = 0) -> int:
+    from pathcl.commands import evaluate_maze, train_run
+
+    updates = updates or DEMO_UPDATES
+    resume = out.exists() and any(out.iterdir())
+    print(f"pathcl demo: training PATH on the maze, cpu preset, {updates} PPO updates -> {out}")
+    train_run("maze", "path", updates, seed, out, preset="cpu", resume=resume)
+    print("evaluating the final policy and the reference policies on both suites ...")
+    trained = evaluate_maze("trained", out, "all")
+    references = {name: evaluate_maze(name, out, "all") for name in ("random", "oracle")}
+    report = write_report(out, trained, references)
+    rob, gen = trained["robustness"], trained["generalization"]
+    print(f"robustness mean solved rate {rob['mean_solved_rate']:.3f} "
+          f"(random {references['random']['robustness']['mean_solved_rate']:.3f}); "
+          f"generalization solved rate {gen['solved_rate']:.3f} "
+          f"(random {references['random']['generalization']['solved_rate']:.3f})")
+    print(f"report: {report}")
+    return 0

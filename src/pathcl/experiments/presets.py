@@ -1,0 +1,208 @@
+"""Sweep presets: the paper's experiments (Section 4, Appendix C) as sweep configs, at two scales.
+
+Each preset is a dict in the TOML schema of :mod:`pathcl.experiments.sweep` (``examples/sweeps/*.toml`` use
+the same), built by :func:`sweep_preset` ``(name, scale, env)``:
+
+- ``main``: DR, PLR, ACCEL, PATH x 5 seeds (Section 4; Tables ``tab:mg_envwise_solved``,
+  ``tab:mg_solved_rates``, ``tab:bw_envwise_returns``).
+- ``components``: PATH vs PATH:Random vs PATH:Active (Section 4.3). Maze: all three from scratch. Walker: the
+  paper continues PATH's switch checkpoint (8k of 20k) with PATH:Random; that dependent run
+  (``init_from``) is in the grid only when the run function accepts ``init_from``, else it is left out
+  (:data:`NOTES` says so).
+- ``early-stop``: PATH^{eps_p}_{eps_es} variants and no early stop (Appendix "Hyperparameter ablation"),
+  all switching to PATH:Active at 40% of the budget (the paper's 8k of 20k). Walker: the paper's values
+  (eps_es 100/150/200, eps_p 20/30, None). Maze (the paper ablates the walker only): the same ratios around
+  the maze defaults, eps_es 0.5/0.7/0.9 (~ x2/3, x4/3) and eps_p 25/38 (x1.5).
+- ``perturbation``: DR, PLR, ACCEL and PATH with p_perturb in {0, 0.1, 0.3, 0.5}, half the budget, PATH
+  switching at a quarter (the paper: switch at 5k, total 10k; Appendix "Robustness to DAG Misspecification").
+- ``short-horizon``: DR, PLR, ACCEL, PATH:Active, PATH:Random, PATH at half the budget, PATH switching at a
+  quarter (Appendix "Two-Phase Validation"), evaluated at least at both.
+
+Scales (maze; the walker uses the same structure):
+
+- ``paper``: 20k PPO updates, 5 seeds, evaluation every 1k updates (the paper's budgets), trainer preset
+  ``paper``.
+- ``cpu``: trainer preset ``cpu`` (16 workers x 128 steps, LSTM 64), 5 seeds, 1600 PPO updates, 5
+  evaluations per run; ``main`` on the maze finishes on a 2-core machine in about two hours:
+
+  Measured on the project's 2-core machine (2 runs at once, as the local backend runs them): a run spends
+  ~45 s starting and compiling, then ~0.32 s per PPO update (PATH 1000 updates in 337 s, PLR alike; DR and
+  ACCEL 300 updates in 140-154 s including the start; one process alone does ~0.1 s per update, but two
+  share the two cores), and ~5 s per evaluation (both suites). ``main`` is 4 curricula x 5 seeds = 20 runs,
+  10 rounds of 2: 10 x (45 + 1600 x 0.32 + 5 x 5) s = 5820 s, about 1 h 40 min. A check with the
+  sweep itself, ``main``'s 4 curricula x 1 seed x 400 updates while other jobs loaded the machine (load
+  average 5), took 204-264 s per run (~0.47 s per update; ACCEL's 1.5 exploratory batches per update cost
+  little), which gives 10 x (45 + 1600 x 0.47 + 25) s = 8200 s, about 2 h 15 min. 1600 also divides into
+  the budgets below (1/2, 1/4, 2/5, 1/20).
+
+A forced switch at update S uses PATH's own hyperparameters: ``switch_after = 0`` (no terminated paths
+required) and ``switch_check_interval = S`` (the first check is at update S).
+"""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any
+
+__all__ = ["SWEEP_PRESETS", "SCALES", "CPU_UPDATES", "NOTES", "sweep_preset"]
+
+SCALES = ("paper", "cpu")
+PAPER_UPDATES = 20_000  # Section 4: "Agents are trained for 20k PPO updates"
+PAPER_SEEDS = 5  # every table: 5 runs per method
+PAPER_EVAL_INTERVAL = 1_000  # Figure fig:bw_robust_train_curve: "evaluated every 1k PPO updates"
+
+#: cpu scale, maze: PPO updates per run of ``main`` (the module docstring has the measured arithmetic).
+CPU_UPDATES = 1600
+CPU_SEEDS = 5
+CPU_EVALS = 5  # evaluation points per run at cpu scale (both suites: ~5 s, about 15 updates)
+
+NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
+
+_MAZE_ES = (("es0.7-p25", 0.7, 25, "PATH^25_0.7"), ("es0.7-p38", 0.7, 38, "PATH^38_0.7"),
+            ("es0.5-p25", 0.5, 25, "PATH^25_0.5"), ("es0.9-p25", 0.9, 25, "PATH^25_0.9"),
+            ("esnone-p25", None, 25, "PATH^25_None"))
+_BW_ES = (("es150-p20", 150.0, 20, "PATH^20_150"), ("es150-p30", 150.0, 30, "PATH^30_150"),
+          ("es100-p20", 100.0, 20, "PATH^20_100"), ("es200-p20", 200.0, 20, "PATH^20_200"),
+          ("esnone-p20", None, 20, "PATH^20_None"))
+
+
+def _switch(at: int) -> dict[str, Any]:
+    return {"switch_after": 0, "switch_check_interval": max(1, at)}
+
+
+def _run_fn_supports_init_from(run_fn: str) -> bool:
+    import importlib
+
+    module, _, func = run_fn.partition(":")
+    try:
+        fn = getattr(importlib.import_module(module), func)
+    except (ImportError, AttributeError):
+        return False
+    return "init_from" in inspect.signature(fn).parameters
+
+
+def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -> dict[str, Any]:
+    paper = scale == "paper"
+    evals = PAPER_EVAL_INTERVAL if paper else max(1, updates // CPU_EVALS)
+    sweep = {"name": f"{name}-{env}-{scale}", "env": env, "curricula": curricula,
+             "seeds": PAPER_SEEDS if paper else CPU_SEEDS, "updates": updates, "preset": scale,
+             "eval_interval": evals}
+    return {"sweep": sweep}
+
+
+def sweep_preset(name: str, scale: str = "cpu", env: str = "maze",
+                 run_fn: str = "pathcl.commands:train_run") -> dict[str, Any]:
+    """The sweep config (TOML schema, as a dict) of preset ``name`` at ``scale`` for ``env``."""
+    if name not in SWEEP_PRESETS:
+        raise ValueError(f"unknown sweep preset {name!r}; allowed: {', '.join(SWEEP_PRESETS)}")
+    if scale not in SCALES:
+        raise ValueError(f"unknown scale {scale!r}; allowed: {', '.join(SCALES)}")
+    if env not in ("maze", "bipedal"):
+        raise ValueError(f"unknown env {env!r}; allowed: maze, bipedal")
+    full = PAPER_UPDATES if scale == "paper" else CPU_UPDATES
+    NOTES.clear()
+    return SWEEP_PRESETS[name](scale, env, full, run_fn)
+
+
+def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    cfg = _base("main", scale, env, ["dr", "plr", "accel", "path"], full)
+    if scale == "cpu":
+        # PATH checks its switch every 1k of 20k updates; scaled with the budget (T_switch is unchanged)
+        cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel"]},
+                          {"label": "", "curricula": ["path"],
+                           "overrides": {"switch_check_interval": max(1, full // 20)}}]
+    return cfg
+
+
+def _components(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    cfg = _base("components", scale, env, ["path", "path-random", "path-active"], full)
+    if env == "bipedal":
+        switch = int(full * 0.4)  # the paper: PATH switches at 8k of 20k on the walker
+        cfg["sweep"]["curricula"] = ["path", "path-active", "path-random"]
+        base = {"label": "", "curricula": ["path", "path-active"], "overrides": _switch(switch)}
+        if _run_fn_supports_init_from(run_fn):
+            cfg["variant"] = [base, {"label": f"from-path-{switch}", "display": "PATH:Random (from PATH's switch)",
+                                     "curricula": ["path-random"], "init_from": {"curriculum": "path",
+                                                                                 "update": switch}}]
+        else:
+            cfg["sweep"]["curricula"] = ["path", "path-active"]
+            cfg["variant"] = [base]
+            NOTES.append(f"components/bipedal: PATH:Random continued from PATH's update-{switch} checkpoint is left "
+                         f"out: the run function {run_fn} has no init_from parameter")
+    return cfg
+
+
+def _early_stop(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    cfg = _base("early-stop", scale, env, ["path"], full)
+    switch = _switch(int(full * 0.4))  # the paper: same PATH:Random phase for 8k of 20k, then PATH:Active
+    cfg["variant"] = [{"label": label, "display": disp, "overrides": {**switch, "eps_es": "none" if es is None
+                                                                      else es, "eps_p": p}}
+                      for label, es, p, disp in (_MAZE_ES if env == "maze" else _BW_ES)]
+    return cfg
+
+
+def _perturbation(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    half = full // 2
+    cfg = _base("perturbation", scale, env, ["dr", "plr", "accel", "path"], half)
+    switch = _switch(half // 2)
+    cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel"]},
+                      {"label": "switch-half", "display": "PATH",
+                       "curricula": ["path"], "overrides": switch}]
+    # p_perturb is a trainer setting (it wraps the level family, pathcl.dag), not a curriculum hyperparameter
+    cfg["variant"] += [{"label": f"perturb{p}", "display": f"PATH ({int(p * 100)}% perturb)", "curricula": ["path"],
+                        "overrides": switch, "trainer": {"p_perturb": p}} for p in (0.1, 0.3, 0.5)]
+    return cfg
+
+
+def _short_horizon(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    half = full // 2
+    cfg = _base("short-horizon", scale, env, ["dr", "plr", "accel", "path-active", "path-random", "path"], half)
+    # evaluate at the switch and at the end at least (the paper's 5k and 10k columns)
+    switch = max(1, half // 2)
+    cfg["sweep"]["eval_interval"] = max(d for d in range(1, cfg["sweep"]["eval_interval"] + 1) if switch % d == 0)
+    cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel", "path-active", "path-random"]},
+                      {"label": "switch-half", "display": "PATH",
+                       "curricula": ["path"], "overrides": _switch(switch)}]
+    return cfg
+
+
+SWEEP_PRESETS = {"main": _main, "components": _components, "early-stop": _early_stop,
+                 "perturbation": _perturbation, "short-horizon": _short_horizon}
+
+
+# --- pathcl reproduce ----------------------------------------------------------------------------------------
+def add_reproduce_arguments(parser: Any) -> None:
+    """``pathcl reproduce --env maze --scale cpu [--out ROOT] [--backend ...] [--report-only]``"""
+    from pathcl.experiments.sweep import add_backend_arguments
+
+    parser.add_argument("--env", default="maze", help="maze or bipedal")
+    parser.add_argument("--scale", choices=SCALES, default="cpu")
+    parser.add_argument("--out", default=None, help="sweep root (default: runs/reproduce-<env>-<scale>)")
+    add_backend_arguments(parser)
+    parser.add_argument("--report-only", action="store_true", help="skip the sweep; report what is there")
+
+
+def reproduce_main(args: Any) -> int:
+    """The ``main`` preset, then the report with the paper's numbers; prints the comparison table."""
+    from pathlib import Path
+
+    from pathcl.experiments import report, sweep
+
+    root = Path(args.out or f"runs/reproduce-{args.env}-{args.scale}")
+    cfg = sweep.parse_config(sweep_preset("main", args.scale, args.env), source="preset main")
+    status = 0
+    if not args.report_only:
+        status = sweep.summarize(sweep.run_sweep(cfg, root, backend=args.backend, workers=args.workers,
+                                                 address=args.address), root)
+    md = report.write_report([root], root / "report", paper=True)
+    groups = [g for g in report.group_runs(report.load_runs([root])) if g.env == args.env]
+    table = report.paper_comparison(groups)
+    if table is not None:
+        print(table.caption)
+        print(table.markdown())
+    for t in report.paper_summaries(groups):
+        print()
+        print(t.caption)
+        print(t.markdown())
+    print(f"\nreport: {md}")
+    return status

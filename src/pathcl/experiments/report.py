@@ -1,0 +1,664 @@
+"""Reports over run directories: the paper's tables, rliable aggregate statistics, markdown, LaTeX and plots.
+
+``write_report(paths, out)`` reads only run directories (``config.json``, ``metrics.jsonl``, ``eval/``, and
+the sweep's ``run.json`` for a group label when present), groups runs by (env, curriculum, label) across
+seeds and writes ``report.md``, ``tables.tex`` and PNGs into ``out``.
+
+Per-task values are generic: a run's evaluation file holds a dict of per-task numbers under
+``robustness`` -- maze: ``solved_rate`` per layout; walker: ``mean_return`` per class -- and scalar
+``generalization`` numbers (``solved_rate``, ``mean_return``). Tables give mean +- standard error over
+seeds, bold where a mean is within one standard error (of the best entry) of the best mean, as in the
+paper. The paper's "Mean" rows give the standard error over tasks; we write that row and a second one with
+the standard error over seeds. Aggregate statistics follow rliable: IQM and mean over all (run, task)
+scores with 95% stratified-bootstrap confidence intervals, and the probability of improvement of PATH over
+each other group (:mod:`pathcl.evaluate.metrics`). Scores are solved rates (maze) or returns min-max
+normalized from [-100, 300] (walker).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pathcl import __version__
+
+__all__ = ["RunData", "Group", "Table", "load_runs", "group_runs", "robustness_table", "generalization_table",
+           "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
+           "read_metrics_tolerant", "last_update", "check_version"]
+
+#: Column names as the paper writes them.
+DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
+           "path-random": "PATH:Random", "path-active": "PATH:Active"}
+_ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "path")
+#: env -> (per-task key in eval["robustness"], its name, digits in tables)
+_TASK_METRIC = {"maze": ("solved_rate", "solved rate", 2), "bipedal": ("mean_return", "return", 1)}
+_GEN_METRICS = (("solved_rate", "Solved rate"), ("mean_return", "Test return"))
+
+
+# --- reading run directories (DESIGN.md: reports read only these files) --------------------------------
+CONFIG, METRICS, EVAL_DIR, CKPT_DIR = "config.json", "metrics.jsonl", "eval", "ckpt"
+REQUEST = "run.json"  # written by a sweep: the group label
+_EVAL_NAME = re.compile(r"^update_(\d+)\.json$")
+
+
+def read_json(path: Path) -> Any:
+    """Parse a JSON file; a corrupt one is a ValueError naming the file."""
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+
+def _version_key(version: str) -> tuple[int, ...]:
+    parts = re.findall(r"\d+", str(version))[:2]
+    return tuple(int(p) for p in parts)
+
+
+def check_version(config: dict, where: Path) -> None:
+    """Refuse a run written by an incompatible pathcl: another major version (for 0.x: another minor)."""
+    version = config.get("version", config.get("pathcl_version", config.get("package_version")))
+    if version is None:
+        return  # hand-made or foreign runs carry no version; their files are checked as they are read
+    mine, theirs = _version_key(__version__), _version_key(version)
+    compatible = theirs[:1] == mine[:1] and (mine[0] != 0 or theirs[:2] == mine[:2])
+    if not compatible:
+        raise ValueError(f"run directory {where} was written by pathcl {version}, incompatible with this "
+                         f"pathcl {__version__}; re-run it, or report it with pathcl {version}")
+
+
+def read_config(run_dir: Path) -> dict:
+    """The resolved configuration in ``config.json``, version-checked; FileNotFoundError names the directory."""
+    run_dir = Path(run_dir)
+    path = run_dir / CONFIG
+    if not path.is_file():
+        what = "does not exist" if not run_dir.exists() else f"has no {CONFIG} (not a run directory)"
+        raise FileNotFoundError(f"run directory {run_dir} {what}")
+    outer = read_json(path)
+    if not isinstance(outer, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    check_version(outer, run_dir)
+    # the trainer writes {"config": resolved, "pathcl_version", "git_commit", ...}; hand-made runs may be flat
+    config = dict(outer["config"]) if isinstance(outer.get("config"), dict) else dict(outer)
+    config.setdefault("pathcl_version", outer.get("pathcl_version"))
+    return config
+
+
+def read_metrics_tolerant(run_dir: Path) -> list[dict]:
+    """The lines of ``metrics.jsonl`` (a torn last line of a killed run is dropped)."""
+    path = Path(run_dir) / METRICS
+    if not path.is_file():
+        return []
+    lines = path.read_text().splitlines()
+    rows = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                break  # written while the run was killed: every earlier line is whole
+            raise ValueError(f"{path}: line {i + 1} is not valid JSON") from None
+    return rows
+
+
+def read_evals(run_dir: Path) -> dict[int, dict]:
+    """``eval/update_<N>.json`` files by N, sorted."""
+    folder = Path(run_dir) / EVAL_DIR
+    out: dict[int, dict] = {}
+    if folder.is_dir():
+        for path in folder.iterdir():
+            m = _EVAL_NAME.match(path.name)
+            if m:
+                out[int(m.group(1))] = read_json(path)
+    return dict(sorted(out.items()))
+
+
+def last_update(run_dir: Path) -> int:
+    """The last ``update`` in ``metrics.jsonl`` (0 when there is none), read from the file's tail."""
+    path = Path(run_dir) / METRICS
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 8192))
+            tail = fh.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return 0
+    for line in reversed(tail):
+        try:
+            return int(json.loads(line)["update"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue
+    return 0
+
+
+
+
+
+
+# --- loading ----------------------------------------------------------------------------------------------
+@dataclass
+class RunData:
+    path: Path
+    name: str
+    env: str
+    curriculum: str
+    label: str
+    display: str
+    seed: int
+    config: dict
+    metrics: list[dict]
+    evals: dict[int, dict]
+
+
+def _find_runs(path: Path) -> list[Path]:
+    path = Path(path)
+    if (path / CONFIG).is_file():
+        return [path]
+    if path.is_dir():
+        found = sorted(p for p in path.iterdir() if (p / CONFIG).is_file())
+        if found:
+            return found
+    read_config(path)  # raises FileNotFoundError naming what is missing
+    return []
+
+
+def _label(d: Path, config: dict) -> tuple[str, str]:
+    req = d / REQUEST
+    if req.is_file():
+        r = read_json(req)
+        return str(r.get("label", "")), str(r.get("display", ""))
+    if config.get("label"):
+        return str(config["label"]), ""
+    ov = config.get("overrides") or {}
+    return ",".join(f"{k}={ov[k]}" for k in sorted(ov)), ""
+
+
+def load_run(d: Path) -> RunData:
+    config = read_config(d)
+    for key in ("env", "curriculum"):
+        if key not in config:
+            raise ValueError(f"{d / CONFIG}: missing key {key!r} (not a pathcl run directory?)")
+    label, display = _label(d, config)
+    return RunData(path=d, name=d.name, env=str(config["env"]), curriculum=str(config["curriculum"]), label=label,
+                   display=display, seed=int(config.get("seed", 0)), config=config, metrics=read_metrics_tolerant(d),
+                   evals=read_evals(d))
+
+
+def load_runs(paths: list[str | Path]) -> list[RunData]:
+    """Every run directory among ``paths`` (a run directory, or a sweep root holding run directories)."""
+    if not paths:
+        raise ValueError("no run directories given")
+    seen, runs = set(), []
+    for p in paths:
+        for d in _find_runs(Path(p)):
+            key = d.resolve()
+            if key not in seen:
+                seen.add(key)
+                runs.append(load_run(d))
+    return runs
+
+
+@dataclass
+class Group:
+    env: str
+    curriculum: str
+    label: str
+    name: str
+    runs: list[RunData] = field(default_factory=list)
+
+    @property
+    def key(self) -> str:
+        """``curriculum`` or ``curriculum[label]``: the key of :mod:`pathcl.experiments.paper_numbers`."""
+        return self.curriculum + (f"[{self.label}]" if self.label else "")
+
+
+def group_runs(runs: list[RunData]) -> list[Group]:
+    """Runs grouped by (env, curriculum, label), groups in the paper's column order, runs by seed."""
+    groups: dict[tuple[str, str, str], Group] = {}
+    for r in runs:
+        k = (r.env, r.curriculum, r.label)
+        if k not in groups:
+            name = r.display or DISPLAY.get(r.curriculum, r.curriculum) + (f" [{r.label}]" if r.label else "")
+            groups[k] = Group(r.env, r.curriculum, r.label, name)
+        groups[k].runs.append(r)
+    order = {c: i for i, c in enumerate(_ORDER)}
+    out = sorted(groups.values(), key=lambda g: (g.env, order.get(g.curriculum, len(order)), g.curriculum,
+                                                 g.label != "", g.label))
+    for g in out:
+        g.runs.sort(key=lambda r: (r.seed, r.name))
+    return out
+
+
+# --- per-run values ---------------------------------------------------------------------------------------
+def final_eval(run: RunData, at: int | None = None) -> tuple[int, dict] | None:
+    """(update, eval) at update ``at`` (the largest evaluated update <= at), or the last one."""
+    ups = [u for u in run.evals if at is None or u <= at]
+    return (ups[-1], run.evals[ups[-1]]) if ups else None
+
+
+def task_values(env: str, ev: dict) -> dict[str, float]:
+    """Per-task robustness numbers of one evaluation (maze: solved rate per layout; walker: class return)."""
+    rob = ev.get("robustness") or {}
+    key = _TASK_METRIC.get(env, ("solved_rate",))[0]
+    vals = rob.get(key)
+    if not isinstance(vals, dict):
+        vals = next((v for v in rob.values() if isinstance(v, dict)), {})
+    return {k: float(v) for k, v in vals.items()}
+
+
+def score_values(env: str, ev: dict) -> dict[str, float]:
+    """Per-task scores in [0, 1] for aggregate statistics: solved rate (maze), normalized return (walker)."""
+    rob = ev.get("robustness") or {}
+    if env == "maze":
+        return task_values(env, ev)
+    from pathcl.evaluate.metrics import normalized_return
+
+    if isinstance(rob.get("normalized"), dict):
+        return {k: float(v) for k, v in rob["normalized"].items()}
+    return {k: float(normalized_return(v)) for k, v in task_values(env, ev).items()}
+
+
+def _tasks(groups: list[Group], at: int | None) -> list[str]:
+    tasks: list[str] = []
+    for g in groups:
+        for r in g.runs:
+            fe = final_eval(r, at)
+            if fe is not None:
+                tasks += [t for t in task_values(g.env, fe[1]) if t not in tasks]
+    return tasks
+
+
+# --- tables -----------------------------------------------------------------------------------------------
+Cell = tuple[float, float, int] | None  # mean, s.e., n
+
+
+@dataclass
+class Table:
+    label: str
+    caption: str
+    corner: str
+    rows: list[str]
+    cols: list[str]
+    cells: list[list[Cell]]
+    digits: int = 2
+    bold_axis: int = 1  # 1: best within each row (columns compete); 0: within each column
+    bold_rows: tuple[int, ...] | None = None  # rows where bold applies (None: all)
+
+    def bold(self) -> list[list[bool]]:
+        out = [[False] * len(self.cols) for _ in self.rows]
+        lines = (range(len(self.rows)) if self.bold_axis == 1 else range(len(self.cols)))
+        for i in lines:
+            idx = ([(i, j) for j in range(len(self.cols))] if self.bold_axis == 1
+                   else [(r, i) for r in range(len(self.rows))])
+            if self.bold_axis == 1 and self.bold_rows is not None and i not in self.bold_rows:
+                continue
+            if self.bold_axis == 0 and self.bold_rows is not None:
+                idx = [(r, c) for r, c in idx if r in self.bold_rows]
+            live = [(r, c) for r, c in idx if self.cells[r][c] is not None]
+            if len(live) < 2:
+                continue
+            best = max(live, key=lambda rc: self.cells[rc[0]][rc[1]][0])
+            bm, bse = self.cells[best[0]][best[1]][:2]
+            for r, c in live:
+                out[r][c] = self.cells[r][c][0] >= bm - bse - 1e-12
+        return out
+
+    def fmt(self, cell: Cell) -> str:
+        return "-" if cell is None else f"{cell[0]:.{self.digits}f} ± {cell[1]:.{self.digits}f}"
+
+    def markdown(self) -> str:
+        bold = self.bold()
+        lines = [f"| {self.corner} | " + " | ".join(self.cols) + " |", "|---" * (len(self.cols) + 1) + "|"]
+        for i, row in enumerate(self.rows):
+            cells = [f"**{self.fmt(c)}**" if bold[i][j] else self.fmt(c) for j, c in enumerate(self.cells[i])]
+            lines.append(f"| {row} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def latex(self) -> str:
+        bold = self.bold()
+
+        def tex(cell: Cell, b: bool) -> str:
+            if cell is None:
+                return "--"
+            s = f"{cell[0]:.{self.digits}f} \\pm {cell[1]:.{self.digits}f}"
+            return f"$\\mathbf{{{s}}}$" if b else f"${s}$"
+
+        esc = str.maketrans({"_": r"\_", "%": r"\%", "&": r"\&", "#": r"\#"})
+        caption = self.caption.translate(esc).replace("±", r"$\pm$")
+        lines = ["\\begin{table}[t]", "\\centering", f"\\caption{{{caption}}}",
+                 f"\\label{{{self.label}}}", "\\begin{small}", "\\begin{tabular}{l|" + "c" * len(self.cols) + "}",
+                 "\\toprule", f"{self.corner.translate(esc)} & " + " & ".join(c.translate(esc) for c in self.cols)
+                 + " \\\\", "\\midrule"]
+        for i, row in enumerate(self.rows):
+            if row.startswith("Mean") and (i == 0 or not self.rows[i - 1].startswith("Mean")):
+                lines.append("\\midrule")
+            lines.append(row.translate(esc) + " & " + " & ".join(tex(c, bold[i][j]) for j, c in
+                                                                  enumerate(self.cells[i])) + " \\\\")
+        lines += ["\\bottomrule", "\\end{tabular}", "\\end{small}", "\\end{table}"]
+        return "\n".join(lines)
+
+
+def _cell(values: list[float]) -> Cell:
+    if not values:
+        return None
+    from pathcl.evaluate.metrics import mean_and_se  # scipy: imported when a report is made, not by the CLI
+
+    m, se = mean_and_se(np.asarray(values))
+    return (m, se, len(values))
+
+
+def _seed_matrix(g: Group, tasks: list[str], at: int | None, fn=task_values) -> np.ndarray:
+    """(runs, tasks) per-task values of the group's evaluated runs (NaN where a task is missing)."""
+    rows = []
+    for r in g.runs:
+        fe = final_eval(r, at)
+        if fe is not None:
+            vals = fn(g.env, fe[1])
+            rows.append([vals.get(t, np.nan) for t in tasks])
+    return np.asarray(rows, dtype=np.float64).reshape(len(rows), len(tasks))
+
+
+def robustness_table(groups: list[Group], at: int | None = None) -> Table | None:
+    """Per-task robustness (rows) by group (columns), mean +- s.e. over seeds; two mean rows."""
+    if not groups:
+        return None
+    env = groups[0].env
+    tasks = _tasks(groups, at)
+    if not tasks:
+        return None
+    key, what, digits = _TASK_METRIC.get(env, ("value", "value", 2))
+    mats = [_seed_matrix(g, tasks, at) for g in groups]
+    cells = [[_cell([v for v in m[:, t] if np.isfinite(v)]) if len(m) else None for m in mats]
+             for t in range(len(tasks))]
+    over_tasks, over_seeds = [], []
+    for m in mats:
+        if len(m) == 0 or not np.all(np.isfinite(m)):
+            over_tasks.append(None)
+            over_seeds.append(None)
+            continue
+        over_tasks.append(_cell(list(m.mean(axis=0))))
+        over_seeds.append(_cell(list(m.mean(axis=1))))
+    seeds = sorted({len(m) for m in mats})
+    ups = _eval_updates(groups, at)
+    caption = (f"Robustness test {what} per {'layout' if env == 'maze' else 'class'} at {ups} PPO updates "
+               f"(mean ± standard error over {'/'.join(map(str, seeds))} seeds). Bold: within one standard "
+               f"error of the best mean. 'Mean (tasks)': ± s.e. over tasks, as in the paper; 'Mean (seeds)': "
+               f"± s.e. over seeds.")
+    label = "tab:mg_envwise_solved" if env == "maze" else "tab:bw_envwise_returns" if env == "bipedal" else \
+        f"tab:{env}_robustness"
+    return Table(label, caption, "", tasks + ["Mean (tasks)", "Mean (seeds)"], [g.name for g in groups],
+                 cells + [over_tasks, over_seeds], digits)
+
+
+def _eval_updates(groups: list[Group], at: int | None) -> str:
+    ups = sorted({fe[0] for g in groups for r in g.runs if (fe := final_eval(r, at)) is not None})
+    return "/".join(map(str, ups)) if ups else "?"
+
+
+def generalization_table(groups: list[Group], at: int | None = None) -> Table | None:
+    """Generalization solved rate and test return (rows) by group (columns), mean +- s.e. over seeds."""
+    rows, cells = [], []
+    for key, name in _GEN_METRICS:
+        row = []
+        for g in groups:
+            vals = []
+            for r in g.runs:
+                fe = final_eval(r, at)
+                gen = (fe[1].get("generalization") or {}) if fe else {}
+                if isinstance(gen.get(key), int | float):
+                    vals.append(float(gen[key]))
+            row.append(_cell(vals))
+        if any(c is not None for c in row):
+            rows.append(name)
+            cells.append(row)
+    if not rows:
+        return None
+    env = groups[0].env
+    label = "tab:mg_solved_rates" if env == "maze" else "tab:bw_general_results" if env == "bipedal" else \
+        f"tab:{env}_generalization"
+    caption = (f"Generalization test at {_eval_updates(groups, at)} PPO updates (mean ± standard error over "
+               f"seeds). Bold: within one standard error of the best mean.")
+    return Table(label, caption, "Metric", rows, [g.name for g in groups], cells,
+                 2 if env == "maze" else 2)
+
+
+def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
+    """Mean robustness (mean over tasks) at evaluation points (columns) by group (rows), like the paper's
+    "two-phase validation" table; at most ``max_cols`` evenly spaced points, always the last one."""
+    ups = sorted({u for g in groups for r in g.runs for u in r.evals})
+    if not ups:
+        return None
+    if len(ups) > max_cols:
+        idx = np.unique(np.linspace(0, len(ups) - 1, max_cols).round().astype(int))
+        ups = [ups[i] for i in idx]
+    cells = []
+    for g in groups:
+        row = []
+        for u in ups:
+            vals = [float(np.mean(list(v.values()))) for r in g.runs if u in r.evals
+                    and (v := task_values(g.env, r.evals[u]))]
+            row.append(_cell(vals))
+        cells.append(row)
+    env = groups[0].env
+    what = _TASK_METRIC.get(env, ("", "value", 2))[1]
+    caption = f"Mean robustness {what} over training (mean ± standard error over seeds)."
+    return Table(f"tab:{env}_robustness_over_updates", caption, "Updates", [g.name for g in groups],
+                 [str(u) for u in ups], cells, _TASK_METRIC.get(env, ("", "", 2))[2], bold_axis=0)
+
+
+# --- aggregate statistics ---------------------------------------------------------------------------------
+def reference_group(groups: list[Group]) -> Group | None:
+    """PATH without a label, else the first PATH-family group: the 'X' of P(X > Y)."""
+    for g in groups:
+        if g.curriculum == "path" and not g.label:
+            return g
+    return next((g for g in groups if g.curriculum == "path"), None)
+
+
+def aggregate_stats(groups: list[Group], at: int | None = None, reps: int = 2000) -> list[dict[str, Any]]:
+    """Per group: IQM and mean of all (run, task) scores with 95% stratified-bootstrap CIs; P(PATH > group)."""
+    from pathcl.evaluate.metrics import iqm, probability_of_improvement
+    from pathcl.evaluate.metrics import stratified_bootstrap_ci as _ci
+
+    tasks = _tasks(groups, at)
+    if not tasks:
+        return []
+    mats = {g.name: _seed_matrix(g, tasks, at, score_values) for g in groups}
+    ref = reference_group(groups)
+    out = []
+    for g in groups:
+        m = mats[g.name]
+        if len(m) == 0 or not np.all(np.isfinite(m)):
+            continue
+        row: dict[str, Any] = {"group": g.name, "runs": len(m), "tasks": len(tasks),
+                               "iqm": iqm(m), "iqm_ci": _ci(m, iqm, reps=reps),
+                               "mean": float(np.mean(m)), "mean_ci": _ci(m, lambda s: float(np.mean(s)), reps=reps)}
+        if ref is not None and g is not ref and np.all(np.isfinite(mats[ref.name])) and len(mats[ref.name]):
+            row["poi_ref"] = ref.name
+            row["poi"] = probability_of_improvement(mats[ref.name], m)
+        out.append(row)
+    return out
+
+
+def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
+    ref = next((s["poi_ref"] for s in stats if "poi_ref" in s), None)
+    score = "solved rate" if env == "maze" else "normalized return ([-100, 300] -> [0, 1])"
+    head = f"| Group | Runs | IQM [95% CI] | Mean [95% CI] |{f' P({ref} > group) |' if ref else ''}"
+    lines = [f"Scores: robustness {score} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
+             head, "|---" * (5 if ref else 4) + "|"]
+    for s in stats:
+        poi = f" {s['poi']:.2f} |" if "poi" in s else (" - |" if ref else "")
+        lines.append(f"| {s['group']} | {s['runs']} | {s['iqm']:.3f} [{s['iqm_ci'][0]:.3f}, {s['iqm_ci'][1]:.3f}] "
+                     f"| {s['mean']:.3f} [{s['mean_ci'][0]:.3f}, {s['mean_ci'][1]:.3f}] |{poi}")
+    return "\n".join(lines)
+
+
+# --- the paper's numbers next to ours ---------------------------------------------------------------------
+def paper_comparison(groups: list[Group], at: int | None = None) -> Table | None:
+    """Our robustness table's columns interleaved with the paper's reference values (labelled as such)."""
+    from pathcl.experiments.paper_numbers import PAPER
+
+    env = groups[0].env if groups else None
+    label = {"maze": "tab:mg_envwise_solved", "bipedal": "tab:bw_envwise_returns"}.get(env or "")
+    ours = robustness_table(groups, at)
+    if label is None or ours is None:
+        return None
+    ref = PAPER[label]["values"]
+    cols, cells = [], []
+    rows = [r for r in ours.rows if r != "Mean (seeds)"]
+    for j, g in enumerate(groups):
+        cols.append(f"{g.name} (ours)")
+        cells.append([ours.cells[ours.rows.index(r)][j] for r in rows])
+        if g.key in ref:
+            cols.append(f"{DISPLAY.get(g.curriculum, g.curriculum)} (paper)")
+            paper = ref[g.key]
+            cells.append([(*paper[r.replace(' (tasks)', '')], 5) if r.replace(' (tasks)', '') in paper else None
+                          for r in rows])
+    transposed = [[cells[j][i] for j in range(len(cols))] for i in range(len(rows))]
+    return Table(label + ":vs-paper", f"Ours next to the paper's {label} (reference values, not results).", "",
+                 rows, cols, transposed, ours.digits, bold_rows=())
+
+
+def _mean_robustness_at(g: Group, fraction: float | None) -> Cell:
+    """Mean (over tasks) robustness of each run at ``fraction`` of its budget (None: last eval), over seeds."""
+    vals = []
+    for r in g.runs:
+        at = None if fraction is None else int(round(fraction * int(r.config.get("updates", 0))))
+        fe = final_eval(r, at)
+        if fe is not None and (v := task_values(g.env, fe[1])):
+            vals.append(float(np.mean(list(v.values()))))
+    return _cell(vals)
+
+
+def paper_summaries(groups: list[Group]) -> list[Table]:
+    """Ours next to the paper's one-number tables: generalization (``tab:mg_solved_rates``,
+    ``tab:bw_general_results``), DAG perturbation and the two-phase validation (mean robustness; the paper's
+    update columns are read as fractions of the budget, e.g. 5k of 10k -> half of ours)."""
+    from pathcl.experiments.paper_numbers import PAPER
+
+    if not groups:
+        return []
+    env, out = groups[0].env, []
+    for label, table in PAPER.items():
+        if table["env"] != env or label in ("tab:mg_envwise_solved", "tab:bw_envwise_returns"):
+            continue
+        ref = table["values"]
+        present = [g for g in groups if g.key in ref]
+        if not present or (table["suite"] == "robustness" and not any("[" in g.key for g in present)):
+            continue  # the ablation tables only for sweeps that ran their PATH variants
+        keys = list(next(iter(ref.values())))
+        cols, rows = [], []
+        for k in keys:
+            cols += [f"{k} (ours)", f"{k} (paper)"]
+        for g in present:
+            row: list[Cell] = []
+            for k in keys:
+                if table["suite"] == "generalization":
+                    vals = [float(fe[1]["generalization"][k]) for r in g.runs if (fe := final_eval(r)) is not None
+                            and isinstance((fe[1].get("generalization") or {}).get(k), int | float)]
+                    row.append(_cell(vals))
+                else:
+                    row.append(_mean_robustness_at(g, None if k == "Mean" else int(k) / table["updates"]))
+                row.append((*ref[g.key][k], 5) if k in ref[g.key] else None)
+            rows.append(row)
+        out.append(Table(label + ":vs-paper", f"Ours next to the paper's {label} (reference values, not results).",
+                         "", [g.name for g in present], cols, rows, 3 if label == "tab:mg_solved_rates" else 2,
+                         bold_rows=()))
+    return out
+
+
+# --- the report -------------------------------------------------------------------------------------------
+def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = None, paper: bool = False,
+                 plots: bool = True, reps: int = 2000) -> Path:
+    """Read the run directories in ``paths`` and write ``out/report.md``, ``out/tables.tex``, ``out/*.png``
+    and ``out/summary.json`` (the numbers of every table). Returns the path of ``report.md``.
+
+    Args:
+        at: report the evaluation at this PPO update (the largest one <= at) instead of each run's last.
+        paper: add the paper's published numbers next to ours, labelled as reference values.
+        reps: bootstrap resamples for the confidence intervals (rliable: 2000 or more).
+    """
+    runs = load_runs(list(paths))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    groups = group_runs(runs)
+    envs = sorted({g.env for g in groups})
+    md = ["# pathcl report", "", f"{len(runs)} runs in {len(groups)} groups (env, curriculum, label).", ""]
+    md += ["| Env | Group | Seeds | Updates | Last evaluation |", "|---|---|---|---|---|"]
+    for g in groups:
+        last = [fe[0] for r in g.runs if (fe := final_eval(r, at)) is not None]
+        updates = sorted({int(r.config.get("updates", 0)) for r in g.runs})
+        md.append(f"| {g.env} | {g.name} | {', '.join(str(r.seed) for r in g.runs)} | "
+                  f"{'/'.join(map(str, updates))} | {'/'.join(map(str, sorted(set(last)))) or 'none'} |")
+    md.append("")
+    tex, summary = [], {"groups": [], "tables": {}, "aggregate": {}}
+    for g in groups:
+        summary["groups"].append({"env": g.env, "curriculum": g.curriculum, "label": g.label, "name": g.name,
+                                  "runs": [r.name for r in g.runs]})
+    for env in envs:
+        eg = [g for g in groups if g.env == env]
+        md += [f"## {env}", ""]
+        for title, table in (("Robustness", robustness_table(eg, at)),
+                             ("Generalization", generalization_table(eg, at)),
+                             ("Robustness over training", over_updates_table(eg))):
+            if table is None:
+                continue
+            md += [f"### {title}", "", table.caption, "", table.markdown(), ""]
+            tex.append(table.latex())
+            summary["tables"][table.label] = _table_json(table)
+        stats = aggregate_stats(eg, at, reps)
+        if stats:
+            md += ["### Aggregate robustness statistics (rliable)", "", _stats_markdown(stats, env), ""]
+            summary["aggregate"][env] = stats
+        if plots:
+            from pathcl.experiments import plots as P
+
+            pngs = P.all_plots(eg, stats, out, env)
+            if pngs:
+                md += ["### Plots", ""] + [f"![{name}]({png.name})" for name, png in pngs] + [""]
+        if paper:
+            tables = [t for t in [paper_comparison(eg, at), *paper_summaries(eg)] if t is not None]
+            if tables:
+                md += ["### Reference values from the paper (not results of these runs)", ""]
+                for t in tables:
+                    md += [t.caption, "", t.markdown(), ""]
+    missing = [r.name for r in runs if not r.evals]
+    if missing:
+        md += ["Runs without evaluations (left out of the tables): " + ", ".join(missing), ""]
+    (out / "report.md").write_text("\n".join(md))
+    (out / "tables.tex").write_text("% written by pathcl report; needs \\usepackage{booktabs}\n\n"
+                                    + "\n\n".join(tex) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True, default=float) + "\n")
+    return out / "report.md"
+
+
+def _table_json(t: Table) -> dict[str, Any]:
+    return {"rows": t.rows, "cols": t.cols, "caption": t.caption,
+            "cells": [[None if c is None else {"mean": c[0], "se": c[1], "n": c[2]} for c in row] for row in t.cells],
+            "bold": t.bold()}
+
+
+# --- command line (wired into pathcl.cli by the lead) -------------------------------------------------------
+def add_report_arguments(parser: Any) -> None:
+    """``pathcl report RUN_DIR... --out DIR [--at-update N] [--paper] [--no-plots]``"""
+    parser.add_argument("run_dirs", nargs="+", help="run directories, or sweep roots holding them")
+    parser.add_argument("--out", required=True, help="where report.md, tables.tex and the PNGs go")
+    parser.add_argument("--at-update", type=int, default=None,
+                        help="use the evaluation at this PPO update (largest <= it); default: each run's last")
+    parser.add_argument("--paper", action="store_true",
+                        help="add the paper's published numbers next to ours, labelled as reference values")
+    parser.add_argument("--no-plots", action="store_true", help="tables only")
+
+
+def report_main(args: Any) -> int:
+    path = write_report(args.run_dirs, args.out, at=args.at_update, paper=args.paper, plots=not args.no_plots)
+    print(path)
+    return 0

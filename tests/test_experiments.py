@@ -1,0 +1,515 @@
+"""Sweeps (grid, schema, local and Ray backends, locking, resume), reports (against hand computations),
+presets, and one real end-to-end tiny sweep with the maze trainer."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from pathcl.experiments import presets, report, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+LAYOUTS = ("NineRooms", "Maze", "Labyrinth")
+
+
+# --- a stub with train_run's signature and run-directory contract ---------------------------------------
+def stub_train_run(env, curriculum, updates, seed, out, preset="cpu", overrides=None, resume=False,
+                   eval_interval=None, progress=True):
+    """Writes config.json / metrics.jsonl / eval/update_<N>.json / ckpt/ like the real trainer, fast.
+
+    Refuses a non-empty directory unless resuming, like pathcl.train.rundir.RunDir.open. Values depend on
+    (seed, curriculum, update) only, so a resumed run equals an uninterrupted one. ``STUB_CRASH_AT=<u>``
+    kills the process (os._exit) at update u of a fresh run; ``overrides={"fail": True}`` raises.
+    """
+    out = Path(out)
+    overrides = dict(overrides or {})
+    if overrides.get("fail"):
+        raise ValueError("stub: asked to fail")
+    ckpt = out / "ckpt" / "state.json"
+    if resume:
+        start = json.loads(ckpt.read_text())["update"]
+    else:
+        if out.exists() and any(out.iterdir()):
+            raise FileExistsError(f"run directory {out} already exists and is not empty")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "ckpt").mkdir()
+        (out / "eval").mkdir()
+        start = 0
+    config = {"env": env, "curriculum": curriculum, "seed": seed, "updates": updates, "preset": preset,
+              "curriculum_hparams": overrides}
+    (out / "config.json").write_text(json.dumps({"config": config, "pathcl_version": "0.1.0"}))
+    every = eval_interval or updates
+    for u in range(start + 1, updates + 1):
+        if os.environ.get("STUB_CRASH_AT") == str(u) and not resume:
+            os._exit(3)
+        r = np.random.default_rng([seed, zlib.crc32(curriculum.encode()), u])
+        with open(out / "metrics.jsonl", "a") as fh:
+            fh.write(json.dumps({"update": u, "env_steps": 100 * u, "mean_return": float(r.random()),
+                                 "level_blocks": float(u), "level_shortest_path": float(5 * r.random())}) + "\n")
+        if u % every == 0 or u == updates:
+            rates = {name: float(r.random()) for name in LAYOUTS}
+            (out / "eval" / f"update_{u}.json").write_text(json.dumps({
+                "update": u, "env": env,
+                "robustness": {"solved_rate": rates, "mean_solved_rate": float(np.mean(list(rates.values())))},
+                "generalization": {"solved_rate": float(r.random()), "mean_return": float(r.random())}}))
+        ckpt.write_text(json.dumps({"update": u}))
+        print(f"stub update {u}/{updates}", flush=True)
+    return out
+
+
+def stub_train_run_from(env, curriculum, updates, seed, out, preset="cpu", overrides=None, resume=False,
+                        eval_interval=None, progress=True, init_from=None):
+    """The stub, plus ``init_from`` (a dependent run): records where it started from in ``started_from.json``."""
+    out = stub_train_run(env, curriculum, updates, seed, out, preset, overrides, resume, eval_interval, progress)
+    if init_from is not None:
+        parent = Path(init_from["run_dir"])
+        assert (parent / "done.json").is_file()  # the parent finished before the dependent run started
+        (out / "started_from.json").write_text(json.dumps({"run": parent.name, "update": init_from["update"]}))
+    return out
+
+
+def _cfg(tmp_path: Path, **extra) -> sweep.SweepConfig:
+    data = {"sweep": {"name": "t", "env": "maze", "curricula": ["dr", "path"], "seeds": 2, "updates": 6,
+                      "eval_interval": 3, "run_fn": "test_experiments:stub_train_run", **extra.pop("sweep", {})},
+            **extra}
+    return sweep.parse_config(data, "test")
+
+
+def _tree(root: Path) -> dict[str, str]:
+    """Relative path -> content of every trainer/report file (no logs, locks or wall-clock files)."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and p.name not in ("log.txt", "done.json") and not p.name.startswith("sweep-"):
+            out[str(p.relative_to(root))] = p.read_text() if p.suffix in (".json", ".jsonl", ".md", ".tex") else ""
+    return out
+
+
+# --- config schema ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("patch, message", [
+    ({"sweeps": {}}, "unknown key(s) sweeps in the top level; allowed: overrides, sweep, trainer, variant"),
+    ({"sweep": {"curriculum": "dr"}}, "unknown key(s) curriculum in [sweep]; allowed: cpus_per_run, curricula"),
+    ({"sweep": {"curricula": ["dr", "nope"]}}, "unknown curricula 'nope'; allowed: path, path-random"),
+    ({"sweep": {"env": "atari"}}, "unknown env 'atari'; allowed: maze, bipedal"),
+    ({"sweep": {"seeds": [0, 0]}}, "seeds lists a seed twice"),
+    ({"sweep": {"updates": 0}}, "updates must be an integer >= 1"),
+    ({"sweep": {"preset": "gpu"}}, "unknown preset 'gpu'; allowed: paper, cpu"),
+    ({"sweep": {"run_fn": "no colon"}}, "run_fn must be 'module:function'"),
+    ({"variant": [{"label": "a b"}]}, "label must be '' or a word"),
+    ({"variant": [{"label": "x", "color": 1}]}, "unknown key(s) color in [[variant]] #1"),
+    ({"variant": [{"label": "x"}, {"label": "x"}]}, "give run(s) maze-dr-x-s0"),
+    ({"overrides": {"nested": {"a": {"b": 1}}}}, "[overrides].nested.a must be a number"),
+])
+def test_bad_config_is_one_clear_error(tmp_path, patch, message):
+    data = {"sweep": {"env": "maze", "curricula": ["dr", "path"], "seeds": 2, "updates": 4}}
+    for k, v in patch.items():
+        data[k] = {**data[k], **v} if k == "sweep" else v
+    with pytest.raises(ValueError) as err:
+        sweep.expand(sweep.parse_config(data, "bad.toml"))
+    assert message in str(err.value)
+    assert str(err.value).startswith("sweep config bad.toml") or "give run(s)" in message
+
+
+def test_load_config_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        sweep.load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sweep\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        sweep.load_config(bad)
+
+
+def test_grid_expansion_names_overrides_and_variants():
+    cfg = sweep.parse_config({
+        "sweep": {"env": "maze", "curricula": ["dr", "path"], "seeds": [3, 5], "updates": 10},
+        "overrides": {"eps_p": 25},
+        "variant": [{"label": ""}, {"label": "es-none", "curricula": ["path"], "updates": 4,
+                                    "overrides": {"eps_es": "none"}}]}, "t")
+    specs = {s.name: s for s in sweep.expand(cfg)}
+    assert sorted(specs) == ["maze-dr-s3", "maze-dr-s5", "maze-path-es-none-s3", "maze-path-es-none-s5",
+                             "maze-path-s3", "maze-path-s5"]
+    s = specs["maze-path-es-none-s5"]
+    assert (s.overrides, s.updates, s.seed, s.label) == ({"eps_p": 25, "eps_es": None}, 4, 5, "es-none")
+    assert specs["maze-dr-s3"].overrides == {"eps_p": 25} and specs["maze-dr-s3"].updates == 10
+
+
+def test_example_tiny_toml_parses():
+    cfg = sweep.load_config(ROOT / "examples" / "sweeps" / "tiny.toml")
+    assert len(sweep.expand(cfg)) == 4 and cfg.run_fn == sweep.DEFAULT_RUN_FN
+
+
+# --- the sweep machinery, with the stub -----------------------------------------------------------------------
+def test_local_sweep_runs_skips_and_reports_failures(tmp_path):
+    cfg = _cfg(tmp_path, variant=[{"label": ""}, {"label": "bad", "curricula": ["path"], "overrides": {"fail": True},
+                                                  "display": "PATH (broken)"}])
+    out = sweep.run_sweep(cfg, tmp_path / "root", stream=None)
+    status = {o.name: o.status for o in out}
+    assert status == {"maze-dr-s0": "done", "maze-dr-s1": "done", "maze-path-s0": "done", "maze-path-s1": "done",
+                      "maze-path-bad-s0": "failed", "maze-path-bad-s1": "failed"}
+    bad = next(o for o in out if o.name == "maze-path-bad-s0")
+    assert bad.error == "ValueError: stub: asked to fail"
+    assert "stub: asked to fail" in Path(bad.log).read_text()  # failed before its directory existed
+    assert not (tmp_path / "root" / "maze-path-bad-s0").exists()
+    run = tmp_path / "root" / "maze-dr-s1"
+    assert {p.name for p in run.iterdir()} >= {"config.json", "metrics.jsonl", "eval", "ckpt", "log.txt",
+                                              "run.json", "done.json"}
+    log = (run / "log.txt").read_text()
+    assert "stub update 6/6" in log and "maze-dr-s1 done" in log
+    assert not list((tmp_path / "root").glob("*.lock"))
+    before = _tree(tmp_path / "root")
+    again = sweep.run_sweep(_cfg(tmp_path), tmp_path / "root", stream=None)
+    assert [o.status for o in again] == ["skipped"] * 4
+    assert _tree(tmp_path / "root") == before
+
+
+def test_killed_run_resumes_from_its_checkpoint(tmp_path, monkeypatch):
+    monkeypatch.setenv("STUB_CRASH_AT", "4")
+    cfg = _cfg(tmp_path, sweep={"curricula": ["dr"], "seeds": [0]})
+    out = sweep.run_sweep(cfg, tmp_path / "root", stream=None)
+    assert out[0].status == "failed" and "exit code 3" in out[0].error
+    run = tmp_path / "root" / "maze-dr-s0"
+    assert [json.loads(x)["update"] for x in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3]
+    assert [p.state for p in sweep.plan(cfg, tmp_path / "root")] == ["resume"]
+    monkeypatch.delenv("STUB_CRASH_AT")
+    assert sweep.run_sweep(cfg, tmp_path / "root", stream=None)[0].status == "done"
+    assert [json.loads(x)["update"] for x in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3, 4, 5, 6]
+    assert "resumed" in (run / "log.txt").read_text()
+    # the resumed run equals an uninterrupted one
+    stub_train_run("maze", "dr", 6, 0, tmp_path / "ref", eval_interval=3)
+    assert (run / "eval" / "update_6.json").read_text() == (tmp_path / "ref" / "eval" / "update_6.json").read_text()
+
+
+def test_a_longer_budget_extends_finished_runs(tmp_path):
+    cfg = _cfg(tmp_path, sweep={"curricula": ["path"], "seeds": [1], "updates": 3})
+    sweep.run_sweep(cfg, tmp_path / "root", stream=None)
+    longer = _cfg(tmp_path, sweep={"curricula": ["path"], "seeds": [1], "updates": 6})
+    assert [(p.state, p.at) for p in sweep.plan(longer, tmp_path / "root")] == [("resume", 3)]
+    assert sweep.run_sweep(longer, tmp_path / "root", stream=None)[0].status == "done"
+    assert sorted(report.read_evals(tmp_path / "root" / "maze-path-s1")) == [3, 6]
+
+
+def test_locks_keep_two_sweeps_apart_and_stale_locks_are_broken(tmp_path):
+    root = tmp_path / "root"
+    root.mkdir()
+    cfg = _cfg(tmp_path, sweep={"curricula": ["dr"], "seeds": [0, 1]})
+    held = sweep.RunLock(root / "maze-dr-s0.lock")
+    assert held.acquire()  # a live holder: this very process
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (root / "maze-dr-s1.lock").write_text(json.dumps({"host": os.uname().nodename, "pid": dead.pid}))
+    out = {o.name: o for o in sweep.run_sweep(cfg, root, stream=None)}
+    assert out["maze-dr-s0"].status == "locked" and f"pid {os.getpid()}" in out["maze-dr-s0"].error
+    assert not (root / "maze-dr-s0").exists()
+    assert out["maze-dr-s1"].status == "done"  # the stale lock was broken
+    assert not (root / "maze-dr-s1.lock").exists() and (root / "maze-dr-s0.lock").exists()
+    assert sweep.summarize(list(out.values()), root, stream=open(os.devnull, "w")) == 1
+    held.release()
+    assert not (root / "maze-dr-s0.lock").exists()
+
+
+def test_dependent_runs_start_from_their_parent_or_are_blocked(tmp_path):
+    variants = [{"label": "", "curricula": ["path"]},
+                {"label": "from-path", "curricula": ["path-random"], "init_from": {"curriculum": "path", "update": 3}},
+                {"label": "bad", "curricula": ["path"], "overrides": {"fail": True}},
+                {"label": "from-bad", "curricula": ["path-random"],
+                 "init_from": {"curriculum": "path", "label": "bad", "update": 3}}]
+    cfg = _cfg(tmp_path, sweep={"curricula": ["path", "path-random"], "seeds": [0],
+                                "run_fn": "test_experiments:stub_train_run_from"}, variant=variants)
+    out = {o.name: o for o in sweep.run_sweep(cfg, tmp_path / "root", stream=None)}
+    assert {k: o.status for k, o in out.items()} == {"maze-path-s0": "done", "maze-path-random-from-path-s0": "done",
+                                                     "maze-path-bad-s0": "failed",
+                                                     "maze-path-random-from-bad-s0": "blocked"}
+    started = json.loads((tmp_path / "root" / "maze-path-random-from-path-s0" / "started_from.json").read_text())
+    assert started == {"run": "maze-path-s0", "update": 3}
+    assert "parent run maze-path-bad-s0" in out["maze-path-random-from-bad-s0"].error
+    no_init = _cfg(tmp_path, variant=variants[:2], sweep={"curricula": ["path", "path-random"]})
+    with pytest.raises(ValueError, match="lacks parameter.*init_from"):
+        sweep.run_sweep(no_init, tmp_path / "other", stream=None)
+
+
+def test_conflicting_or_incompatible_run_dirs_are_refused_untouched(tmp_path):
+    root = tmp_path / "root"
+    cfg = _cfg(tmp_path, sweep={"curricula": ["dr"], "seeds": [0]})
+    sweep.run_sweep(cfg, root, stream=None)
+    before = _tree(root)
+    other = _cfg(tmp_path, sweep={"curricula": ["dr"], "seeds": [0]}, overrides={"eps_p": 3})
+    with pytest.raises(ValueError, match=r"holds another configuration \(overrides: \{\} there"):
+        sweep.run_sweep(other, root, stream=None)
+    config = root / "maze-dr-s0" / "config.json"
+    config.write_text(config.read_text().replace('"0.1.0"', '"7.2.0"'))
+    with pytest.raises(ValueError, match="written by pathcl 7.2.0, incompatible"):
+        sweep.run_sweep(cfg, root, stream=None)
+    with pytest.raises(ValueError, match="written by pathcl 7.2.0, incompatible"):
+        report.write_report([root], tmp_path / "rep")
+    assert {k: v for k, v in _tree(root).items() if "config.json" not in k} == \
+        {k: v for k, v in before.items() if "config.json" not in k}
+    assert not (tmp_path / "rep").exists() or not any((tmp_path / "rep").iterdir())
+
+
+def test_dry_run_writes_nothing_and_cli_functions(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    sweep.add_sweep_arguments(parser)
+    toml = tmp_path / "s.toml"
+    toml.write_text('[sweep]\nenv = "maze"\ncurricula = ["dr"]\nseeds = 2\nupdates = 2\n'
+                    'run_fn = "test_experiments:stub_train_run"\n')
+    args = parser.parse_args([str(toml), "--out", str(tmp_path / "root"), "--dry-run"])
+    assert sweep.sweep_main(args) == 0
+    assert not (tmp_path / "root").exists()
+    assert "maze-dr-s1" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="unknown sweep preset 'mian'; allowed: main, components"):
+        sweep.sweep_main(parser.parse_args(["--preset", "mian", "--out", str(tmp_path / "r")]))
+    with pytest.raises(ValueError, match="either a sweep config file or --preset"):
+        sweep.sweep_main(parser.parse_args(["--out", str(tmp_path / "r")]))
+    with pytest.raises(ValueError, match="--address is only for --backend ray"):
+        sweep.sweep_main(parser.parse_args([str(toml), "--out", str(tmp_path / "r"), "--address", "x:1"]))
+    assert not (tmp_path / "r").exists()
+
+
+def test_unreachable_ray_address_is_one_error(tmp_path):
+    pytest.importorskip("ray")
+    with pytest.raises(ValueError, match="cannot reach the Ray cluster at 127.0.0.1:1"):
+        sweep.run_sweep(_cfg(tmp_path), tmp_path / "root", backend="ray", address="127.0.0.1:1", stream=None)
+    assert not (tmp_path / "root").exists()
+
+
+def test_ray_backend_gives_the_same_runs_and_report(tmp_path):
+    pytest.importorskip("ray")
+    cfg = _cfg(tmp_path)
+    local = sweep.run_sweep(cfg, tmp_path / "local", stream=None)
+    remote = sweep.run_sweep(cfg, tmp_path / "ray", backend="ray", workers=2, stream=None)
+    assert [o.status for o in local] == [o.status for o in remote] == ["done"] * 4
+    assert _tree(tmp_path / "local") == _tree(tmp_path / "ray")
+    report.write_report([tmp_path / "local"], tmp_path / "rep-local", reps=200, plots=False)
+    report.write_report([tmp_path / "ray"], tmp_path / "rep-ray", reps=200, plots=False)
+    for name in ("report.md", "tables.tex", "summary.json"):
+        assert (tmp_path / "rep-local" / name).read_text() == (tmp_path / "rep-ray" / name).read_text()
+
+
+# --- reports against hand computations ------------------------------------------------------------------------
+def _fixture_run(root: Path, name: str, env: str, curriculum: str, seed: int, tasks: dict[str, float],
+                 label: str = "", gen: dict | None = None, update: int = 10, metrics: list | None = None) -> None:
+    d = root / name
+    (d / "eval").mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({"config": {"env": env, "curriculum": curriculum, "seed": seed,
+                                                          "updates": update}, "pathcl_version": "0.1.0"}))
+    if label:
+        (d / "run.json").write_text(json.dumps({"label": label, "display": ""}))
+    key = "solved_rate" if env == "maze" else "mean_return"
+    (d / "eval" / f"update_{update}.json").write_text(json.dumps(
+        {"update": update, "env": env, "robustness": {key: tasks}, "generalization": gen or {}}))
+    (d / "metrics.jsonl").write_text("".join(json.dumps(m) + "\n" for m in (metrics or [])))
+
+
+MAZE = {  # (curriculum, label) -> per seed, per task solved rates
+    ("dr", ""): [[0.2, 0.5, 1.0], [0.4, 0.1, 0.9], [0.3, 0.3, 0.8]],
+    ("path", ""): [[0.9, 1.0, 1.0], [0.7, 0.8, 1.0], [1.0, 0.6, 0.9]],
+    ("path", "es0.5"): [[0.5, 0.5, 0.5], [0.6, 0.6, 0.6], [0.7, 0.7, 0.7]],
+}
+
+
+def _maze_fixture(root: Path) -> None:
+    for (cur, label), rows in MAZE.items():
+        for seed, row in enumerate(rows):
+            name = f"maze-{cur}{'-' + label if label else ''}-s{seed}"
+            _fixture_run(root, name, "maze", cur, seed, dict(zip(LAYOUTS, row, strict=True)), label,
+                         gen={"solved_rate": 0.9 + 0.01 * seed, "mean_return": 0.5},
+                         metrics=[{"update": u, "mean_return": 0.1 * u, "level_blocks": u + seed,
+                                   "level_shortest_path": 2.0} for u in (5, 10)])
+
+
+def test_report_numbers_equal_a_hand_computation(tmp_path):
+    _maze_fixture(tmp_path / "runs")
+    md = report.write_report([tmp_path / "runs"], tmp_path / "rep", reps=500)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    table = summary["tables"]["tab:mg_envwise_solved"]
+    assert table["cols"] == ["DR", "PATH", "PATH [es0.5]"]
+    assert table["rows"] == [*LAYOUTS, "Mean (tasks)", "Mean (seeds)"]
+    for j, key in enumerate(MAZE):
+        x = np.array(MAZE[key])
+        for t in range(3):
+            cell = table["cells"][t][j]
+            assert cell["mean"] == pytest.approx(x[:, t].mean())
+            assert cell["se"] == pytest.approx(x[:, t].std(ddof=1) / np.sqrt(3))
+        per_task = x.mean(axis=0)  # the paper's mean row: s.e. over tasks
+        assert table["cells"][3][j]["mean"] == pytest.approx(per_task.mean())
+        assert table["cells"][3][j]["se"] == pytest.approx(per_task.std(ddof=1) / np.sqrt(3))
+        per_seed = x.mean(axis=1)
+        assert table["cells"][4][j]["se"] == pytest.approx(per_seed.std(ddof=1) / np.sqrt(3))
+    # bold: within one s.e. of the best mean (NineRooms: PATH 0.867 +- 0.088 is best; 0.6 and 0.3 are not)
+    assert table["bold"][0] == [False, True, False]
+    # Maze layout: PATH 0.8 +- 0.115 best; DR 0.3 no; es0.5 0.6 no (0.6 < 0.8 - 0.115)
+    assert table["bold"][1] == [False, True, False]
+    agg = {s["group"]: s for s in summary["aggregate"]["maze"]}
+    for key, name in zip(MAZE, ["DR", "PATH", "PATH [es0.5]"], strict=True):
+        x = np.array(MAZE[key])
+        assert agg[name]["iqm"] == pytest.approx(stats.trim_mean(x.ravel(), 0.25))
+        assert agg[name]["mean"] == pytest.approx(x.mean())
+        lo, hi = agg[name]["iqm_ci"]
+        assert lo <= agg[name]["iqm"] <= hi
+    dr, path = np.array(MAZE[("dr", "")]), np.array(MAZE[("path", "")])
+    hand = np.mean([np.mean([[float(a > b) + 0.5 * float(a == b) for b in dr[:, t]] for a in path[:, t]])
+                    for t in range(3)])
+    assert agg["DR"]["poi"] == pytest.approx(hand) and agg["DR"]["poi_ref"] == "PATH"
+    gen = summary["tables"]["tab:mg_solved_rates"]
+    assert gen["cells"][0][0]["mean"] == pytest.approx(0.91) and gen["cells"][0][0]["se"] == pytest.approx(
+        np.std([0.9, 0.91, 0.92], ddof=1) / np.sqrt(3))
+    text = md.read_text()
+    assert "| NineRooms | 0.30 ± 0.06 | **0.87 ± 0.09** | 0.60 ± 0.06 |" in text
+    assert "paper" not in text.lower().replace("as in the paper", "")
+    tex = (tmp_path / "rep" / "tables.tex").read_text()
+    assert r"$\mathbf{0.87 \pm 0.09}$" in tex and r"\label{tab:mg_envwise_solved}" in tex
+    for png in ("maze_robustness.png", "maze_training.png", "maze_aggregate.png"):
+        assert (tmp_path / "rep" / png).stat().st_size > 1000
+    assert not (tmp_path / "rep" / "maze_radar.png").exists()  # walker only
+    with_paper = report.write_report([tmp_path / "runs"], tmp_path / "rep2", reps=100, paper=True, plots=False)
+    assert "| NineRooms | 0.30 ± 0.06 | 1.00 ± 0.00 | 0.87 ± 0.09 | 1.00 ± 0.00 |" in with_paper.read_text()
+    assert "Reference values from the paper (not results of these runs)" in with_paper.read_text()
+
+
+def test_walker_report_uses_class_returns_normalized_scores_and_radar(tmp_path):
+    classes = ("Basic", "PitGap")
+    for cur, base in (("accel", 100.0), ("path", 200.0)):
+        for seed in range(2):
+            params = [[1.0, 2.0, 1.0, 0.5, 3.0], [9.0, 9.0, 4.0, 4.0, 8.0]]
+            _fixture_run(tmp_path / "runs", f"bipedal-{cur}-s{seed}", "bipedal", cur, seed,
+                         {c: base + 10 * i + seed for i, c in enumerate(classes)},
+                         gen={"mean_return": base / 10, "solved_rate": 0.1, "solved": [True, False], "params": params},
+                         metrics=[{"update": 10, "level_pit_gap_mean": 1.0 + seed, "mean_return": 5.0}])
+    report.write_report([tmp_path / "runs"], tmp_path / "rep", reps=200)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    t = summary["tables"]["tab:bw_envwise_returns"]
+    assert t["rows"][:2] == list(classes) and t["cells"][0][1]["mean"] == pytest.approx(200.5)
+    agg = {s["group"]: s for s in summary["aggregate"]["bipedal"]}
+    assert agg["PATH"]["mean"] == pytest.approx(np.mean([(v + 100) / 400 for v in (200, 210, 201, 211)]))
+    assert agg["ACCEL"]["poi"] == pytest.approx(1.0)
+    for png in ("bipedal_radar.png", "bipedal_training.png", "bipedal_robustness.png"):
+        assert (tmp_path / "rep" / png).exists()
+
+
+def test_report_errors_name_the_problem(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        report.write_report([tmp_path / "nope"], tmp_path / "rep")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="has no config.json"):
+        report.write_report([tmp_path / "empty"], tmp_path / "rep")
+    parser = argparse.ArgumentParser()
+    report.add_report_arguments(parser)
+    _maze_fixture(tmp_path / "runs")
+    assert report.report_main(parser.parse_args([str(tmp_path / "runs"), "--out", str(tmp_path / "r"),
+                                                 "--no-plots"])) == 0
+
+
+# --- presets --------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("scale", presets.SCALES)
+def test_presets_parse_and_have_the_paper_structure(scale):
+    n = {}
+    for name in presets.SWEEP_PRESETS:
+        specs = sweep.expand(sweep.parse_config(presets.sweep_preset(name, scale, "maze"), name))
+        n[name] = specs
+    full = 20_000 if scale == "paper" else presets.CPU_UPDATES
+    assert len(n["main"]) == 20 and {s.updates for s in n["main"]} == {full}
+    assert {s.curriculum for s in n["main"]} == {"dr", "plr", "accel", "path"}
+    assert len(n["components"]) == 15
+    assert len(n["early-stop"]) == 25
+    es = {s.label: s.overrides for s in n["early-stop"] if s.seed == 0}
+    assert es["esnone-p25"]["eps_es"] is None and es["es0.7-p38"]["eps_p"] == 38
+    assert es["es0.5-p25"]["switch_check_interval"] == int(full * 0.4)
+    pert = {s.label: s for s in n["perturbation"] if s.seed == 0 and s.curriculum == "path"}
+    assert {s.trainer.get("p_perturb") for s in pert.values()} == {None, 0.1, 0.3, 0.5}
+    assert {s.updates for s in n["perturbation"]} == {full // 2}
+    assert all(s.overrides["switch_check_interval"] == full // 4 for s in pert.values())
+    short = n["short-horizon"]
+    assert len(short) == 30 and {s.updates for s in short} == {full // 2}
+    assert all(s.eval_interval <= full // 4 and (full // 2) % s.eval_interval == 0 for s in short)
+
+
+def test_walker_components_leaves_out_the_dependent_run_without_init_from():
+    cfg = presets.sweep_preset("components", "paper", "bipedal", run_fn="test_experiments:stub_train_run")
+    specs = sweep.expand(sweep.parse_config(cfg, "components"))
+    assert {s.curriculum for s in specs} == {"path", "path-active"}
+    assert presets.NOTES and "left out" in presets.NOTES[0]
+
+
+# --- end to end with the real maze trainer --------------------------------------------------------------------
+def _real_run_fn():
+    try:
+        from pathcl.commands import train_run
+    except ImportError:
+        return None
+    return train_run
+
+
+@pytest.mark.skipif(_real_run_fn() is None, reason="pathcl.commands.train_run is not in the tree yet")
+@pytest.mark.parametrize("table, key, message", [
+    ("overrides", "eps_ess", "unknown hyperparameter(s) eps_ess for curriculum 'dr'"),
+    ("trainer", "log_intervall", "unknown TrainConfig field(s) ['log_intervall']"),
+])
+def test_real_run_settings_are_checked_before_anything_runs(tmp_path, table, key, message):
+    data = _toml(ROOT / "examples" / "sweeps" / "tiny.toml")
+    data[table] = {key: 1}
+    with pytest.raises(ValueError, match=r"sweep tiny, run maze-dr-s0: .*" + re.escape(message)):
+        sweep.run_sweep(sweep.parse_config(data, "tiny.toml"), tmp_path / "root", stream=None)
+    assert not (tmp_path / "root").exists()
+
+
+@pytest.mark.skipif(_real_run_fn() is None, reason="pathcl.commands.train_run is not in the tree yet")
+def test_real_tiny_sweep_end_to_end_and_resume(tmp_path):
+    real_tiny_sweep(tmp_path, sweep.DEFAULT_RUN_FN)
+
+
+def real_tiny_sweep(tmp_path: Path, run_fn: str) -> None:
+    """examples/sweeps/tiny.toml with the real trainer: one run stopped half way ("killed"), then the whole
+    sweep (which resumes it from its checkpoint), a re-run that skips everything, and the report."""
+    data = _toml(ROOT / "examples" / "sweeps" / "tiny.toml")
+    data["sweep"]["run_fn"] = run_fn
+    cfg = sweep.parse_config(data, "tiny.toml")
+    root = tmp_path / "root"
+    half = sweep.parse_config({**data, "sweep": {**data["sweep"], "curricula": ["path"], "seeds": [1],
+                                                  "updates": cfg.updates // 2}}, "half")
+    assert [o.status for o in sweep.run_sweep(half, root, stream=None)] == ["done"]
+    states = {p.spec.name: (p.state, p.at) for p in sweep.plan(cfg, root)}
+    assert states == {"maze-dr-s0": ("new", 0), "maze-dr-s1": ("new", 0), "maze-path-s0": ("new", 0),
+                      "maze-path-s1": ("resume", cfg.updates // 2)}
+    outcomes = sweep.run_sweep(cfg, root, stream=None)
+    assert [o.status for o in outcomes] == ["done"] * 4, [(o.name, o.error) for o in outcomes]
+    for s in sweep.expand(cfg):
+        d = root / s.name
+        ups = [row["update"] for row in report.read_metrics_tolerant(d)]
+        assert ups == sorted(set(ups)) and ups[-1] == cfg.updates, ups
+        assert cfg.updates in report.read_evals(d)
+        assert f"{s.name} done" in (d / "log.txt").read_text()
+    assert "resumed" in (root / "maze-path-s1" / "log.txt").read_text()
+    assert [o.status for o in sweep.run_sweep(cfg, root, stream=None)] == ["skipped"] * 4
+    md = report.write_report([root], tmp_path / "rep", reps=200)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    table = summary["tables"]["tab:mg_envwise_solved"]
+    assert table["cols"] == ["DR", "PATH"] and len(table["rows"]) == 12  # 10 layouts + 2 mean rows
+    assert all(c["n"] == 2 for row in table["cells"][:10] for c in row)  # 2 seeds per layout
+    assert "### Generalization" in md.read_text()
+
+
+def _toml(path: Path) -> dict:
+    import tomllib
+
+    return tomllib.loads(path.read_text())
+
+
+def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
+    _maze_fixture(tmp_path / "root")
+    parser = argparse.ArgumentParser()
+    presets.add_reproduce_arguments(parser)
+    args = parser.parse_args(["--env", "maze", "--scale", "cpu", "--out", str(tmp_path / "root"), "--report-only"])
+    assert presets.reproduce_main(args) == 0
+    out = capsys.readouterr().out
+    assert "| NineRooms | 0.30 ± 0.06 | 1.00 ± 0.00 | 0.87 ± 0.09 | 1.00 ± 0.00 |" in out
+    assert "| DR | 0.910 ± 0.006 | 0.950 ± 0.000 |" in out  # generalization, tab:mg_solved_rates
+    assert (tmp_path / "root" / "report" / "report.md").exists()
