@@ -94,6 +94,17 @@ def _add_demo(sub) -> None:
     demo.add_argument("--seed", type=_nonneg_int, default=0)
 
 
+def _add_experiments(sub) -> None:
+    from pathcl.experiments.presets import add_reproduce_arguments
+    from pathcl.experiments.report import add_report_arguments
+    from pathcl.experiments.sweep import add_sweep_arguments
+
+    add_sweep_arguments(sub.add_parser("sweep", help="a grid of training runs (local processes or Ray)"))
+    add_report_arguments(sub.add_parser("report", help="tables, rliable statistics and plots from run directories"))
+    add_reproduce_arguments(sub.add_parser(
+        "reproduce", help="the main sweep at cpu or paper scale and its report next to the paper's numbers"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pathcl", description="Curriculum learning over explicit curriculum DAGs (PATH).")
     from pathcl import __version__
@@ -104,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_eval(sub)
     _add_demo(sub)
+    _add_experiments(sub)
     return parser
 
 
@@ -120,6 +132,11 @@ def _run(args: argparse.Namespace) -> int:
         from pathcl.commands import bench_maze
 
         return bench_maze(args)
+    if args.command in ("sweep", "report", "reproduce"):
+        from pathcl.experiments import presets, report, sweep
+
+        run = {"sweep": sweep.sweep_main, "report": report.report_main, "reproduce": presets.reproduce_main}
+        return run[args.command](args)
     from pathcl import commands
 
     return {"train": commands.train, "eval": commands.evaluate, "demo": commands.demo}[args.command](args)

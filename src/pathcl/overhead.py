@@ -140,7 +140,10 @@ def add_bench_overhead_arguments(parser: argparse.ArgumentParser) -> argparse.Ar
 
 
 def bench_overhead_main(args: argparse.Namespace) -> int:
-    """Run :func:`measure_overhead` from parsed arguments; print a table, or JSON name -> {"sample_update_ms": median, ...}."""
+    """Run :func:`measure_overhead` from parsed arguments.
+
+    Prints a table, or JSON ``name -> {"sample_update_ms": median, ...}``.
+    """
     results = measure_overhead(args.curricula, buffer_size=args.buffer_size, batch_size=args.batch_size,
                                repeats=args.repeats, seed=args.seed)
     if args.json:
