@@ -186,3 +186,24 @@ def test_config_round_trip_and_validation():
     with pytest.raises(ValueError, match="updates"):
         TrainConfig(updates=0)
     assert config_diff({"a": 1, "b": {"c": 2}, "updates": 3}, {"a": 1, "b": {"c": 5}, "updates": 9}) == ["b.c"]
+
+
+def test_p_perturb_wraps_the_family_and_is_validated():
+    from pathcl.dag import PerturbedFamily
+    from pathcl.envs.maze import MazeFamily
+    from pathcl.train.maze import make_family
+
+    assert isinstance(make_family(tiny()), MazeFamily)
+    family = make_family(tiny(p_perturb=1.0))
+    assert isinstance(family, PerturbedFamily) and family.p_perturb == 1.0
+    # p = 1: every successor is a uniform DR level, not one to five blocks added to the empty room
+    rng = np.random.default_rng(0)
+    source = family.sample_source(rng)
+    blocks = [family.complexity(family.sample_successor(source, rng))["blocks"] for _ in range(50)]
+    assert max(blocks) > 5
+    plain = make_family(tiny())
+    assert max(plain.complexity(plain.sample_successor(source, rng))["blocks"] for _ in range(50)) <= 5
+    for bad in (-0.1, 1.5, True, "0.3"):
+        with pytest.raises(ValueError, match="p_perturb"):
+            tiny(p_perturb=bad)
+    assert TrainConfig.from_dict(tiny(p_perturb=0.3).to_dict()).p_perturb == 0.3

@@ -22,7 +22,7 @@ Scales (maze; the walker uses the same structure):
 
 - ``paper``: 20k PPO updates, 5 seeds, evaluation every 1k updates (the paper's budgets), trainer preset
   ``paper``.
-- ``cpu``: trainer preset ``cpu`` (16 workers x 128 steps, LSTM 64), 5 seeds, 1600 PPO updates, 5
+- ``cpu``: trainer preset ``cpu`` (16 workers x 256 steps, LSTM 64, Adam 3e-4), 5 seeds, 1600 PPO updates, 5
   evaluations per run; ``main`` on the maze finishes on a 2-core machine in about two hours:
 
   Measured on the project's 2-core machine (2 runs at once, as the local backend runs them): a run spends

@@ -138,6 +138,9 @@ class TrainConfig:
         eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never.
             Default 1000 (the paper evaluates every 1k updates).
         checkpoint_interval: PPO updates between checkpoints, 100 (also at the end and on Ctrl-C).
+        p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges)
+            returns a uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to
+            DAG Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
         ppo: :class:`~pathcl.agents.ppo.PPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
         network: :class:`NetworkConfig`.
         maze: :class:`MazeConfig`.
@@ -152,6 +155,7 @@ class TrainConfig:
     log_interval: int = 10
     eval_interval: int = 1000
     checkpoint_interval: int = 100
+    p_perturb: float = 0.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
@@ -164,6 +168,9 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= {low}, got {value!r}")
+        if isinstance(self.p_perturb, bool) or not isinstance(self.p_perturb, int | float) \
+                or not 0.0 <= self.p_perturb <= 1.0:
+            raise ValueError(f"TrainConfig.p_perturb must be a number in [0, 1], got {self.p_perturb!r}")
         if not isinstance(self.curriculum_hparams, dict):
             raise ValueError(f"TrainConfig.curriculum_hparams must be a dict, got {self.curriculum_hparams!r}")
 
@@ -285,9 +292,12 @@ def make_env_params(config: TrainConfig):
 
 
 def make_family(config: TrainConfig):
+    """The maze level family, wrapped in :class:`pathcl.dag.PerturbedFamily` when ``config.p_perturb > 0``."""
+    from pathcl.dag import PerturbedFamily
     from pathcl.envs.maze import MazeFamily
 
-    return MazeFamily(max_blocks=config.maze.max_blocks, k_max=config.maze.k_max, max_steps=config.maze.max_steps)
+    family = MazeFamily(max_blocks=config.maze.max_blocks, k_max=config.maze.k_max, max_steps=config.maze.max_steps)
+    return PerturbedFamily(family, config.p_perturb) if config.p_perturb > 0 else family
 
 
 def init_train_state(config: TrainConfig, network: MazeActorCritic, key: jax.Array) -> TrainState:
