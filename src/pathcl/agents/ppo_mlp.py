@@ -1,0 +1,211 @@
+"""PPO for a feed-forward Gaussian policy (the BipedalWalker student), in JAX.
+
+The recurrent maze PPO (:mod:`pathcl.agents.ppo`) splits *workers* into minibatches, because every minibatch
+re-runs the LSTM over whole worker sequences. A feed-forward policy needs no sequences: here the rollout's
+``T x B`` samples are flattened and each epoch deals a fresh random permutation of them into
+``minibatches`` equal minibatches (CleanRL / dcd ``feed_forward_generator``). GAE, the per-slot regret score
+(:func:`pathcl.agents.ppo.slot_stats`), the optimizer and the train state are the maze's.
+
+One call of :func:`update_mlp` is one *PPO update* in the paper's sense: ``epochs x minibatches`` gradient
+steps (walker defaults: 5 x 32 on 16 x 2000 = 32,000 samples, minibatches of 1000).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from pathcl.agents.networks import gaussian_entropy, gaussian_log_prob
+from pathcl.agents.ppo import TrainState, create_train_state
+from pathcl.scores import AGGREGATES
+
+__all__ = ["WalkerPPOConfig", "MLPBatch", "create_mlp_train_state", "gaussian_ppo_loss", "update_mlp"]
+
+
+@dataclass(frozen=True)
+class WalkerPPOConfig:
+    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (BipedalWalker column) of the paper.
+
+    Attributes:
+        gamma: discount, 0.99.
+        gae_lambda: GAE lambda, 0.9.
+        num_workers: parallel workers B (one level each per rollout), 16.
+        rollout_len: steps per worker per rollout T, 2000 (one full episode horizon). One PPO update uses
+            ``B * T`` = 32,000 env steps.
+        epochs: PPO epochs per update, 5.
+        minibatches: minibatches per epoch, 32, over the flattened ``B * T`` samples (must divide them).
+        clip_eps: PPO ratio clip range, 0.2 (also the value-clipping range when ``clip_value``).
+        lr: Adam learning rate, 3e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, False ("no" in the table's walker column).
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: student entropy coefficient, 1e-3.
+        normalize_advantages: standardize advantages per minibatch (CleanRL; dcd standardizes once per
+            rollout, which is the same up to minibatch noise), True. Not in the table.
+        normalize_returns: divide rewards by the running std of the discounted return (dcd
+            ``VecNormalize(ob=False, ret=True)``), True ("return normalization: yes").
+        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
+        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
+    """
+
+    gamma: float = 0.99
+    gae_lambda: float = 0.9
+    num_workers: int = 16
+    rollout_len: int = 2000
+    epochs: int = 5
+    minibatches: int = 32
+    clip_eps: float = 0.2
+    lr: float = 3e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = False
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-3
+    normalize_advantages: bool = True
+    normalize_returns: bool = True
+    reward_clip: float = 10.0
+    score_aggregate: str = "steps"
+
+    def __post_init__(self):
+        for name in ("num_workers", "rollout_len", "epochs", "minibatches"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"WalkerPPOConfig.{name} must be an integer >= 1, got {value!r}")
+        samples = self.num_workers * self.rollout_len
+        if samples % self.minibatches:
+            raise ValueError(
+                f"WalkerPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
+                f"({samples}): minibatches split the flattened samples"
+            )
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"WalkerPPOConfig.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        for name in ("clip_eps", "lr", "adam_eps", "max_grad_norm", "reward_clip"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"WalkerPPOConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("value_coef", "entropy_coef"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"WalkerPPOConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.score_aggregate not in AGGREGATES:
+            raise ValueError(
+                f"WalkerPPOConfig.score_aggregate must be one of {AGGREGATES}, got {self.score_aggregate!r}"
+            )
+
+    @property
+    def samples(self) -> int:
+        """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
+        return self.num_workers * self.rollout_len
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> WalkerPPOConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown WalkerPPOConfig field(s) {unknown}; allowed: {sorted(known)}")
+        return cls(**data)
+
+
+class MLPBatch(NamedTuple):
+    """What :func:`update_mlp` needs of a rollout, time-major ``(T, B, ...)`` (flattened inside).
+
+    ``values`` and ``targets`` are on the normalized-reward scale the critic is trained on.
+    """
+
+    obs: jax.Array  # (T, B, obs_dim) float32
+    actions: jax.Array  # (T, B, action_dim) float32, the sampled (unclipped) Gaussian actions
+    log_probs: jax.Array  # (T, B) log density of the actions under the rollout policy
+    values: jax.Array  # (T, B) critic values at rollout time
+    advantages: jax.Array  # (T, B) GAE advantages
+    targets: jax.Array  # (T, B) value targets, advantages + values
+
+
+def create_mlp_train_state(apply_fn, params, ppo: WalkerPPOConfig) -> TrainState:
+    """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
+    return create_train_state(apply_fn, params, ppo)
+
+
+def gaussian_ppo_loss(params, apply_fn, mb: MLPBatch, ppo: WalkerPPOConfig):
+    """Clipped-surrogate PPO loss for a diagonal Gaussian policy ``apply_fn(params, obs) -> (mean, log_std, V)``.
+
+    On a flat minibatch (``obs (N, obs_dim)``, the rest ``(N, ...)``)::
+
+        ratio       = exp(log pi(a|s) - log pi_old(a|s))
+        policy_loss = -mean(min(ratio A, clip(ratio, 1 +- clip_eps) A))     (A standardized if enabled)
+        value_loss  = 0.5 mean((V - R)^2)          (or dcd's clipped form with ``clip_value``)
+        loss        = policy_loss + value_coef value_loss - entropy_coef entropy
+
+    ``entropy`` is the Gaussian's (state-independent ``log_std``, so the same for every sample). Returns
+    ``(loss, aux)`` with the components, the approximate KL ``mean((r - 1) - log r)`` and the clipped fraction.
+    """
+    mean, log_std, values = apply_fn(params, mb.obs)
+    log_probs = gaussian_log_prob(mean, log_std, mb.actions)
+    entropy = gaussian_entropy(log_std)
+
+    adv = mb.advantages
+    if ppo.normalize_advantages:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-5)
+    log_ratio = log_probs - mb.log_probs
+    ratio = jnp.exp(log_ratio)
+    surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - ppo.clip_eps, 1.0 + ppo.clip_eps) * adv)
+    policy_loss = -surrogate.mean()
+
+    sq = (values - mb.targets) ** 2
+    if ppo.clip_value:
+        clipped = mb.values + jnp.clip(values - mb.values, -ppo.clip_eps, ppo.clip_eps)
+        sq = jnp.maximum(sq, (clipped - mb.targets) ** 2)
+    value_loss = 0.5 * sq.mean()
+
+    loss = policy_loss + ppo.value_coef * value_loss - ppo.entropy_coef * entropy
+    aux = {
+        "policy_loss": policy_loss,
+        "value_loss": value_loss,
+        "entropy": entropy,
+        "approx_kl": ((ratio - 1.0) - log_ratio).mean(),
+        "clip_frac": (jnp.abs(ratio - 1.0) > ppo.clip_eps).mean(),
+    }
+    return loss, aux
+
+
+@partial(jax.jit, donate_argnums=(0,))
+def update_mlp(train_state: TrainState, batch: MLPBatch, rng: jax.Array):
+    """One PPO update: ``epochs`` x ``minibatches`` gradient steps on the flattened ``batch``.
+
+    Args:
+        train_state: a :class:`TrainState` whose ``ppo`` is a :class:`WalkerPPOConfig` (donated).
+        batch: :class:`MLPBatch`, time-major ``(T, B, ...)``; ``T * B`` must be divisible by ``minibatches``.
+        rng: key for the per-epoch permutations of the samples.
+
+    Returns:
+        ``(train_state, losses)``: ``losses`` is a dict of scalars averaged over all gradient steps
+        (``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``, ``grad_norm``).
+    """
+    ppo = train_state.ppo
+    flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
+    num = flat.actions.shape[0]
+    per_mb = num // ppo.minibatches
+    grad_fn = jax.value_and_grad(gaussian_ppo_loss, has_aux=True)
+
+    def minibatch_step(state: TrainState, idx):
+        mb = jax.tree.map(lambda x: jnp.take(x, idx, axis=0), flat)
+        (loss, aux), grads = grad_fn(state.params, state.apply_fn, mb, ppo)
+        aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
+        return state.apply_gradients(grads=grads), aux
+
+    def epoch(state: TrainState, key):
+        order = jax.random.permutation(key, num).reshape(ppo.minibatches, per_mb)
+        state, aux = jax.lax.scan(minibatch_step, state, order)
+        return state, jax.tree.map(jnp.mean, aux)
+
+    # A scan over epochs too (unlike the maze update): the MLP is small, so loop-carried copies are cheap, and
+    # one compiled epoch keeps compile time flat in ``epochs``.
+    train_state, aux = jax.lax.scan(epoch, train_state, jax.random.split(rng, ppo.epochs))
+    return train_state, jax.tree.map(jnp.mean, aux)

@@ -1,0 +1,833 @@
+"""Train a PPO student on the parametric BipedalWalker with a curriculum (paper Section 4.2, Appendix B.2).
+
+The loop mirrors :mod:`pathcl.train.maze`, one trip per batch::
+
+    batch   = curriculum.sample()                      # B levels, their slots, batch.train
+    rollout = collect(envs, params, levels, key)       # B Gymnasium workers x T steps (JAX samples actions)
+    if batch.train: train_state = update_mlp(...)      # one PPO update = epochs x minibatches grad steps
+    curriculum.update(batch, returns=, scores=, episodes=)   # numpy arrays (B,)
+    log / evaluate / checkpoint every k PPO updates
+
+Student and PPO: :class:`~pathcl.agents.networks.MLPGaussianActorCritic` (dcd's 64x64 tanh towers,
+state-independent log std) trained by :func:`pathcl.agents.ppo_mlp.update_mlp`. Defaults are Table
+``tab:hyperparams``, BipedalWalker column (:class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig`): gamma 0.99,
+GAE lambda 0.9, 16 workers x 2000 steps (32,000 samples per update), 5 epochs x 32 minibatches over the
+flattened, shuffled samples, clip 0.2, Adam 3e-4 (eps 1e-5), gradient norm 0.5, no value clipping, value
+coefficient 0.5, entropy 1e-3, return normalization.
+
+Environments. B copies of ``pathcl/BipedalWalkerTerrain-v0`` (2000-step ``TimeLimit``) in a Gymnasium
+vector env with ``autoreset_mode=SAME_STEP``. Each worker plays its slot's level for the whole rollout: the
+level is set with ``set_attr("level", ...)`` and is sticky, so the autoreset after an episode replays the same
+level (with the next walker push from the env's own generator). Every rollout starts from a fresh reset whose
+B seeds come from the rollout key (the levels change from one batch to the next). ``TrainConfig.vector``:
+``"sync"`` (all workers in this process, :class:`gymnasium.vector.SyncVectorEnv`) or ``"async"`` (one
+``spawn``-ed process per worker, :class:`gymnasium.vector.AsyncVectorEnv`; scripts need the usual
+``if __name__ == "__main__":`` guard). Measured on the 2-core machine this was written on (shared with a
+background job using both cores), random actions: sync 8 workers ~1.9k steps/s, async 8 workers ~1.2k
+steps/s; 16 workers: sync ~1.9k, async ~1.0k. Sync is the default: with 2 cores the pipes and process
+switches of async cost more than they parallelize. With 16 cores async is expected to win (each Box2D step is
+~0.25 ms of one core, so 16 processes could step ~16x faster than one), which could not be measured here.
+
+Return normalization (dcd ``VecNormalize(ob=False, ret=True)``, i.e. baselines'): a running discounted return
+``G <- gamma G + r`` per worker (zeroed at episode ends and at each rollout's fresh reset) feeds a running
+mean/variance (:class:`ReturnNormalizer`, count initialized to 1e-4); each reward is divided by
+``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``. The statistics are part of the checkpoint. The critic, GAE
+and hence the regret score (positive value loss, :func:`pathcl.agents.ppo.slot_stats`) live on this
+normalized scale - the scale the critic sees, as in dcd. The curriculum and the metrics receive *raw*
+episodic returns (Gymnasium's rewards summed), so thresholds such as PATH's ``eps_es = 150`` and the solved
+threshold 230 are in raw return units. A time-limit truncation bootstraps: the normalized reward of the last
+step gets ``+ gamma V(final observation)``; a termination (fall, or reaching the end) does not.
+
+Counting, randomness, resume and metrics are exactly the maze's (:mod:`pathcl.train.maze`): ``update``
+counts PPO updates; one ``seed`` seeds the curriculum and the JAX key; every batch splits the loop key into
+``(loop, rollout, update)``; the rollout key gives the reset seeds and, folded with the step index, the
+action noise. The checkpoint stores the loop key, the train state, the curriculum state, the counters, the
+partial log interval and the return normalizer, so a resumed run equals the uninterrupted one bit for bit
+(same CPU and software; the environments are reset with explicit seeds at every rollout start, and each
+reset builds a fresh Box2D world). ``metrics.jsonl`` has the maze's keys - ``solved_rate`` here is the
+fraction of slots (with a completed episode) whose mean raw return is >= 230, ``level_<parameter>`` the mean
+of each of the 8 terrain parameters over the interval's sampled levels - plus ``return_norm_std`` (the
+normalizer's current ``sqrt(var)``).
+
+Kept checkpoints. Besides ``ckpt/latest.npz``, a copy is kept in ``ckpt/update_<N>/`` at every evaluation
+and whenever the curriculum changes phase (PATH's switch), so that another run can start from it
+(``init_from``, the paper's "components" experiment: PATH's 8k checkpoint continued with PATH:Random).
+
+Presets: ``paper`` (the table) and ``cpu`` (see :data:`PRESETS`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
+from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
+from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
+from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.maze import (
+    TIMING_KEYS,
+    TrainResult,
+    _ComplexityCache,
+    _Counters,
+    _DeferredInterrupt,
+    _evaluate,
+    _Interval,
+    _json_safe,
+    _log_row,
+    _postfix,
+    _write_tb,
+)
+from pathcl.train.rundir import RunDir
+
+__all__ = [
+    "WalkerNetworkConfig",
+    "WalkerEnvConfig",
+    "TrainConfig",
+    "PRESETS",
+    "VECTOR_MODES",
+    "TIMING_KEYS",
+    "TrainResult",
+    "ReturnNormalizer",
+    "make_network",
+    "make_family",
+    "make_vector_env",
+    "init_train_state",
+    "collect_rollout",
+    "train",
+    "load_run",
+    "benchmark",
+]
+
+VECTOR_MODES = ("sync", "async")
+OBS_DIM, ACTION_DIM = 24, 4
+#: Appendix B.2: a terrain counts as solved at a return of at least 230.
+SOLVED_THRESHOLD = 230.0
+
+
+@dataclass(frozen=True)
+class WalkerNetworkConfig:
+    """Sizes of :class:`~pathcl.agents.networks.MLPGaussianActorCritic`: ``hidden`` tower widths, (64, 64)."""
+
+    hidden: tuple[int, ...] = (64, 64)
+
+    def __post_init__(self):
+        hidden = tuple(self.hidden)
+        if not hidden or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden):
+            raise ValueError(f"WalkerNetworkConfig.hidden must be positive integers, got {self.hidden!r}")
+        object.__setattr__(self, "hidden", hidden)  # JSON gives a list
+
+
+@dataclass(frozen=True)
+class WalkerEnvConfig:
+    """Environment and level family (Appendix B.2).
+
+    Attributes:
+        max_episode_steps: the episode time limit, 2000 ("within the 2000 step horizon").
+        k_max: a PATH DAG transition follows ``K ~ U{1..k_max}`` edges, 3.
+    """
+
+    max_episode_steps: int = 2000
+    k_max: int = 3
+
+    def __post_init__(self):
+        for name in ("max_episode_steps", "k_max"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"WalkerEnvConfig.{name} must be an integer >= 1, got {value!r}")
+
+
+_SUB = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig, "walker": WalkerEnvConfig}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a walker training run (written out whole to ``config.json``).
+
+    Attributes:
+        preset: the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
+        env: ``"bipedal"``.
+        curriculum: ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr`` or ``accel``.
+        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
+            (``pathcl.curricula.presets``, bipedal) and then the curriculum's own defaults.
+        seed: the one seed of the run.
+        updates: PPO updates in total (paper: 20k).
+        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
+        eval_interval: PPO updates between evaluations (with an ``evaluate_fn``); 0 = never. 1000 (paper).
+        checkpoint_interval: PPO updates between checkpoints, 20 (also at the end and on Ctrl-C).
+        vector: ``"sync"`` (default, see the module docstring for the measurement) or ``"async"``.
+        p_perturb: DAG misspecification (:class:`pathcl.dag.PerturbedFamily`), 0.0 = none.
+        ppo: :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
+        network: :class:`WalkerNetworkConfig`.
+        walker: :class:`WalkerEnvConfig`.
+    """
+
+    preset: str = "paper"
+    env: str = "bipedal"
+    curriculum: str = "path"
+    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    updates: int = 20_000
+    log_interval: int = 10
+    eval_interval: int = 1000
+    checkpoint_interval: int = 20
+    vector: str = "sync"
+    p_perturb: float = 0.0
+    ppo: WalkerPPOConfig = field(default_factory=WalkerPPOConfig)
+    network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
+    walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
+
+    def __post_init__(self):
+        if self.env != "bipedal":
+            raise ValueError(f"TrainConfig.env must be 'bipedal' for pathcl.train.bipedal, got {self.env!r}")
+        for name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
+                          ("checkpoint_interval", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"TrainConfig.{name} must be an integer >= {low}, got {value!r}")
+        if self.vector not in VECTOR_MODES:
+            raise ValueError(f"TrainConfig.vector must be one of {VECTOR_MODES}, got {self.vector!r}")
+        if isinstance(self.p_perturb, bool) or not isinstance(self.p_perturb, int | float) or not (
+            0.0 <= self.p_perturb <= 1.0
+        ):
+            raise ValueError(f"TrainConfig.p_perturb must be a number in [0, 1], got {self.p_perturb!r}")
+        if not isinstance(self.curriculum_hparams, dict):
+            raise ValueError(f"TrainConfig.curriculum_hparams must be a dict, got {self.curriculum_hparams!r}")
+
+    @classmethod
+    def from_preset(cls, preset: str = "paper", **overrides: Any) -> TrainConfig:
+        """A preset (:data:`PRESETS`) with top-level fields replaced by ``overrides``.
+
+        ``ppo``, ``network`` and ``walker`` overrides may be dicts of the fields to change.
+        """
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        if "preset" in overrides:
+            raise ValueError("give the preset as the first argument of TrainConfig.from_preset, not as an override")
+        base = PRESETS[preset]
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
+        for name, klass in _SUB.items():
+            if isinstance(overrides.get(name), dict):
+                _check_fields(klass, overrides[name])
+                overrides[name] = dataclasses.replace(getattr(base, name), **overrides[name])
+        return dataclasses.replace(base, preset=preset, **overrides)
+
+    def resolved(self) -> TrainConfig:
+        """The same config with every curriculum hyperparameter written out (preset, then defaults)."""
+        from pathcl.curricula import hyperparameters
+        from pathcl.curricula.presets import preset as curriculum_preset
+
+        defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
+        unknown = sorted(set(self.curriculum_hparams) - set(defaults))
+        if unknown:
+            raise ValueError(
+                f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {self.curriculum!r}; "
+                f"allowed: {', '.join(defaults) or 'none'}"
+            )
+        hparams = {**defaults, **curriculum_preset("bipedal", self.curriculum), **self.curriculum_hparams}
+        return dataclasses.replace(self, curriculum_hparams=_json_safe(hparams))
+
+    def to_dict(self) -> dict[str, Any]:
+        return _json_safe(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        data = dict(data)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
+        for name, klass in _SUB.items():
+            if name in data and isinstance(data[name], dict):
+                _check_fields(klass, data[name])
+                data[name] = klass(**data[name])
+        return cls(**data)
+
+
+def _check_fields(klass: type, values: dict[str, Any]) -> None:
+    allowed = {f.name for f in dataclasses.fields(klass)}
+    bad = sorted(set(values) - allowed)
+    if bad:
+        raise ValueError(f"unknown {klass.__name__} field(s) {bad}; allowed: {sorted(allowed)}")
+
+
+#: ``paper``: Table ``tab:hyperparams`` (BipedalWalker column), dcd's 64x64 student, 20k updates.
+#:
+#: ``cpu``: the same algorithm sized for a 2-core CPU: 8 workers x 512 steps (4096 samples per update, not
+#: 32,000), 5 epochs x 4 minibatches (minibatches of 1024, about the paper's 1000), 2000 updates, evaluation
+#: every 250. Measured on a shared 2-core machine (a background job loading both cores): ~2.3 s per update
+#: (rollout ~2.2 s at ~1.9k env steps/s in the sync vector env, PPO update ~0.1 s). A 512-step rollout holds
+#: whole episodes only while the walker still falls early; once it walks the 2000-step horizon, most slots
+#: end a rollout without a completed episode (``episodes == 0``; the curriculum then has no return for them)
+#: - the price of the short rollout.
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(),
+    "cpu": TrainConfig(
+        preset="cpu",
+        updates=2000,
+        log_interval=10,
+        eval_interval=250,
+        checkpoint_interval=20,
+        ppo=WalkerPPOConfig(num_workers=8, rollout_len=512, minibatches=4),
+    ),
+}
+
+
+# --- building blocks -------------------------------------------------------------------------------------
+def make_network(config: TrainConfig) -> MLPGaussianActorCritic:
+    """The student network of ``config`` (one shared instance per size, so jit reuses compilations)."""
+    return _network(tuple(config.network.hidden))
+
+
+@functools.lru_cache(maxsize=8)
+def _network(hidden: tuple[int, ...]) -> MLPGaussianActorCritic:
+    return MLPGaussianActorCritic(action_dim=ACTION_DIM, hidden=hidden)
+
+
+def make_family(config: TrainConfig):
+    """:class:`~pathcl.envs.bipedal.BipedalFamily` (``k_max``), wrapped in a perturbation if ``p_perturb``."""
+    from pathcl.envs.bipedal import BipedalFamily
+
+    family = BipedalFamily(k_max=config.walker.k_max)
+    if config.p_perturb > 0:
+        from pathcl.dag import PerturbedFamily
+
+        family = PerturbedFamily(family, config.p_perturb)
+    return family
+
+
+def make_vector_env(num_workers: int, mode: str = "sync", max_episode_steps: int = 2000):
+    """B walker environments with ``SAME_STEP`` autoreset (the reset observation comes with the last step,
+    the last observation in ``info["final_obs"]``). ``mode``: ``"sync"`` or ``"async"`` (spawned processes)."""
+    import gymnasium
+    from gymnasium.vector import AutoresetMode
+
+    if mode not in VECTOR_MODES:
+        raise ValueError(f"vector mode must be one of {VECTOR_MODES}, got {mode!r}")
+    # "module:id" makes gymnasium import the module (which registers the id) in spawned workers too.
+    make = functools.partial(gymnasium.make, "pathcl.envs.bipedal:pathcl/BipedalWalkerTerrain-v0",
+                             max_episode_steps=max_episode_steps, disable_env_checker=True)
+    fns = [make] * num_workers
+    if mode == "sync":
+        return gymnasium.vector.SyncVectorEnv(fns, autoreset_mode=AutoresetMode.SAME_STEP)
+    return gymnasium.vector.AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.SAME_STEP, context="spawn")
+
+
+def init_train_state(config: TrainConfig, network: MLPGaussianActorCritic, key: jax.Array) -> TrainState:
+    """Fresh parameters (from ``key``) and Adam state for ``network``."""
+    params = _init_params(network, key, jnp.zeros((1, OBS_DIM), jnp.float32))
+    return create_mlp_train_state(network.apply, params, config.ppo)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _init_params(network, key, obs):
+    return network.init(key, obs)
+
+
+class ReturnNormalizer:
+    """Reward scaling by the running std of the discounted return (baselines/dcd ``VecNormalize(ret=True)``).
+
+    ``scale(rewards, dones)``: ``G <- gamma G + r``; the running mean/variance absorb the B values of ``G``
+    (Chan et al.'s parallel update, as baselines' ``RunningMeanStd``); returns
+    ``clip(r / sqrt(var + epsilon), -clip, clip)``; then ``G`` is zeroed where ``dones``. Host-side float64, so
+    it is exact and deterministic. With ``enabled=False`` it returns the rewards unchanged.
+    """
+
+    def __init__(self, num_workers: int, gamma: float, clip: float = 10.0, epsilon: float = 1e-8,
+                 enabled: bool = True):
+        self.gamma, self.clip, self.epsilon, self.enabled = float(gamma), float(clip), float(epsilon), enabled
+        self.mean, self.var, self.count = 0.0, 1.0, 1e-4
+        self.ret = np.zeros(num_workers, np.float64)
+
+    @property
+    def std(self) -> float:
+        return float(np.sqrt(self.var + self.epsilon))
+
+    def reset(self) -> None:
+        """A fresh episode in every worker (start of a rollout): zero the discounted returns."""
+        self.ret[:] = 0.0
+
+    def update(self, x: np.ndarray) -> None:
+        x = np.asarray(x, np.float64)
+        batch_mean, batch_var, batch_count = float(x.mean()), float(x.var()), x.size
+        delta = batch_mean - self.mean
+        total = self.count + batch_count
+        m2 = self.var * self.count + batch_var * batch_count + delta * delta * self.count * batch_count / total
+        self.mean = self.mean + delta * batch_count / total
+        self.var = m2 / total
+        self.count = total
+
+    def scale(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        rewards = np.asarray(rewards, np.float64)
+        if not self.enabled:
+            return rewards
+        self.ret = self.ret * self.gamma + rewards
+        self.update(self.ret)
+        out = np.clip(rewards / self.std, -self.clip, self.clip)
+        self.ret[np.asarray(dones, bool)] = 0.0
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"mean": np.float64(self.mean), "var": np.float64(self.var), "count": np.float64(self.count)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.mean, self.var, self.count = (float(np.asarray(state[k])) for k in ("mean", "var", "count"))
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _act(network, params, obs, key, t):
+    """Sample ``a ~ N(mean, std)`` for B observations; ``(action, log_prob, value)``."""
+    mean, log_std, value = network.apply(params, obs)
+    noise = jax.random.normal(jax.random.fold_in(key, t), mean.shape)
+    action = mean + jnp.exp(log_std) * noise
+    return action, gaussian_log_prob(mean, log_std, action), value
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _value(network, params, obs):
+    return network.apply(params, obs)[2]
+
+
+@functools.partial(jax.jit, static_argnames=("gamma", "gae_lambda", "aggregate"))
+def _finish(scaled, raw, values, dones, last_value, *, gamma, gae_lambda, aggregate):
+    """GAE on the normalized rewards; per-slot stats: raw returns, regret on the normalized scale."""
+    advantages, targets = gae(scaled, values, dones, last_value, gamma, gae_lambda)
+    return advantages, targets, slot_stats(raw, dones, advantages, aggregate)
+
+
+def collect_rollout(envs, network, params, levels: list[dict[str, Any]], key: jax.Array, ppo: WalkerPPOConfig,
+                    normalizer: ReturnNormalizer) -> tuple[MLPBatch, SlotStats, dict[str, float]]:
+    """Roll out B workers for ``ppo.rollout_len`` steps on ``levels`` (one level dict per worker).
+
+    Returns the :class:`MLPBatch` (device arrays), the per-slot :class:`SlotStats` (numpy; raw returns) and a
+    few rollout figures (``steps``).
+    """
+    num_b, num_t = ppo.num_workers, ppo.rollout_len
+    seed_key, action_key = jax.random.split(key)
+    seeds = np.asarray(jax.random.randint(seed_key, (num_b,), 0, 2**31 - 1)).tolist()
+    envs.set_attr("level", levels)
+    obs, _ = envs.reset(seed=seeds)
+    normalizer.reset()
+
+    obs_buf = np.zeros((num_t, num_b, OBS_DIM), np.float32)
+    act_buf = np.zeros((num_t, num_b, ACTION_DIM), np.float32)
+    logp_buf = np.zeros((num_t, num_b), np.float32)
+    val_buf = np.zeros((num_t, num_b), np.float32)
+    raw_buf = np.zeros((num_t, num_b), np.float32)
+    scaled_buf = np.zeros((num_t, num_b), np.float32)
+    done_buf = np.zeros((num_t, num_b), bool)
+    for t in range(num_t):
+        obs = np.asarray(obs, np.float32)
+        action, log_prob, value = jax.device_get(_act(network, params, obs, action_key, t))
+        next_obs, reward, terminated, truncated, info = envs.step(action)
+        done = terminated | truncated
+        scaled = normalizer.scale(reward, done)
+        cut = truncated & ~terminated
+        if cut.any():  # time limit: bootstrap from the last observation (on the critic's normalized scale)
+            final = np.zeros((num_b, OBS_DIM), np.float32)
+            for i in np.flatnonzero(cut):
+                final[i] = info["final_obs"][i]
+            scaled = scaled + ppo.gamma * np.where(cut, np.asarray(_value(network, params, final)), 0.0)
+        obs_buf[t], act_buf[t], logp_buf[t], val_buf[t] = obs, action, log_prob, value
+        raw_buf[t], scaled_buf[t], done_buf[t] = reward, scaled, done
+        obs = next_obs
+    last_value = _value(network, params, np.asarray(obs, np.float32))
+    advantages, targets, stats = _finish(scaled_buf, raw_buf, val_buf, done_buf, last_value, gamma=ppo.gamma,
+                                         gae_lambda=ppo.gae_lambda, aggregate=ppo.score_aggregate)
+    batch = MLPBatch(obs_buf, act_buf, logp_buf, val_buf, advantages, targets)
+    stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
+    return batch, stats, {"steps": num_b * num_t}
+
+
+# --- the loop --------------------------------------------------------------------------------------------
+class _WalkerInterval(_Interval):
+    """The maze's log interval, with the walker's solved rule (mean raw return >= 230)."""
+
+    def add(self, train: bool, stats: SlotStats, complexity: list[dict[str, float]], steps: int) -> None:
+        super().add(train, stats, complexity, steps)
+        if train:
+            self.solved[-1] = stats.mean_return[stats.episodes > 0] >= SOLVED_THRESHOLD
+
+
+def _resolve_init(init_from: Any) -> tuple[Path, int | None]:
+    """``(run_dir, update)`` of an ``init_from`` given as a path or ``{"run_dir": ..., "update": N}``."""
+    if isinstance(init_from, dict):
+        unknown = set(init_from) - {"run_dir", "update"}
+        if "run_dir" not in init_from or unknown:
+            raise ValueError(f'init_from must be a run directory or {{"run_dir": ..., "update": N}}, got {init_from!r}')
+        update = init_from.get("update")
+        return Path(init_from["run_dir"]), None if update is None else int(update)
+    return Path(init_from), None
+
+
+def _init_checkpoint_dir(init_from: Any) -> Path:
+    run_dir, update = _resolve_init(init_from)
+    ckpt = run_dir / "ckpt"
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"init_from: run directory {run_dir} does not exist")
+    if update is None:
+        return ckpt
+    kept = ckpt / f"update_{update}"
+    if kept.is_dir():
+        return kept
+    if _checkpoint_update(ckpt) == update:  # the latest checkpoint is the one asked for
+        return ckpt
+    available = sorted(int(p.name.split("_")[1]) for p in ckpt.glob("update_*") if p.name.split("_")[1].isdigit())
+    raise FileNotFoundError(
+        f"init_from: {run_dir} has no checkpoint at update {update} (kept: {available or 'none'}; checkpoints are "
+        "kept at every evaluation and at a curriculum phase change)"
+    )
+
+
+def _checkpoint_update(ckpt_dir: Path) -> int | None:
+    """The ``update`` counter of the checkpoint in ``ckpt_dir`` (None if there is none or it is unreadable)."""
+    from pathcl.train.checkpoint import checkpoint_path
+
+    try:
+        with np.load(checkpoint_path(ckpt_dir), allow_pickle=False) as files:
+            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _transplant_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] | None:
+    """The parent's curriculum state made loadable into ``curriculum``, or None if it cannot be.
+
+    Same curriculum: as is. PATH family (``path``, ``path-random``, ``path-active``, one state format): renamed;
+    a PATH:Random child continues in the random phase (the paper's PATH 8k checkpoint continued with
+    PATH:Random), a PATH:Active child in the active phase.
+    """
+    family = {"path", "path-random", "path-active"}
+    name = state.get("curriculum")
+    if name == curriculum.name:
+        return state
+    if name in family and curriculum.name in family:
+        state = dict(state, curriculum=curriculum.name)
+        inner = dict(state["state"])
+        if curriculum.name == "path-random":
+            inner["phase"] = "random"
+        elif curriculum.name == "path-active":
+            inner["phase"] = "active"
+        state["state"] = inner
+        return state
+    return None
+
+
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
+    progress: bool = True,
+    init_from: str | Path | dict[str, Any] | None = None,
+) -> TrainResult:
+    """Train (or resume) a walker run; write the run directory ``out_dir``.
+
+    Args:
+        config: the run's :class:`TrainConfig` (resolved here; the resolved form goes to ``config.json``).
+        out_dir: the run directory. Without ``resume`` it must not exist or be empty.
+        resume: continue the run in ``out_dir`` from its checkpoint up to ``config.updates`` PPO updates in
+            total; the result equals an uninterrupted run with the same config (exactly, on the same CPU).
+        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
+            updates; results go to ``eval/update_<N>.json`` and TensorBoard.
+        progress: show a tqdm progress bar.
+        init_from: start a *new* run from another run's checkpoint: a run directory (its latest checkpoint) or
+            ``{"run_dir": ..., "update": N}`` (its checkpoint kept at update N). Taken over: parameters,
+            optimizer state, return normalizer, counters (the run continues from update N), the loop key,
+            and the curriculum state when compatible (:func:`_transplant_curriculum`; else a fresh
+            curriculum). Ignored when resuming (the run's own checkpoint already contains it).
+
+    Raises:
+        RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
+        FileNotFoundError: resuming without a run or checkpoint; ``init_from`` without its checkpoint.
+        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
+            checkpoint.
+        KeyboardInterrupt: after Ctrl-C, once a checkpoint of the last finished batch is written.
+    """
+    from pathcl.curricula import make_curriculum
+
+    config = config.resolved()
+    ppo = config.ppo
+    family = make_family(config)
+    curriculum = make_curriculum(
+        config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
+    )
+    init_dir = None if (init_from is None or resume) else _init_checkpoint_dir(init_from)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    network = make_network(config)
+    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
+    train_state = init_train_state(config, network, init_key)
+    normalizer = ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns)
+    counters = _Counters()
+    interval_state: dict[str, Any] = {}
+
+    def restore(ckpt_dir: Path, own: bool) -> None:
+        nonlocal train_state, loop_key, counters, interval_state
+        ckpt = load_checkpoint(ckpt_dir, train_state_template=train_state)
+        train_state, loop_key = ckpt.train_state, ckpt.rng
+        try:
+            counters = _Counters(**ckpt.meta["counters"])
+            normalizer.load_state_dict(ckpt.meta["return_normalizer"])
+            cur_state = ckpt.meta["curriculum"]
+            if own:
+                curriculum.load_state_dict(cur_state)
+                interval_state = ckpt.meta["interval"]
+            else:
+                cur_state = _transplant_curriculum(cur_state, curriculum)
+                if cur_state is not None:
+                    curriculum.load_state_dict(cur_state)
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
+        if own:
+            run.truncate_metrics(int(ckpt.meta["metrics_size"]))
+            run.remove_evals_after(counters.update)
+            run.mark_resumed(config.to_dict())
+
+    if resume:
+        restore(run.ckpt_dir, own=True)
+    elif init_dir is not None:
+        restore(init_dir, own=False)
+
+    steps_per_batch = ppo.num_workers * ppo.rollout_len
+    complexity = _ComplexityCache(family)
+
+    def checkpoint(where: Path | None = None) -> None:
+        save_checkpoint(
+            run.ckpt_dir if where is None else where,
+            train_state=train_state,
+            rng=loop_key,
+            meta={
+                "counters": counters.as_dict(),
+                "curriculum": curriculum.state_dict(),
+                "return_normalizer": normalizer.state_dict(),
+                "metrics_size": run.metrics_size(),
+                "interval": interval.state(),
+                "config": config.to_dict(),
+            },
+        )
+
+    def log(interval: _Interval) -> None:
+        row = _log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start)
+        timing = {k: row.pop(k) for k in TIMING_KEYS}
+        row["return_norm_std"] = normalizer.std
+        row.update(timing)
+        run.append_metrics(row)
+        _write_tb(writer, row)
+        bar.set_postfix(_postfix(row), refresh=False)
+
+    from tensorboardX import SummaryWriter
+    from tqdm.auto import tqdm
+
+    envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
+    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
+    bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd", dynamic_ncols=True)
+    interval = _WalkerInterval.from_state(interval_state) if resume else _WalkerInterval()
+    run_start = time.perf_counter()
+    consistent = True
+    try:
+        with _DeferredInterrupt() as interrupt:
+            while counters.update < config.updates:
+                # 1. the curriculum proposes B levels
+                consistent = False  # from here until curriculum.update the state is mid-batch
+                batch = curriculum.sample()
+                phase = curriculum.stats().get("phase")
+                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
+
+                # 2. roll out B workers for T steps (environments on the host, actions sampled by JAX)
+                traj, stats, _ = collect_rollout(envs, network, train_state.params, family.stack(batch.levels),
+                                                 rollout_key, ppo, normalizer)
+
+                # 3. one PPO update, only for training batches
+                losses = None
+                if batch.train:
+                    train_state, losses = update_mlp(train_state, traj, update_key)
+                    counters.update += 1
+                else:
+                    counters.exploratory_batches += 1
+                counters.env_steps += steps_per_batch
+                del traj
+
+                # 4. feed the per-slot numbers (raw returns) back to the curriculum
+                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
+                consistent = True
+                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch)
+                if losses is not None:
+                    interval.losses.append(losses)
+
+                # 5. log / evaluate / checkpoint at PPO-update boundaries
+                if batch.train:
+                    bar.update(1)
+                    if counters.update % config.log_interval == 0:
+                        log(interval)
+                        interval = _WalkerInterval()
+                    evaluated = evaluate_fn is not None and config.eval_interval and (
+                        counters.update % config.eval_interval == 0
+                    )
+                    if evaluated:
+                        _evaluate(evaluate_fn, train_state, counters, run, writer)
+                    if evaluated or curriculum.stats().get("phase") != phase:  # kept for init_from
+                        checkpoint(run.ckpt_dir / f"update_{counters.update}")
+                    if counters.update % config.checkpoint_interval == 0:
+                        checkpoint()
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        if consistent:
+            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
+            checkpoint()
+        else:
+            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
+        raise
+    finally:
+        bar.close()
+        writer.close()
+        envs.close()
+
+    # As in the maze trainer: the final checkpoint comes before the line of a last, partial log interval.
+    checkpoint()
+    if interval.updates:
+        log(interval)
+    jax.block_until_ready(train_state)
+    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
+
+
+def load_run(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
+    """``(config, network, params, counters)`` of the latest checkpoint in a walker run directory.
+
+    ``pathcl.evaluate.bipedal.mlp_mean_policy(params, config.network.hidden)`` is the trained policy.
+
+    Raises:
+        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
+    """
+    run = RunDir(run_dir)
+    if not run.path.is_dir():
+        raise FileNotFoundError(f"run directory {run.path} does not exist")
+    if not run.config_path.exists():
+        raise FileNotFoundError(f"{run.path} is not a pathcl run directory: no config.json")
+    try:
+        config = TrainConfig.from_dict(json.loads(run.config_path.read_text())["config"])
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
+    network = make_network(config)
+    template = init_train_state(config, network, jax.random.key(0))
+    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
+    return config, network, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+
+
+# --- throughput ------------------------------------------------------------------------------------------
+def benchmark(preset: str = "paper", updates: int = 2, *, seed: int = 0, raw_steps: int | None = None,
+              **overrides: Any) -> dict[str, Any]:
+    """Throughput of the walker trainer on DR levels, in one run.
+
+    Args:
+        preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`); ``overrides`` as :meth:`TrainConfig.from_preset`.
+        updates: timed rollout + PPO updates after one untimed warm-up (compilation).
+        raw_steps: steps per worker of the random-action measurement (default ``min(rollout_len, 500)``).
+
+    Returns:
+        ``raw_env_steps_per_s`` (uniform random actions, no policy, the preset's vector env and worker count),
+        ``train_env_steps_per_s`` (B*T steps per rollout + update, wall clock, median), ``rollout_s`` and
+        ``update_s`` (median seconds), ``update_s_32k`` (one paper-sized PPO update - 5 epochs x 32 minibatches
+        on 16 x 2000 = 32,000 samples - on synthetic data, median of 3), ``compile_s``, the settings.
+    """
+    config = TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
+    ppo = config.ppo
+    family = make_family(config)
+    network = make_network(config)
+    rng = np.random.default_rng(seed)
+    key = jax.random.key(seed)
+    train_state = init_train_state(config, network, key)
+    normalizer = ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns)
+
+    def levels():
+        return family.stack([family.sample_uniform(rng) for _ in range(ppo.num_workers)])
+
+    envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
+    try:
+        # raw environment throughput: random actions, the same vector setup (autoreset onto the same levels)
+        steps = raw_steps or min(ppo.rollout_len, 500)
+        envs.set_attr("level", levels())
+        envs.reset(seed=list(range(ppo.num_workers)))
+        actions = rng.uniform(-1, 1, (steps, ppo.num_workers, ACTION_DIM)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            envs.step(a)
+        raw = steps * ppo.num_workers / (time.perf_counter() - t0)
+
+        t0 = time.perf_counter()
+        traj, _, _ = collect_rollout(envs, network, train_state.params, levels(), key, ppo, normalizer)
+        train_state, losses = update_mlp(train_state, traj, key)
+        jax.block_until_ready(losses)
+        compile_s = time.perf_counter() - t0
+
+        rollout_times, update_times, totals = [], [], []
+        for i in range(updates):
+            k = jax.random.fold_in(key, i)
+            lv = levels()
+            t0 = time.perf_counter()
+            traj, _, _ = collect_rollout(envs, network, train_state.params, lv, k, ppo, normalizer)
+            jax.block_until_ready(traj)
+            t1 = time.perf_counter()
+            train_state, losses = update_mlp(train_state, traj, k)
+            jax.block_until_ready(losses)
+            t2 = time.perf_counter()
+            rollout_times.append(t1 - t0)
+            update_times.append(t2 - t1)
+            totals.append(t2 - t0)
+    finally:
+        envs.close()
+
+    # one paper-sized update on synthetic data (16 x 2000 samples, 5 epochs x 32 minibatches)
+    paper = WalkerPPOConfig()
+    state32 = create_mlp_train_state(network.apply, train_state.params, paper)
+    shape = (paper.rollout_len, paper.num_workers)
+    r = np.random.default_rng(seed + 1)
+    synthetic = MLPBatch(
+        obs=jnp.asarray(r.normal(size=(*shape, OBS_DIM)), jnp.float32),
+        actions=jnp.asarray(r.normal(size=(*shape, ACTION_DIM)), jnp.float32),
+        log_probs=jnp.asarray(r.normal(size=shape) - 5.0, jnp.float32),
+        values=jnp.asarray(r.normal(size=shape), jnp.float32),
+        advantages=jnp.asarray(r.normal(size=shape), jnp.float32),
+        targets=jnp.asarray(r.normal(size=shape), jnp.float32),
+    )
+    state32, losses = update_mlp(state32, synthetic, key)  # compile
+    jax.block_until_ready(losses)
+    times32 = []
+    for i in range(3):
+        t0 = time.perf_counter()
+        state32, losses = update_mlp(state32, synthetic, jax.random.fold_in(key, i))
+        jax.block_until_ready(losses)
+        times32.append(time.perf_counter() - t0)
+
+    samples = ppo.num_workers * ppo.rollout_len
+    return {
+        "preset": preset,
+        "device": str(jax.devices()[0]),
+        "vector": config.vector,
+        "num_workers": ppo.num_workers,
+        "rollout_len": ppo.rollout_len,
+        "minibatches": ppo.minibatches,
+        "epochs": ppo.epochs,
+        "steps_per_update": samples,
+        "updates_timed": updates,
+        "raw_env_steps_per_s": raw,
+        "train_env_steps_per_s": samples / float(np.median(totals)),
+        "rollout_s": float(np.median(rollout_times)),
+        "update_s": float(np.median(update_times)),
+        "update_s_32k": float(np.median(times32)),
+        "compile_s": compile_s,
+    }
