@@ -41,7 +41,8 @@ def _nonneg_int(text: str) -> int:
 
 
 def _add_bench(sub) -> None:
-    bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, maze throughput")
+    bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, maze and walker "
+                                         "throughput")
     which = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     from pathcl.overhead import add_bench_overhead_arguments
     from pathcl.sim import add_bench_curricula_arguments
@@ -54,11 +55,17 @@ def _add_bench(sub) -> None:
     maze.add_argument("--preset", choices=("paper", "cpu"), default="paper")
     maze.add_argument("--updates", type=_positive_int, default=5, help="timed updates after compilation")
     maze.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    walker = which.add_parser("bipedal", help="walker throughput: raw env steps/s, training steps/s, update time")
+    walker.add_argument("--preset", choices=("paper", "cpu"), default="paper")
+    walker.add_argument("--updates", type=_positive_int, default=2, help="timed updates after a warm-up update")
+    walker.add_argument("--vector", choices=("sync", "async"), default=None,
+                        help="vector env (default: the preset's, sync)")
+    walker.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
 
 def _add_train(sub) -> None:
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
-    train.add_argument("env", help="environment: maze")
+    train.add_argument("env", help="environment: maze or bipedal")
     train.add_argument("--curriculum", required=True,
                        help="path, path-random, path-active, dr, plr, robust-plr or accel")
     train.add_argument("--updates", type=_positive_int, required=True, help="total PPO updates")
@@ -76,12 +83,15 @@ def _add_train(sub) -> None:
 def _add_eval(sub) -> None:
     ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites")
     ev.add_argument("run_dir", nargs="?", help="run directory written by `pathcl train`")
-    ev.add_argument("--env", help="evaluate a reference policy without a run (maze)")
+    ev.add_argument("--env", help="evaluate a reference policy without a run (maze or bipedal)")
     ev.add_argument("--suite", choices=("robustness", "generalization", "all"), default="all")
-    ev.add_argument("--policy", choices=("trained", "random", "oracle"), default=None,
-                    help="default: trained with a run directory, oracle with --env")
-    ev.add_argument("--episodes", type=_positive_int, default=100, help="robustness episodes per layout")
-    ev.add_argument("--layouts", type=_positive_int, default=1000, help="generalization layouts")
+    ev.add_argument("--policy", choices=("trained", "random", "oracle", "zero"), default=None,
+                    help="default: trained with a run directory; with --env: oracle (maze), random (bipedal); "
+                         "oracle is maze only, zero bipedal only")
+    ev.add_argument("--episodes", type=_positive_int, default=None,
+                    help="maze: robustness episodes per layout (100); bipedal: robustness terrains per class (128)")
+    ev.add_argument("--layouts", type=_positive_int, default=None,
+                    help="generalization layouts (maze) / terrains (bipedal), 1000")
     ev.add_argument("--max-steps", type=_positive_int, default=None,
                     help="override the robustness layouts' own step limits")
     ev.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
@@ -129,9 +139,9 @@ def _run(args: argparse.Namespace) -> int:
             from pathcl.overhead import bench_overhead_main
 
             return bench_overhead_main(args) or 0
-        from pathcl.commands import bench_maze
+        from pathcl.commands import bench_bipedal, bench_maze
 
-        return bench_maze(args)
+        return bench_bipedal(args) if args.bench == "bipedal" else bench_maze(args)
     if args.command in ("sweep", "report", "reproduce"):
         from pathcl.experiments import presets, report, sweep
 

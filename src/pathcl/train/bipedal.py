@@ -23,10 +23,12 @@ B seeds come from the rollout key (the levels change from one batch to the next)
 ``"sync"`` (all workers in this process, :class:`gymnasium.vector.SyncVectorEnv`) or ``"async"`` (one
 ``spawn``-ed process per worker, :class:`gymnasium.vector.AsyncVectorEnv`; scripts need the usual
 ``if __name__ == "__main__":`` guard). Measured on the 2-core machine this was written on (shared with a
-background job using both cores), random actions: sync 8 workers ~1.9k steps/s, async 8 workers ~1.2k
-steps/s; 16 workers: sync ~1.9k, async ~1.0k. Sync is the default: with 2 cores the pipes and process
+background job using both cores; :func:`benchmark`, 256-step rollouts on DR levels), raw env steps/s with
+random actions and training steps/s (rollout + update): 8 workers sync 6.6k / 4.2k, async 3.5k / 2.8k;
+16 workers sync 6.3k / 4.3k, async 2.5k / 3.1k. Sync is the default: with 2 cores the pipes and process
 switches of async cost more than they parallelize. With 16 cores async is expected to win (each Box2D step is
-~0.25 ms of one core, so 16 processes could step ~16x faster than one), which could not be measured here.
+~0.15-0.25 ms of one core, so 16 processes could step many times faster than one), which could not be
+measured here.
 
 Return normalization (dcd ``VecNormalize(ob=False, ret=True)``, i.e. baselines'): a running discounted return
 ``G <- gamma G + r`` per worker (zeroed at episode ends and at each rollout's fresh reset) feeds a running
@@ -266,10 +268,11 @@ def _check_fields(klass: type, values: dict[str, Any]) -> None:
 
 #: ``paper``: Table ``tab:hyperparams`` (BipedalWalker column), dcd's 64x64 student, 20k updates.
 #:
-#: ``cpu``: the same algorithm sized for a 2-core CPU: 8 workers x 512 steps (4096 samples per update, not
-#: 32,000), 5 epochs x 4 minibatches (minibatches of 1024, about the paper's 1000), 2000 updates, evaluation
-#: every 250. Measured on a shared 2-core machine (a background job loading both cores): ~2.3 s per update
-#: (rollout ~2.2 s at ~1.9k env steps/s in the sync vector env, PPO update ~0.1 s). A 512-step rollout holds
+#: ``cpu``: the same algorithm sized for a 2-core CPU: the paper's 16 workers (so a batch holds as many levels
+#: as in the paper) x 512 steps (8192 samples per update, not 32,000), 5 epochs x 8 minibatches (minibatches of
+#: 1024, about the paper's 1000), 2000 updates, evaluation every 250. Measured on a shared 2-core machine (a
+#: background job loading both cores), DR levels, a fresh policy: ~1.9 s per update (rollout ~1.8 s at ~4.4k
+#: env steps/s in the sync vector env, PPO update ~0.08 s); 8 workers x 512 took ~1.0 s. A 512-step rollout holds
 #: whole episodes only while the walker still falls early; once it walks the 2000-step horizon, most slots
 #: end a rollout without a completed episode (``episodes == 0``; the curriculum then has no return for them)
 #: - the price of the short rollout.
@@ -281,7 +284,7 @@ PRESETS: dict[str, TrainConfig] = {
         log_interval=10,
         eval_interval=250,
         checkpoint_interval=20,
-        ppo=WalkerPPOConfig(num_workers=8, rollout_len=512, minibatches=4),
+        ppo=WalkerPPOConfig(num_workers=16, rollout_len=512, minibatches=8),
     ),
 }
 
