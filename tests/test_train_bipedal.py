@@ -222,3 +222,16 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["bench", "bipedal", "--updates", "0"])
     assert exc.value.code == 2
+
+
+def test_async_vector_env_gives_the_sync_result(tmp_path):
+    # A 30-step time limit truncates episodes inside the rollout (the bootstrap path); the spawned workers
+    # must produce exactly the in-process result.
+    def config(vector):
+        return tiny("dr", updates=2, vector=vector, walker={"max_episode_steps": 30})
+
+    sync = train(config("sync"), tmp_path / "sync", progress=False)
+    assert all(r["episodes_per_slot"] >= 2 for r in sync.metrics)
+    asyn = train(config("async"), tmp_path / "async", progress=False)
+    assert _strip(asyn.metrics) == _strip(sync.metrics)
+    assert _bytes(asyn.train_state.params) == _bytes(sync.train_state.params)
