@@ -268,14 +268,16 @@ def _check_fields(klass: type, values: dict[str, Any]) -> None:
 
 #: ``paper``: Table ``tab:hyperparams`` (BipedalWalker column), dcd's 64x64 student, 20k updates.
 #:
-#: ``cpu``: the same algorithm sized for a 2-core CPU: the paper's 16 workers (so a batch holds as many levels
-#: as in the paper) x 512 steps (8192 samples per update, not 32,000), 5 epochs x 8 minibatches (minibatches of
-#: 1024, about the paper's 1000), 2000 updates, evaluation every 250. Measured on a shared 2-core machine (a
-#: background job loading both cores), DR levels, a fresh policy: ~1.9 s per update (rollout ~1.8 s at ~4.4k
-#: env steps/s in the sync vector env, PPO update ~0.08 s); 8 workers x 512 took ~1.0 s. A 512-step rollout holds
-#: whole episodes only while the walker still falls early; once it walks the 2000-step horizon, most slots
-#: end a rollout without a completed episode (``episodes == 0``; the curriculum then has no return for them)
-#: - the price of the short rollout.
+#: ``cpu``: the same algorithm sized for a 2-core CPU: 8 workers (not 16) x the paper's 2000 steps (16,000
+#: samples per update, half the paper's), 5 epochs x 16 minibatches (the paper's minibatch size, 1000), 2000
+#: updates, evaluation every 250. The rollout keeps the full 2000-step length on purpose: every rollout starts
+#: with a fresh reset and the time limit is 2000, so each slot completes at least one episode per rollout and
+#: the curriculum gets a return for every level, as in the paper. Shorter rollouts were measured too and lose
+#: this: with 16 x 512 (~1.7 s per update) a PATH run's completed episodes per slot fell from 3.4 to 0.02
+#: within 60 updates (the student first learns not to fall, so episodes outlast the rollout), leaving PATH's
+#: early stop without returns. Measured on a shared 2-core machine (a background job loading both cores), DR
+#: levels, a fresh policy, the sync vector env: ~3.8 s per update (rollout ~3.7 s at ~4.2k env steps/s
+#: including the policy, PPO update ~0.15 s); an unloaded machine should take about half.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
@@ -284,7 +286,7 @@ PRESETS: dict[str, TrainConfig] = {
         log_interval=10,
         eval_interval=250,
         checkpoint_interval=20,
-        ppo=WalkerPPOConfig(num_workers=16, rollout_len=512, minibatches=8),
+        ppo=WalkerPPOConfig(num_workers=8, rollout_len=2000, minibatches=16),
     ),
 }
 
