@@ -513,3 +513,14 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
     assert "| NineRooms | 0.30 ± 0.06 | 1.00 ± 0.00 | 0.87 ± 0.09 | 1.00 ± 0.00 |" in out
     assert "| DR | 0.910 ± 0.006 | 0.950 ± 0.000 |" in out  # generalization, tab:mg_solved_rates
     assert (tmp_path / "root" / "report" / "report.md").exists()
+
+
+def test_walker_presets_use_the_walker_budget_and_validate():
+    specs = sweep.expand(sweep.parse_config(presets.sweep_preset("main", "cpu", "bipedal"), "main"))
+    assert {s.updates for s in specs} == {presets.CPU_UPDATES_BIPEDAL} and len(specs) == 20
+    # every walker run's settings are checked (bipedal_config) before anything is written
+    bad = presets.sweep_preset("main", "cpu", "bipedal")
+    bad["overrides"] = {"eps_p": -1}
+    with pytest.raises(ValueError, match="eps_p"):
+        sweep.run_sweep(sweep.parse_config(bad, "bad"), Path("/nonexistent/never-written"), dry_run=True,
+                        stream=None)

@@ -78,6 +78,11 @@ def _add_train(sub) -> None:
                        help="evaluate every k PPO updates (0: only at the end); default from the preset")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a curriculum hyperparameter, e.g. --set eps_es=0.5 (repeatable)")
+    train.add_argument("--eval-episodes", type=_positive_int, default=None,
+                       help="evaluation size: maze robustness episodes per layout (100); "
+                            "bipedal robustness terrains per class (128)")
+    train.add_argument("--eval-layouts", type=_positive_int, default=None,
+                       help="evaluation size: generalization layouts (maze) or terrains (bipedal), 1000")
 
 
 def _add_eval(sub) -> None:

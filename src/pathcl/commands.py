@@ -315,7 +315,8 @@ def evaluate_maze(policy_name: str, run_dir: str | Path | None, suite: str, *, e
 def train(args) -> int:
     _check_env(args.env)
     out = train_run(args.env, args.curriculum, args.updates, args.seed, args.out, preset=args.preset,
-                    overrides=parse_overrides(args.set), resume=args.resume, eval_interval=args.eval_interval)
+                    overrides=parse_overrides(args.set), resume=args.resume, eval_interval=args.eval_interval,
+                    eval_episodes=args.eval_episodes, eval_layouts=args.eval_layouts)
     print(f"run directory: {out}")
     return 0
 

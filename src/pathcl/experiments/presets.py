@@ -44,7 +44,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-__all__ = ["SWEEP_PRESETS", "SCALES", "CPU_UPDATES", "NOTES", "sweep_preset"]
+__all__ = ["SWEEP_PRESETS", "SCALES", "CPU_UPDATES", "CPU_UPDATES_BIPEDAL", "NOTES", "sweep_preset"]
 
 SCALES = ("paper", "cpu")
 PAPER_UPDATES = 20_000  # Section 4: "Agents are trained for 20k PPO updates"
@@ -55,6 +55,13 @@ PAPER_EVAL_INTERVAL = 1_000  # Figure fig:bw_robust_train_curve: "evaluated ever
 CPU_UPDATES = 1600
 CPU_SEEDS = 5
 CPU_EVALS = 5  # evaluation points per run at cpu scale (both suites: ~5 s, about 15 updates)
+#: cpu scale, walker: PPO updates per run. The walker's cpu trainer preset (8 workers x 2000 steps) takes
+#: ~3.8 s per update on the 2-core machine, so 200 updates (3.2M env steps, 1/100 of the paper's budget)
+#: are ~13 min of training per run; each evaluation (768 robustness + 1000 generalization episodes of up to
+#: 2000 steps, one process per run) costs up to ~12 min for a policy that survives the whole horizon, so a
+#: walker ``main`` at cpu scale is a multi-hour job on 2 cores (not measured end to end), meant for a bigger
+#: machine or a Ray cluster. 200 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
+CPU_UPDATES_BIPEDAL = 200
 
 NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
 
@@ -99,7 +106,7 @@ def sweep_preset(name: str, scale: str = "cpu", env: str = "maze",
         raise ValueError(f"unknown scale {scale!r}; allowed: {', '.join(SCALES)}")
     if env not in ("maze", "bipedal"):
         raise ValueError(f"unknown env {env!r}; allowed: maze, bipedal")
-    full = PAPER_UPDATES if scale == "paper" else CPU_UPDATES
+    full = PAPER_UPDATES if scale == "paper" else (CPU_UPDATES if env == "maze" else CPU_UPDATES_BIPEDAL)
     NOTES.clear()
     return SWEEP_PRESETS[name](scale, env, full, run_fn)
 

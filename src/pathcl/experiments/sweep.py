@@ -503,21 +503,21 @@ def check_run_fn(cfg: SweepConfig, specs: list[RunSpec]) -> None:
 def _validator(run_fn: str) -> Callable[[RunSpec], Any]:
     """A check of one run's settings before anything runs: the run function module's
     ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``, or,
-    for :mod:`pathcl.commands`, building the run's resolved maze configuration (``maze_config``)."""
+    for :mod:`pathcl.commands`, building the run's resolved configuration (``maze_config``, ``bipedal_config``)."""
     module = importlib.import_module(run_fn.partition(":")[0])
     fn = getattr(module, "validate_run", None)
     if fn is not None:
         return lambda s: fn(s.env, s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
                             dict(s.trainer))
-    maze_config = getattr(module, "maze_config", None)
+    builders = {"maze": getattr(module, "maze_config", None), "bipedal": getattr(module, "bipedal_config", None)}
     check_env = getattr(module, "_check_env", None)
 
     def check(s: RunSpec) -> None:
         if check_env is not None:
             check_env(s.env)
-        if maze_config is not None and s.env == "maze":
-            maze_config(s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
-                        **dict(s.trainer))
+        build = builders.get(s.env)
+        if build is not None:
+            build(s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval, **dict(s.trainer))
 
     return check
 
