@@ -524,3 +524,20 @@ def test_walker_presets_use_the_walker_budget_and_validate():
     with pytest.raises(ValueError, match="eps_p"):
         sweep.run_sweep(sweep.parse_config(bad, "bad"), Path("/nonexistent/never-written"), dry_run=True,
                         stream=None)
+
+
+def test_walker_generalization_table_has_the_solvable_subspace_rows(tmp_path):
+    for seed, (full, crop) in enumerate(((0.10, 0.30), (0.20, 0.50))):
+        name = f"bipedal-path-s{seed}"
+        _fixture_run(tmp_path / "runs", name, "bipedal", "path", seed, {"Basic": 100.0},
+                     gen={"mean_return": 50.0, "solved_rate": full})
+        path = tmp_path / "runs" / name / "eval" / "update_10.json"
+        ev = json.loads(path.read_text())
+        ev["generalization-solvable"] = {"mean_return": 150.0 + seed, "solved_rate": crop}
+        path.write_text(json.dumps(ev))
+    groups = report.group_runs(report.load_runs([tmp_path / "runs"]))
+    t = report.generalization_table(groups)
+    assert t.rows == ["Solved rate", "Test return", "Solved rate (solvable subspace)",
+                      "Test return (solvable subspace)"]
+    assert t.cells[2][0][0] == pytest.approx(0.40) and t.cells[3][0][0] == pytest.approx(150.5)
+    assert t.cells[0][0][:2] == pytest.approx((0.15, 0.05))  # mean, s.e. over the two seeds

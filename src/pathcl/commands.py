@@ -169,6 +169,10 @@ def _bipedal_suites(policy: Any, suite: str, terrains_per_class: int, terrains: 
     if suite in ("generalization", "all"):
         results["generalization"] = suites.generalization(policy, terrains, max_steps=max_steps, workers=workers,
                                                           png=png("generalization"))
+        # the cropped solvable subspace [6, 6, 3, 3, 6] (Appendix "Solvable Subspace") as the second set
+        results["generalization-solvable"] = suites.generalization(
+            policy, terrains, subspace=True, max_steps=max_steps, workers=workers,
+            png=png("generalization-solvable"))
     return results
 
 

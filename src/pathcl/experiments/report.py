@@ -406,18 +406,20 @@ def _eval_updates(groups: list[Group], at: int | None) -> str:
 def generalization_table(groups: list[Group], at: int | None = None) -> Table | None:
     """Generalization solved rate and test return (rows) by group (columns), mean +- s.e. over seeds."""
     rows, cells = [], []
-    for key, name in _GEN_METRICS:
+    # the walker's second set, the cropped solvable subspace, is Table tab:bw_cropped of the paper
+    sets = (("generalization", ""), ("generalization-solvable", " (solvable subspace)"))
+    for (suite, suffix), (key, name) in ((s, m) for s in sets for m in _GEN_METRICS):
         row = []
         for g in groups:
             vals = []
             for r in g.runs:
                 fe = final_eval(r, at)
-                gen = (fe[1].get("generalization") or {}) if fe else {}
+                gen = (fe[1].get(suite) or {}) if fe else {}
                 if isinstance(gen.get(key), int | float):
                     vals.append(float(gen[key]))
             row.append(_cell(vals))
         if any(c is not None for c in row):
-            rows.append(name)
+            rows.append(name + suffix)
             cells.append(row)
     if not rows:
         return None
