@@ -981,10 +981,13 @@ def coverage_benchmark(
                                     **curriculum_hparams(name, hp)), seed)
     else:
         from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
 
         tasks = [(name, seed, graph, gparams, sparams, top, batch_size, curve_x, curriculum_hparams(name, hp))
                  for seed in seeds for name in curricula]
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawn, not fork: a caller (a trainer, a test session) may have JAX's threads running, and forking a
+        # multithreaded process can deadlock the children
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             # map keeps the task order, so results (and the per-seed lists) do not depend on scheduling
             for task, run in zip(tasks, pool.map(_benchmark_task, tasks), strict=True):
                 report(run, task[1])
