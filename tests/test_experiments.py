@@ -518,7 +518,7 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
 def test_walker_presets_use_the_walker_budget_and_validate():
     specs = sweep.expand(sweep.parse_config(presets.sweep_preset("main", "cpu", "bipedal"), "main"))
     assert {s.updates for s in specs} == {presets.CPU_UPDATES_BIPEDAL} and len(specs) == 20
-    # every walker run's settings are checked (bipedal_config) before anything is written
+    # every walker run's settings are checked (commands.validate_run) before anything is written
     bad = presets.sweep_preset("main", "cpu", "bipedal")
     bad["overrides"] = {"eps_p": -1}
     with pytest.raises(ValueError, match="eps_p"):

@@ -44,23 +44,38 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
-# --- maze -------------------------------------------------------------------------------------------
-def maze_config(curriculum: str, updates: int, seed: int, preset: str = "cpu",
-                overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
-    """The resolved :class:`~pathcl.train.maze.TrainConfig` of a maze run (validates everything)."""
-    from pathcl.curricula import CURRICULA
-    from pathcl.train.maze import TrainConfig
+# --- configurations ---------------------------------------------------------------------------------
+_TRAINERS = {"maze": "pathcl.train.maze", "bipedal": "pathcl.train.bipedal"}
 
+
+def run_config(env: str, curriculum: str, updates: int, seed: int, preset: str = "cpu",
+               overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
+    """The resolved ``TrainConfig`` of a run of ``env`` (:mod:`pathcl.train.maze` or
+    :mod:`pathcl.train.bipedal`); validates everything and raises ``ValueError`` naming the problem."""
+    import importlib
+
+    from pathcl.curricula import CURRICULA
+
+    _check_env(env)
     if curriculum not in CURRICULA:
         raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(CURRICULA)}")
     extra = dict(fields)
     if eval_interval is not None:
         extra["eval_interval"] = eval_interval
-    config = TrainConfig.from_preset(preset, curriculum=curriculum, updates=updates, seed=seed,
-                                     curriculum_hparams=dict(overrides or {}), **extra)
+    train_config = importlib.import_module(_TRAINERS[env]).TrainConfig
+    config = train_config.from_preset(preset, curriculum=curriculum, updates=updates, seed=seed,
+                                      curriculum_hparams=dict(overrides or {}), **extra)
     return config.resolved()
 
 
+def validate_run(env: str, curriculum: str, updates: int, seed: int, preset: str = "cpu",
+                 overrides: dict[str, Any] | None = None, eval_interval: int | None = None,
+                 config_fields: dict[str, Any] | None = None) -> None:
+    """The sweep's check of one run before any run starts (:func:`run_config` without keeping it)."""
+    run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
+
+
+# --- maze -------------------------------------------------------------------------------------------
 def maze_evaluator(network: Any, *, episodes: int = 100, layouts: int = 1000, max_steps: int | None = None,
                    png_dir: Path | None = None):
     """``evaluate(params) -> {"env", "robustness", "generalization"}`` for the trained maze policy."""
@@ -107,7 +122,8 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     from pathcl.train.rundir import write_json_atomic
 
     out = Path(out)
-    config = maze_config(curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
+    config = run_config("maze", curriculum, updates, seed, preset, overrides, eval_interval,
+                        **(config_fields or {}))
     done = out / DONE_FILE
     if resume and done.exists():
         info = json.loads(done.read_text())
@@ -128,22 +144,6 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
 
 
 # --- bipedal walker ----------------------------------------------------------------------------------
-def bipedal_config(curriculum: str, updates: int, seed: int, preset: str = "cpu",
-                   overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
-    """The resolved :class:`~pathcl.train.bipedal.TrainConfig` of a walker run (validates everything)."""
-    from pathcl.curricula import CURRICULA
-    from pathcl.train.bipedal import TrainConfig
-
-    if curriculum not in CURRICULA:
-        raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(CURRICULA)}")
-    extra = dict(fields)
-    if eval_interval is not None:
-        extra["eval_interval"] = eval_interval
-    config = TrainConfig.from_preset(preset, curriculum=curriculum, updates=updates, seed=seed,
-                                     curriculum_hparams=dict(overrides or {}), **extra)
-    return config.resolved()
-
-
 def bipedal_evaluator(hidden: tuple[int, ...] = (64, 64), *, terrains_per_class: int = 128, terrains: int = 1000,
                       max_steps: int | None = None, workers: int = 1):
     """``evaluate(params) -> {"env", "robustness", "generalization"}`` for a trained walker policy (the MLP's
@@ -183,7 +183,8 @@ def _train_bipedal(curriculum: str, updates: int, seed: int, out: Path, preset: 
     from pathcl.train.bipedal import train
     from pathcl.train.rundir import write_json_atomic
 
-    config = bipedal_config(curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
+    config = run_config("bipedal", curriculum, updates, seed, preset, overrides, eval_interval,
+                        **(config_fields or {}))
     done = out / DONE_FILE
     if resume and done.exists():
         info = json.loads(done.read_text())

@@ -31,7 +31,7 @@ A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dic
 
 Without ``[[variant]]`` tables the override axis has one point, label "" (variants may share a label when
 their curricula are disjoint). Every run's settings are checked before any run starts (the run function's
-module: ``validate_run``, or ``maze_config`` of :mod:`pathcl.commands`).
+module's ``validate_run``, e.g. :func:`pathcl.commands.validate_run`).
 
 Files. Run directories are ``ROOT/<env>-<curriculum>[-<label>]-s<seed>`` (DESIGN.md's layout, written by
 the trainer) plus the sweep's ``run.json`` (the request: label, overrides; reports read the label from it),
@@ -502,24 +502,15 @@ def check_run_fn(cfg: SweepConfig, specs: list[RunSpec]) -> None:
 
 def _validator(run_fn: str) -> Callable[[RunSpec], Any]:
     """A check of one run's settings before anything runs: the run function module's
-    ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``, or,
-    for :mod:`pathcl.commands`, building the run's resolved configuration (``maze_config``, ``bipedal_config``)."""
+    ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``
+    (:func:`pathcl.commands.validate_run` builds the run's resolved configuration); a module without one
+    is not checked."""
     module = importlib.import_module(run_fn.partition(":")[0])
     fn = getattr(module, "validate_run", None)
-    if fn is not None:
-        return lambda s: fn(s.env, s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
-                            dict(s.trainer))
-    builders = {"maze": getattr(module, "maze_config", None), "bipedal": getattr(module, "bipedal_config", None)}
-    check_env = getattr(module, "_check_env", None)
-
-    def check(s: RunSpec) -> None:
-        if check_env is not None:
-            check_env(s.env)
-        build = builders.get(s.env)
-        if build is not None:
-            build(s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval, **dict(s.trainer))
-
-    return check
+    if fn is None:
+        return lambda s: None
+    return lambda s: fn(s.env, s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
+                        dict(s.trainer))
 
 
 # --- state of each run directory --------------------------------------------------------------------------

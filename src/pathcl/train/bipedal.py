@@ -60,14 +60,13 @@ Presets: ``paper`` (the table) and ``cpu`` (see :data:`PRESETS`).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -77,6 +76,7 @@ from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.config import RunConfig
 from pathcl.train.maze import (
     TIMING_KEYS,
     TrainResult,
@@ -85,7 +85,6 @@ from pathcl.train.maze import (
     _DeferredInterrupt,
     _evaluate,
     _Interval,
-    _json_safe,
     _log_row,
     _postfix,
     _write_tb,
@@ -149,11 +148,8 @@ class WalkerEnvConfig:
                 raise ValueError(f"WalkerEnvConfig.{name} must be an integer >= 1, got {value!r}")
 
 
-_SUB = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig, "walker": WalkerEnvConfig}
-
-
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(RunConfig):
     """Everything that defines a walker training run (written out whole to ``config.json``).
 
     Attributes:
@@ -189,81 +185,19 @@ class TrainConfig:
     network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
 
+    ENV: ClassVar[str] = "bipedal"
+    CURRICULUM_PRESET: ClassVar[str] = "bipedal"
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig,
+                                              "walker": WalkerEnvConfig}
+
     def __post_init__(self):
-        if self.env != "bipedal":
-            raise ValueError(f"TrainConfig.env must be 'bipedal' for pathcl.train.bipedal, got {self.env!r}")
-        for name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
-                          ("checkpoint_interval", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"TrainConfig.{name} must be an integer >= {low}, got {value!r}")
+        self._check_common()
         if self.vector not in VECTOR_MODES:
             raise ValueError(f"TrainConfig.vector must be one of {VECTOR_MODES}, got {self.vector!r}")
-        if isinstance(self.p_perturb, bool) or not isinstance(self.p_perturb, int | float) or not (
-            0.0 <= self.p_perturb <= 1.0
-        ):
-            raise ValueError(f"TrainConfig.p_perturb must be a number in [0, 1], got {self.p_perturb!r}")
-        if not isinstance(self.curriculum_hparams, dict):
-            raise ValueError(f"TrainConfig.curriculum_hparams must be a dict, got {self.curriculum_hparams!r}")
 
     @classmethod
-    def from_preset(cls, preset: str = "paper", **overrides: Any) -> TrainConfig:
-        """A preset (:data:`PRESETS`) with top-level fields replaced by ``overrides``.
-
-        ``ppo``, ``network`` and ``walker`` overrides may be dicts of the fields to change.
-        """
-        if preset not in PRESETS:
-            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-        if "preset" in overrides:
-            raise ValueError("give the preset as the first argument of TrainConfig.from_preset, not as an override")
-        base = PRESETS[preset]
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
-        for name, klass in _SUB.items():
-            if isinstance(overrides.get(name), dict):
-                _check_fields(klass, overrides[name])
-                overrides[name] = dataclasses.replace(getattr(base, name), **overrides[name])
-        return dataclasses.replace(base, preset=preset, **overrides)
-
-    def resolved(self) -> TrainConfig:
-        """The same config with every curriculum hyperparameter written out (preset, then defaults)."""
-        from pathcl.curricula import hyperparameters
-        from pathcl.curricula.presets import preset as curriculum_preset
-
-        defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
-        unknown = sorted(set(self.curriculum_hparams) - set(defaults))
-        if unknown:
-            raise ValueError(
-                f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {self.curriculum!r}; "
-                f"allowed: {', '.join(defaults) or 'none'}"
-            )
-        hparams = {**defaults, **curriculum_preset("bipedal", self.curriculum), **self.curriculum_hparams}
-        return dataclasses.replace(self, curriculum_hparams=_json_safe(hparams))
-
-    def to_dict(self) -> dict[str, Any]:
-        return _json_safe(dataclasses.asdict(self))
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        data = dict(data)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
-        for name, klass in _SUB.items():
-            if name in data and isinstance(data[name], dict):
-                _check_fields(klass, data[name])
-                data[name] = klass(**data[name])
-        return cls(**data)
-
-
-def _check_fields(klass: type, values: dict[str, Any]) -> None:
-    allowed = {f.name for f in dataclasses.fields(klass)}
-    bad = sorted(set(values) - allowed)
-    if bad:
-        raise ValueError(f"unknown {klass.__name__} field(s) {bad}; allowed: {sorted(allowed)}")
+    def presets(cls) -> dict[str, TrainConfig]:
+        return PRESETS
 
 
 #: ``paper``: Table ``tab:hyperparams`` (BipedalWalker column), dcd's 64x64 student, 20k updates.

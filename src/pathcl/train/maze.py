@@ -53,7 +53,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -67,6 +67,7 @@ from pathcl.agents.networks import (
 from pathcl.agents.ppo import PPOConfig, RolloutBatch, SlotStats, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.config import RunConfig, json_safe
 from pathcl.train.rundir import RunDir
 
 __all__ = [
@@ -122,7 +123,7 @@ class MazeConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(RunConfig):
     """Everything that defines a maze training run (written out whole to ``config.json``).
 
     Attributes:
@@ -160,85 +161,16 @@ class TrainConfig:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
 
+    ENV: ClassVar[str] = "maze"
+    CURRICULUM_PRESET: ClassVar[str] = "minigrid"
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": PPOConfig, "network": NetworkConfig, "maze": MazeConfig}
+
     def __post_init__(self):
-        if self.env != "maze":
-            raise ValueError(f"TrainConfig.env must be 'maze' for pathcl.train.maze, got {self.env!r}")
-        for name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
-                          ("checkpoint_interval", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"TrainConfig.{name} must be an integer >= {low}, got {value!r}")
-        if isinstance(self.p_perturb, bool) or not isinstance(self.p_perturb, int | float) \
-                or not 0.0 <= self.p_perturb <= 1.0:
-            raise ValueError(f"TrainConfig.p_perturb must be a number in [0, 1], got {self.p_perturb!r}")
-        if not isinstance(self.curriculum_hparams, dict):
-            raise ValueError(f"TrainConfig.curriculum_hparams must be a dict, got {self.curriculum_hparams!r}")
-
-    # --- presets and (de)serialization ------------------------------------------------------------
-    @classmethod
-    def from_preset(cls, preset: str = "paper", **overrides: Any) -> TrainConfig:
-        """A preset (:data:`PRESETS`) with top-level fields replaced by ``overrides``.
-
-        ``ppo``, ``network`` and ``maze`` overrides may be dicts of the fields to change.
-        """
-        if preset not in PRESETS:
-            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-        base = PRESETS[preset]
-        if "preset" in overrides:
-            raise ValueError("give the preset as the first argument of TrainConfig.from_preset, not as an override")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
-        for name in ("ppo", "network", "maze"):
-            if isinstance(overrides.get(name), dict):
-                overrides[name] = dataclasses.replace(getattr(base, name), **overrides[name])
-        return dataclasses.replace(base, preset=preset, **overrides)
-
-    def resolved(self) -> TrainConfig:
-        """The same config with every curriculum hyperparameter written out (preset, then defaults)."""
-        from pathcl.curricula import hyperparameters
-        from pathcl.curricula.presets import preset as curriculum_preset
-
-        defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
-        unknown = sorted(set(self.curriculum_hparams) - set(defaults))
-        if unknown:
-            raise ValueError(
-                f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {self.curriculum!r}; "
-                f"allowed: {', '.join(defaults) or 'none'}"
-            )
-        hparams = {**defaults, **curriculum_preset("minigrid", self.curriculum), **self.curriculum_hparams}
-        return dataclasses.replace(self, curriculum_hparams=_json_safe(hparams))
-
-    def to_dict(self) -> dict[str, Any]:
-        return _json_safe(dataclasses.asdict(self))
+        self._check_common()
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        data = dict(data)
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown TrainConfig field(s) {unknown}; allowed: {sorted(known)}")
-        sub = {"ppo": PPOConfig, "network": NetworkConfig, "maze": MazeConfig}
-        for name, klass in sub.items():
-            if name in data and isinstance(data[name], dict):
-                fields_ = {f.name for f in dataclasses.fields(klass)}
-                bad = sorted(set(data[name]) - fields_)
-                if bad:
-                    raise ValueError(f"unknown {klass.__name__} field(s) {bad}; allowed: {sorted(fields_)}")
-                data[name] = klass(**data[name])
-        return cls(**data)
-
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
+    def presets(cls) -> dict[str, TrainConfig]:
+        return PRESETS
 
 
 #: ``paper``: Table ``tab:hyperparams`` (MiniGrid column) and the dcd/JaxUED network (LSTM 256), 20k updates.
@@ -708,7 +640,7 @@ def _evaluate(evaluate_fn, train_state: TrainState, counters: _Counters, run: Ru
     if not isinstance(results, dict):
         raise ValueError(f"evaluate_fn must return a dict, got {type(results).__name__}")
     record = {"update": counters.update, "env_steps": counters.env_steps, **results}
-    run.write_eval(counters.update, _json_safe(record))
+    run.write_eval(counters.update, json_safe(record))
     for k, v in _flat_numbers(results).items():
         writer.add_scalar(f"eval/{k}", v, counters.update)
     writer.flush()

@@ -1,0 +1,118 @@
+"""What the maze and walker run configurations share: validation, presets, resolution, (de)serialization.
+
+:class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
+``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
+``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
+(``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"`` or
+``"bipedal"``), its sub-configs (``SUB_CONFIGS``) and its presets (``presets()``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = ["RunConfig", "json_safe", "check_fields"]
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with numpy scalars turned into Python numbers, tuples into lists and keys into strings."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def check_fields(klass: type, values: dict[str, Any]) -> None:
+    """Raise ``ValueError`` naming any key of ``values`` that is not a field of the dataclass ``klass``."""
+    allowed = {f.name for f in dataclasses.fields(klass)}
+    bad = sorted(set(values) - allowed)
+    if bad:
+        raise ValueError(f"unknown {klass.__name__} field(s) {bad}; allowed: {sorted(allowed)}")
+
+
+class RunConfig:
+    """Shared behaviour of ``pathcl.train.maze.TrainConfig`` and ``pathcl.train.bipedal.TrainConfig``."""
+
+    ENV: ClassVar[str]
+    CURRICULUM_PRESET: ClassVar[str]
+    SUB_CONFIGS: ClassVar[dict[str, type]]
+
+    @classmethod
+    def presets(cls) -> dict[str, Any]:
+        raise NotImplementedError  # each subclass returns its module's PRESETS
+
+    def _check_common(self) -> None:
+        """The checks of ``__post_init__`` for the shared fields."""
+        name = type(self).__name__
+        if self.env != self.ENV:
+            raise ValueError(f"{name}.env must be {self.ENV!r} for {type(self).__module__}, got {self.env!r}")
+        for field_name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
+                                ("checkpoint_interval", 1)):
+            value = getattr(self, field_name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name}.{field_name} must be an integer >= {low}, got {value!r}")
+        p = self.p_perturb
+        if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 <= p <= 1.0:
+            raise ValueError(f"{name}.p_perturb must be a number in [0, 1], got {p!r}")
+        if not isinstance(self.curriculum_hparams, dict):
+            raise ValueError(f"{name}.curriculum_hparams must be a dict, got {self.curriculum_hparams!r}")
+
+    @classmethod
+    def from_preset(cls, preset: str = "paper", **overrides: Any):
+        """A preset with top-level fields replaced by ``overrides``; sub-config overrides may be dicts of the
+        fields to change (e.g. ``ppo={"num_workers": 4}``)."""
+        presets = cls.presets()
+        if preset not in presets:
+            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(presets)}")
+        if "preset" in overrides:
+            raise ValueError(f"give the preset as the first argument of {cls.__name__}.from_preset, not as an override")
+        base = presets[preset]
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; allowed: {sorted(known)}")
+        for name, klass in cls.SUB_CONFIGS.items():
+            if isinstance(overrides.get(name), dict):
+                check_fields(klass, overrides[name])
+                overrides[name] = dataclasses.replace(getattr(base, name), **overrides[name])
+        return dataclasses.replace(base, preset=preset, **overrides)
+
+    def resolved(self):
+        """The same config with every curriculum hyperparameter written out: the paper's column
+        (``pathcl.curricula.presets``), then the curriculum's own defaults, under the explicit ones."""
+        from pathcl.curricula import hyperparameters
+        from pathcl.curricula.presets import preset as curriculum_preset
+
+        defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
+        unknown = sorted(set(self.curriculum_hparams) - set(defaults))
+        if unknown:
+            raise ValueError(
+                f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {self.curriculum!r}; "
+                f"allowed: {', '.join(defaults) or 'none'}"
+            )
+        hparams = {**defaults, **curriculum_preset(self.CURRICULUM_PRESET, self.curriculum),
+                   **self.curriculum_hparams}
+        return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
+
+    def to_dict(self) -> dict[str, Any]:
+        return json_safe(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]):
+        """The config of ``to_dict``'s output (``config.json``); unknown fields are a ``ValueError``."""
+        data = dict(data)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; allowed: {sorted(known)}")
+        for name, klass in cls.SUB_CONFIGS.items():
+            if name in data and isinstance(data[name], dict):
+                check_fields(klass, data[name])
+                data[name] = klass(**data[name])
+        return cls(**data)
