@@ -37,6 +37,7 @@ __all__ = [
     "episode_stats",
     "slot_stats",
     "ppo_loss",
+    "clipped_objective",
     "update",
 ]
 
@@ -255,7 +256,14 @@ def ppo_loss(params, apply_fn, mb: RolloutBatch, ppo: PPOConfig):
     _, logits, values = apply_fn(params, mb.obs, mb.resets, mb.init_carry)
     log_probs = categorical_log_prob(logits, mb.actions)
     entropy = categorical_entropy(logits).mean()
+    return clipped_objective(log_probs, entropy, values, mb, ppo)
 
+
+def clipped_objective(log_probs, entropy, values, mb: Any, ppo: Any):
+    """The PPO objective shared by the maze's and the walker's losses, from the new policy's ``log_probs``
+    and ``values`` (any shape, matching ``mb``'s), its mean ``entropy``, and the rollout's ``mb.log_probs``,
+    ``mb.values``, ``mb.advantages``, ``mb.targets``. ``ppo`` gives ``normalize_advantages``, ``clip_eps``,
+    ``clip_value``, ``value_coef``, ``entropy_coef``. Returns ``(loss, aux)``."""
     adv = mb.advantages
     if ppo.normalize_advantages:
         adv = (adv - adv.mean()) / (adv.std() + 1e-5)

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import optax
 
 from pathcl.agents.networks import gaussian_entropy, gaussian_log_prob
-from pathcl.agents.ppo import TrainState, create_train_state
+from pathcl.agents.ppo import TrainState, clipped_objective, create_train_state
 from pathcl.scores import AGGREGATES
 
 __all__ = ["WalkerPPOConfig", "MLPBatch", "create_mlp_train_state", "gaussian_ppo_loss", "update_mlp"]
@@ -148,31 +148,7 @@ def gaussian_ppo_loss(params, apply_fn, mb: MLPBatch, ppo: WalkerPPOConfig):
     """
     mean, log_std, values = apply_fn(params, mb.obs)
     log_probs = gaussian_log_prob(mean, log_std, mb.actions)
-    entropy = gaussian_entropy(log_std)
-
-    adv = mb.advantages
-    if ppo.normalize_advantages:
-        adv = (adv - adv.mean()) / (adv.std() + 1e-5)
-    log_ratio = log_probs - mb.log_probs
-    ratio = jnp.exp(log_ratio)
-    surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - ppo.clip_eps, 1.0 + ppo.clip_eps) * adv)
-    policy_loss = -surrogate.mean()
-
-    sq = (values - mb.targets) ** 2
-    if ppo.clip_value:
-        clipped = mb.values + jnp.clip(values - mb.values, -ppo.clip_eps, ppo.clip_eps)
-        sq = jnp.maximum(sq, (clipped - mb.targets) ** 2)
-    value_loss = 0.5 * sq.mean()
-
-    loss = policy_loss + ppo.value_coef * value_loss - ppo.entropy_coef * entropy
-    aux = {
-        "policy_loss": policy_loss,
-        "value_loss": value_loss,
-        "entropy": entropy,
-        "approx_kl": ((ratio - 1.0) - log_ratio).mean(),
-        "clip_frac": (jnp.abs(ratio - 1.0) > ppo.clip_eps).mean(),
-    }
-    return loss, aux
+    return clipped_objective(log_probs, gaussian_entropy(log_std), values, mb, ppo)
 
 
 @partial(jax.jit, donate_argnums=(0,))
