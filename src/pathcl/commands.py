@@ -260,25 +260,10 @@ def _run_env(run_dir: str | Path) -> str:
 
 def load_maze_run(run_dir: str | Path):
     """``(config, network, params)`` of the latest checkpoint in ``run_dir`` (never modifies it)."""
-    from pathcl.train.checkpoint import load_checkpoint
-    from pathcl.train.maze import TrainConfig, init_train_state, make_network
-    from pathcl.train.rundir import RunDir
+    from pathcl.train.maze import load_run
 
-    run = RunDir(run_dir)
-    if not run.path.is_dir():
-        raise FileNotFoundError(f"run directory {run.path} does not exist")
-    if not run.config_path.exists():
-        raise FileNotFoundError(f"{run.path} is not a pathcl run directory: no config.json")
-    try:
-        config = TrainConfig.from_dict(json.loads(run.config_path.read_text())["config"])
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
-    network = make_network(config)
-    import jax
-
-    template = init_train_state(config, network, jax.random.key(0))
-    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
-    return config, network, ckpt.train_state.params
+    config, network, params, _ = load_run(run_dir)
+    return config, network, params
 
 
 def _reference_policy(name: str):

@@ -652,15 +652,7 @@ def load_run(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, 
     Raises:
         FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
     """
-    run = RunDir(run_dir)
-    if not run.path.is_dir():
-        raise FileNotFoundError(f"run directory {run.path} does not exist")
-    if not run.config_path.exists():
-        raise FileNotFoundError(f"{run.path} is not a pathcl run directory: no config.json")
-    try:
-        config = TrainConfig.from_dict(json.loads(run.config_path.read_text())["config"])
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
+    run, config = TrainConfig.from_run_dir(run_dir)
     network = make_network(config)
     template = init_train_state(config, network, jax.random.key(0))
     ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)

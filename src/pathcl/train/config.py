@@ -104,6 +104,28 @@ class RunConfig:
         return json_safe(dataclasses.asdict(self))
 
     @classmethod
+    def from_run_dir(cls, run_dir: Any):
+        """``(RunDir, config)`` of an existing run directory's ``config.json`` (never modifies it).
+
+        Raises:
+            FileNotFoundError: no such directory, or no ``config.json`` in it; ValueError: a damaged one.
+        """
+        import json
+
+        from pathcl.train.rundir import RunDir
+
+        run = RunDir(run_dir)
+        if not run.path.is_dir():
+            raise FileNotFoundError(f"run directory {run.path} does not exist")
+        if not run.config_path.exists():
+            raise FileNotFoundError(f"{run.path} is not a pathcl run directory: no config.json")
+        try:
+            config = cls.from_dict(json.loads(run.config_path.read_text())["config"])
+        except (json.JSONDecodeError, KeyError, TypeError) as err:
+            raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
+        return run, config
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any]):
         """The config of ``to_dict``'s output (``config.json``); unknown fields are a ``ValueError``."""
         data = dict(data)

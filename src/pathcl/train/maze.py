@@ -663,17 +663,9 @@ def load_run(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, di
     ``pathcl.evaluate.maze.trained_policy(network, params, network.initial_carry)``).
 
     Raises:
-        FileNotFoundError: no ``config.json`` or no checkpoint; ValueError: a damaged one.
+        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
     """
-    import json
-
-    run = RunDir(run_dir)
-    if not run.config_path.exists():
-        raise FileNotFoundError(f"{run.config_path} does not exist (is {run.path} a pathcl run directory?)")
-    try:
-        config = TrainConfig.from_dict(json.loads(run.config_path.read_text())["config"])
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
+    run, config = TrainConfig.from_run_dir(run_dir)
     network = make_network(config)
     template = init_train_state(config, network, jax.random.key(0))
     ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
