@@ -195,10 +195,6 @@ class TrainConfig(RunConfig):
         if self.vector not in VECTOR_MODES:
             raise ValueError(f"TrainConfig.vector must be one of {VECTOR_MODES}, got {self.vector!r}")
 
-    @classmethod
-    def presets(cls) -> dict[str, TrainConfig]:
-        return PRESETS
-
 
 #: ``paper``: Table ``tab:hyperparams`` (BipedalWalker column), dcd's 64x64 student, 20k updates.
 #:

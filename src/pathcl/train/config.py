@@ -4,7 +4,7 @@
 ``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
 ``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
 (``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"`` or
-``"bipedal"``), its sub-configs (``SUB_CONFIGS``) and its presets (``presets()``).
+``"bipedal"``) and its sub-configs (``SUB_CONFIGS``); its module defines ``PRESETS``, name -> config.
 """
 
 from __future__ import annotations
@@ -45,7 +45,11 @@ class RunConfig:
 
     @classmethod
     def presets(cls) -> dict[str, Any]:
-        raise NotImplementedError  # each subclass returns its module's PRESETS
+        """The named presets: the ``PRESETS`` dict of the module that defines the subclass (built after the
+        class, so it is looked up when asked for)."""
+        import sys
+
+        return sys.modules[cls.__module__].PRESETS
 
     def _check_common(self) -> None:
         """The checks of ``__post_init__`` for the shared fields."""

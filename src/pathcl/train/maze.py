@@ -168,10 +168,6 @@ class TrainConfig(RunConfig):
     def __post_init__(self):
         self._check_common()
 
-    @classmethod
-    def presets(cls) -> dict[str, TrainConfig]:
-        return PRESETS
-
 
 #: ``paper``: Table ``tab:hyperparams`` (MiniGrid column) and the dcd/JaxUED network (LSTM 256), 20k updates.
 #:
