@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-#: PPO updates of the demo: the cpu preset's budget, about 10 minutes of training on 2 cores
+#: PPO updates of the demo: the cpu preset's budget; 5.1 min of training + ~15 s of evaluation on a 2-core CPU
 DEMO_UPDATES = 2000
 
 
