@@ -344,16 +344,20 @@ def evaluate(args) -> int:
     return 0
 
 
-def bench_maze(args) -> int:
-    from pathcl.train.maze import benchmark
-
-    figures = benchmark(args.preset, args.updates)
-    if args.json:
+def _print_figures(figures: dict[str, Any], as_json: bool) -> int:
+    if as_json:
         print(json.dumps(figures))
     else:
         for k, v in figures.items():
             print(f"{k:>24}: {v:.4g}" if isinstance(v, float) and math.isfinite(v) else f"{k:>24}: {v}")
     return 0
+
+
+def bench_maze(args) -> int:
+    """``pathcl bench maze``: training throughput, rollout and update split (:func:`pathcl.train.maze.benchmark`)."""
+    from pathcl.train.maze import benchmark
+
+    return _print_figures(benchmark(args.preset, args.updates), args.json)
 
 
 def bench_bipedal(args) -> int:
@@ -361,13 +365,7 @@ def bench_bipedal(args) -> int:
     from pathcl.train.bipedal import benchmark
 
     overrides = {} if getattr(args, "vector", None) is None else {"vector": args.vector}
-    figures = benchmark(args.preset, args.updates, **overrides)
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        for k, v in figures.items():
-            print(f"{k:>24}: {v:.4g}" if isinstance(v, float) and math.isfinite(v) else f"{k:>24}: {v}")
-    return 0
+    return _print_figures(benchmark(args.preset, args.updates, **overrides), args.json)
 
 
 def demo(args) -> int:
