@@ -541,3 +541,20 @@ def test_walker_generalization_table_has_the_solvable_subspace_rows(tmp_path):
                       "Test return (solvable subspace)"]
     assert t.cells[2][0][0] == pytest.approx(0.40) and t.cells[3][0][0] == pytest.approx(150.5)
     assert t.cells[0][0][:2] == pytest.approx((0.15, 0.05))  # mean, s.e. over the two seeds
+
+
+def test_eval_sizes_reach_the_run_function_and_are_checked(tmp_path):
+    data = {"sweep": {"env": "bipedal", "curricula": ["dr"], "seeds": 1, "updates": 2,
+                      "eval_episodes": 3, "eval_layouts": 4}}
+    specs = sweep.expand(sweep.parse_config(data))
+    assert [(s.eval_episodes, s.eval_layouts) for s in specs] == [(3, 4)]
+    with pytest.raises(ValueError, match="eval_layouts"):
+        sweep.parse_config({"sweep": {**data["sweep"], "eval_layouts": 0}})
+    # a run function without the parameters is refused before anything runs
+    stub = {"sweep": {**data["sweep"], "run_fn": "test_experiments:stub_train_run"}}
+    with pytest.raises(ValueError, match="lacks parameter"):
+        sweep.run_sweep(sweep.parse_config(stub), tmp_path / "root", stream=None)
+    assert not (tmp_path / "root").exists()
+    walker = presets.sweep_preset("main", "cpu", "bipedal")["sweep"]
+    assert (walker["eval_episodes"], walker["eval_layouts"]) == (32, 200)
+    assert "eval_episodes" not in presets.sweep_preset("main", "cpu", "maze")["sweep"]

@@ -57,11 +57,17 @@ CPU_SEEDS = 5
 CPU_EVALS = 5  # evaluation points per run at cpu scale (both suites: ~5 s, about 15 updates)
 #: cpu scale, walker: PPO updates per run. The walker's cpu trainer preset (8 workers x 2000 steps) takes
 #: ~3.8 s per update on the 2-core machine, so 200 updates (3.2M env steps, 1/100 of the paper's budget)
-#: are ~13 min of training per run; each evaluation (768 robustness + 1000 generalization episodes of up to
-#: 2000 steps, one process per run) costs up to ~12 min for a policy that survives the whole horizon, so a
-#: walker ``main`` at cpu scale is a multi-hour job on 2 cores (not measured end to end), meant for a bigger
-#: machine or a Ray cluster. 200 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
+#: are ~13 min of training per run; each evaluation (768 robustness + 2 x 1000 generalization episodes of up to
+#: 2000 steps, one process per run) would cost up to ~12 min for a policy that survives the whole horizon,
+#: hence the smaller cpu-scale suites below. A walker ``main`` at cpu scale is still a ~3-4 h job on 2 cores
+#: (10 rounds of two runs x ~20 min: training + two evaluations; not measured end to end), for a bigger machine or a Ray
+#: cluster. 200 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
 CPU_UPDATES_BIPEDAL = 200
+#: cpu scale, walker: 2 evaluations per run (half-way and the end) on smaller suites - 32 terrains per
+#: robustness class (not 128) and 200 generalization terrains per set (not 1000) - so an evaluation is at most
+#: ~600 episodes (~4 min of one core) instead of ~2800. The paper scale keeps the paper's suite sizes.
+CPU_EVALS_BIPEDAL = 2
+CPU_EVAL_SIZES_BIPEDAL = {"eval_episodes": 32, "eval_layouts": 200}
 
 NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
 
@@ -90,10 +96,13 @@ def _run_fn_supports_init_from(run_fn: str) -> bool:
 
 def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -> dict[str, Any]:
     paper = scale == "paper"
-    evals = PAPER_EVAL_INTERVAL if paper else max(1, updates // CPU_EVALS)
+    walker_cpu = env == "bipedal" and not paper
+    evals = PAPER_EVAL_INTERVAL if paper else max(1, updates // (CPU_EVALS_BIPEDAL if walker_cpu else CPU_EVALS))
     sweep = {"name": f"{name}-{env}-{scale}", "env": env, "curricula": curricula,
              "seeds": PAPER_SEEDS if paper else CPU_SEEDS, "updates": updates, "preset": scale,
              "eval_interval": evals}
+    if walker_cpu:
+        sweep.update(CPU_EVAL_SIZES_BIPEDAL)
     return {"sweep": sweep}
 
 

@@ -10,6 +10,8 @@ A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dic
     updates = 4                    # PPO updates per run
     preset = "cpu"                 # trainer preset: "paper" | "cpu"     (default "cpu")
     eval_interval = 2              # evaluate every k updates; 0: only at the end (default: the preset's)
+    eval_episodes = 32             # evaluation size (default: the suites'): maze robustness episodes per
+    eval_layouts = 200             #   layout (100) / walker terrains per class (128); generalization 1000
     run_fn = "pathcl.commands:train_run"   # the run function, "module:function" (default shown)
     cpus_per_run = 1               # CPUs one run asks of Ray (default 1)
     jax_cache = true               # share compiled XLA programs between runs in ROOT/.jax_cache (default true)
@@ -84,7 +86,8 @@ ENVS = ("maze", "bipedal")
 TRAINER_PRESETS = ("paper", "cpu")
 _LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 _SCALAR = (bool, int, float, str)
-_SWEEP_KEYS = {"name", "env", "curricula", "seeds", "updates", "preset", "eval_interval", "run_fn", "cpus_per_run",
+_SWEEP_KEYS = {"name", "env", "curricula", "seeds", "updates", "preset", "eval_interval", "eval_episodes",
+               "eval_layouts", "run_fn", "cpus_per_run",
                "jax_cache"}
 _VARIANT_KEYS = {"label", "display", "curricula", "overrides", "trainer", "updates", "eval_interval", "init_from"}
 _INIT_KEYS = {"curriculum", "label", "update"}
@@ -246,6 +249,8 @@ class SweepConfig:
     updates: int
     preset: str = "cpu"
     eval_interval: int | None = None
+    eval_episodes: int | None = None
+    eval_layouts: int | None = None
     run_fn: str = DEFAULT_RUN_FN
     cpus_per_run: float = 1.0
     jax_cache: bool = True
@@ -269,6 +274,8 @@ class RunSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     trainer: dict[str, Any] = field(default_factory=dict)
     eval_interval: int | None = None
+    eval_episodes: int | None = None  # evaluation sizes (None: the run function's defaults)
+    eval_layouts: int | None = None
     init_from: str | None = None  # the parent run's name
     init_update: int | None = None
 
@@ -368,6 +375,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>", name: str | None 
     eval_interval = sw.get("eval_interval")
     if eval_interval is not None:
         _int(source, "eval_interval", eval_interval, 0)
+    sizes = {k: _int(source, k, sw[k], 1) for k in ("eval_episodes", "eval_layouts") if k in sw}
     run_fn = sw.get("run_fn", DEFAULT_RUN_FN)
     if not isinstance(run_fn, str) or not re.fullmatch(r"[\w.]+:\w+", run_fn):
         _fail(source, f"run_fn must be 'module:function', got {run_fn!r}")
@@ -383,7 +391,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>", name: str | None 
     cfg = SweepConfig(
         name=sweep_name, envs=_names(source, "env", sw["env"], ENVS), curricula=curricula, seeds=tuple(seeds),
         updates=_int(source, "updates", sw["updates"], 1), preset=preset, eval_interval=eval_interval,
-        run_fn=run_fn, cpus_per_run=float(cpus), jax_cache=jax_cache,
+        **sizes, run_fn=run_fn, cpus_per_run=float(cpus), jax_cache=jax_cache,
         overrides=_overrides(source, "[overrides]", data.get("overrides", {})),
         trainer=_overrides(source, "[trainer]", data.get("trainer", {})),
         variants=_variants(source, data.get("variant"), curricula))
@@ -456,6 +464,7 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                         display=var.display, overrides={**cfg.overrides, **var.overrides},
                         trainer=_merge(cfg.trainer, var.trainer),
                         eval_interval=var.eval_interval if var.eval_interval is not None else cfg.eval_interval,
+                        eval_episodes=cfg.eval_episodes, eval_layouts=cfg.eval_layouts,
                         init_from=parent, init_update=var.init_from.update if var.init_from else None))
     names = {s.name for s in specs}
     if len(names) != len(specs):
@@ -484,6 +493,7 @@ def check_run_fn(cfg: SweepConfig, specs: list[RunSpec]) -> None:
     needed = {"env", "curriculum", "updates", "seed", "out", "preset", "overrides", "resume", "eval_interval"}
     if any(s.init_from for s in specs):
         needed.add("init_from")
+    needed |= {k for k in ("eval_episodes", "eval_layouts") if any(getattr(s, k) is not None for s in specs)}
     missing = sorted(needed - set(params))
     if missing and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
         raise ValueError(f"run function {cfg.run_fn} lacks parameter(s) {', '.join(missing)}"
@@ -660,6 +670,9 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
                       resume=task["resume"], eval_interval=spec.eval_interval)
         if spec.trainer:
             kwargs["config_fields"] = dict(spec.trainer)
+        for key in ("eval_episodes", "eval_layouts"):
+            if getattr(spec, key) is not None:
+                kwargs[key] = getattr(spec, key)
         if spec.init_from is not None:
             kwargs["init_from"] = {"run_dir": task["parent_dir"], "update": spec.init_update}
         if "progress" in inspect.signature(fn).parameters:
