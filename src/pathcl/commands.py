@@ -110,30 +110,35 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     (:func:`pathcl.train.bipedal.train`).
     """
     _check_env(env)
+    import importlib
+
+    from pathcl.train.rundir import write_json_atomic
+
     default_episodes, default_layouts = EVAL_SIZES[env]
     eval_episodes = default_episodes if eval_episodes is None else eval_episodes
     eval_layouts = default_layouts if eval_layouts is None else eval_layouts
-    if env == "bipedal":
-        return _train_bipedal(curriculum, updates, seed, Path(out), preset, overrides, resume, eval_interval,
-                              progress, eval_episodes, eval_layouts, config_fields, init_from, eval_max_steps)
-    if init_from is not None:
+    if init_from is not None and env != "bipedal":
         raise ValueError("init_from is supported for the bipedal walker only")
-    from pathcl.train.maze import make_network, train
-    from pathcl.train.rundir import write_json_atomic
-
     out = Path(out)
-    config = run_config("maze", curriculum, updates, seed, preset, overrides, eval_interval,
-                        **(config_fields or {}))
+    config = run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
     done = out / DONE_FILE
     if resume and done.exists():
         info = json.loads(done.read_text())
         if info.get("updates") == updates:
             return out
         done.unlink()  # asked for more updates: continue
-    network = make_network(config)
-    evaluate = maze_evaluator(network, episodes=eval_episodes, layouts=eval_layouts, max_steps=eval_max_steps)
+    trainer = importlib.import_module(_TRAINERS[env])
+    extra: dict[str, Any] = {}
+    if env == "maze":
+        evaluate = maze_evaluator(trainer.make_network(config), episodes=eval_episodes, layouts=eval_layouts,
+                                  max_steps=eval_max_steps)
+    else:
+        # Training evaluates in this process (workers=1): sweeps already run one training process per core.
+        evaluate = bipedal_evaluator(config.network.hidden, terrains_per_class=eval_episodes, terrains=eval_layouts,
+                                     max_steps=eval_max_steps)
+        extra["init_from"] = init_from
     start = time.time()
-    result = train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress)
+    result = trainer.train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress, **extra)
     final = out / "eval" / f"update_{result.counters['update']}.json"
     if not final.exists():
         params = result.train_state.params
@@ -174,35 +179,6 @@ def _bipedal_suites(policy: Any, suite: str, terrains_per_class: int, terrains: 
             policy, terrains, subspace=True, max_steps=max_steps, workers=workers,
             png=png("generalization-solvable"))
     return results
-
-
-def _train_bipedal(curriculum: str, updates: int, seed: int, out: Path, preset: str,
-                   overrides: dict[str, Any] | None, resume: bool, eval_interval: int | None, progress: bool,
-                   terrains_per_class: int, terrains: int, config_fields: dict[str, Any] | None, init_from: Any,
-                   max_steps: int | None) -> Path:
-    from pathcl.train.bipedal import train
-    from pathcl.train.rundir import write_json_atomic
-
-    config = run_config("bipedal", curriculum, updates, seed, preset, overrides, eval_interval,
-                        **(config_fields or {}))
-    done = out / DONE_FILE
-    if resume and done.exists():
-        info = json.loads(done.read_text())
-        if info.get("updates") == updates:
-            return out
-        done.unlink()  # asked for more updates: continue
-    # Training evaluates in this process (workers=1): sweeps already run one training process per core.
-    evaluate = bipedal_evaluator(config.network.hidden, terrains_per_class=terrains_per_class, terrains=terrains,
-                                 max_steps=max_steps)
-    start = time.time()
-    result = train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress, init_from=init_from)
-    final = out / "eval" / f"update_{result.counters['update']}.json"
-    if not final.exists():
-        params = result.train_state.params
-        record = {"update": result.counters["update"], "env_steps": result.counters["env_steps"], **evaluate(params)}
-        write_json_atomic(final, record)
-    write_json_atomic(done, {"updates": updates, "counters": result.counters, "wall_s": time.time() - start})
-    return out
 
 
 def _walker_policy(name: str):
