@@ -42,8 +42,41 @@ __all__ = [
 ]
 
 
+class PPOConfigBase:
+    """Checks and (de)serialization shared by :class:`PPOConfig` and the walker's ``WalkerPPOConfig``."""
+
+    def _check_common(self, positive: tuple[str, ...] = ()) -> None:
+        name = type(self).__name__
+        for key in ("num_workers", "rollout_len", "epochs", "minibatches"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}.{key} must be an integer >= 1, got {value!r}")
+        for key in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise ValueError(f"{name}.{key} must be in [0.0, 1.0], got {getattr(self, key)!r}")
+        for key in ("clip_eps", "lr", "adam_eps", "max_grad_norm", *positive):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"{name}.{key} must be > 0, got {getattr(self, key)!r}")
+        for key in ("value_coef", "entropy_coef"):
+            if not getattr(self, key) >= 0:
+                raise ValueError(f"{name}.{key} must be >= 0, got {getattr(self, key)!r}")
+        if self.score_aggregate not in AGGREGATES:
+            raise ValueError(f"{name}.score_aggregate must be one of {AGGREGATES}, got {self.score_aggregate!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]):
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} field(s) {unknown}; allowed: {sorted(known)}")
+        return cls(**data)
+
+
 @dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(PPOConfigBase):
     """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (MiniGrid column) of the paper.
 
     Attributes:
@@ -82,37 +115,12 @@ class PPOConfig:
     score_aggregate: str = "steps"
 
     def __post_init__(self):
-        for name in ("num_workers", "rollout_len", "epochs", "minibatches"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"PPOConfig.{name} must be an integer >= 1, got {value!r}")
+        self._check_common()
         if self.num_workers % self.minibatches:
             raise ValueError(
                 f"PPOConfig.minibatches ({self.minibatches}) must divide num_workers ({self.num_workers}): "
                 "minibatches split the workers"
             )
-        for name, low, high in (("gamma", 0.0, 1.0), ("gae_lambda", 0.0, 1.0)):
-            if not low <= getattr(self, name) <= high:
-                raise ValueError(f"PPOConfig.{name} must be in [{low}, {high}], got {getattr(self, name)!r}")
-        for name in ("clip_eps", "lr", "adam_eps", "max_grad_norm"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PPOConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("value_coef", "entropy_coef"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"PPOConfig.{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.score_aggregate not in AGGREGATES:
-            raise ValueError(f"PPOConfig.score_aggregate must be one of {AGGREGATES}, got {self.score_aggregate!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> PPOConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown PPOConfig field(s) {unknown}; allowed: {sorted(known)}")
-        return cls(**data)
 
 
 class TrainState(_FlaxTrainState):

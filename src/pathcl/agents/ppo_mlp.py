@@ -12,23 +12,22 @@ steps (walker defaults: 5 x 32 on 16 x 2000 = 32,000 samples, minibatches of 100
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from functools import partial
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import optax
 
 from pathcl.agents.networks import gaussian_entropy, gaussian_log_prob
-from pathcl.agents.ppo import TrainState, clipped_objective, create_train_state
-from pathcl.scores import AGGREGATES
+from pathcl.agents.ppo import PPOConfigBase, TrainState, clipped_objective, create_train_state
 
 __all__ = ["WalkerPPOConfig", "MLPBatch", "create_mlp_train_state", "gaussian_ppo_loss", "update_mlp"]
 
 
 @dataclass(frozen=True)
-class WalkerPPOConfig:
+class WalkerPPOConfig(PPOConfigBase):
     """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (BipedalWalker column) of the paper.
 
     Attributes:
@@ -73,45 +72,18 @@ class WalkerPPOConfig:
     score_aggregate: str = "steps"
 
     def __post_init__(self):
-        for name in ("num_workers", "rollout_len", "epochs", "minibatches"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"WalkerPPOConfig.{name} must be an integer >= 1, got {value!r}")
+        self._check_common(positive=("reward_clip",))
         samples = self.num_workers * self.rollout_len
         if samples % self.minibatches:
             raise ValueError(
                 f"WalkerPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
                 f"({samples}): minibatches split the flattened samples"
             )
-        for name in ("gamma", "gae_lambda"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"WalkerPPOConfig.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        for name in ("clip_eps", "lr", "adam_eps", "max_grad_norm", "reward_clip"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"WalkerPPOConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("value_coef", "entropy_coef"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"WalkerPPOConfig.{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.score_aggregate not in AGGREGATES:
-            raise ValueError(
-                f"WalkerPPOConfig.score_aggregate must be one of {AGGREGATES}, got {self.score_aggregate!r}"
-            )
 
     @property
     def samples(self) -> int:
         """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
         return self.num_workers * self.rollout_len
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> WalkerPPOConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown WalkerPPOConfig field(s) {unknown}; allowed: {sorted(known)}")
-        return cls(**data)
 
 
 class MLPBatch(NamedTuple):
