@@ -20,7 +20,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,6 +27,8 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 from flax import serialization
+
+from pathcl.train.rundir import write_atomic
 
 __all__ = ["CHECKPOINT_NAME", "FORMAT", "Checkpoint", "save_checkpoint", "load_checkpoint", "checkpoint_path"]
 
@@ -98,27 +99,7 @@ def save_checkpoint(ckpt_dir: str | os.PathLike, *, train_state: Any, rng: jax.A
         "meta": _bytes(meta_json),
         **arrays,
     }
-    target = checkpoint_path(ckpt_dir)
-    fd, tmp = tempfile.mkstemp(prefix=".latest.", suffix=".npz.tmp", dir=ckpt_dir)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **members)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    try:  # make the rename itself durable
-        dir_fd = os.open(ckpt_dir, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:  # pragma: no cover - e.g. filesystems without directory fsync
-        pass
-    return target
+    return write_atomic(checkpoint_path(ckpt_dir), lambda f: np.savez(f, **members), binary=True)
 
 
 def load_checkpoint(ckpt_dir: str | os.PathLike, *, train_state_template: Any) -> Checkpoint:
