@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import subprocess
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -42,12 +42,38 @@ class RunDirExistsError(FileExistsError, ValueError):
     """The run directory already holds a run and ``resume`` was not requested."""
 
 
+#: Permission bits asked for when a file is created; the process umask (and a default ACL) takes bits away,
+#: exactly as for ``open(path, "w")``.
+_FILE_MODE = 0o666
+
+
+def _create_temp(path: Path) -> tuple[int, str]:
+    """Create a new, empty temporary file beside ``path``; return ``(fd, name)``.
+
+    ``tempfile.mkstemp`` would create it with mode 0600 whatever the umask, which makes checkpoints and JSON
+    files unreadable to teammates on a shared filesystem; ``os.open`` with 0666 lets the umask decide, as for
+    every other file the run writes. ``O_EXCL`` plus a random name keeps mkstemp's no-clobber guarantee.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp")
+        try:
+            return os.open(tmp, flags, _FILE_MODE), tmp
+        except FileExistsError:  # pragma: no cover - a 48-bit random name collided
+            continue
+    raise FileExistsError(f"could not create a temporary file beside {path}")  # pragma: no cover
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[Any]], None], *, binary: bool = False) -> Path:
     """Write ``path`` through ``write(file)`` into a temporary file beside it, fsync, ``os.replace``, and fsync
-    the directory, so a reader (or a crash) sees either the old file or the whole new one."""
+    the directory, so a reader (or a crash) sees either the old file or the whole new one.
+
+    The new file's permissions follow the umask (``0666 & ~umask``, like ``open(path, "w")``), not
+    ``tempfile``'s private 0600.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _create_temp(path)
     try:
         with os.fdopen(fd, "wb" if binary else "w") as f:
             write(f)
