@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -127,6 +128,15 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
         if info.get("updates") == updates:
             return out
         done.unlink()  # asked for more updates: continue
+    if resume:
+        from pathcl.train.rundir import RunDir
+
+        # stopped before its first checkpoint (e.g. SIGTERM while compiling): nothing to resume, start again
+        aside = RunDir.restart_unstarted(out, config.to_dict())
+        if aside is not None:
+            print(f"pathcl: {out} has no checkpoint yet; starting it again from update 0 "
+                  f"(the partial directory is now {aside})", file=sys.stderr)
+            resume = False
     trainer = importlib.import_module(_TRAINERS[env])
     extra: dict[str, Any] = {}
     if env == "maze":

@@ -28,11 +28,10 @@ import jax
 import numpy as np
 from flax import serialization
 
-from pathcl.train.rundir import write_atomic
+from pathcl.train.rundir import CHECKPOINT_NAME, write_atomic
 
 __all__ = ["CHECKPOINT_NAME", "FORMAT", "Checkpoint", "save_checkpoint", "load_checkpoint", "checkpoint_path"]
 
-CHECKPOINT_NAME = "latest.npz"
 FORMAT = "pathcl-checkpoint-v1"
 
 

@@ -391,27 +391,43 @@ def _mean(parts: list[np.ndarray]) -> float | None:
 
 
 class _DeferredInterrupt:
-    """Turn Ctrl-C into a flag checked between batches (main thread only; elsewhere a no-op)."""
+    """Turn Ctrl-C (SIGINT) and SIGTERM into a flag checked between batches (main thread only; elsewhere a
+    no-op).
+
+    SLURM, Ray, ``timeout`` and ``kill`` stop a job with SIGTERM, so it gets what Ctrl-C gets: the trainer
+    finishes the batch, writes a checkpoint and raises ``KeyboardInterrupt``. A second signal of either kind
+    interrupts at once. The ``KeyboardInterrupt`` leaving the block carries the first signal's number as
+    ``signum`` (the CLI exits with ``128 + signum``: 130 for SIGINT, 143 for SIGTERM, as a shell reports).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self):
         self.requested = False
-        self._old = None
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.getsignal(signal.SIGINT)
 
             def handler(signum, frame):
-                if self.requested:  # a second Ctrl-C interrupts at once
+                if self.requested:  # a second signal interrupts at once
                     raise KeyboardInterrupt
                 self.requested = True
+                self.signum = signum
 
-            signal.signal(signal.SIGINT, handler)
+            for signum in self.SIGNALS:
+                self._old[signum] = signal.getsignal(signum)
+                signal.signal(signum, handler)
         return self
 
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
+    def __exit__(self, exc_type, exc, tb):
+        for signum, old in self._old.items():
+            # getsignal gives None for a handler installed from C; SIG_DFL is the nearest we can restore
+            signal.signal(signum, signal.SIG_DFL if old is None else old)
+        self._old = {}
+        if isinstance(exc, KeyboardInterrupt) and self.signum is not None and not hasattr(exc, "signum"):
+            exc.signum = self.signum
         return False
 
 

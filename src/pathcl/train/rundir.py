@@ -36,6 +36,8 @@ __all__ = [
 
 
 _MISSING = object()
+#: File name of the latest checkpoint in ``ckpt/`` (written by :mod:`pathcl.train.checkpoint`).
+CHECKPOINT_NAME = "latest.npz"
 
 
 class RunDirExistsError(FileExistsError, ValueError):
@@ -182,8 +184,8 @@ class RunDir:
                     "(CLI: --resume) to continue it, or choose another output directory"
                 )
             run.path.mkdir(parents=True, exist_ok=True)
-            for d in (run.eval_dir, run.ckpt_dir, run.tb_dir):
-                d.mkdir(exist_ok=True)
+            # config.json first: a run stopped at any point from here on is "a config without a checkpoint",
+            # which :meth:`restart_unstarted` (``--resume``) starts again; empty directories would block both.
             write_json_atomic(
                 run.config_path,
                 {
@@ -193,6 +195,8 @@ class RunDir:
                     "resumed": [],
                 },
             )
+            for d in (run.eval_dir, run.ckpt_dir, run.tb_dir):
+                d.mkdir(exist_ok=True)
             run.metrics_path.touch()
             return run
 
@@ -214,6 +218,42 @@ class RunDir:
                 "only 'updates' may change on resume"
             )
         return run
+
+    @property
+    def checkpoint_path(self) -> Path:
+        """``ckpt/latest.npz``, the checkpoint a resume starts from (:mod:`pathcl.train.checkpoint`)."""
+        return self.ckpt_dir / CHECKPOINT_NAME
+
+    @classmethod
+    def restart_unstarted(cls, path: str | os.PathLike, config: Mapping[str, Any]) -> Path | None:
+        """Make way for a fresh start of a run that was stopped before its first checkpoint.
+
+        A run killed during start-up, compilation or its first ``checkpoint_interval`` updates leaves a
+        ``config.json`` but no ``ckpt/latest.npz``: there is nothing to resume, and a fresh start would refuse
+        the non-empty directory. When ``path`` is such a run and its saved configuration equals ``config``
+        (except ``updates``, as for any resume), the partial directory is moved aside - nothing is deleted - to
+        ``<parent>/.<name>.aborted-<YYYYmmdd-HHMMSS>`` (hidden, so globs over a sweep root don't take it for a
+        run), and the caller starts the run again from update 0 with ``resume=False``.
+
+        Returns:
+            Where the partial directory went, or None when there is nothing to restart (``path`` has a
+            checkpoint, or no ``config.json``: the ordinary resume path then reports what is wrong).
+
+        Raises:
+            ValueError: the saved configuration differs from ``config`` (the message names the keys).
+        """
+        run = cls(path)
+        if not run.config_path.is_file() or run.checkpoint_path.exists():
+            return None
+        cls.open(path, config, resume=True)  # the same configuration check as a resume; writes nothing
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        aside = run.path.parent / f".{run.path.name}.aborted-{stamp}"
+        n = 1
+        while aside.exists():  # two restarts within a second
+            aside = run.path.parent / f".{run.path.name}.aborted-{stamp}-{n}"
+            n += 1
+        os.replace(run.path, aside)
+        return aside
 
     def mark_resumed(self, config: Mapping[str, Any]) -> None:
         """Record a resume in ``config.json`` (new ``updates`` and the time); call once the checkpoint loaded."""

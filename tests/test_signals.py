@@ -1,0 +1,153 @@
+"""SIGTERM is Ctrl-C, and a run stopped before its first checkpoint restarts with ``--resume`` (issue 10, item 3).
+
+Real signals to real ``pathcl train maze`` processes (the cpu preset, one-episode evaluations), so the whole
+path is exercised: the CLI's handler during start-up, the trainer's deferred handler in the loop, the
+checkpoint on the way out, exit status ``128 + signal``, and the next ``--resume``. About 40 s in all.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pathcl.train.rundir import CHECKPOINT_NAME, RunDir
+
+TIMEOUT_S = 300  # generous: a loaded CI machine compiles slowly; the runs take about 15 s each here
+
+
+def _argv(out: Path, updates: int, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "pathcl.cli", "train", "maze", "--curriculum", "dr", "--updates", str(updates),
+            "--seed", "3", "--preset", "cpu", "--eval-interval", "0", "--eval-episodes", "1", "--eval-layouts", "1",
+            "--out", str(out), *extra]
+
+
+def _start(out: Path, updates: int, *extra: str) -> tuple[subprocess.Popen, Path]:
+    # output to a file, not a pipe: a progress bar filling an unread pipe would block the child
+    log = out.parent / f"{out.name}-{len(list(out.parent.glob(out.name + '-*.log')))}.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(_argv(out, updates, *extra), stdout=f, stderr=subprocess.STDOUT)
+    return proc, log
+
+
+def _wait_for(predicate, proc: subprocess.Popen, what: str) -> None:
+    deadline = time.monotonic() + TIMEOUT_S
+    while not predicate():
+        if proc.poll() is not None:
+            pytest.fail(f"the run exited ({proc.returncode}) before {what}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def _finish(proc: subprocess.Popen, log: Path) -> tuple[int, str]:
+    try:
+        code = proc.wait(timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    return code, log.read_text().replace("\r", "\n")
+
+
+def _checkpoint_meta(run: Path) -> dict:
+    with zipfile.ZipFile(io.BytesIO((run / "ckpt" / CHECKPOINT_NAME).read_bytes())) as z:
+        return json.loads(np.load(z.open("meta.npy")).tobytes().decode())
+
+
+def _metric_lines(run: Path) -> list[dict]:
+    path = run / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_sigterm_in_the_loop_checkpoints_exits_143_and_resumes(tmp_path):
+    run = tmp_path / "run"
+    proc, log = _start(run, 400)
+    # the first metrics line (update 10 with the cpu preset): the process is inside the training loop
+    _wait_for(lambda: bool(_metric_lines(run)), proc, "the first metrics line")
+    proc.send_signal(signal.SIGTERM)
+    code, text = _finish(proc, log)
+    assert code == 128 + signal.SIGTERM, text
+    assert "writing a checkpoint" in text and "pathcl: interrupted (SIGTERM)" in text
+    stopped = _checkpoint_meta(run)["counters"]["update"]
+    assert 10 <= stopped < 400  # the batch under way was finished and saved, not the whole run
+    assert not (run / "done.json").exists()
+
+    proc, log = _start(run, stopped + 2, "--resume")
+    code, text = _finish(proc, log)
+    assert code == 0, text
+    assert json.loads((run / "done.json").read_text())["counters"]["update"] == stopped + 2
+    assert _checkpoint_meta(run)["counters"]["update"] == stopped + 2
+    assert len(json.loads((run / "config.json").read_text())["resumed"]) == 1
+
+
+def test_sigterm_during_start_up_leaves_a_run_that_resume_starts_again(tmp_path):
+    run = tmp_path / "run"
+    proc, log = _start(run, 12)
+    # config.json exists, compilation is under way: no checkpoint yet
+    _wait_for((run / "config.json").exists, proc, "config.json")
+    proc.send_signal(signal.SIGTERM)
+    code, text = _finish(proc, log)
+    assert code == 128 + signal.SIGTERM, text
+    assert "pathcl: interrupted (SIGTERM)" in text and "Traceback" not in text
+    assert (run / "config.json").exists() and not (run / "ckpt" / CHECKPOINT_NAME).exists()
+    saved = json.loads((run / "config.json").read_text())["config"]
+
+    # a fresh start refuses the directory; --resume starts it again from update 0 with the same config
+    proc, log = _start(run, 12)
+    code, text = _finish(proc, log)
+    assert code == 2 and "already exists" in text
+    proc, log = _start(run, 12, "--resume")
+    code, text = _finish(proc, log)
+    assert code == 0, text
+    assert "starting it again from update 0" in text
+    info = json.loads((run / "config.json").read_text())
+    assert info["config"] == saved and info["resumed"] == []
+    assert [row["update"] for row in _metric_lines(run)] == [10, 12]
+    assert json.loads((run / "done.json").read_text())["counters"]["update"] == 12
+    aside = [p for p in tmp_path.iterdir() if p.name.startswith(".run.aborted-")]
+    assert len(aside) == 1 and (aside[0] / "config.json").exists()  # moved aside, not deleted
+
+
+def test_restart_unstarted_checks_the_configuration_and_never_touches_a_checkpointed_run(tmp_path):
+    config = {"seed": 0, "updates": 5, "ppo": {"lr": 1e-3}}
+    assert RunDir.restart_unstarted(tmp_path / "missing", config) is None
+    RunDir.open(tmp_path / "run", config, resume=False)
+    with pytest.raises(ValueError, match=r"differs from the saved one in ppo\.lr"):
+        RunDir.restart_unstarted(tmp_path / "run", {**config, "ppo": {"lr": 1e-4}})
+    assert (tmp_path / "run" / "config.json").exists()
+    (tmp_path / "run" / "ckpt" / CHECKPOINT_NAME).write_bytes(b"a checkpoint")
+    assert RunDir.restart_unstarted(tmp_path / "run", {**config, "updates": 9}) is None
+    assert (tmp_path / "run" / "ckpt" / CHECKPOINT_NAME).exists()
+    (tmp_path / "run" / "ckpt" / CHECKPOINT_NAME).unlink()
+    aside = RunDir.restart_unstarted(tmp_path / "run", {**config, "updates": 9})  # only updates may change
+    assert aside is not None and aside.parent == tmp_path and (aside / "config.json").exists()
+    assert not (tmp_path / "run").exists()
+    RunDir.open(tmp_path / "run", config, resume=False)  # the fresh start now has the place to itself
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_deferred_interrupt_takes_sigint_and_sigterm_and_restores_the_handlers():
+    from pathcl.train.maze import _DeferredInterrupt
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        with pytest.raises(KeyboardInterrupt) as err:
+            with _DeferredInterrupt() as interrupt:
+                os.kill(os.getpid(), signum)
+                time.sleep(0.05)  # the handler runs here and only sets the flag
+                assert interrupt.requested and interrupt.signum == signum
+                raise KeyboardInterrupt  # what the trainer does at the batch boundary
+        assert err.value.signum == signum
+        assert {s: signal.getsignal(s) for s in before} == before
