@@ -22,6 +22,7 @@ from .env import (
     step,
     step_with_info,
     traffic_uniforms,
+    transition,
 )
 from .level import LeaperContext, LeaperLevel, LevelArrays, build_level_arrays, stack_levels
 from .traffic import WORLD_DIM, Traffic
@@ -51,4 +52,5 @@ __all__ = [
     "step",
     "step_with_info",
     "traffic_uniforms",
+    "transition",
 ]

@@ -73,6 +73,7 @@ __all__ = [
     "reset",
     "step",
     "step_with_info",
+    "transition",
     "observe",
     "traffic_uniforms",
 ]
@@ -235,10 +236,13 @@ def _out_of_bounds(x, y):
     return (x + FROG_R < 0) | (y + FROG_R < 0) | (x - FROG_R > w) | (y - FROG_R > w)
 
 
-def step_with_info(
+def transition(
     params: LeaperParams, state: EnvState, action: jnp.ndarray
-) -> tuple[jnp.ndarray, EnvState, jnp.ndarray, jnp.ndarray, StepInfo]:
-    """:func:`step` plus a :class:`StepInfo` saying how the episode ended."""
+) -> tuple[EnvState, jnp.ndarray, jnp.ndarray, StepInfo]:
+    """:func:`step` without the observation: ``(next_state, reward, done, info)``, auto-resetting.
+
+    For planners and evaluation loops that read the state, not the picture (drawing is most of a step's cost).
+    """
     level = state.level
     a = jnp.asarray(action, jnp.int32)
     m = jnp.where(a >= 9, 4, a % 9)
@@ -294,7 +298,14 @@ def step_with_info(
 
     stepped = EnvState(level, x, y, vx, vy, traffic, t)
     next_state = jax.tree.map(lambda a0, b: jnp.where(done, a0, b), _start_state(level), stepped)
-    info = StepInfo(terminated=terminated, truncated=truncated, success=success)
+    return next_state, reward, done, StepInfo(terminated=terminated, truncated=truncated, success=success)
+
+
+def step_with_info(
+    params: LeaperParams, state: EnvState, action: jnp.ndarray
+) -> tuple[jnp.ndarray, EnvState, jnp.ndarray, jnp.ndarray, StepInfo]:
+    """:func:`step` plus a :class:`StepInfo` saying how the episode ended."""
+    next_state, reward, done, info = transition(params, state, action)
     return observe(params, next_state), next_state, reward, done, info
 
 
