@@ -3,11 +3,21 @@ algorithms", Appendix B.4), per environment and curriculum, as keyword arguments
 
 PLR's temperature and staleness are not in the table; they are dcd's defaults, the same as ACCEL's row.
 PATH's ``top_k`` is not given by the paper (our choice, see :mod:`pathcl.curricula.path`).
+
+ACCEL's ``edit_base="easy"`` is dcd's rule (``envs/runners/adversarial_runner.py``), the setting of the
+configurations the ACCEL paper shipped and the PATH paper took its baselines from
+(``train_scripts/grid_configs/minigrid/60_blocks_uniform/mg_60b_uni_accel_empty.json`` and
+``train_scripts/grid_configs/bipedal/bipedal_accel.json``: ``"base_levels": ["easy"]``).
+
+Below the paper's budget, :func:`preset` scales the budget-dependent values by the rule of
+:mod:`pathcl.curricula.budget`.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from pathcl.curricula.budget import scale_hparams
 
 _MINIGRID_PLR = {"buffer_size": 4000, "replay_rate": 0.5, "temperature": 0.3, "staleness": 0.3,
                  "score_transform": "rank"}
@@ -25,7 +35,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "dr": {},
         "plr": dict(_MINIGRID_PLR),
         "robust-plr": dict(_MINIGRID_PLR),
-        "accel": {**_MINIGRID_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "batch"},
+        "accel": {**_MINIGRID_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "easy"},
         "path": dict(_MINIGRID_PATH),
         "path-random": dict(_MINIGRID_PATH),
         "path-active": dict(_MINIGRID_PATH),
@@ -34,7 +44,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "dr": {},
         "plr": dict(_BIPEDAL_PLR),
         "robust-plr": dict(_BIPEDAL_PLR),
-        "accel": {**_BIPEDAL_PLR, "replay_rate": 0.9, "num_edits": 3, "edit_base": "batch"},
+        "accel": {**_BIPEDAL_PLR, "replay_rate": 0.9, "num_edits": 3, "edit_base": "easy"},
         "path": dict(_BIPEDAL_PATH),
         "path-random": dict(_BIPEDAL_PATH),
         "path-active": dict(_BIPEDAL_PATH),
@@ -43,11 +53,18 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 PRESETS["maze"] = PRESETS["minigrid"]
 
 
-def preset(env: str, curriculum: str) -> dict[str, Any]:
-    """A copy of the paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal")."""
+def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
+           warn: bool = True) -> dict[str, Any]:
+    """The paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal"), scaled to a
+    budget of ``batch_size`` workers x ``updates`` PPO updates.
+
+    Without a budget, or at or above the paper's (maze 32 x 20k, walker 16 x 20k), exactly the paper's
+    values; below it, the values of :func:`pathcl.curricula.budget.scale_hparams` (buffer size, T_switch,
+    switch check interval, top-k), with a ``BudgetWarning`` when a value had to be clamped.
+    """
     if env not in PRESETS:
         raise ValueError(f"unknown preset environment {env!r}; choose one of {', '.join(sorted(PRESETS))}")
     table = PRESETS[env]
     if curriculum not in table:
         raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(table)}")
-    return dict(table[curriculum])
+    return scale_hparams(env, table[curriculum], batch_size=batch_size, updates=updates, warn=warn)

@@ -89,7 +89,12 @@ class RunConfig:
 
     def resolved(self):
         """The same config with every curriculum hyperparameter written out: the paper's column
-        (``pathcl.curricula.presets``), then the curriculum's own defaults, under the explicit ones."""
+        (``pathcl.curricula.presets``) scaled to this run's budget (``ppo.num_workers`` x ``updates``, the rule
+        of :mod:`pathcl.curricula.budget`), then the curriculum's own defaults, under the explicit ones.
+
+        A resumed run that asks for more ``updates`` resolves against the larger budget; where that changes a
+        scaled value, resuming fails with "differs from the saved one in curriculum_hparams" - give the saved
+        values explicitly (``--set``) to extend such a run."""
         from pathcl.curricula import hyperparameters
         from pathcl.curricula.presets import preset as curriculum_preset
 
@@ -100,8 +105,10 @@ class RunConfig:
                 f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {self.curriculum!r}; "
                 f"allowed: {', '.join(defaults) or 'none'}"
             )
-        hparams = {**defaults, **curriculum_preset(self.CURRICULUM_PRESET, self.curriculum),
-                   **self.curriculum_hparams}
+        # the paper's column scaled to this run's budget (pathcl.curricula.budget), under the explicit values
+        scaled = curriculum_preset(self.CURRICULUM_PRESET, self.curriculum, batch_size=self.ppo.num_workers,
+                                   updates=self.updates)
+        hparams = {**defaults, **scaled, **self.curriculum_hparams}
         return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
 
     def to_dict(self) -> dict[str, Any]:

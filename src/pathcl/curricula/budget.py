@@ -1,0 +1,126 @@
+"""The budget-scaling rule: how a buffer-based curriculum's settings follow the training budget.
+
+The paper's hyperparameters (:mod:`pathcl.curricula.presets`) belong to the paper's budgets
+(:data:`PAPER_BUDGETS`: B workers x U PPO updates). A run with a smaller budget that keeps them tests
+something else: with the maze's N = 4000 pointers and a cpu run of 16 x 1600, a PATH:Random pointer is drawn
+B * U / N = 6.4 times in the whole run instead of 160, so patience (eps_p = 25 draws) can never fire, no path
+reaches a sink and T_switch is never met; PLR replays each buffer slot ~4 times instead of ~80-160.
+
+**The rule** (:func:`scale_hparams`). Let ``f = (B * U) / (B_paper * U_paper)`` be the fraction of the paper's
+rollouts (one rollout = one worker on one level for one PPO update) that the run has. Below the paper's budget
+(``f < 1``):
+
+- ``buffer_size``: ``N' = round(N * f)``, so the *draws per buffer slot* ``B * U / N`` - the number of times
+  a PATH pointer is sampled, or a PLR / ACCEL level replayed, over the run - equal the paper's (maze: 160;
+  walker: 320; times the replay rate for PLR-style replays). Per-draw rules (eps_es, eps_p, replay rate,
+  temperature, staleness, edits) stay the paper's: a pointer then goes through the same number of
+  patience windows, and a level is re-scored as often, as in the paper's run.
+- ``switch_after`` (T_switch): ``round(T * N' / N)``, at least 1: with draws per pointer held fixed, the
+  number of terminated paths grows in proportion to the number of pointers, so the switch comes at the
+  same *fraction of the run* as it would at the paper's scale.
+- ``switch_check_interval``: ``round(C * U / U_paper)``, at least 1 (Algorithm 2 checks every 1000 of 20k
+  updates: every 1/20 of the run).
+- ``top_k``: ``round(k * B / B_paper)``, at least 1, so each mastered anchor still dispatches B / k paths
+  (the paper gives no k; pathcl's 8 of 32).
+
+**Clamping.** ``N'`` never goes below ``min(N, 4 * B)``: a buffer of a few batches would replay nearly all of
+itself every batch and PATH's B uniform draws would mostly repeat pointers. When the clamp binds, the run
+cannot hold draws per slot at the paper's value; :func:`scale_hparams` then warns (``BudgetWarning``) and the
+resolved values say so (``budget_clamped``). The walker's cpu preset (8 workers x 200 updates,
+``f = 1/200``) is such a run: a smoke test, not a reproduction.
+
+At or above the paper's budget, or without a budget, the paper's values come back unchanged.
+
+The measurement behind the rule is in ``results/maze-cpu/budget/`` (the README links it): a sensitivity
+study at the cpu scale over buffer size and switch rule for PATH:Random, PATH and Robust PLR, and the
+simulated student (:mod:`pathcl.sim`) at both scales.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+__all__ = ["PAPER_BUDGETS", "BudgetWarning", "budget_fraction", "scale_hparams", "budget_invariants",
+           "MIN_BUFFER_BATCHES"]
+
+#: (B workers, U PPO updates) of the paper's runs, per curriculum preset column.
+PAPER_BUDGETS: dict[str, tuple[int, int]] = {
+    "minigrid": (32, 20_000),  # Table "Hyperparameters": 32 workers; Section 4: 20k PPO updates
+    "maze": (32, 20_000),
+    "bipedal": (16, 20_000),  # Table "Hyperparameters": 16 workers; 20k updates
+    "leaper": (32, 1_000),  # Appendix "Leaper": 32 workers, 1000 PPO updates
+}
+
+#: the smallest scaled buffer, in batches (see the module docstring, "Clamping")
+MIN_BUFFER_BATCHES = 4
+
+
+class BudgetWarning(UserWarning):
+    """A scaled curriculum setting had to be clamped: the run cannot keep the paper's draws per slot."""
+
+
+def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> float:
+    """``f = B * U / (B_paper * U_paper)``; 1.0 when either is None or the env has no paper budget."""
+    if batch_size is None or updates is None or env not in PAPER_BUDGETS:
+        return 1.0
+    b0, u0 = PAPER_BUDGETS[env]
+    for name, value in (("batch_size", batch_size), ("updates", updates)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1 or None, got {value!r}")
+    return (batch_size * updates) / (b0 * u0)
+
+
+def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None = None,
+                  updates: int | None = None, warn: bool = True) -> dict[str, Any]:
+    """The paper's ``hparams`` for ``env`` scaled to a budget of ``batch_size`` x ``updates`` (module rule).
+
+    Returns a new dict (keys the rule does not know unchanged). Warns with :class:`BudgetWarning` when the
+    buffer floor binds (``warn=False``: silently); :func:`budget_invariants` gives the record of a run.
+    """
+    out = dict(hparams)
+    f = budget_fraction(env, batch_size, updates)
+    if f >= 1.0:
+        return out
+    b0, u0 = PAPER_BUDGETS[env]
+    n0 = out.get("buffer_size")
+    if n0 is not None:
+        floor = min(n0, MIN_BUFFER_BATCHES * batch_size)
+        n = max(round(n0 * f), floor, 1)
+        if n == floor and round(n0 * f) < floor and warn:
+            warnings.warn(
+                f"{env}: the budget {batch_size} workers x {updates} updates is {f:.2%} of the paper's; the scaled "
+                f"buffer ({n0} x {f:.4f} = {n0 * f:.1f}) is clamped to {n} ({MIN_BUFFER_BATCHES} batches), so each "
+                f"slot is drawn {batch_size * updates / n:.0f} times instead of the paper's {b0 * u0 / n0:.0f}: "
+                "treat this run as a smoke test", BudgetWarning, stacklevel=2)
+        out["buffer_size"] = n
+        if "switch_after" in out and out["switch_after"] is not None:
+            out["switch_after"] = max(1, round(out["switch_after"] * n / n0)) if out["switch_after"] > 0 else 0
+    if out.get("switch_check_interval") is not None:
+        out["switch_check_interval"] = max(1, round(out["switch_check_interval"] * updates / u0))
+    if out.get("top_k") is not None:
+        out["top_k"] = max(1, round(out["top_k"] * batch_size / b0))
+    return out
+
+
+def budget_invariants(hparams: dict[str, Any], *, batch_size: int, updates: int) -> dict[str, Any]:
+    """The quantities the rule holds fixed, for a run's record and reports.
+
+    ``draws_per_slot`` = B * U / N (PATH:Random pointer draws, or PLR-style replay draws at replay rate 1);
+    ``replays_per_slot`` = that times ``replay_rate`` where the curriculum has one; ``switch_checks`` = U /
+    switch_check_interval; ``switch_after_per_pointer`` = T_switch / N.
+    """
+    out: dict[str, Any] = {"batch_size": batch_size, "updates": updates}
+    n = hparams.get("buffer_size")
+    if n:
+        out["draws_per_slot"] = batch_size * updates / n
+        if hparams.get("replay_rate") is not None:
+            out["replays_per_slot"] = out["draws_per_slot"] * hparams["replay_rate"]
+        if hparams.get("switch_after") is not None:
+            out["switch_after_per_pointer"] = hparams["switch_after"] / n
+    if hparams.get("switch_check_interval"):
+        out["switch_checks"] = updates / hparams["switch_check_interval"]
+    if hparams.get("top_k"):
+        out["paths_per_anchor"] = batch_size / hparams["top_k"]
+    return {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in out.items()}

@@ -1,0 +1,132 @@
+"""The budget-scaling rule (pathcl.curricula.budget) and the baseline settings it feeds."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from pathcl.curricula import make_curriculum, preset
+from pathcl.curricula.budget import BudgetWarning, budget_fraction, budget_invariants
+from pathcl.curricula.presets import PRESETS
+from pathcl.dag import ExplicitDAG
+
+
+@pytest.mark.parametrize("env", ["minigrid", "maze", "bipedal"])
+@pytest.mark.parametrize("curriculum", ["dr", "plr", "robust-plr", "accel", "path", "path-random", "path-active"])
+def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
+    paper = PRESETS[env][curriculum]
+    assert preset(env, curriculum) == paper
+    b, u = (16, 20_000) if env == "bipedal" else (32, 20_000)
+    assert preset(env, curriculum, batch_size=b, updates=u) == paper
+    assert preset(env, curriculum, batch_size=2 * b, updates=u) == paper  # above the budget: unchanged
+    assert preset(env, curriculum, batch_size=b) == paper  # half a budget is no budget
+
+
+def test_cpu_maze_budget_scales_buffers_switch_and_top_k():
+    hp = preset("maze", "path", batch_size=16, updates=1600)
+    # f = 16 * 1600 / (32 * 20000) = 0.04
+    assert budget_fraction("maze", 16, 1600) == pytest.approx(0.04)
+    assert hp["buffer_size"] == 160 and hp["switch_after"] == 8 and hp["switch_check_interval"] == 80
+    assert hp["top_k"] == 4
+    # per-draw rules stay the paper's
+    for key in ("eps_es", "eps_p", "replay_rate", "temperature", "staleness"):
+        assert hp[key] == PRESETS["maze"]["path"][key]
+    assert preset("maze", "robust-plr", batch_size=16, updates=1600)["buffer_size"] == 160
+    assert preset("maze", "accel", batch_size=16, updates=1600)["buffer_size"] == 160
+
+
+def test_invariants_equal_at_both_scales():
+    paper = budget_invariants(preset("maze", "path"), batch_size=32, updates=20_000)
+    cpu = budget_invariants(preset("maze", "path", batch_size=16, updates=1600), batch_size=16, updates=1600)
+    for key in ("draws_per_slot", "replays_per_slot", "switch_after_per_pointer", "switch_checks", "paths_per_anchor"):
+        assert cpu[key] == pytest.approx(paper[key]), key
+    assert paper["draws_per_slot"] == 160
+
+
+def test_infeasible_budget_is_clamped_with_a_warning():
+    with pytest.warns(BudgetWarning, match="smoke test"):
+        hp = preset("bipedal", "path", batch_size=8, updates=200)  # f = 1/200: 1000 * f = 5 < 4 batches
+    assert hp["buffer_size"] == 32 and hp["switch_after"] == max(1, round(200 * 32 / 1000))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        preset("bipedal", "path", batch_size=8, updates=200, warn=False)
+        preset("maze", "path", batch_size=16, updates=1600)  # feasible: no warning
+
+
+def test_bad_budget_is_a_value_error():
+    with pytest.raises(ValueError, match="updates"):
+        preset("maze", "path", batch_size=16, updates=0)
+
+
+def test_run_config_records_the_scaled_values():
+    from pathcl.train.maze import TrainConfig
+
+    cfg = TrainConfig.from_preset("cpu", curriculum="path", updates=1600).resolved()
+    assert cfg.curriculum_hparams["buffer_size"] == 160 and cfg.curriculum_hparams["switch_check_interval"] == 80
+    explicit = TrainConfig.from_preset("cpu", curriculum="path", updates=1600,
+                                       curriculum_hparams={"buffer_size": 640}).resolved()
+    assert explicit.curriculum_hparams["buffer_size"] == 640  # explicit values win over the rule
+    paper = TrainConfig.from_preset("paper", curriculum="path").resolved()
+    assert paper.curriculum_hparams["buffer_size"] == 4000 and paper.curriculum_hparams["switch_after"] == 200
+
+
+# --- baselines as dcd runs them -----------------------------------------------------------------------------
+def chain(n: int) -> ExplicitDAG:
+    return ExplicitDAG([(i, i + 1) for i in range(n)])
+
+
+def test_plr_evicts_the_argmin_of_the_replay_distribution():
+    """dcd's replay_support priority: a stale low-score entry can outlive a fresh one of the same score."""
+    g = chain(1000)
+    cur = make_curriculum("plr", g, batch_size=1, seed=0, buffer_size=3, replay_rate=0.0, staleness=0.5,
+                          score_transform="rank")
+    for level, score in [(5, 0.5), (6, 0.2), (7, 0.2)]:
+        cur._insert(level, score)
+    cur.last_sampled[:] = [3, 0, 9]  # level 6 is stale, level 7 was just sampled
+    cur.clock = 10
+    batch = cur.sample()
+    assert batch.kind == "new"
+    cur.update(batch, returns=np.zeros(1), scores=np.array([0.3]), episodes=np.ones(1, dtype=int))
+    assert 7 not in cur.levels and 6 in cur.levels  # "score" eviction would have removed 6 (older tie)
+    score_cur = make_curriculum("plr", g, batch_size=1, seed=0, buffer_size=3, replay_rate=0.0, staleness=0.5,
+                                eviction="score")
+    for level, score in [(5, 0.5), (6, 0.2), (7, 0.2)]:
+        score_cur._insert(level, score)
+    score_cur.last_sampled[:] = [3, 0, 9]
+    score_cur.clock = 10
+    batch = score_cur.sample()
+    score_cur.update(batch, returns=np.zeros(1), scores=np.array([0.3]), episodes=np.ones(1, dtype=int))
+    assert 6 not in score_cur.levels and 7 in score_cur.levels
+
+
+def test_robust_plr_takes_no_gradient_on_new_levels():
+    cur = make_curriculum("robust-plr", chain(1000), batch_size=2, seed=0, buffer_size=4, replay_rate=0.5)
+    kinds = set()
+    for _ in range(40):
+        batch = cur.sample()
+        kinds.add((batch.kind, batch.train))
+        cur.update(batch, returns=np.zeros(2), scores=np.random.default_rng(0).random(2),
+                   episodes=np.ones(2, dtype=int))
+    assert kinds == {("new", False), ("replay", True)}
+
+
+def test_accel_easy_edit_base_is_dcds_rule():
+    """dcd adversarial_runner.py: the 4 replayed levels with the smallest (mean return - score), B/4 times."""
+    g = ExplicitDAG([(i, i + 1) for i in range(100)])
+    cur = make_curriculum("accel", g, batch_size=8, seed=0, buffer_size=8, replay_rate=1.0, edit_base="easy")
+    levels = [10, 20, 30, 40, 50, 60, 70, 80]
+    for lv in levels:
+        cur._insert(lv, 0.5)
+    batch = cur.sample()
+    assert batch.kind == "replay"
+    batch.slots = np.arange(8)
+    batch.levels = list(levels)
+    returns = np.array([0.9, 0.1, 0.8, 0.2, 0.7, 0.3, 0.6, 0.0])
+    scores = np.zeros(8)
+    cur.update(batch, returns=returns, scores=scores, episodes=np.ones(8, dtype=int))
+    assert cur._to_edit == [80, 20, 40, 60] * 2
+    assert PRESETS["maze"]["accel"]["edit_base"] == "easy" and PRESETS["bipedal"]["accel"]["edit_base"] == "easy"
+    batch_base = make_curriculum("accel", g, batch_size=8, seed=0, buffer_size=8, replay_rate=1.0)
+    assert batch_base.edit_base == "batch"  # the class default: dcd's argparse default, JaxUED
