@@ -284,15 +284,19 @@ def test_path_random_never_switches_and_path_active_starts_active():
 
 # --- PATH: active phase --------------------------------------------------------------------------
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 10_000), mastered_p=st.floats(0, 1), top_k=st.integers(1, 5))
-def test_active_phase_buffer_size_and_weights(seed, mastered_p, top_k):
+@given(seed=st.integers(0, 10_000), mastered_p=st.floats(0, 1), top_k=st.integers(1, 5),
+       fresh=st.sampled_from(["append", "rollout"]), rule=st.sampled_from(["parent", "constant"]),
+       pointer=st.sampled_from(["advance", "stay"]))
+def test_active_phase_buffer_size_and_weights(seed, mastered_p, top_k, fresh, rule, pointer):
     g = layered_dag(seed=seed % 5)
     cur = make_curriculum("path-active", g, batch_size=4, seed=seed, buffer_size=12, top_k=top_k,
-                          replay_rate=0.7)
+                          replay_rate=0.7, fresh_branch=fresh, new_weight_rule=rule, mastered_pointer=pointer)
     rng = np.random.default_rng(seed)
     for _ in range(30):
         batch = cur.sample()
         assert batch.train  # the fresh branch also gives a training batch
+        if fresh == "append":
+            assert batch.kind == "replay"  # Algorithm 2: sources are appended, never rolled out
         if batch.kind == "replay":
             assert np.all((0 <= batch.slots) & (batch.slots < 12))
         else:
@@ -301,12 +305,14 @@ def test_active_phase_buffer_size_and_weights(seed, mastered_p, top_k):
         cur.update(batch, **feedback(rng, 4, mastered_p))
         assert len(cur.levels) == 12 and cur.weights.shape == (12,)
         assert np.all(cur.weights >= 0)
+        assert np.all(cur.depth >= 0) and cur.scored.shape == (12,)
 
 
 def test_active_replay_sets_weights_and_appends_top_k_successors():
     g = chain(100)
     cur = make_curriculum("path-active", g, batch_size=4, seed=0, buffer_size=8, replay_rate=1.0, top_k=1,
-                          score_transform="proportional", staleness=0.0)
+                          score_transform="proportional", staleness=0.0, new_weight_rule="constant",
+                          fresh_branch="rollout", mastered_pointer="stay")
     cur.levels = [10, 20, 30, 40, 50, 60, 70, 80]
     cur.weights = np.array([0.5, 0.1, 0.2, 0.3, 0.4, 0.05, 0.06, 0.07])
     batch = cur.sample()
@@ -324,6 +330,45 @@ def test_active_replay_sets_weights_and_appends_top_k_successors():
     assert sorted(cur.weights.tolist())[-5:] == [0.9, 1.0, 1.0, 1.0, 1.0]
 
 
+def test_parent_weights_keep_scored_entries_and_mastered_pointers_advance():
+    """The defaults: successors inherit the parent's score, mastered pointers advance in place, and the
+    eviction removes the lowest-regret entries instead of the ones just scored (Algorithm 2 with weight-1
+    newcomers evicts exactly those: the test above)."""
+    g = chain(100)
+    cur = make_curriculum("path-active", g, batch_size=4, seed=0, buffer_size=8, replay_rate=1.0, top_k=1,
+                          score_transform="proportional", staleness=0.0)
+    assert (cur.new_weight_rule, cur.fresh_branch, cur.mastered_pointer) == ("parent", "append", "advance")
+    cur.levels = [10, 20, 30, 40, 50, 60, 70, 80]
+    cur.weights = np.array([0.5, 0.1, 0.2, 0.3, 0.4, 0.05, 0.06, 0.07])
+    batch = cur.sample()
+    batch.slots = np.array([0, 1, 2, 3])
+    batch.levels = [cur.levels[i] for i in batch.slots]
+    cur.update(batch, returns=np.array([0.9, 0.9, 0.0, 0.0]), scores=np.array([0.6, 0.8, 0.9, 0.01]),
+               episodes=np.ones(4, dtype=int))
+    # slots 0 and 1 are mastered: they advance in place (10 -> 11, 20 -> 21) keeping their scores 0.6 / 0.8;
+    # the top-1 anchor (level 20, score 0.8) spawns 4 successors "21" at weight 0.8; the 4 lowest weights
+    # (0.01 of level 40 just scored, 0.05, 0.06, 0.07) are evicted; the high-regret level 30 (0.9) stays
+    assert sorted(cur.levels) == [11, 21, 21, 21, 21, 21, 30, 50]
+    assert cur.weights[cur.levels.index(30)] == 0.9 and cur.scored[cur.levels.index(30)]
+    assert sorted(cur.weights.tolist()) == [0.4, 0.6, 0.8, 0.8, 0.8, 0.8, 0.8, 0.9]
+    assert cur.depth[cur.levels.index(11)] == 1 and not cur.scored[cur.levels.index(11)]
+    stats = cur.stats()
+    assert stats["anchors_per_batch"] == 1.0 and stats["evicted_scored_share"] == 0.25
+    assert stats["replay_to_unscored"] == 1.0  # every entry was unscored when drawn
+
+
+def test_append_fresh_branch_adds_sources_without_a_rollout():
+    g = ExplicitDAG([("s", "a"), ("a", "b")])
+    cur = make_curriculum("path-active", g, batch_size=2, seed=0, buffer_size=4, replay_rate=0.5, top_k=2)
+    cur.levels = ["b", "b", "b", "b"]
+    cur.weights = np.array([0.1, 0.2, 0.3, 0.4])
+    for _ in range(20):
+        batch = cur.sample()
+        assert batch.kind == "replay"  # the trainer only ever sees replay batches
+        cur.update(batch, returns=np.zeros(2), scores=np.full(2, 0.25), episodes=np.ones(2, dtype=int))
+    assert cur.instruments["appended_sources"] > 0 and "s" in cur.levels
+
+
 def test_eviction_ties_remove_the_oldest_entry():
     cur = make_curriculum("path-active", chain(100), batch_size=2, seed=0, buffer_size=4, replay_rate=1.0,
                           top_k=1)
@@ -337,7 +382,8 @@ def test_eviction_ties_remove_the_oldest_entry():
 
 def test_fresh_batch_is_trained_scored_and_mastered_sources_advance():
     g = ExplicitDAG([("s", "a"), ("a", "b")])
-    cur = make_curriculum("path-active", g, batch_size=2, seed=0, buffer_size=4, replay_rate=0.0, top_k=2)
+    cur = make_curriculum("path-active", g, batch_size=2, seed=0, buffer_size=4, replay_rate=0.0, top_k=2,
+                          new_weight_rule="constant", fresh_branch="rollout", mastered_pointer="stay")
     cur.weights[:] = 0.1
     batch = cur.sample()
     assert batch.kind == "fresh" and batch.train and batch.levels == ["s", "s"]

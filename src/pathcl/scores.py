@@ -30,13 +30,22 @@ episodes) has two modes, ``aggregate=``:
 - ``"steps"`` (default): the mean of ``max(A_t, 0)`` over **all** T steps of the worker's rollout. Episode
   boundaries only enter through GAE (``(1 - d_t)`` resets the recursion); the unfinished last episode is
   included, its advantages bootstrapped from ``last_value``. This is the paper's formula taken literally
-  with T the rollout length, and it equals the step-weighted mean of per-episode scores, which is what dcd's
-  ``_partial_update_seed_score`` running mean computes when it merges the segments of a level's episodes.
-  It is always defined, also when a rollout is shorter than an episode (the ``cpu`` preset).
+  with T the rollout length, and it equals the step-weighted mean of the per-episode scores (the unfinished
+  tail included). It is always defined, also when a rollout is shorter than an episode.
 - ``"episodes"``: JaxUED/minimax ``positive_value_loss``: each **completed** episode's time-average of
   ``max(A_t, 0)``, then the unweighted mean over completed episodes; the unfinished tail is dropped. A slot
   with no completed episode falls back to the ``"steps"`` value (JaxUED returns ``-inf`` there; a finite
   number keeps the curricula's rank/softmax arithmetic simple).
+
+Neither is dcd's rule. dcd (``level_replay/level_sampler.py``: ``_update_with_rollouts``,
+``_partial_update_seed_score``, ``after_update``; ``level_replay_alpha = 1``) scores each completed episode
+by its own mean of ``max(A_t, 0)`` and *overwrites* the level's score with it, so after a rollout the level
+holds the score of its last completed episode; the running mean in ``_partial_update_seed_score`` only merges
+the pieces of *one* episode that spans two rollouts, and at the end of an update the unfinished tail's
+partial score (when non-zero) is written the same way. The three rules agree for a slot that plays exactly
+one whole episode; they differ in how they weigh several episodes of one rollout (``episodes_per_slot`` in
+the trainers' metrics says how many there are) and the cut-off tail. pathcl keeps ``"steps"`` as the default
+because it is the paper's formula (Section 3.2: ``1/T sum_t``), not dcd's.
 
 MaxMC (Jiang et al. 2021, "Replay-guided adversarial environment design")::
 

@@ -25,30 +25,49 @@ Choices where Algorithm 2 is ambiguous (each is tested in ``tests/test_curricula
 - *The switch* is checked after every ``switch_check_interval``-th update (paper: 1000) and happens at
   the first check with ``n >= switch_after`` (T_switch). It resets every weight to 1 and drops counters.
 
-Active phase (PATH:Active, Section 3.2). Each batch is, with probability ``replay_rate`` (p):
+Active phase (PATH:Active, Section 3.2). Each iteration is, with probability ``replay_rate`` (p), a
+*replay* batch: B entries drawn with replacement from the replay distribution over the weights
+(``batch.kind = "replay"``); otherwise the *fresh branch*, set by ``fresh_branch``:
 
-- a *replay* batch: B entries drawn with replacement from the replay distribution over the weights
-  (``batch.kind = "replay"``);
-- otherwise a *fresh* batch: B new uniform sources (``batch.kind = "fresh"``). Algorithm 2 only appends
-  them with weight 1 and trains on nothing; here the trainer trains on them, so every batch is a
-  training batch and PPO-update counts stay comparable across phases. They are then handled exactly as
-  if appended with weight 1 and replayed once in the same iteration (the paper: "if a node already
-  meets eps_es, we advance immediately"): inserted with ``w <- S(theta)``, and mastered ones spawn
-  successors.
+- ``"append"`` (Algorithm 2): B new uniform sources are appended to the buffer (weight: below) with no
+  rollout and no training, and the iteration goes on to the next Bernoulli draw, so every batch the
+  trainer sees is a replay batch and every PPO update is spent on replayed pointers;
+- ``"rollout"`` (pathcl's earlier behaviour): the B sources are a training batch of their own
+  (``batch.kind = "fresh"``), handled as if appended and replayed once in the same iteration (the paper:
+  "if a node already meets eps_es, we advance immediately"): inserted with ``w <- S(theta)``, and mastered
+  ones spawn successors.
 
 On update every rolled-out entry gets ``w <- S(theta)`` (the score; a pointer drawn twice gets the mean
 of its rollouts' scores and the episode-weighted mean return). E = entries whose mean return meets
 ``eps_es``; the ``m = min(|E|, top_k)`` entries of E with the largest weights are cycled to a list L of
 length B (*padding*: each top entry dispatches about B/m new paths, "multiple random paths from that
-node"; L is empty when E is), and each element of L appends one successor (a source if at a sink) with
-weight 1. Then minimum-weight entries are evicted until N remain; *ties* are broken by evicting the
-oldest entry first (weight-1 entries are unscored, so the newest survive). Evicted positions are reused
-by the new entries, so ``batch.slots`` are stable positions.
+node"; L is empty when E is), and each element of L appends one successor (a source if at a sink). Then
+minimum-weight entries are evicted until N remain; *ties* are broken by evicting the oldest entry first.
+Evicted positions are reused by the new entries, so ``batch.slots`` are stable positions.
+
+*The weight of a new entry* (``new_weight_rule``). Algorithm 2 appends every new entry with weight 1
+(``"constant"``: ``new_weight``, default 1). On the maze the positive value loss is far below 1 (0.005-0.08),
+so weight-1 newcomers outrank every scored entry: each update appends B of them (L is padded to B whenever
+one entry is mastered) and the minimum-weight eviction then removes exactly the B entries just scored - the
+buffer never holds a scored entry for long, replay never returns to one, and the active phase becomes a
+one-visit frontier instead of the "additional budget for under-mastered nodes" of Section 3.4 (measured:
+``results/maze-cpu/budget/``). ``"parent"`` (the default) puts newcomers on the score's scale: a successor
+inherits its parent's fresh score S(theta) - the paper's own premise that "a high regret node implies that
+its successor region contains further under-mastered nodes" - and an appended fresh source gets the median
+weight of the buffer, so it is neither evicted at once nor ahead of the high-regret entries. Scored entries
+then compete with newcomers on one scale: high-regret ones are replayed again, low-regret ones (mastered and
+learned-out, or hopeless) are the ones evicted.
 
 *Weights to probabilities*: the hyperparameter table gives PATH a temperature and a staleness
 coefficient, so by default the replay distribution is PLR's: rank transform with temperature
 ``temperature`` (beta) mixed with staleness ``staleness`` (rho). ``score_transform="proportional",
 staleness=0`` gives Algorithm 2's literal ``p(i) = w_i / sum_j w_j``.
+
+*Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
+the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
+(replayed since insertion); ``replay_to_unscored`` - share of the active phase's replay draws that went to
+unscored entries; ``anchors_per_batch`` - mastered entries that spawned successors, per active update;
+``evicted_scored_share`` - share of evictions that removed a scored entry; ``evicted_depth_mean``.
 """
 
 from __future__ import annotations
@@ -61,9 +80,12 @@ from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice
 from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
 from pathcl.dag import LevelFamily
 
-__all__ = ["PathCurriculum", "PathRandom", "PathActive"]
+__all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
 
 RANDOM, ACTIVE = "random", "active"
+NEW_WEIGHT_RULES = ("parent", "constant")
+FRESH_BRANCHES = ("append", "rollout")
+MASTERED_POINTER = ("advance", "stay")
 
 
 class PathCurriculum(Curriculum):
@@ -83,9 +105,12 @@ class PathCurriculum(Curriculum):
         temperature: beta of the score transform (0.3; BipedalWalker 0.1).
         staleness: rho (0.3; BipedalWalker 0.5).
         score_transform: ``"rank"``, ``"power"`` or ``"proportional"``.
-        new_weight: weight of a newly appended successor (Algorithm 2: 1). Its meaning depends on the
-            score's scale: with the maze's positive value loss (well below 1) new entries outrank every
-            scored one; with the walker's (returns in the hundreds) they rank low.
+        new_weight: weight of a new entry under ``new_weight_rule="constant"`` (Algorithm 2: 1).
+        new_weight_rule: ``"parent"`` (default: successors inherit the parent's score, fresh sources the
+            buffer's median weight) or ``"constant"`` (Algorithm 2, ``new_weight``); module docstring.
+        fresh_branch: ``"append"`` (Algorithm 2, default) or ``"rollout"`` (module docstring).
+        mastered_pointer: ``"advance"`` (Section 3.2's text, default) or ``"stay"`` (Algorithm 2's
+            pseudo-code); module docstring.
     """
 
     name = "path"
@@ -96,7 +121,8 @@ class PathCurriculum(Curriculum):
                  eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int = 200,
                  switch_check_interval: int = 1000, replay_rate: float = 0.8, top_k: int = 8,
                  temperature: float = 0.3, staleness: float = 0.3, score_transform: str = "rank",
-                 new_weight: float = 1.0):
+                 new_weight: float = 1.0, new_weight_rule: str = "parent", fresh_branch: str = "append",
+                 mastered_pointer: str = "advance"):
         super().__init__(family, batch_size, seed)
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
         if self.buffer_size < self.batch_size:
@@ -112,6 +138,9 @@ class PathCurriculum(Curriculum):
         self.staleness = check_number("staleness", staleness, low=0.0, high=1.0)
         self.score_transform = check_choice("score_transform", score_transform, SCORE_TRANSFORMS)
         self.new_weight = check_number("new_weight", new_weight, low=0.0)
+        self.new_weight_rule = check_choice("new_weight_rule", new_weight_rule, NEW_WEIGHT_RULES)
+        self.fresh_branch = check_choice("fresh_branch", fresh_branch, FRESH_BRANCHES)
+        self.mastered_pointer = check_choice("mastered_pointer", mastered_pointer, MASTERED_POINTER)
 
         n = self.buffer_size
         self.levels: list[Any] = [self.family.sample_source(self.rng) for _ in range(n)]
@@ -119,6 +148,10 @@ class PathCurriculum(Curriculum):
         self.counters = np.zeros(n, dtype=np.int64)
         self.last_sampled = np.zeros(n, dtype=np.int64)
         self.born = np.zeros(n, dtype=np.int64)  # insertion time: eviction tie-break, oldest first
+        self.depth = np.zeros(n, dtype=np.int64)  # DAG steps from the entry's source (instrument)
+        self.scored = np.zeros(n, dtype=bool)  # weight is a measured score, not a newcomer's (instrument)
+        self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
+                            "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0}
         self.phase = self.start_phase
         self.terminated_paths = 0
         self.steps = 0  # s in Algorithm 2: updates so far
@@ -135,17 +168,29 @@ class PathCurriculum(Curriculum):
         if self.phase == RANDOM:
             slots = self.rng.integers(self.buffer_size, size=b)
             return Batch([self.levels[i] for i in slots], slots, train=True, kind="random")
-        if self.rng.random() < self.replay_rate:
+        while self.fresh_branch == "append" and self.rng.random() >= self.replay_rate:
+            self._append_sources()  # Algorithm 2's fresh branch: no rollout, on to the next draw
+        if self.fresh_branch == "append" or self.rng.random() < self.replay_rate:
             p = replay_distribution(self.weights, self.last_sampled, self.clock,
                                     np.ones(self.buffer_size, dtype=bool), self.score_transform,
                                     self.temperature, self.staleness)
             slots = self.rng.choice(self.buffer_size, size=b, p=p)
             self.last_sampled[slots] = self.clock
             self.replay_batches += 1
+            self.instruments["replay_draws"] += b
+            self.instruments["replay_to_unscored"] += int((~self.scored[slots]).sum())
             return Batch([self.levels[i] for i in slots], slots, train=True, kind="replay")
         self.fresh_batches += 1
         levels = [self.family.sample_source(self.rng) for _ in range(b)]
         return Batch(levels, np.full(b, NOT_IN_BUFFER), train=True, kind="fresh")
+
+    def _append_sources(self) -> None:
+        b = self.batch_size
+        self.fresh_batches += 1
+        self.instruments["appended_sources"] += b
+        levels = [self.family.sample_source(self.rng) for _ in range(b)]
+        w = self.new_weight if self.new_weight_rule == "constant" else float(np.median(self.weights))
+        self._insert_and_evict(levels, np.full(b, w), np.zeros(b, dtype=np.int64))
 
     def _mastered(self, mean_return: float, episodes: int) -> bool:
         return self.eps_es is not None and episodes > 0 and mean_return >= self.eps_es
@@ -153,6 +198,7 @@ class PathCurriculum(Curriculum):
     # --- random phase -----------------------------------------------------------------------------
     def _restart(self, i: int, terminated: bool) -> None:
         self.levels[i] = self.family.sample_source(self.rng)
+        self.depth[i] = 0
         self.terminated_paths += int(terminated)
 
     def _update_random(self, batch: Batch, returns, episodes) -> None:
@@ -170,6 +216,7 @@ class PathCurriculum(Curriculum):
                 self._restart(i, terminated=True)
             elif mastered or self.eps_es is None:
                 self.levels[i] = self.family.sample_successor(level, self.rng)
+                self.depth[i] += 1
                 self.advances += 1
             else:
                 self._restart(i, terminated=True)
@@ -188,6 +235,7 @@ class PathCurriculum(Curriculum):
         self.weights[:] = 1.0
         self.counters[:] = 0
         self.last_sampled[:] = self.clock
+        self.scored[:] = False
 
     # --- active phase -----------------------------------------------------------------------------
     def _update_active(self, batch: Batch, returns, scores, episodes) -> None:
@@ -205,33 +253,73 @@ class PathCurriculum(Curriculum):
 
         new_levels: list[Any] = []
         new_weights: list[float] = []
+        new_depths: list[int] = []
         if batch.kind == "replay":
             self.weights[uniq] = score
+            self.scored[uniq] = True
             entry_levels = [self.levels[i] for i in uniq]
+            entry_depths = self.depth[uniq]
         else:
             entry_levels = [batch.levels[i] for i in uniq]
+            entry_depths = np.zeros(len(uniq), dtype=np.int64)
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
+            new_depths.extend([0] * len(uniq))
         mastered = np.flatnonzero([self._mastered(r, e) for r, e in zip(mean_ret, n_eps, strict=True)])
         if len(mastered):
             m = min(len(mastered), self.top_k)
             top = mastered[np.argsort(-score[mastered], kind="stable")[:m]]
+            self.instruments["anchors"] += m
             for j in range(b):  # L: the top entries cycled to length B
-                level = entry_levels[top[j % m]]
+                parent = top[j % m]
+                level = entry_levels[parent]
                 if self.family.is_sink(level):
                     new_levels.append(self.family.sample_source(self.rng))
+                    new_depths.append(0)
                 else:
                     new_levels.append(self.family.sample_successor(level, self.rng))
+                    new_depths.append(int(entry_depths[parent]) + 1)
                     self.advances += 1
-                new_weights.append(self.new_weight)
-        self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64))
+                new_weights.append(self._child_weight(score[parent]))
+            if self.mastered_pointer == "advance":
+                self._advance_mastered(batch.kind, uniq, mastered, entry_levels, entry_depths, score,
+                                       new_levels, new_weights, new_depths)
+        self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64),
+                               np.asarray(new_depths, dtype=np.int64),
+                               n_scored=len(uniq) if batch.kind == "fresh" else 0)
+        self.instruments["active_updates"] += 1
         self.steps += 1
 
-    def _insert_and_evict(self, levels: list[Any], weights: np.ndarray) -> None:
-        """Append the new entries, then delete minimum-weight entries (oldest first) down to N."""
+    def _child_weight(self, parent_score: float) -> float:
+        return self.new_weight if self.new_weight_rule == "constant" else float(parent_score)
+
+    def _advance_mastered(self, kind, uniq, mastered, entry_levels, entry_depths, score,
+                          new_levels, new_weights, new_depths) -> None:
+        """Section 3.2's "we advance by sampling an outgoing edge": every mastered pointer of the batch moves
+        to a successor (a source at a sink), in place, weighted as a child of the node it leaves."""
+        for j in mastered.tolist():
+            level = entry_levels[j]
+            if self.family.is_sink(level):
+                nxt, depth = self.family.sample_source(self.rng), 0
+            else:
+                nxt, depth = self.family.sample_successor(level, self.rng), int(entry_depths[j]) + 1
+                self.advances += 1
+            if kind == "replay":
+                slot = int(uniq[j])
+                self.levels[slot], self.depth[slot] = nxt, depth
+                self.weights[slot], self.scored[slot] = self._child_weight(score[j]), False
+            else:  # the fresh batch's entries are the first new entries
+                new_levels[j], new_depths[j], new_weights[j] = nxt, depth, self._child_weight(score[j])
+
+    def _insert_and_evict(self, levels: list[Any], weights: np.ndarray, depths: np.ndarray | None = None,
+                          n_scored: int = 0) -> None:
+        """Append the new entries, then delete minimum-weight entries (oldest first) down to N.
+
+        ``n_scored``: the first ``n_scored`` new weights are measured scores (the ``"rollout"`` fresh branch)."""
         m = len(levels)
         if m == 0:
             return
+        depths = np.zeros(m, dtype=np.int64) if depths is None else depths
         n = self.buffer_size
         all_w = np.concatenate([self.weights, weights])
         all_born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
@@ -240,9 +328,16 @@ class PathCurriculum(Curriculum):
         evict = np.lexsort((all_order, all_born, all_w))[:m]
         freed = np.sort(evict[evict < n])
         kept_new = np.setdiff1d(np.arange(m), evict[evict >= n] - n, assume_unique=True)
+        ins = self.instruments
+        ins["evicted"] += len(freed)
+        ins["evicted_scored"] += int(self.scored[freed].sum())
+        ins["evicted_depth_sum"] += int(self.depth[freed].sum())
+        new_scored = np.arange(m) < n_scored
         for slot, j in zip(freed.tolist(), kept_new.tolist(), strict=True):
             self.levels[slot] = levels[j]
         self.weights[freed] = weights[kept_new]
+        self.depth[freed] = depths[kept_new]
+        self.scored[freed] = new_scored[kept_new]
         self.born[freed] = self.clock
         self.last_sampled[freed] = self.clock
         self.counters[freed] = 0
@@ -261,6 +356,9 @@ class PathCurriculum(Curriculum):
             "counters": self.counters.tolist(),
             "last_sampled": self.last_sampled.tolist(),
             "born": self.born.tolist(),
+            "depth": self.depth.tolist(),
+            "scored": self.scored.tolist(),
+            "instruments": dict(self.instruments),
             "phase": self.phase,
             "terminated_paths": self.terminated_paths,
             "steps": self.steps,
@@ -282,6 +380,9 @@ class PathCurriculum(Curriculum):
         self.counters = np.asarray(state["counters"], dtype=np.int64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
         self.born = np.asarray(state["born"], dtype=np.int64)
+        self.depth = np.asarray(state.get("depth", np.zeros(n)), dtype=np.int64)
+        self.scored = np.asarray(state.get("scored", np.zeros(n)), dtype=bool)
+        self.instruments.update({k: int(v) for k, v in state.get("instruments", {}).items()})
         self.phase = state["phase"]
         self.terminated_paths = int(state["terminated_paths"])
         self.steps = int(state["steps"])
@@ -305,7 +406,25 @@ class PathCurriculum(Curriculum):
             "weight_max": float(w.max()),
             "replay_batches": self.replay_batches,
             "fresh_batches": self.fresh_batches,
+            **self._instrument_stats(),
         }
+
+    def _instrument_stats(self) -> dict:
+        """The active-phase instruments (module docstring); the depth figures in both phases."""
+        ins = self.instruments
+        d = self.depth
+        out = {
+            "depth_mean": float(d.mean()),
+            "depth_median": float(np.median(d)),
+            "depth_max": int(d.max()),
+            "scored_share": float(self.scored.mean()),
+            "replay_to_unscored": ins["replay_to_unscored"] / ins["replay_draws"] if ins["replay_draws"] else None,
+            "anchors_per_batch": ins["anchors"] / ins["active_updates"] if ins["active_updates"] else None,
+            "evicted_scored_share": ins["evicted_scored"] / ins["evicted"] if ins["evicted"] else None,
+            "evicted_depth_mean": ins["evicted_depth_sum"] / ins["evicted"] if ins["evicted"] else None,
+            "draws_per_slot": self.clock * self.batch_size / self.buffer_size,
+        }
+        return out
 
 
 class PathRandom(PathCurriculum):
