@@ -364,7 +364,7 @@ def test_report_numbers_equal_a_hand_computation(tmp_path):
         np.std([0.9, 0.91, 0.92], ddof=1) / np.sqrt(3))
     text = md.read_text()
     assert "| NineRooms | 0.30 ± 0.06 | **0.87 ± 0.09** | 0.60 ± 0.06 |" in text
-    assert "paper" not in text.lower().replace("as in the paper", "")
+    assert "reference values from the paper" not in text.lower() and "(paper)" not in text
     tex = (tmp_path / "rep" / "tables.tex").read_text()
     assert r"$\mathbf{0.87 \pm 0.09}$" in tex and r"\label{tab:mg_envwise_solved}" in tex
     for png in ("maze_robustness.png", "maze_training.png", "maze_aggregate.png"):
@@ -417,7 +417,11 @@ def test_presets_parse_and_have_the_paper_structure(scale):
         n[name] = specs
     full = 20_000 if scale == "paper" else presets.CPU_UPDATES
     assert len(n["main"]) == 20 and {s.updates for s in n["main"]} == {full}
-    assert {s.curriculum for s in n["main"]} == {"dr", "plr", "accel", "path"}
+    # the paper's "PLR" is Robust PLR (pathcl.experiments.paper_numbers); no budget overrides: the rule resolves them
+    assert {s.curriculum for s in n["main"]} == {"dr", "robust-plr", "accel", "path"}
+    assert all(not s.overrides for s in n["main"])
+    assert {s.curriculum for s in n["perturbation"]} == {"dr", "robust-plr", "accel", "path"}
+    assert "plr" not in {s.curriculum for s in n["short-horizon"]}
     assert len(n["components"]) == 15
     assert len(n["early-stop"]) == 25
     es = {s.label: s.overrides for s in n["early-stop"] if s.seed == 0}
@@ -430,6 +434,15 @@ def test_presets_parse_and_have_the_paper_structure(scale):
     short = n["short-horizon"]
     assert len(short) == 30 and {s.updates for s in short} == {full // 2}
     assert all(s.eval_interval <= full // 4 and (full // 2) % s.eval_interval == 0 for s in short)
+
+
+def test_local_backend_pins_workers_to_disjoint_cores(monkeypatch):
+    monkeypatch.setattr(sweep.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    be = sweep.LocalBackend(2)
+    assert be._cpus_for("a") == [0, 1] and be._cpus_for("b") == [2, 3]
+    be.cpus.pop("a")
+    assert be._cpus_for("c") == [0, 1]
+    assert sweep.LocalBackend(1)._cpus_for("x") is None  # one worker: the whole machine
 
 
 def test_walker_components_leaves_out_the_dependent_run_without_init_from():

@@ -13,8 +13,12 @@ from __future__ import annotations
 
 __all__ = ["PAPER", "CURRICULUM_COLUMNS", "reference"]
 
-# Paper column names -> our curriculum names.
-CURRICULUM_COLUMNS = {"DR": "dr", "PLR": "plr", "ACCEL": "accel", "PATH": "path",
+# Paper column names -> our curriculum names. The paper's "PLR" is Robust PLR (PLR-perp): it cites the robust-PLR
+# paper and takes its baseline settings from the ACCEL paper, whose MiniGrid PLR configuration in
+# facebookresearch/dcd (train_scripts/grid_configs/minigrid/60_blocks_uniform/mg_60b_uni_robust_plr.json) sets
+# "no_exploratory_grad_updates": true, and its PLR runs cost twice DR's time (Appendix, compute: 100 h vs 50 h),
+# what one scoring rollout per training rollout costs.
+CURRICULUM_COLUMNS = {"DR": "dr", "PLR": "robust-plr", "ACCEL": "accel", "PATH": "path",
                       "PATH:ACTIVE": "path-active", "PATH:RANDOM": "path-random"}
 
 _MG_LAYOUTS = ("NineRooms", "NineRoomsFewerDoors", "SixteenRooms", "SixteenRoomsFewerDoors", "SmallCorridor",
@@ -41,7 +45,7 @@ _BW_RETURNS = {  # columns: DR, PLR, ACCEL, PATH
     "Stump": ((-19.9, 8.0), (19.5, 8.0), (93.4, 31.7), (238.9, 15.7)),
     "Mean": ((67.1, 41.3), (103.1, 44.3), (152.2, 44.3), (245.8, 19.3)),
 }
-_COLS4 = ("dr", "plr", "accel", "path")
+_COLS4 = ("dr", "robust-plr", "accel", "path")
 
 
 def _by_column(rows: dict[str, tuple]) -> dict[str, dict[str, tuple[float, float]]]:
@@ -56,7 +60,7 @@ PAPER: dict[str, dict] = {
     # Section 4.1: maze generalization solved rate, 1000 uniform valid layouts, deterministic policy.
     "tab:mg_solved_rates": {
         "env": "maze", "suite": "generalization", "metric": "solved_rate", "updates": 20000,
-        "values": {"dr": {"solved_rate": (0.950, 0.0)}, "plr": {"solved_rate": (0.977, 0.0)},
+        "values": {"dr": {"solved_rate": (0.950, 0.0)}, "robust-plr": {"solved_rate": (0.977, 0.0)},
                    "accel": {"solved_rate": (0.976, 0.0)}, "path": {"solved_rate": (0.994, 0.0)}}},
     # Appendix C.2.1: BipedalWalker robustness mean return per class, 128 terrains per class.
     "tab:bw_envwise_returns": {
@@ -66,25 +70,26 @@ PAPER: dict[str, dict] = {
     "tab:bw_general_results": {
         "env": "bipedal", "suite": "generalization", "metric": "mean_return", "updates": 20000,
         "values": {"dr": {"mean_return": (9.94, 5.75), "solved_rate": (0.01, 0.00)},
-                   "plr": {"mean_return": (15.39, 2.84), "solved_rate": (0.02, 0.00)},
+                   "robust-plr": {"mean_return": (15.39, 2.84), "solved_rate": (0.02, 0.00)},
                    "accel": {"mean_return": (18.14, 5.31), "solved_rate": (0.04, 0.00)},
                    "path": {"mean_return": (42.95, 1.31), "solved_rate": (0.11, 0.01)}}},
     # Appendix "Robustness to DAG Misspecification": mean robustness at 10k updates, PATH switching at 5k.
     "tab:perturb_mg": {
         "env": "maze", "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
-        "values": {"dr": {"Mean": (0.18, 0.1)}, "plr": {"Mean": (0.34, 0.0)}, "accel": {"Mean": (0.56, 0.1)},
+        "values": {"dr": {"Mean": (0.18, 0.1)}, "robust-plr": {"Mean": (0.34, 0.0)}, "accel": {"Mean": (0.56, 0.1)},
                    "path[perturb0.5]": {"Mean": (0.43, 0.1)}, "path[perturb0.3]": {"Mean": (0.53, 0.1)},
                    "path[perturb0.1]": {"Mean": (0.67, 0.1)}, "path[switch-half]": {"Mean": (0.76, 0.0)}}},
     "tab:perturb_bw": {
         "env": "bipedal", "suite": "robustness", "metric": "mean_return", "updates": 10000,
-        "values": {"dr": {"Mean": (51.60, 10.4)}, "plr": {"Mean": (69.47, 4.7)}, "accel": {"Mean": (142.31, 9.7)},
+        "values": {"dr": {"Mean": (51.60, 10.4)}, "robust-plr": {"Mean": (69.47, 4.7)},
+                   "accel": {"Mean": (142.31, 9.7)},
                    "path[perturb0.5]": {"Mean": (139.06, 12.3)}, "path[perturb0.3]": {"Mean": (168.24, 8.1)},
                    "path[perturb0.1]": {"Mean": (184.63, 7.3)}, "path[switch-half]": {"Mean": (198.12, 9.7)}}},
     # Appendix "Two-Phase Validation on MiniGrid": mean robustness solved rate at 5k and 10k updates.
     "tab:mg_shortened": {
         "env": "maze", "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
         "values": {"dr": {"5000": (0.17, 0.1), "10000": (0.18, 0.1)},
-                   "plr": {"5000": (0.19, 0.1), "10000": (0.38, 0.0)},
+                   "robust-plr": {"5000": (0.19, 0.1), "10000": (0.38, 0.0)},
                    "accel": {"5000": (0.30, 0.1), "10000": (0.56, 0.1)},
                    "path-active": {"5000": (0.33, 0.1), "10000": (0.59, 0.1)},
                    "path-random": {"5000": (0.35, 0.0), "10000": (0.70, 0.1)},

@@ -3,8 +3,8 @@
 Each preset is a dict in the TOML schema of :mod:`pathcl.experiments.sweep` (``examples/sweeps/*.toml`` use
 the same), built by :func:`sweep_preset` ``(name, scale, env)``:
 
-- ``main``: DR, PLR, ACCEL, PATH x 5 seeds (Section 4; Tables ``tab:mg_envwise_solved``,
-  ``tab:mg_solved_rates``, ``tab:bw_envwise_returns``).
+- ``main``: DR, Robust PLR (the paper's "PLR", :mod:`pathcl.experiments.paper_numbers`), ACCEL, PATH x 5 seeds
+  (Section 4; Tables ``tab:mg_envwise_solved``, ``tab:mg_solved_rates``, ``tab:bw_envwise_returns``).
 - ``components``: PATH vs PATH:Random vs PATH:Active (Section 4.3). Maze: all three from scratch. Walker: the
   paper continues PATH's switch checkpoint (8k of 20k) with PATH:Random; that dependent run
   (``init_from``) is in the grid only when the run function accepts ``init_from``, else it is left out
@@ -121,13 +121,9 @@ def sweep_preset(name: str, scale: str = "cpu", env: str = "maze",
 
 
 def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
-    cfg = _base("main", scale, env, ["dr", "plr", "accel", "path"], full)
-    if scale == "cpu":
-        # PATH checks its switch every 1k of 20k updates; scaled with the budget (T_switch is unchanged)
-        cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel"]},
-                          {"label": "", "curricula": ["path"],
-                           "overrides": {"switch_check_interval": max(1, full // 20)}}]
-    return cfg
+    # the cpu scale needs no overrides: the trainer resolves every curriculum's budget-dependent settings by the
+    # rule of pathcl.curricula.budget (buffers, T_switch, the switch check interval, top-k)
+    return _base("main", scale, env, ["dr", "robust-plr", "accel", "path"], full)
 
 
 def _components(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
@@ -159,9 +155,9 @@ def _early_stop(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
 
 def _perturbation(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
     half = full // 2
-    cfg = _base("perturbation", scale, env, ["dr", "plr", "accel", "path"], half)
+    cfg = _base("perturbation", scale, env, ["dr", "robust-plr", "accel", "path"], half)
     switch = _switch(half // 2)
-    cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel"]},
+    cfg["variant"] = [{"label": "", "curricula": ["dr", "robust-plr", "accel"]},
                       {"label": "switch-half", "display": "PATH",
                        "curricula": ["path"], "overrides": switch}]
     # p_perturb is a trainer setting (it wraps the level family, pathcl.dag), not a curriculum hyperparameter
@@ -172,11 +168,12 @@ def _perturbation(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any
 
 def _short_horizon(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
     half = full // 2
-    cfg = _base("short-horizon", scale, env, ["dr", "plr", "accel", "path-active", "path-random", "path"], half)
+    cfg = _base("short-horizon", scale, env, ["dr", "robust-plr", "accel", "path-active", "path-random", "path"],
+                half)
     # evaluate at the switch and at the end at least (the paper's 5k and 10k columns)
     switch = max(1, half // 2)
     cfg["sweep"]["eval_interval"] = max(d for d in range(1, cfg["sweep"]["eval_interval"] + 1) if switch % d == 0)
-    cfg["variant"] = [{"label": "", "curricula": ["dr", "plr", "accel", "path-active", "path-random"]},
+    cfg["variant"] = [{"label": "", "curricula": ["dr", "robust-plr", "accel", "path-active", "path-random"]},
                       {"label": "switch-half", "display": "PATH",
                        "curricula": ["path"], "overrides": _switch(switch)}]
     return cfg

@@ -504,6 +504,66 @@ def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
 
 
 # --- the paper's numbers next to ours ---------------------------------------------------------------------
+#: resolved curriculum settings shown per group (those a curriculum does not take are left blank)
+_SETTINGS = ("buffer_size", "replay_rate", "eps_es", "eps_p", "switch_after", "switch_check_interval", "top_k",
+             "new_weight_rule", "fresh_branch", "mastered_pointer", "eviction", "edit_base", "num_edits")
+
+
+def _same(values: list[Any]) -> str:
+    """One value, or ``a/b`` when the seeds of a group differ."""
+    out = []
+    for v in values:
+        text = "-" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+        if text not in out:
+            out.append(text)
+    return "/".join(out) if out else "-"
+
+
+def _mean_text(values: list[Any]) -> str:
+    """Mean over seeds with the range, of the values that are numbers."""
+    x = [float(v) for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+    if not x:
+        return "-"
+    return f"{np.mean(x):.3g}" if len(x) == 1 or min(x) == max(x) else f"{np.mean(x):.3g} [{min(x):.3g}, {max(x):.3g}]"
+
+
+def curriculum_settings_lines(groups: list[Group]) -> list[str]:
+    """Markdown: each group's resolved curriculum hyperparameters and budget (from ``config.json``), the budget
+    invariants of :mod:`pathcl.curricula.budget`, and what the curriculum did (the last metrics line)."""
+    from pathcl.curricula.budget import budget_invariants
+
+    if not groups:
+        return []
+    used = [k for k in _SETTINGS if any(k in (r.config.get("curriculum_hparams") or {}) for g in groups
+                                        for r in g.runs)]
+    head = ["Group", "B x U", *used, "draws/slot", "phase at end (switch update)", "terminated paths",
+            "train solved rate (last log; mean [min, max])", "sampled blocks (last log)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for g in groups:
+        cells = [g.name]
+        budgets, inv, phases, paths, solved, blocks = [], [], [], [], [], []
+        for r in g.runs:
+            hp = r.config.get("curriculum_hparams") or {}
+            b = int((r.config.get("ppo") or {}).get("num_workers", 0)) or None
+            u = int(r.config.get("updates", 0)) or None
+            budgets.append(f"{b} x {u}")
+            if b and u:
+                inv.append(budget_invariants(hp, batch_size=b, updates=u).get("draws_per_slot"))
+            last = r.metrics[-1] if r.metrics else {}
+            cur = last.get("curriculum") or {}
+            sw = cur.get("switched_at")
+            phases.append(f"{last.get('phase', '-')}" + (f" ({sw})" if sw is not None else ""))
+            paths.append(last.get("terminated_paths"))
+            solved.append(last.get("solved_rate"))
+            blocks.append(last.get("level_blocks"))
+        cells.append(_same(budgets))
+        for k in used:
+            cells.append(_same([(r.config.get("curriculum_hparams") or {}).get(k) for r in g.runs]))
+        cells += [_same(inv), _same(phases), _mean_text(paths), _mean_text(solved), _mean_text(blocks)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def paper_comparison(groups: list[Group], at: int | None = None) -> Table | None:
     """Our robustness table's columns interleaved with the paper's reference values (labelled as such)."""
     from pathcl.experiments.paper_numbers import PAPER
@@ -616,6 +676,13 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
             md += [f"### {title}", "", table.caption, "", table.markdown(), ""]
             tex.append(table.latex())
             summary["tables"][table.label] = _table_json(table)
+        settings = curriculum_settings_lines(eg)
+        if settings:
+            md += ["### Curriculum settings (resolved) and dynamics", "",
+                   "Every curriculum hyperparameter as the run resolved it (the paper's values, scaled below the "
+                   "paper's budget by the rule of `pathcl.curricula.budget`), the draws per buffer slot B x U / N "
+                   "that the rule holds at the paper's value, and what the curriculum did by the end of the run "
+                   "(values of different seeds separated by /; `-`: not applicable).", "", *settings, ""]
         stats = aggregate_stats(eg, at, reps)
         if stats:
             md += ["### Aggregate robustness statistics (rliable)", "", _stats_markdown(stats, env), ""]

@@ -651,6 +651,15 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
         _set_parent_death_signal()
     if task.get("jax_cache"):
         _use_jax_cache(root / JAX_CACHE)
+    if task.get("cpus") and "jax" not in sys.modules and hasattr(os, "sched_setaffinity"):
+        # Several runs share the machine: each is pinned to its own cores before JAX starts, so XLA sizes its
+        # thread pool to them. The maze's PPO update is a sequential LSTM scan that XLA's thread pool barely
+        # speeds up, and unpinned multithreaded runs fight over every core (measured on 2 cores: 0.32 s per
+        # update for each of two unpinned runs, 0.17-0.19 s for each of two pinned ones).
+        try:
+            os.sched_setaffinity(0, set(task["cpus"]))
+        except OSError:
+            pass
     start = time.time()
     sys.stdout.flush()
     sys.stderr.flush()
@@ -719,11 +728,13 @@ class LocalBackend:
         self.ctx = mp.get_context("spawn")
         self.procs: dict[str, tuple[Any, Any]] = {}
         self.logs: dict[str, Path] = {}
+        self.cpus: dict[str, list[int]] = {}  # the cores each running worker is pinned to
 
     def submit(self, name: str, task: dict[str, Any]) -> int:
         recv, send = self.ctx.Pipe(duplex=False)
         # the worker keeps its output in the run's log until it exits (threads may still print at exit)
         proc = self.ctx.Process(target=_local_child, args=({**task, "die_with_parent": True,
+                                                             "cpus": self._cpus_for(name),
                                                              "restore_output": False}, send),
                                 name=f"pathcl-{name}", daemon=False)
         proc.start()
@@ -731,6 +742,22 @@ class LocalBackend:
         self.procs[name] = (proc, recv)
         self.logs[name] = Path(task["root"]) / name
         return proc.pid
+
+    def _cpus_for(self, name: str) -> list[int] | None:
+        """The cores of a new worker when several share the machine: the machine's cores split into
+        ``workers`` disjoint groups, the first group no running worker holds (None for one worker)."""
+        if self.workers < 2 or not hasattr(os, "sched_getaffinity"):
+            return None
+        cores = sorted(os.sched_getaffinity(0))
+        if len(cores) < self.workers:
+            return None
+        per = len(cores) // self.workers
+        groups = [cores[i * per:(i + 1) * per] for i in range(self.workers)]
+        held = {tuple(c) for c in self.cpus.values()}
+        free = next((g for g in groups if tuple(g) not in held), None)
+        if free is not None:
+            self.cpus[name] = free
+        return free
 
     def poll(self) -> list[dict[str, Any]]:
         out = []
@@ -749,6 +776,7 @@ class LocalBackend:
                           "error": f"worker process died (exit code {proc.exitcode})"}
             recv.close()
             del self.procs[name]
+            self.cpus.pop(name, None)
             out.append(result)
         return out
 
@@ -1073,6 +1101,8 @@ def add_sweep_arguments(parser: Any) -> None:
     parser.add_argument("--scale", choices=("paper", "cpu"), default="cpu",
                         help="with --preset: paper budgets (20k updates, 5 seeds) or the 2-core cpu scale")
     parser.add_argument("--env", default="maze", help="with --preset: maze or bipedal")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="with --preset: seeds 0..N-1 instead of the preset's 5 (e.g. 3 for a shorter study)")
     parser.add_argument("--out", required=True, help="sweep root: one run directory per run")
     add_backend_arguments(parser)
     parser.add_argument("--dry-run", action="store_true", help="list the runs and their state; write nothing")
@@ -1085,7 +1115,12 @@ def config_from_args(args: Any) -> SweepConfig:
         return load_config(args.config)
     from pathcl.experiments.presets import NOTES, sweep_preset
 
-    cfg = parse_config(sweep_preset(args.preset, args.scale, args.env), source=f"preset {args.preset}")
+    data = sweep_preset(args.preset, args.scale, args.env)
+    if getattr(args, "seeds", None) is not None:
+        if args.seeds < 1:
+            raise ValueError(f"--seeds must be an integer >= 1, got {args.seeds}")
+        data["sweep"]["seeds"] = args.seeds
+    cfg = parse_config(data, source=f"preset {args.preset}")
     for note in NOTES:
         print(f"pathcl sweep: note: {note}", file=sys.stderr)
     return cfg
