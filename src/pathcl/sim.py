@@ -728,27 +728,27 @@ class SimulatedStudent:
 # ---------------------------------------------------------------------------------------------------
 # Driver
 # ---------------------------------------------------------------------------------------------------
-#: Testbed overrides of the paper's MiniGrid hyperparameters (``pathcl.curricula.preset("minigrid", name)``,
-#: Table 7). A testbed run is ~10^3 updates, not 2 x 10^4, so the buffer and the switch check are scaled
-#: down: a 4000-pointer buffer would see each pointer only ~10 times in a whole run, and Algorithm 2's
-#: check every 1000 updates would allow one or two switch points.
-DEFAULT_HPARAMS: dict[str, Any] = {
-    "buffer_size": 1000,  # Table 7: 4000 (MiniGrid), 1000 (BipedalWalker)
-    "switch_check_interval": 50,  # Algorithm 2: 1000
-}
+#: Testbed overrides of the paper's MiniGrid hyperparameters, on top of the budget rule (none: a testbed run of
+#: ~10^3 updates gets the buffer, T_switch, switch check and top-k that :mod:`pathcl.curricula.budget` scales
+#: to its budget, as the trainers' runs do; until the rule existed this held a fixed buffer of 1000 and a check
+#: every 50 updates).
+DEFAULT_HPARAMS: dict[str, Any] = {}
 
 
-def curriculum_hparams(name: str, hparams: dict[str, Any] | None = None) -> dict[str, Any]:
+def curriculum_hparams(name: str, hparams: dict[str, Any] | None = None, *, batch_size: int | None = None,
+                       updates: int | None = None) -> dict[str, Any]:
     """Keyword hyperparameters for curriculum ``name`` in the testbed.
 
     The paper's MiniGrid preset for ``name`` (eps_es 0.7, eps_p 25, T_switch 200, replay rates 0.5 for
-    PLR and 0.8 for PATH and ACCEL, ...), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values
-    are dropped and only the keys the curriculum takes are kept, so one shared dict serves all seven.
+    PLR and 0.8 for PATH and ACCEL, ...) scaled to a budget of ``batch_size`` x ``updates`` by the budget rule
+    (``pathcl.curricula.preset``), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values are dropped
+    and only the keys the curriculum takes are kept, so one shared dict serves all seven.
     """
     from pathcl.curricula import hyperparameters, preset
 
     allowed = hyperparameters(name)
-    out = {k: v for k, v in preset("minigrid", name).items() if k in allowed}
+    out = {k: v for k, v in preset("minigrid", name, batch_size=batch_size, updates=updates, warn=False).items()
+           if k in allowed}
     for src in (DEFAULT_HPARAMS, hparams or {}):
         out.update({k: v for k, v in src.items() if k in allowed and v is not None})
     return out
@@ -978,12 +978,13 @@ def coverage_benchmark(
             student = SimulatedStudent(family, seed=seed, **sparams)
             for name in curricula:
                 report(run_coverage(name, family, student, top, batch_size, seed, curve_x,
-                                    **curriculum_hparams(name, hp)), seed)
+                                    **curriculum_hparams(name, hp, batch_size=batch_size, updates=top)), seed)
     else:
         from concurrent.futures import ProcessPoolExecutor
         from multiprocessing import get_context
 
-        tasks = [(name, seed, graph, gparams, sparams, top, batch_size, curve_x, curriculum_hparams(name, hp))
+        tasks = [(name, seed, graph, gparams, sparams, top, batch_size, curve_x,
+                  curriculum_hparams(name, hp, batch_size=batch_size, updates=top))
                  for seed in seeds for name in curricula]
         # spawn, not fork: a caller (a trainer, a test session) may have JAX's threads running, and forking a
         # multithreaded process can deadlock the children
@@ -993,7 +994,8 @@ def coverage_benchmark(
                 report(run, task[1])
     results: dict[str, Any] = {
         "config": {"graph": graph, "graph_params": gparams, "student_params": sparams,
-                   "hparams": {name: curriculum_hparams(name, hp) for name in curricula},
+                   "hparams": {name: curriculum_hparams(name, hp, batch_size=batch_size, updates=top)
+                               for name in curricula},
                    "batch_size": batch_size, "num_nodes": int(make_graph(graph, **gparams).num_nodes)},
         "budgets": list(budgets),
         "seeds": seeds,
@@ -1143,15 +1145,14 @@ def add_bench_curricula_arguments(parser: argparse.ArgumentParser) -> argparse.A
     g.add_argument("--value-init", type=float, default=s["value_init"],
                    help="pvl: critic estimate of unseen nodes (default: their mean return)")
     g = parser.add_argument_group("curricula")
-    h = DEFAULT_HPARAMS
-    g.add_argument("--buffer-size", type=int, default=h["buffer_size"],
-                   help="buffer size N for PLR, ACCEL and PATH (default: %(default)s)")
+    g.add_argument("--buffer-size", type=int, default=None,
+                   help="buffer size N for PLR, ACCEL and PATH (default: the budget rule's for the largest budget)")
     g.add_argument("--eps-es", type=float, default=None, help="PATH early-stop return (default: preset, 0.7)")
     g.add_argument("--eps-p", type=int, default=None, help="PATH sampling patience (default: preset, 25)")
     g.add_argument("--switch-after", type=int, default=None,
                    help="PATH: terminated paths before the switch, T_switch (default: preset, 200)")
-    g.add_argument("--switch-check-interval", type=int, default=h["switch_check_interval"],
-                   help="PATH: updates between switch checks (default: %(default)s)")
+    g.add_argument("--switch-check-interval", type=int, default=None,
+                   help="PATH: updates between switch checks (default: the budget rule's)")
     g.add_argument("--replay-rate", type=float, default=None,
                    help="replay rate p (default: preset, 0.5 PLR, 0.8 PATH and ACCEL)")
     g.add_argument("--temperature", type=float, default=None, help="rank temperature (default: preset, 0.3)")

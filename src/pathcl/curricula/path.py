@@ -67,7 +67,8 @@ staleness=0`` gives Algorithm 2's literal ``p(i) = w_i / sum_j w_j``.
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
 (replayed since insertion); ``replay_to_unscored`` - share of the active phase's replay draws that went to
 unscored entries; ``anchors_per_batch`` - mastered entries that spawned successors, per active update;
-``evicted_scored_share`` - share of evictions that removed a scored entry; ``evicted_depth_mean``.
+``evicted_scored_share`` - share of evictions that removed a scored entry; ``evicted_depth_mean``;
+``sink_endings`` and ``patience_restarts`` - the two causes that Algorithm 2 counts in ``n`` (T_switch).
 """
 
 from __future__ import annotations
@@ -151,7 +152,8 @@ class PathCurriculum(Curriculum):
         self.depth = np.zeros(n, dtype=np.int64)  # DAG steps from the entry's source (instrument)
         self.scored = np.zeros(n, dtype=bool)  # weight is a measured score, not a newcomer's (instrument)
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
-                            "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0}
+                            "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
+                            "sink_endings": 0, "patience_restarts": 0}
         self.phase = self.start_phase
         self.terminated_paths = 0
         self.steps = 0  # s in Algorithm 2: updates so far
@@ -213,12 +215,14 @@ class PathCurriculum(Curriculum):
                 continue
             level = self.levels[i]
             if self.family.is_sink(level):
+                self.instruments["sink_endings"] += 1
                 self._restart(i, terminated=True)
             elif mastered or self.eps_es is None:
                 self.levels[i] = self.family.sample_successor(level, self.rng)
                 self.depth[i] += 1
                 self.advances += 1
             else:
+                self.instruments["patience_restarts"] += 1
                 self._restart(i, terminated=True)
             self.counters[i] = 0
             self.weights[i] = 1.0
@@ -325,7 +329,10 @@ class PathCurriculum(Curriculum):
         all_born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
         # new entries are younger than old ones, and later new entries younger than earlier ones
         all_order = np.concatenate([np.zeros(n, dtype=np.int64), np.arange(1, m + 1)])
-        evict = np.lexsort((all_order, all_born, all_w))[:m]
+        # only entries with a weight up to the m-th smallest can be evicted: sort those alone (O(N) not O(N log N))
+        cut = np.partition(all_w, m - 1)[m - 1]
+        cand = np.flatnonzero(all_w <= cut)
+        evict = cand[np.lexsort((all_order[cand], all_born[cand], all_w[cand]))[:m]]
         freed = np.sort(evict[evict < n])
         kept_new = np.setdiff1d(np.arange(m), evict[evict >= n] - n, assume_unique=True)
         ins = self.instruments
@@ -423,6 +430,10 @@ class PathCurriculum(Curriculum):
             "evicted_scored_share": ins["evicted_scored"] / ins["evicted"] if ins["evicted"] else None,
             "evicted_depth_mean": ins["evicted_depth_sum"] / ins["evicted"] if ins["evicted"] else None,
             "draws_per_slot": self.clock * self.batch_size / self.buffer_size,
+            # n of Algorithm 2 split by cause: paths that reached a sink ("maximal" paths, Section 3.3) and
+            # patience restarts; the paper's MiniGrid PATH "never switches" (Appendix "Two-Phase Validation")
+            "sink_endings": ins["sink_endings"],
+            "patience_restarts": ins["patience_restarts"],
         }
         return out
 

@@ -208,6 +208,12 @@ class TrainConfig(RunConfig):
 #: early stop without returns. Measured on a shared 2-core machine (a background job loading both cores), DR
 #: levels, a fresh policy, the sync vector env: ~3.8 s per update (rollout ~3.7 s at ~4.2k env steps/s
 #: including the policy, PPO update ~0.15 s); an unloaded machine should take about half.
+#:
+#: The budget rule (:mod:`pathcl.curricula.budget`) scales the walker's buffer of 1000 to 1000 x (8 x 2000) /
+#: (16 x 20k) = 50 for this preset's 2000 updates (draws per slot: the paper's 320). The cpu *sweeps* run 200
+#: updates (``pathcl.experiments.presets.CPU_UPDATES_BIPEDAL``): there the scaled buffer (5) is below the floor of
+#: 4 batches (32), so it is clamped, a ``BudgetWarning`` says so, each slot is drawn 50 times instead of 320, and
+#: those sweeps are a *smoke test* of the walker pipeline, not a reproduction.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
