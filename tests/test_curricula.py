@@ -331,13 +331,16 @@ def test_active_replay_sets_weights_and_appends_top_k_successors():
 
 
 def test_parent_weights_keep_scored_entries_and_mastered_pointers_advance():
-    """The defaults: successors inherit the parent's score, mastered pointers advance in place, and the
-    eviction removes the lowest-regret entries instead of the ones just scored (Algorithm 2 with weight-1
-    newcomers evicts exactly those: the test above)."""
+    """``new_weight_rule="parent"``: successors inherit the parent's score, mastered pointers advance in place,
+    and the eviction removes the lowest-regret entries instead of the ones just scored (Algorithm 2 with
+    weight-1 newcomers evicts exactly those: the test above)."""
     g = chain(100)
     cur = make_curriculum("path-active", g, batch_size=4, seed=0, buffer_size=8, replay_rate=1.0, top_k=1,
-                          score_transform="proportional", staleness=0.0)
-    assert (cur.new_weight_rule, cur.fresh_branch, cur.mastered_pointer) == ("parent", "append", "advance")
+                          score_transform="proportional", staleness=0.0, new_weight_rule="parent")
+    default = make_curriculum("path-active", g, batch_size=4, seed=0, buffer_size=8)
+    # the defaults, chosen by measurement (pathcl.curricula.path docstring)
+    assert (default.new_weight_rule, default.fresh_branch, default.mastered_pointer) == ("constant", "append",
+                                                                                        "advance")
     cur.levels = [10, 20, 30, 40, 50, 60, 70, 80]
     cur.weights = np.array([0.5, 0.1, 0.2, 0.3, 0.4, 0.05, 0.06, 0.07])
     batch = cur.sample()
@@ -355,6 +358,23 @@ def test_parent_weights_keep_scored_entries_and_mastered_pointers_advance():
     stats = cur.stats()
     assert stats["anchors_per_batch"] == 1.0 and stats["evicted_scored_share"] == 0.25
     assert stats["replay_to_unscored"] == 1.0  # every entry was unscored when drawn
+
+
+def test_default_mastered_pointer_advances_in_place_with_weight_one():
+    cur = make_curriculum("path-active", chain(100), batch_size=2, seed=0, buffer_size=4, replay_rate=1.0, top_k=1,
+                          score_transform="proportional", staleness=0.0)
+    cur.levels = [10, 20, 30, 40]
+    cur.weights = np.array([0.5, 0.4, 0.3, 0.2])
+    batch = cur.sample()
+    batch.slots = np.array([0, 1])
+    batch.levels = [10, 20]
+    cur.update(batch, returns=np.array([0.9, 0.1]), scores=np.array([0.05, 0.07]), episodes=np.ones(2, dtype=int))
+    # slot 0 (mastered) moves to level 11 with weight 1; slot 1 (not mastered) keeps level 20 with its score;
+    # the top-1 anchor (level 10) spawns 2 successors "11" (weight 1) that evict the two lowest weights
+    # (0.07 of level 20 just scored, 0.2 of level 40)
+    assert sorted(cur.levels) == [11, 11, 11, 30]
+    assert sorted(cur.weights.tolist()) == [0.3, 1.0, 1.0, 1.0]
+    assert cur.stats()["evicted_scored_share"] == 0.5
 
 
 def test_append_fresh_branch_adds_sources_without_a_rollout():

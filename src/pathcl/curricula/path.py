@@ -47,16 +47,25 @@ Evicted positions are reused by the new entries, so ``batch.slots`` are stable p
 
 *The weight of a new entry* (``new_weight_rule``). Algorithm 2 appends every new entry with weight 1
 (``"constant"``: ``new_weight``, default 1). On the maze the positive value loss is far below 1 (0.005-0.08),
-so weight-1 newcomers outrank every scored entry: each update appends B of them (L is padded to B whenever
-one entry is mastered) and the minimum-weight eviction then removes exactly the B entries just scored - the
-buffer never holds a scored entry for long, replay never returns to one, and the active phase becomes a
-one-visit frontier instead of the "additional budget for under-mastered nodes" of Section 3.4 (measured:
-``results/maze-cpu/budget/``). ``"parent"`` (the default) puts newcomers on the score's scale: a successor
-inherits its parent's fresh score S(theta) - the paper's own premise that "a high regret node implies that
-its successor region contains further under-mastered nodes" - and an appended fresh source gets the median
-weight of the buffer, so it is neither evicted at once nor ahead of the high-regret entries. Scored entries
-then compete with newcomers on one scale: high-regret ones are replayed again, low-regret ones (mastered and
-learned-out, or hopeless) are the ones evicted.
+so weight-1 newcomers outrank every scored entry: each update appends up to B of them (L is padded to B
+whenever one entry is mastered) and the minimum-weight eviction then removes the entries just scored. The
+buffer rarely holds a scored entry, replay rarely returns to one (``replay_to_unscored`` ~ 1), and the active
+phase is a frontier: the regret scores decide which mastered entries spawn successors (top-k), not which levels
+are replayed. ``"parent"`` puts newcomers on the score's scale instead - a successor inherits its parent's
+fresh score S(theta) (the paper's premise that "a high regret node implies that its successor region contains
+further under-mastered nodes"), an appended source gets the buffer's median weight - so scored entries compete
+with newcomers on one scale. It was measured and is *not* the default: on the simulated student (B = 32, 4000
+updates, 2 seeds; ``benchmarks/budget_rule_sim.py``) PATH:Active's coverage fell from 0.195-0.205 (constant) to
+0.094-0.118 (parent) and the buffer's mean depth from 3.9-4.5 to 0.5-2.7; with the real maze student (cpu
+scale, seed 0) PATH's sampled levels fell from 35 blocks at the switch to 6 and PATH:Active's stayed at 3-11
+(``results/maze-cpu/budget/``): the positive value loss is highest on shallow levels that the student solves
+quickly, so on one scale the shallow lineages win every eviction and the frontier collapses to the sources.
+
+*A mastered pointer* (``mastered_pointer``). Section 3.2's text: "if the policy's recent reward on theta
+reaches eps_es, we advance by sampling an outgoing edge from theta" - ``"advance"`` (default): the pointer
+moves to a successor in place (a source at a sink), weighted as a new entry; Algorithm 2's pseudo-code leaves
+it at theta with w = S(theta) (``"stay"``), so mastered levels keep being replayed. On the simulated student
+``"advance"`` gave the highest PATH:Active coverage (0.205 vs 0.181 with ``"stay"``, constant weights, append).
 
 *Weights to probabilities*: the hyperparameter table gives PATH a temperature and a staleness
 coefficient, so by default the replay distribution is PLR's: rank transform with temperature
@@ -107,8 +116,8 @@ class PathCurriculum(Curriculum):
         staleness: rho (0.3; BipedalWalker 0.5).
         score_transform: ``"rank"``, ``"power"`` or ``"proportional"``.
         new_weight: weight of a new entry under ``new_weight_rule="constant"`` (Algorithm 2: 1).
-        new_weight_rule: ``"parent"`` (default: successors inherit the parent's score, fresh sources the
-            buffer's median weight) or ``"constant"`` (Algorithm 2, ``new_weight``); module docstring.
+        new_weight_rule: ``"constant"`` (Algorithm 2, ``new_weight``; default) or ``"parent"`` (successors
+            inherit the parent's score, fresh sources the buffer's median weight); module docstring.
         fresh_branch: ``"append"`` (Algorithm 2, default) or ``"rollout"`` (module docstring).
         mastered_pointer: ``"advance"`` (Section 3.2's text, default) or ``"stay"`` (Algorithm 2's
             pseudo-code); module docstring.
@@ -122,7 +131,7 @@ class PathCurriculum(Curriculum):
                  eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int = 200,
                  switch_check_interval: int = 1000, replay_rate: float = 0.8, top_k: int = 8,
                  temperature: float = 0.3, staleness: float = 0.3, score_transform: str = "rank",
-                 new_weight: float = 1.0, new_weight_rule: str = "parent", fresh_branch: str = "append",
+                 new_weight: float = 1.0, new_weight_rule: str = "constant", fresh_branch: str = "append",
                  mastered_pointer: str = "advance"):
         super().__init__(family, batch_size, seed)
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
