@@ -240,10 +240,13 @@ _build_batch = jax.jit(jax.vmap(_build))
 def build_level_arrays(levels: Sequence[LeaperLevel]) -> LevelArrays:
     """The levels as one :class:`LevelArrays` with a leading axis of ``len(levels)``, warm-up included.
 
-    One jitted, vmapped call (compiled once per batch size); 32 levels take a few milliseconds.
+    One jitted, vmapped call; 32 levels take a few milliseconds. The batch is padded to the next power of
+    two (with copies of the first level, sliced off again), so only a handful of batch sizes ever compile.
     """
-    if len(levels) == 0:
+    n = len(levels)
+    if n == 0:
         raise ValueError("build_level_arrays needs at least one level")
+    levels = list(levels) + [levels[0]] * ((1 << (n - 1).bit_length()) - n)
     cols = {
         "n_road": np.array([lv.context.n_road for lv in levels], np.int32),
         "n_water": np.array([lv.context.n_water for lv in levels], np.int32),
@@ -253,7 +256,8 @@ def build_level_arrays(levels: Sequence[LeaperLevel]) -> LevelArrays:
         "max_log": np.array([lv.context.max_log_speed for lv in levels], np.float32),
         "seed": np.array([lv.seed for lv in levels], np.uint32),
     }
-    return _build_batch(**cols)
+    out = _build_batch(**cols)
+    return out if len(levels) == n else jax.tree.map(lambda a: a[:n], out)
 
 
 def stack_levels(levels: Sequence[LeaperLevel]) -> LevelArrays:

@@ -1,0 +1,242 @@
+"""The pure-JAX Leaper next to C++ Procgen's Leaper (``procgen-gym``), both in Procgen's easy mode.
+
+Usage::
+
+    python benchmarks/leaper_vs_procgen.py [--procgen-python /tmp/procgen-venv/bin/python] [--episodes 2000]
+        [--envs 32] [--json]
+
+The C++ half needs ``procgen-gym``, which requires Python 3.13 and stays out of pathcl's dependencies::
+
+    PYENV_VERSION=3.13.0 python -m venv /tmp/procgen-venv && /tmp/procgen-venv/bin/pip install procgen-gym
+
+This script runs itself in that interpreter (``--procgen-worker``, which imports only numpy and
+procgen_gym) and prints both halves side by side. Without the venv it reports the JAX half only.
+
+Settings, the same on both sides: ``distribution_mode="easy"`` (W 9, car speeds U[0.03, 0.12), log speeds
+U[0.025, 0.075), ``n_road = n_water ~ U{0..3}``), i.e. pathcl's ``"procgen-easy"`` levels, and Procgen's own
+Leaper timeout of 500 steps (L:38; pathcl's default is C-Procgen's 1000). Every episode is a fresh level.
+
+Measured:
+
+- raw environment steps/s with ``--envs`` environments and uniform random actions, observations
+  included (JAX: one jitted ``lax.scan`` of vmapped ``step``; C++: ``act`` + ``observe`` of the vector env);
+- for two fixed policies, uniform random and always up (action 5), the mean and median episode length
+  and the success rate (reward 10), each with its standard error, over ``--episodes`` episodes. On the
+  C++ side every environment contributes its first ``ceil(episodes / envs)`` episodes, so short
+  episodes are not over-represented; the JAX side plays one episode on each of ``episodes`` levels.
+  The standard error of the median is a bootstrap (1000 resamples).
+
+A statistic whose two values differ by more than 3 combined standard errors is flagged ``DIFFERS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+TIMEOUT = 500  # C++ Procgen Leaper's timeout (leaper.cpp L:38)
+UP = 5
+NUM_ACTIONS = 15
+DEFAULT_VENV_PYTHON = "/tmp/procgen-venv/bin/python"
+
+
+def summarize(lengths, successes, seed: int = 0) -> dict:
+    """Mean / median length and success rate with standard errors."""
+    lengths = np.asarray(lengths, float)
+    successes = np.asarray(successes, float)
+    n = len(lengths)
+    rng = np.random.default_rng(seed)
+    boot = np.median(lengths[rng.integers(n, size=(1000, n))], axis=1)
+    p = successes.mean()
+    return {
+        "episodes": n,
+        "mean_length": float(lengths.mean()),
+        "mean_length_se": float(lengths.std(ddof=1) / math.sqrt(n)),
+        "median_length": float(np.median(lengths)),
+        "median_length_se": float(boot.std(ddof=1)),
+        "success_rate": float(p),
+        "success_rate_se": float(math.sqrt(max(p * (1 - p), 1e-12) / n)),
+    }
+
+
+# --- C++ half (runs under the procgen-gym interpreter) -----------------------------------------------
+def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
+    from procgen_gym import ProcgenVecEnv
+
+    def make():
+        return ProcgenVecEnv(num_envs=envs, env_name="leaper", distribution_mode="easy", rand_seed=seed, num_threads=1)
+
+    rng = np.random.default_rng(seed)
+    out = {}
+    env = make()
+    env.reset()
+    actions = rng.integers(NUM_ACTIONS, size=(bench_steps, envs)).astype(np.int32)
+    for a in actions[:20]:  # warm-up
+        env.step(a)
+    t0 = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
+    env.close()
+
+    per_env = -(-episodes // envs)
+    for name in ("random", "up"):
+        env = make()
+        env.reset()
+        lengths = [[] for _ in range(envs)]
+        succ = [[] for _ in range(envs)]
+        cur = np.zeros(envs, int)
+        while min(len(x) for x in lengths) < per_env:
+            a = rng.integers(NUM_ACTIONS, size=envs) if name == "random" else np.full(envs, UP)
+            _, rew, term, trunc, _ = env.step(a.astype(np.int32))
+            cur += 1
+            for i in np.flatnonzero(term | trunc):
+                if len(lengths[i]) < per_env:
+                    lengths[i].append(int(cur[i]))
+                    succ[i].append(bool(rew[i] > 0))
+                cur[i] = 0
+        env.close()
+        out[name] = summarize(sum(lengths, []), sum(succ, []))
+    return out
+
+
+# --- JAX half --------------------------------------------------------------------------------------
+def jax_half(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
+    import functools
+
+    import jax
+
+    from pathcl.envs.leaper import LeaperParams, reset, step
+    from pathcl.envs.leaper.dataset import sample_levels
+    from pathcl.envs.leaper.policies import always_up_action, play_episodes, random_action
+
+    params = LeaperParams(max_episode_steps=TIMEOUT)
+    key = jax.random.PRNGKey(seed)
+    out = {}
+
+    levels = sample_levels(key, envs, "procgen-easy")
+    _, states = jax.vmap(reset, in_axes=(None, 0))(params, levels)
+
+    @jax.jit
+    def run(states, key):
+        def body(carry, k):
+            s = carry
+            a = jax.random.randint(k, (envs,), 0, NUM_ACTIONS)
+            obs, s, r, d = jax.vmap(step, in_axes=(None, 0, 0))(params, s, a)
+            return s, obs[:, 0, 0, 0].sum() + r.sum()  # keep the observation live
+
+        return jax.lax.scan(body, states, jax.random.split(key, bench_steps))
+
+    jax.block_until_ready(run(states, key))  # compile
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(states, jax.random.PRNGKey(seed + 1)))
+    out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
+
+    chunk = 500
+    for name, policy in (("random", random_action), ("up", always_up_action)):
+        play = jax.jit(functools.partial(play_episodes, params, policy=policy))
+        lengths, succ = [], []
+        for start in range(0, episodes, chunk):
+            n = min(chunk, episodes - start)
+            k_lv, k_play = jax.random.split(jax.random.fold_in(key, 1000 + start))
+            stats = play(sample_levels(k_lv, chunk, "procgen-easy"), key=k_play)
+            lengths += np.asarray(stats.length)[:n].tolist()
+            succ += np.asarray(stats.success)[:n].tolist()
+        out[name] = summarize(lengths, succ)
+    return out
+
+
+def compare(a: dict, b: dict) -> list[dict]:
+    rows = []
+    for policy in ("random", "up"):
+        for stat in ("mean_length", "median_length", "success_rate"):
+            va, vb = a[policy][stat], b[policy][stat]
+            se = math.hypot(a[policy][stat + "_se"], b[policy][stat + "_se"])
+            z = (va - vb) / se if se > 0 else 0.0
+            rows.append({"policy": policy, "stat": stat, "jax": va, "procgen": vb, "z": z, "agree": abs(z) <= 3})
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--procgen-python",
+        default=DEFAULT_VENV_PYTHON,
+        help=f"Python 3.13 with procgen-gym (default {DEFAULT_VENV_PYTHON})",
+    )
+    parser.add_argument("--episodes", type=int, default=2000, help="episodes per policy and side (default 2000)")
+    parser.add_argument("--envs", type=int, default=32, help="parallel environments (default 32)")
+    parser.add_argument("--bench-steps", type=int, default=500, help="vector steps timed for steps/s (default 500)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--procgen-worker", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+
+    if args.procgen_worker:
+        print(json.dumps(procgen_worker(args.episodes, args.envs, args.bench_steps, args.seed)))
+        return 0
+
+    result = {"settings": vars(args) | {"timeout": TIMEOUT, "distribution": "procgen-easy"}}
+    result["jax"] = jax_half(args.episodes, args.envs, args.bench_steps, args.seed)
+    if Path(args.procgen_python).exists():
+        cmd = [
+            args.procgen_python,
+            os.path.abspath(__file__),
+            "--procgen-worker",
+            "--episodes",
+            str(args.episodes),
+            "--envs",
+            str(args.envs),
+            "--bench-steps",
+            str(args.bench_steps),
+            "--seed",
+            str(args.seed),
+        ]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env={**os.environ, "PYTHONPATH": ""})
+        if proc.returncode != 0:
+            print(proc.stderr, file=sys.stderr)
+            return 1
+        result["procgen"] = json.loads(proc.stdout.strip().splitlines()[-1])
+        result["comparison"] = compare(result["jax"], result["procgen"])
+        result["speedup"] = result["jax"]["raw_env_steps_per_s"] / result["procgen"]["raw_env_steps_per_s"]
+    else:
+        result["procgen"] = None
+        print(
+            f"no procgen-gym interpreter at {args.procgen_python}; create it with: PYENV_VERSION=3.13.0 "
+            "python -m venv /tmp/procgen-venv && /tmp/procgen-venv/bin/pip install procgen-gym",
+            file=sys.stderr,
+        )
+
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print(
+        f"raw env steps/s ({args.envs} envs, observations included): JAX {result['jax']['raw_env_steps_per_s']:.0f}",
+        end="",
+    )
+    if result["procgen"]:
+        print(f", C++ Procgen {result['procgen']['raw_env_steps_per_s']:.0f} (JAX / C++ = {result['speedup']:.2f}x)")
+        print(f"{'policy':8s} {'statistic':14s} {'JAX':>18s} {'C++ Procgen':>18s} {'z':>6s}")
+        for row in result["comparison"]:
+            j, p, stat = result["jax"][row["policy"]], result["procgen"][row["policy"]], row["stat"]
+            print(
+                f"{row['policy']:8s} {stat:14s} {j[stat]:11.3f} +- {j[stat + '_se']:.3f} "
+                f"{p[stat]:11.3f} +- {p[stat + '_se']:.3f} {row['z']:6.1f}{'' if row['agree'] else '  DIFFERS'}"
+            )
+    else:
+        print()
+        for policy in ("random", "up"):
+            print(policy, result["jax"][policy])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
