@@ -1,0 +1,28 @@
+"""pathcl curricula inside other people's training loops (Gymnasium vector envs, SB3, CleanRL-style scripts).
+
+- :class:`CurriculumVectorEnv`: wraps a Gymnasium vector env; ``start_rollout()`` samples the curriculum and puts
+  one level on each sub-env (kept across autoresets), ``step`` records per-slot returns and episodes,
+  ``end_rollout(values=, last_value=)`` scores the rollout and calls ``curriculum.update``.
+- :class:`RolloutFeedback`: the same bookkeeping without Gymnasium, for any loop (the SB3 callback uses it).
+- :class:`StickyLevel`, :func:`set_levels`: the per-sub-env level convention (:mod:`.levels`).
+- :mod:`pathcl.integrations.sb3`: ``CurriculumCallback`` for Stable-Baselines3 on-policy algorithms (extra
+  ``sb3``; imported on its own so that this package needs no torch).
+
+Gymnasium ids: ``import pathcl`` registers ``pathcl/BipedalWalkerTerrain-v0``; without importing anything,
+``gymnasium.make("pathcl:pathcl/BipedalWalkerTerrain-v0")`` (Gymnasium imports the module before the id).
+See ``examples/cleanrl_path.py`` for a whole single-file PPO loop.
+"""
+
+from pathcl.integrations.feedback import SCORES, RolloutFeedback
+from pathcl.integrations.levels import LEVEL_ATTR, StickyLevel, check_level_attribute, set_levels
+from pathcl.integrations.vector import CurriculumVectorEnv
+
+__all__ = [
+    "CurriculumVectorEnv",
+    "LEVEL_ATTR",
+    "RolloutFeedback",
+    "SCORES",
+    "StickyLevel",
+    "check_level_attribute",
+    "set_levels",
+]
