@@ -4,8 +4,8 @@ cpu scale under the rule, side by side (issue: experiments that can tell the cur
 For PATH:Random, PATH (natural switch) and Robust PLR it prints, per setting: the resolved buffer size, T_switch
 and switch-check interval, draws per buffer slot (B * U / N), terminated paths per pointer, the update at which
 PATH switched as a fraction of the run, PLR replays per slot, and the coverage of the simulated student
-(:mod:`pathcl.sim`). For PATH:Active it compares the new-entry weight rules and fresh branches
-(``pathcl.curricula.path``) with the instruments of ``stats()``.
+(:mod:`pathcl.sim`). For PATH and PATH:Active it compares the new-entry weight rules, fresh branches
+and mastered-pointer rules (``pathcl.curricula.path``) with the instruments of ``stats()``.
 
     python benchmarks/budget_rule_sim.py [--seeds 2] [--json OUT.json]
 
@@ -28,6 +28,18 @@ SCALES = {  # name: (B, U, apply the rule)
     "paper 32x20000": (32, 20_000, True),
     "cpu 16x1600, paper buffers": (16, 1600, False),
     "cpu 16x1600, rule": (16, 1600, True),
+}
+
+
+ACTIVE_VARIANTS = {
+    "literal (constant, rollout, stay)": dict(new_weight_rule="constant", fresh_branch="rollout",
+                                              mastered_pointer="stay"),
+    "constant, append, stay": dict(new_weight_rule="constant", fresh_branch="append", mastered_pointer="stay"),
+    "constant, append, advance (default)": dict(new_weight_rule="constant", fresh_branch="append",
+                                                mastered_pointer="advance"),
+    "parent, append, stay": dict(new_weight_rule="parent", fresh_branch="append", mastered_pointer="stay"),
+    "parent, append, advance": dict(new_weight_rule="parent", fresh_branch="append", mastered_pointer="advance"),
+    "parent, rollout, advance": dict(new_weight_rule="parent", fresh_branch="rollout", mastered_pointer="advance"),
 }
 
 
@@ -82,12 +94,12 @@ def main(argv: list[str] | None = None) -> int:
             continue
         for name in ("path-random", "path", "robust-plr"):
             run(name, scale, b, u, _hparams(name, b, u, rule))
-    print("== PATH:Active at the cpu scale under the rule: new-entry weights x fresh branch")
-    b, u = 16, 1600
-    for rule_name in ("constant", "parent"):
-        for branch in ("rollout", "append"):
-            hp = _hparams("path-active", b, u, True, new_weight_rule=rule_name, fresh_branch=branch)
-            run("path-active", f"weights={rule_name}, fresh={branch}", b, u, hp)
+    print("== PATH and PATH:Active, B = 32 x 4000 updates under the rule: new-entry weights x fresh branch x "
+          "mastered pointer (the measurement behind pathcl.curricula.path's defaults)")
+    b, u = 32, 4000
+    for name in ("path", "path-active"):
+        for label, extra in ACTIVE_VARIANTS.items():
+            run(name, label, b, u, _hparams(name, b, u, True, **extra))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)
