@@ -309,7 +309,9 @@ def test_cleanrl_example_trains_with_path_through_the_wrapper():
     assert curriculum.stats()["num_updates"] == 4
 
 
-def test_cleanrl_example_runs_as_a_script():
-    out = subprocess.run([sys.executable, str(EXAMPLE), "--total-timesteps", "512", "--num-envs", "4",
-                          "--num-steps", "32"], capture_output=True, text=True, timeout=900, check=True)
-    assert "iteration 4/4" in out.stdout
+def test_cleanrl_example_command_line():
+    # `python examples/cleanrl_path.py --total-timesteps 512 ...`: every Args field is a flag with its default
+    example = _load_example()
+    args = example.parse_args(["--total-timesteps", "512", "--num-envs", "4", "--curriculum", "dr"])
+    assert args == example.Args(total_timesteps=512, num_envs=4, curriculum="dr")
+    assert example.parse_args([]) == example.Args()

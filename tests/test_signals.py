@@ -120,7 +120,7 @@ def test_sigterm_during_start_up_leaves_a_run_that_resume_starts_again(tmp_path)
     assert len(aside) == 1 and (aside[0] / "config.json").exists()  # moved aside, not deleted
 
 
-def test_restart_unstarted_checks_the_configuration_and_never_touches_a_checkpointed_run(tmp_path):
+def test_restart_unstarted_checks_the_configuration_and_never_touches_a_checkpointed_run(tmp_path, monkeypatch):
     config = {"seed": 0, "updates": 5, "ppo": {"lr": 1e-3}}
     assert RunDir.restart_unstarted(tmp_path / "missing", config) is None
     RunDir.open(tmp_path / "run", config, resume=False)
@@ -135,6 +135,11 @@ def test_restart_unstarted_checks_the_configuration_and_never_touches_a_checkpoi
     assert aside is not None and aside.parent == tmp_path and (aside / "config.json").exists()
     assert not (tmp_path / "run").exists()
     RunDir.open(tmp_path / "run", config, resume=False)  # the fresh start now has the place to itself
+    with monkeypatch.context() as m:  # "--out ." from inside the run: refused, nothing moved
+        m.chdir(tmp_path / "run")
+        with pytest.raises(ValueError, match="working directory"):
+            RunDir.restart_unstarted(".", config)
+    assert (tmp_path / "run" / "config.json").exists()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")

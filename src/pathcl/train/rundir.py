@@ -240,19 +240,24 @@ class RunDir:
             checkpoint, or no ``config.json``: the ordinary resume path then reports what is wrong).
 
         Raises:
-            ValueError: the saved configuration differs from ``config`` (the message names the keys).
+            ValueError: the saved configuration differs from ``config`` (the message names the keys), or
+                ``path`` is the working directory.
         """
         run = cls(path)
         if not run.config_path.is_file() or run.checkpoint_path.exists():
             return None
         cls.open(path, config, resume=True)  # the same configuration check as a resume; writes nothing
+        where = run.path.resolve()
+        if Path.cwd().resolve().is_relative_to(where):  # moving the working directory would move "." with it
+            raise ValueError(f"cannot restart {run.path}: it is (or contains) the working directory; run the "
+                             "command from outside it")
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        aside = run.path.parent / f".{run.path.name}.aborted-{stamp}"
+        aside = where.parent / f".{where.name}.aborted-{stamp}"
         n = 1
         while aside.exists():  # two restarts within a second
-            aside = run.path.parent / f".{run.path.name}.aborted-{stamp}-{n}"
+            aside = where.parent / f".{where.name}.aborted-{stamp}-{n}"
             n += 1
-        os.replace(run.path, aside)
+        os.replace(where, aside)
         return aside
 
     def mark_resumed(self, config: Mapping[str, Any]) -> None:
