@@ -13,12 +13,12 @@ from pathcl.curricula.presets import PRESETS
 from pathcl.dag import ExplicitDAG
 
 
-@pytest.mark.parametrize("env", ["minigrid", "maze", "bipedal"])
+@pytest.mark.parametrize("env", ["minigrid", "maze", "bipedal", "leaper"])
 @pytest.mark.parametrize("curriculum", ["dr", "plr", "robust-plr", "accel", "path", "path-random", "path-active"])
 def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
     paper = PRESETS[env][curriculum]
     assert preset(env, curriculum) == paper
-    b, u = (16, 20_000) if env == "bipedal" else (32, 20_000)
+    b, u = {"bipedal": (16, 20_000), "leaper": (32, 1000)}.get(env, (32, 20_000))
     assert preset(env, curriculum, batch_size=b, updates=u) == paper
     assert preset(env, curriculum, batch_size=2 * b, updates=u) == paper  # above the budget: unchanged
     assert preset(env, curriculum, batch_size=b) == paper  # half a budget is no budget
@@ -53,6 +53,29 @@ def test_infeasible_budget_is_clamped_with_a_warning():
         warnings.simplefilter("error")
         preset("bipedal", "path", batch_size=8, updates=200, warn=False)
         preset("maze", "path", batch_size=16, updates=1600)  # feasible: no warning
+
+
+def test_leaper_column_is_the_appendix_and_needs_no_scaling_at_its_budget():
+    hp = preset("leaper", "path", batch_size=32, updates=1000)
+    assert (hp["buffer_size"], hp["eps_es"], hp["eps_p"]) == (30, 10.0, 20)
+    assert (hp["switch_after"], hp["switch_check_interval"]) == (0, 500)  # "a phase shift after 500 PPO updates"
+    assert preset("leaper", "robust-plr")["buffer_size"] == 30
+
+
+def test_buffer_smaller_than_the_batch_replays():
+    """Leaper's paper setting: 30 levels for 32 workers (draws with replacement)."""
+    g = chain(100)
+    cur = make_curriculum("robust-plr", g, batch_size=32, seed=0, buffer_size=30, replay_rate=1.0)
+    kinds = []
+    for _ in range(4):
+        batch = cur.sample()
+        kinds.append(batch.kind)
+        cur.update(batch, returns=np.zeros(32), scores=np.random.default_rng(1).random(32),
+                   episodes=np.ones(32, dtype=int))
+    assert kinds[0] == "new" and "replay" in kinds and cur.fill == 30
+    path = make_curriculum("path", g, batch_size=32, seed=0, **preset("leaper", "path"))
+    batch = path.sample()
+    assert len(batch.levels) == 32 and batch.slots.max() < 30
 
 
 def test_bad_budget_is_a_value_error():

@@ -135,8 +135,6 @@ class PathCurriculum(Curriculum):
                  mastered_pointer: str = "advance"):
         super().__init__(family, batch_size, seed)
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
-        if self.buffer_size < self.batch_size:
-            raise ValueError(f"buffer_size must be >= batch_size ({self.batch_size}), got {self.buffer_size}")
         self.eps_es = check_number("eps_es", eps_es, allow_none=True)
         self.eps_p = check_number("eps_p", eps_p, low=1, integer=True)
         self.switch_after = check_number("switch_after", switch_after, low=0, integer=True)

@@ -75,8 +75,6 @@ class PLR(Curriculum):
                  score_transform: str = "rank", min_fill: float = 0.5, eviction: str = "replay_support"):
         super().__init__(family, batch_size, seed)
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
-        if self.buffer_size < self.batch_size:
-            raise ValueError(f"buffer_size must be >= batch_size ({self.batch_size}), got {self.buffer_size}")
         self.replay_rate = check_number("replay_rate", replay_rate, low=0.0, high=1.0)
         self.temperature = check_number("temperature", temperature, low=0.0, low_open=True)
         self.staleness = check_number("staleness", staleness, low=0.0, high=1.0)
@@ -99,7 +97,9 @@ class PLR(Curriculum):
         return int(self.valid.sum())
 
     def can_replay(self) -> bool:
-        return self.fill >= max(self.batch_size, int(np.ceil(self.min_fill * self.buffer_size)))
+        # draws are with replacement, so a buffer smaller than the batch (the paper's Leaper: 30 levels for 32
+        # workers) replays once it is full
+        return self.fill >= max(min(self.batch_size, self.buffer_size), int(np.ceil(self.min_fill * self.buffer_size)))
 
     def replay_probabilities(self) -> np.ndarray:
         return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,

@@ -30,6 +30,15 @@ _BIPEDAL_PATH = {"buffer_size": 1000, "eps_es": 150.0, "eps_p": 20, "switch_afte
                  "switch_check_interval": 1000, "replay_rate": 0.9, "temperature": 0.1, "staleness": 0.5,
                  "score_transform": "rank", "top_k": 8}
 
+# Appendix "Leaper" ("Experiment Configuration and results"): 32 workers, 1000 PPO updates, "replay buffer size 30,
+# early-stop threshold 10.0, patience 20 updates, and a phase shift after 500 PPO updates for PATH" - a switch at a
+# fixed update, i.e. T_switch = 0 checked at update 500. The buffer of 30 is read as every buffered curriculum's
+# ("replay buffer"); the paper gives no replay rates, temperatures, staleness, top-k or edit counts for Leaper:
+# those are the MiniGrid column's (the other sparse-reward, discrete-action benchmark).
+_LEAPER_PLR = {**_MINIGRID_PLR, "buffer_size": 30}
+_LEAPER_PATH = {**_MINIGRID_PATH, "buffer_size": 30, "eps_es": 10.0, "eps_p": 20, "switch_after": 0,
+                "switch_check_interval": 500}
+
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "minigrid": {
         "dr": {},
@@ -50,12 +59,21 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "path-active": dict(_BIPEDAL_PATH),
     },
 }
+PRESETS["leaper"] = {
+    "dr": {},
+    "plr": dict(_LEAPER_PLR),
+    "robust-plr": dict(_LEAPER_PLR),
+    "accel": {**_LEAPER_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "easy"},
+    "path": dict(_LEAPER_PATH),
+    "path-random": dict(_LEAPER_PATH),
+    "path-active": dict(_LEAPER_PATH),
+}
 PRESETS["maze"] = PRESETS["minigrid"]
 
 
 def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
            warn: bool = True) -> dict[str, Any]:
-    """The paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal"), scaled to a
+    """The paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal", "leaper"), scaled to a
     budget of ``batch_size`` workers x ``updates`` PPO updates.
 
     Without a budget, or at or above the paper's (maze 32 x 20k, walker 16 x 20k), exactly the paper's
