@@ -163,14 +163,14 @@ def test_hop_into_the_edge():
 
 
 def test_carried_past_the_edge_ends_only_when_out_of_bounds():
-    v = F32(-0.1)
-    s = make_state(n_road=1, n_water=2, frog=(0.45, 3.4), water=(v, 0.0, 0.0), logs=[(0, 0.45)])
-    trace = run(s, [NOOP] * 9)
-    dones = [d for *_, d, _ in trace]
-    assert dones == [False] * 8 + [True]  # x = -0.35 after 8 steps is still in bounds; -0.45 < -0.4 is not
-    assert float(trace[7][0].x) == pytest.approx(-0.35, abs=1e-5)
-    s = make_state(n_road=1, n_water=2, frog=(8.55, 3.4), water=(-v, 0.0, 0.0), logs=[(0, 8.55)])
-    assert [d for *_, d, _ in run(s, [NOOP] * 9)] == [False] * 8 + [True]
+    # frog and log move together (x = 0.48 - 0.1 k); the log is erased only once x < -0.45, after the frog
+    # has left the bounds at x < -0.4 (k = 9: x = -0.42); likewise on the right edge
+    for x0, v in ((0.48, F32(-0.1)), (8.52, F32(0.1))):
+        s = make_state(n_road=1, n_water=2, frog=(x0, 3.4), water=(v, 0.0, 0.0), logs=[(0, x0)])
+        trace = run(s, [NOOP] * 9)
+        assert [d for *_, d, _ in trace] == [False] * 8 + [True]
+        assert float(trace[7][0].x) == pytest.approx(x0 + 8 * float(v), abs=1e-5)  # -0.32 / 9.32: in bounds
+        assert float(trace[7][0].y) == pytest.approx(3.4)  # the blocked zero-move sub-steps leave y alone
 
 
 # --- 6. spawn law --------------------------------------------------------------------------------
@@ -197,9 +197,12 @@ def test_spawn_attempt_rates(spawn_batch):
 def test_spawn_positions(spawn_batch):
     _, out = spawn_batch
     car_x = np.asarray(out.car_x)[np.asarray(out.car_alive)]
-    assert set(np.round(car_x, 4)) <= {-0.25, 9.25}
+    assert np.all(np.isclose(car_x, -0.25) | np.isclose(car_x, WORLD_DIM + 0.25))
     log_x = np.asarray(out.log_x)[np.asarray(out.log_alive)]
-    assert set(np.round(log_x, 4)) <= {-0.45, 9.45}
+    assert np.all(np.isclose(log_x, -0.45) | np.isclose(log_x, WORLD_DIM + 0.45))
+    lanes = np.asarray(out.car_alive).any(axis=2).mean(axis=0) > 0
+    assert lanes.all()  # right-moving lanes spawn at -0.25, left-moving ones at W + 0.25 (checked below)
+    assert np.allclose(np.asarray(out.car_x)[:, 1][np.asarray(out.car_alive)[:, 1]], WORLD_DIM + 0.25)
 
 
 def test_spawn_rejected_on_overlap():

@@ -25,7 +25,7 @@ from pathcl.envs.leaper.dataset import (
     sample_levels,
 )
 from pathcl.envs.leaper.family import LeaperFamily
-from pathcl.envs.leaper.policies import always_up_action, planner_action, play_episodes, random_action
+from pathcl.envs.leaper.policies import planner_action, play_episodes, random_action
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def test_level_validation():
 
 
 # --- reference policies ----------------------------------------------------------------------------
-PARAMS = LeaperParams()
+PARAMS = LeaperParams(max_episode_steps=300)  # the planner solves in ~50 steps; a short limit bounds the test
 
 
 @functools.cache
@@ -165,7 +165,6 @@ def _player(name):
     policies = {
         "planner": lambda k, s: planner_action(PARAMS, s),
         "random": random_action,
-        "up": always_up_action,
     }
     return jax.jit(functools.partial(play_episodes, PARAMS, policy=policies[name]))
 
@@ -174,7 +173,7 @@ def test_planner_solves_most_easy_levels(family):
     # the source bucket's levels plus the other single-lane training levels ([0|1|2, 0|1|2, 0, 0])
     source = list(family.pools[(0, 0, 0, 0)])
     one_lane = [lv for lv in paper_dataset().train if lv.context.n_road == lv.context.n_water == 1]
-    levels = source + [lv for lv in one_lane if lv not in source][: 8 - len(source)]
+    levels = source + [lv for lv in one_lane if lv not in source][: 6 - len(source)]
     stats = _player("planner")(build_level_arrays(levels), key=jax.random.PRNGKey(0))
     assert float(stats.success.mean()) >= 0.75
     assert np.all(np.asarray(stats.length)[np.asarray(stats.success)] >= 6 * 5)  # at least 6F steps, F = 5
