@@ -1,0 +1,308 @@
+"""The Leaper student: an IMPALA CNN actor-critic and its feed-forward PPO, in JAX.
+
+Settings are the PLR paper's Procgen ones (spec ``leaper.md`` section 8, from the ``level-replay`` code "LR":
+``arguments.py`` L19-126, ``model.py`` L303-376, ``algo/ppo.py`` L45-93, ``envs.py`` L133 and L297).
+
+Network (:class:`ImpalaActorCritic`, LR's "large" ``ResNetBase``)::
+
+    obs uint8 (..., 64, 64, 3) / 255 -> [avg-pool by ``downsample``]
+    for c in channels (16, 32, 32):  conv3x3 SAME c -> maxpool 3x3 stride 2 SAME -> 2 x residual block
+                                      (residual block: x + conv(relu(conv(relu(x)))), convs c -> c)
+    relu -> flatten (8 x 8 x 32 = 2048) -> Dense hidden (256) -> relu -> Dense 15 (logits), Dense 1 (value)
+
+Initialization (LR ``model.py``, ``distributions.py`` L39-50): convs xavier-uniform, the hidden Dense
+orthogonal(sqrt 2), the value head orthogonal(1), the logits orthogonal(0.01), all biases zero.
+
+PPO (:func:`update_impala`): like the walker's :func:`pathcl.agents.ppo_mlp.update_mlp` the ``T x B`` samples
+are flattened and each epoch deals a fresh permutation of them into ``minibatches`` minibatches (LR's
+``feed_forward_generator``); advantages are standardized once over the whole batch (LR ``algo/ppo.py`` L45-47),
+not per minibatch; the loss is :func:`pathcl.agents.ppo.clipped_objective` (clipped value loss
+``0.5 max(clipped, unclipped)``). One call is one *PPO update*: ``epochs x minibatches`` gradient steps
+(paper: 3 x 8 on 32 x 256 = 8,192 samples, minibatches of 1,024).
+
+Reward normalization (:class:`RewardNormState`, :func:`normalize_rewards`): baselines'
+``VecNormalize(ob=False, ret=True)`` as LR uses it (``envs.py`` L297) and as the walker trainer does on the host
+(:class:`pathcl.train.bipedal.ReturnNormalizer`), here as pure JAX so it runs inside the jitted rollout:
+``G <- gamma_r G + r`` per worker, the running mean/variance absorb the B values of ``G`` each step, the reward is
+divided by ``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``, then ``G`` is zeroed where an episode ended.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax.linen.initializers import constant, orthogonal, xavier_uniform
+
+from pathcl.agents.networks import categorical_entropy, categorical_log_prob
+from pathcl.agents.ppo import PPOConfigBase, TrainState, clipped_objective, create_train_state
+
+__all__ = [
+    "ImpalaActorCritic",
+    "ImpalaPPOConfig",
+    "ImpalaBatch",
+    "RewardNormState",
+    "init_reward_norm",
+    "normalize_rewards",
+    "create_impala_train_state",
+    "categorical_ppo_loss",
+    "update_impala",
+]
+
+
+# --- the network -------------------------------------------------------------------------------------------
+class _ResidualBlock(nn.Module):
+    """``x + conv(relu(conv(relu(x))))`` with 3x3 SAME convolutions of ``x``'s width (LR ``BasicBlock``)."""
+
+    channels: int
+
+    @nn.compact
+    def __call__(self, x):
+        conv = partial(nn.Conv, self.channels, (3, 3), padding="SAME", kernel_init=xavier_uniform(),
+                       bias_init=constant(0.0))
+        y = conv(name="conv0")(nn.relu(x))
+        y = conv(name="conv1")(nn.relu(y))
+        return x + y
+
+
+class ImpalaActorCritic(nn.Module):
+    """Feed-forward IMPALA CNN actor-critic for RGB observations (LR ``model.py`` L303-376, "large").
+
+    Attributes:
+        num_actions: 15 (Procgen's action space, ``pathcl.envs.leaper.NUM_ACTIONS``).
+        channels: convolution widths, one stage each, ``(16, 32, 32)`` (spec section 8). Every stage halves
+            the resolution (max-pool stride 2), so a 64-pixel input flattens to ``(64 / 2^stages)^2 x
+            channels[-1]`` = 2048 features.
+        hidden: width of the fully connected layer before the heads, 256.
+        blocks: residual blocks per stage, 2.
+        downsample: average-pool the input by this factor before the first convolution, 1 (none). A
+            cheaper student's knob: 2 turns a 64x64 observation into 32x32, a quarter of the convolution
+            work, each output pixel the mean of a 2x2 patch (so sub-pixel positions survive as shades).
+
+    Call: ``model.apply(params, obs) -> (logits, value)``; ``obs`` ``(..., H, W, 3)`` uint8 (scaled by 1/255 here,
+    LR ``envs.py`` L133) or float in [0, 1]; ``logits (..., num_actions)``, ``value (...)``.
+    """
+
+    num_actions: int = 15
+    channels: Sequence[int] = (16, 32, 32)
+    hidden: int = 256
+    blocks: int = 2
+    downsample: int = 1
+
+    @nn.compact
+    def __call__(self, obs: jax.Array):
+        x = jnp.asarray(obs)
+        lead = x.shape[:-3]
+        x = x.reshape(-1, *x.shape[-3:])
+        x = x.astype(jnp.float32) * (1.0 / 255.0) if jnp.issubdtype(x.dtype, jnp.integer) else x.astype(jnp.float32)
+        if self.downsample > 1:
+            x = nn.avg_pool(x, (self.downsample, self.downsample), strides=(self.downsample, self.downsample))
+        for s, width in enumerate(self.channels):
+            x = nn.Conv(width, (3, 3), padding="SAME", kernel_init=xavier_uniform(), bias_init=constant(0.0),
+                        name=f"stage{s}_conv")(x)
+            x = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
+            for b in range(self.blocks):
+                x = _ResidualBlock(width, name=f"stage{s}_block{b}")(x)
+        x = nn.relu(x).reshape(x.shape[0], -1)
+        x = nn.relu(nn.Dense(self.hidden, kernel_init=orthogonal(np.sqrt(2)), bias_init=constant(0.0),
+                             name="fc")(x))
+        logits = nn.Dense(self.num_actions, kernel_init=orthogonal(0.01), bias_init=constant(0.0), name="actor")(x)
+        value = nn.Dense(1, kernel_init=orthogonal(1.0), bias_init=constant(0.0), name="critic")(x)[:, 0]
+        return logits.reshape(*lead, self.num_actions), value.reshape(lead)
+
+
+# --- PPO settings --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ImpalaPPOConfig(PPOConfigBase):
+    """PPO hyperparameters of the Leaper student; defaults are the PLR paper's Procgen settings (spec section 8).
+
+    Attributes:
+        gamma: discount, 0.999 (LR ``arguments.py``).
+        gae_lambda: GAE lambda, 0.95.
+        num_workers: parallel workers B (one level each per rollout), 32 (paper Appendix "Leaper").
+        rollout_len: steps per worker per rollout T, 256 (Appendix "Leaper"). One PPO update uses ``B * T`` =
+            8,192 env steps.
+        epochs: PPO epochs per update, 3.
+        minibatches: minibatches per epoch over the flattened ``B * T`` samples, 8 (of 1,024; must divide them).
+        clip_eps: PPO ratio clip range, 0.2; also the value-clipping range when ``clip_value``.
+        lr: Adam learning rate, 5e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, True (LR ``use_clipped_value_loss``).
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: entropy coefficient, 0.01.
+        normalize_advantages: standardize the advantages once over the whole batch, True (LR ``algo/ppo.py``).
+        normalize_rewards: divide rewards by the running std of a discounted return, True (LR ``envs.py`` L297).
+        reward_norm_gamma: the discount of that return, 0.99 (baselines ``VecNormalize``'s default, which LR does
+            not override; not the PPO ``gamma``).
+        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
+        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
+    """
+
+    gamma: float = 0.999
+    gae_lambda: float = 0.95
+    num_workers: int = 32
+    rollout_len: int = 256
+    epochs: int = 3
+    minibatches: int = 8
+    clip_eps: float = 0.2
+    lr: float = 5e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 0.01
+    normalize_advantages: bool = True
+    normalize_rewards: bool = True
+    reward_norm_gamma: float = 0.99
+    reward_clip: float = 10.0
+    score_aggregate: str = "steps"
+
+    def __post_init__(self):
+        self._check_common(positive=("reward_clip",))
+        if not 0.0 <= self.reward_norm_gamma <= 1.0:
+            raise ValueError(f"ImpalaPPOConfig.reward_norm_gamma must be in [0.0, 1.0], got {self.reward_norm_gamma!r}")
+        samples = self.num_workers * self.rollout_len
+        if samples % self.minibatches:
+            raise ValueError(
+                f"ImpalaPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
+                f"({samples}): minibatches split the flattened samples"
+            )
+
+    @property
+    def samples(self) -> int:
+        """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
+        return self.num_workers * self.rollout_len
+
+
+def create_impala_train_state(apply_fn, params, ppo: ImpalaPPOConfig) -> TrainState:
+    """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
+    return create_train_state(apply_fn, params, ppo)
+
+
+# --- reward normalization ------------------------------------------------------------------------------------
+class RewardNormState(NamedTuple):
+    """Running mean / variance / count of the discounted return (float32 scalars; baselines ``RunningMeanStd``).
+
+    ``count`` starts at 1e-4 (baselines' epsilon). float32 holds the count exactly up to 2^24 returns, ~16.8M:
+    the paper's run feeds it 32 x 256 x 1000 = 8.2M (one per worker and step).
+    """
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+
+def init_reward_norm() -> RewardNormState:
+    """The fresh statistics: mean 0, variance 1, count 1e-4 (baselines)."""
+    return RewardNormState(jnp.zeros((), jnp.float32), jnp.ones((), jnp.float32), jnp.full((), 1e-4, jnp.float32))
+
+
+def _absorb(norm: RewardNormState, x: jax.Array) -> RewardNormState:
+    """Chan et al.'s parallel mean/variance update with the batch ``x`` (baselines ``update_from_moments``)."""
+    batch_mean, batch_var, batch_count = x.mean(), x.var(), jnp.float32(x.size)
+    delta = batch_mean - norm.mean
+    total = norm.count + batch_count
+    m2 = norm.var * norm.count + batch_var * batch_count + delta * delta * norm.count * batch_count / total
+    return RewardNormState(norm.mean + delta * batch_count / total, m2 / total, total)
+
+
+def normalize_rewards(norm: RewardNormState, ret: jax.Array, rewards: jax.Array, dones: jax.Array, gamma: float,
+                      clip: float, epsilon: float = 1e-8):
+    """One step of return-based reward scaling for B workers: ``(norm, ret, scaled)``.
+
+    ``ret <- gamma ret + rewards``; the statistics absorb ``ret``; ``scaled = clip(rewards / sqrt(var + epsilon),
+    -clip, clip)``; then ``ret`` is zeroed where ``dones`` (baselines ``VecNormalize.step_wait``).
+    """
+    ret = ret * gamma + rewards
+    norm = _absorb(norm, ret)
+    scaled = jnp.clip(rewards / jnp.sqrt(norm.var + epsilon), -clip, clip)
+    return norm, jnp.where(dones, 0.0, ret), scaled
+
+
+# --- the PPO loss and update ---------------------------------------------------------------------------------
+class ImpalaBatch(NamedTuple):
+    """What :func:`update_impala` needs of a rollout, time-major ``(T, B, ...)`` (flattened inside).
+
+    ``values``, ``advantages`` and ``targets`` are on the normalized-reward scale the critic is trained on.
+    """
+
+    obs: jax.Array  # (T, B, H, W, 3) uint8
+    actions: jax.Array  # (T, B) int32
+    log_probs: jax.Array  # (T, B) log probability of the actions under the rollout policy
+    values: jax.Array  # (T, B) critic values at rollout time
+    advantages: jax.Array  # (T, B) GAE advantages
+    targets: jax.Array  # (T, B) value targets, advantages + values
+
+
+class _Objective(NamedTuple):
+    """The settings :func:`~pathcl.agents.ppo.clipped_objective` reads (advantages already standardized)."""
+
+    normalize_advantages: bool
+    clip_eps: float
+    clip_value: bool
+    value_coef: float
+    entropy_coef: float
+
+
+def _objective(ppo: ImpalaPPOConfig) -> _Objective:
+    # The batch-level standardization happens in update_impala, so the per-minibatch one is off.
+    return _Objective(False, ppo.clip_eps, ppo.clip_value, ppo.value_coef, ppo.entropy_coef)
+
+
+def categorical_ppo_loss(params, apply_fn, mb: ImpalaBatch, ppo: ImpalaPPOConfig):
+    """PPO loss of a categorical policy ``apply_fn(params, obs) -> (logits, value)`` on a flat minibatch.
+
+    ``loss = policy_loss + value_coef * value_loss - entropy_coef * entropy`` with the clipped surrogate and
+    ``value_loss = 0.5 mean(max((V - R)^2, (V_old + clip(V - V_old, +-clip_eps) - R)^2))``
+    (:func:`~pathcl.agents.ppo.clipped_objective`); ``mb.advantages`` are used as given. Returns ``(loss, aux)``.
+    """
+    logits, values = apply_fn(params, mb.obs)
+    log_probs = categorical_log_prob(logits, mb.actions)
+    return clipped_objective(log_probs, categorical_entropy(logits).mean(), values, mb, _objective(ppo))
+
+
+@partial(jax.jit, donate_argnums=(0,))
+def update_impala(train_state: TrainState, batch: ImpalaBatch, rng: jax.Array):
+    """One PPO update: ``epochs`` x ``minibatches`` gradient steps on the flattened ``batch``.
+
+    Args:
+        train_state: a :class:`TrainState` whose ``ppo`` is an :class:`ImpalaPPOConfig` (donated).
+        batch: :class:`ImpalaBatch`, time-major ``(T, B, ...)``; ``T * B`` must be divisible by ``minibatches``.
+        rng: key for the per-epoch permutations of the samples.
+
+    Returns:
+        ``(train_state, losses)``: ``losses`` is a dict of scalars averaged over all gradient steps
+        (``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``, ``grad_norm``).
+    """
+    ppo = train_state.ppo
+    flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
+    if ppo.normalize_advantages:  # once over the batch (LR algo/ppo.py L45-47)
+        adv = flat.advantages
+        flat = flat._replace(advantages=(adv - adv.mean()) / (adv.std() + 1e-5))
+    num = flat.actions.shape[0]
+    per_mb = num // ppo.minibatches
+    grad_fn = jax.value_and_grad(categorical_ppo_loss, has_aux=True)
+
+    def minibatch_step(state: TrainState, idx):
+        mb = jax.tree.map(lambda x: jnp.take(x, idx, axis=0), flat)
+        (loss, aux), grads = grad_fn(state.params, state.apply_fn, mb, ppo)
+        aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
+        return state.apply_gradients(grads=grads), aux
+
+    def epoch(state: TrainState, key):
+        order = jax.random.permutation(key, num).reshape(ppo.minibatches, per_mb)
+        state, aux = jax.lax.scan(minibatch_step, state, order)
+        return state, jax.tree.map(jnp.mean, aux)
+
+    # A scan over epochs as in update_mlp: one compiled epoch keeps compile time flat in ``epochs``; the CNN's
+    # parameters are small (~0.6M), so the loop-carried copies cost little next to the convolutions.
+    train_state, aux = jax.lax.scan(epoch, train_state, jax.random.split(rng, ppo.epochs))
+    return train_state, jax.tree.map(jnp.mean, aux)

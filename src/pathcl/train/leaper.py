@@ -1,0 +1,614 @@
+"""Train a PPO student on the contextual Procgen Leaper with a curriculum (paper Appendix "Leaper").
+
+The loop mirrors :mod:`pathcl.train.maze`, one trip per batch (DESIGN.md, "One PPO update, as data")::
+
+    batch   = curriculum.sample()                          # B levels, their slots, batch.train
+    levels  = family.stack(batch.levels)                   # LevelArrays with a leading axis of B (warm-up done)
+    rollout = rollout_fn(params, norm, levels, key)        # jitted: B workers x T steps, reward scaling, GAE, stats
+    if batch.train: train_state = update_impala(...)       # one PPO update = epochs x minibatches grad steps
+    curriculum.update(batch, returns=, scores=, episodes=)   # numpy arrays (B,)
+    log / evaluate / checkpoint every k PPO updates
+
+Student and PPO: :class:`~pathcl.agents.impala.ImpalaActorCritic` (IMPALA CNN 16-32-32, 256 hidden units) trained
+by :func:`pathcl.agents.impala.update_impala` with the PLR paper's Procgen settings
+(:class:`~pathcl.agents.impala.ImpalaPPOConfig`, spec ``leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
+32 workers x 256 steps, 3 epochs x 8 minibatches over the flattened samples, clip 0.2 for the policy and the
+value, Adam 5e-4 (eps 1e-5), gradient norm 0.5, entropy 0.01, batch advantage standardization, reward scaling.
+
+Environment. :func:`pathcl.envs.leaper.step` under ``vmap`` over the B workers and ``scan`` over the T steps,
+all inside one ``jit`` with the policy: each worker plays its slot's level for the whole rollout, the environment
+auto-resets to the *same* level after an episode (goal, car, drowning, out of bounds, or the time limit), and
+every rollout starts from a fresh reset (the levels change from one batch to the next). Time-limit truncations
+are treated as terminal, as LR does (``storage.py`` L90-102: no bootstrap). The traffic of a level is a
+function of the level and the step (spec section 7), so the environment holds no randomness of its own.
+
+Reward scaling (:func:`pathcl.agents.impala.normalize_rewards`, baselines' ``VecNormalize(ret=True)``): the
+running return statistics are carried from rollout to rollout and are part of the checkpoint; the per-worker
+discounted return is zeroed at each rollout's fresh reset (as the walker's
+:class:`pathcl.train.bipedal.ReturnNormalizer`). The critic, GAE and hence the regret score (positive value
+loss) live on the normalized scale; the curriculum and the metrics receive *raw* episodic returns (0 or 10 per
+episode), so PATH's ``eps_es = 10.0`` (Appendix "Leaper") means "every finished episode of the slot succeeded".
+
+Counting, randomness, resume and metrics are the maze's (:mod:`pathcl.train.maze`): ``update`` counts PPO
+updates; one ``seed`` seeds the curriculum and the JAX key (split into a parameter key and the loop key, which
+every batch splits into ``(loop, rollout, update)``); the checkpoint stores the loop key, the train state, the
+curriculum state, the counters, the partial log interval and the reward statistics, so a resumed run equals
+the uninterrupted one bit for bit (same CPU and software). ``metrics.jsonl`` has the maze's keys - here
+``solved_rate`` is the fraction of slots (with a completed episode) that reached the goal at least once in the
+rollout, and ``level_<key>`` the means of :meth:`pathcl.envs.leaper.LeaperFamily.complexity` (the four bucket
+tiers, their sum ``depth`` and the raw context values) over the interval's sampled levels - plus
+``return_norm_std`` (the reward scaler's current ``sqrt(var)``).
+
+Presets: ``paper`` and ``cpu`` (see :data:`PRESETS`).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pathcl.agents.impala import (
+    ImpalaActorCritic,
+    ImpalaBatch,
+    ImpalaPPOConfig,
+    RewardNormState,
+    create_impala_train_state,
+    init_reward_norm,
+    normalize_rewards,
+    update_impala,
+)
+from pathcl.agents.networks import categorical_log_prob, categorical_sample
+from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
+from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.config import RunConfig
+from pathcl.train.maze import (
+    TIMING_KEYS,
+    TrainResult,
+    _ComplexityCache,
+    _Counters,
+    _DeferredInterrupt,
+    _evaluate,
+    _Interval,
+    _log_row,
+    _postfix,
+    _write_tb,
+)
+from pathcl.train.rundir import RunDir
+
+__all__ = [
+    "LeaperNetworkConfig",
+    "LeaperEnvConfig",
+    "TrainConfig",
+    "PRESETS",
+    "TIMING_KEYS",
+    "TrainResult",
+    "make_network",
+    "make_env_params",
+    "make_family",
+    "init_train_state",
+    "make_rollout",
+    "train",
+    "load_run",
+    "benchmark",
+]
+
+
+def _positive_int(owner: str, name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{owner}.{name} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LeaperNetworkConfig:
+    """Sizes of :class:`~pathcl.agents.impala.ImpalaActorCritic` (spec section 8, LR ``model.py`` "large").
+
+    Attributes:
+        channels: convolution widths, one stage each, ``(16, 32, 32)``.
+        hidden: units of the fully connected layer, 256.
+        blocks: residual blocks per stage, 2.
+        downsample: average-pool factor applied to the observation before the first convolution, 1 (none).
+    """
+
+    channels: tuple[int, ...] = (16, 32, 32)
+    hidden: int = 256
+    blocks: int = 2
+    downsample: int = 1
+
+    def __post_init__(self):
+        channels = tuple(self.channels) if isinstance(self.channels, list | tuple) else self.channels
+        if not isinstance(channels, tuple) or not channels:
+            raise ValueError(f"LeaperNetworkConfig.channels must be a non-empty list of integers, got "
+                             f"{self.channels!r}")
+        for c in channels:
+            _positive_int("LeaperNetworkConfig", "channels", c)
+        object.__setattr__(self, "channels", channels)  # JSON gives a list
+        for name in ("hidden", "blocks", "downsample"):
+            _positive_int("LeaperNetworkConfig", name, getattr(self, name))
+
+
+@dataclass(frozen=True)
+class LeaperEnvConfig:
+    """Environment and level family (spec ``leaper.md`` sections 2 and 6; paper Appendix "Leaper").
+
+    Attributes:
+        max_episode_steps: the episode time limit, 1000 (C-Procgen ``max_episode_steps``, CL:131).
+        obs_size: side of the rendered RGB observation in pixels, 64 (paper P1551). A smaller value draws the
+            same world coarser (:class:`pathcl.envs.leaper.LeaperParams`); the dynamics do not change.
+        k_max: a PATH DAG transition follows ``K ~ U{1..k_max}`` bucket edges, 1 (P1558: "one dimension
+            incremented").
+        mutation: ACCEL's edit, ``"context"`` or ``"bucket"`` (:meth:`pathcl.envs.leaper.LeaperFamily.mutate`),
+            ``"context"``.
+    """
+
+    max_episode_steps: int = 1000
+    obs_size: int = 64
+    k_max: int = 1
+    mutation: str = "context"
+
+    def __post_init__(self):
+        from pathcl.envs.leaper.family import MUTATIONS
+
+        for name in ("max_episode_steps", "obs_size", "k_max"):
+            _positive_int("LeaperEnvConfig", name, getattr(self, name))
+        if self.mutation not in MUTATIONS:
+            raise ValueError(f"LeaperEnvConfig.mutation must be one of {MUTATIONS}, got {self.mutation!r}")
+
+
+@dataclass(frozen=True)
+class TrainConfig(RunConfig):
+    """Everything that defines a Leaper training run (written out whole to ``config.json``).
+
+    Attributes:
+        preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
+        env: ``"leaper"``.
+        curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
+            ``accel``.
+        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
+            paper's (``pathcl.curricula.presets``, the ``leaper`` column: buffer 30, eps_es 10, eps_p 20, switch
+            at update 500; the rest MiniGrid's) and then the curriculum's own defaults.
+        seed: the one seed of the run.
+        updates: PPO updates to train in total, 1000 (Appendix "Leaper").
+        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
+        eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never. Default
+            100 (the paper gives no interval for Leaper: ten points over the run).
+        checkpoint_interval: PPO updates between checkpoints, 50 (also at the end and on Ctrl-C).
+        p_perturb: DAG misspecification, 0.0 (:class:`pathcl.dag.PerturbedFamily`, as for the maze).
+        ppo: :class:`~pathcl.agents.impala.ImpalaPPOConfig`, the PLR paper's Procgen settings.
+        network: :class:`LeaperNetworkConfig`.
+        leaper: :class:`LeaperEnvConfig`.
+    """
+
+    preset: str = "paper"
+    env: str = "leaper"
+    curriculum: str = "path"
+    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    updates: int = 1000
+    log_interval: int = 10
+    eval_interval: int = 100
+    checkpoint_interval: int = 50
+    p_perturb: float = 0.0
+    ppo: ImpalaPPOConfig = field(default_factory=ImpalaPPOConfig)
+    network: LeaperNetworkConfig = field(default_factory=LeaperNetworkConfig)
+    leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
+
+    ENV: ClassVar[str] = "leaper"
+    CURRICULUM_PRESET: ClassVar[str] = "leaper"
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {
+        "ppo": ImpalaPPOConfig,
+        "network": LeaperNetworkConfig,
+        "leaper": LeaperEnvConfig,
+    }
+
+    def __post_init__(self):
+        self._check_common()
+        side = self.leaper.obs_size // self.network.downsample
+        if self.leaper.obs_size % self.network.downsample or side < 1:
+            raise ValueError(
+                f"TrainConfig.network.downsample ({self.network.downsample}) must divide leaper.obs_size "
+                f"({self.leaper.obs_size})"
+            )
+
+
+#: ``paper``: the PLR paper's Procgen settings and Appendix "Leaper" (32 workers x 256 steps, 1000 updates, IMPALA 16-32-32).
+#: ``cpu``: the same run with a smaller student (provisional sizes; measured costs to follow).
+PRESETS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(),
+    "cpu": TrainConfig(
+        preset="cpu",
+        checkpoint_interval=25,
+        network=LeaperNetworkConfig(channels=(8, 16, 16), hidden=128, blocks=1),
+        leaper=LeaperEnvConfig(obs_size=32),
+    ),
+}
+
+
+# --- building blocks -------------------------------------------------------------------------------------
+def make_network(config: TrainConfig) -> ImpalaActorCritic:
+    """The student network of ``config`` (one shared instance per network config, so jit reuses compilations)."""
+    return _network(config.network)
+
+
+@functools.lru_cache(maxsize=8)
+def _network(n: LeaperNetworkConfig) -> ImpalaActorCritic:
+    # One instance per config: its bound ``apply`` is a static field of the train state, and bound methods
+    # compare by the identity of their instance (see pathcl.train.maze._network).
+    from pathcl.envs.leaper import NUM_ACTIONS
+
+    return ImpalaActorCritic(num_actions=NUM_ACTIONS, channels=n.channels, hidden=n.hidden, blocks=n.blocks,
+                             downsample=n.downsample)
+
+
+def make_env_params(config: TrainConfig):
+    """:class:`pathcl.envs.leaper.LeaperParams` of ``config.leaper`` (time limit, observation size)."""
+    from pathcl.envs.leaper import LeaperParams
+
+    return LeaperParams(max_episode_steps=config.leaper.max_episode_steps, obs_size=config.leaper.obs_size)
+
+
+def make_family(config: TrainConfig):
+    """:class:`~pathcl.envs.leaper.LeaperFamily` (the shipped 300 training levels), perturbed if ``p_perturb``."""
+    from pathcl.envs.leaper import LeaperFamily
+
+    family = LeaperFamily(k_max=config.leaper.k_max, mutation=config.leaper.mutation)
+    if config.p_perturb > 0:
+        from pathcl.dag import PerturbedFamily
+
+        family = PerturbedFamily(family, config.p_perturb)
+    return family
+
+
+def init_train_state(config: TrainConfig, network: ImpalaActorCritic, key: jax.Array) -> TrainState:
+    """Fresh parameters (from ``key``) and Adam state for ``network``."""
+    size = config.leaper.obs_size
+    params = _init_params(network, key, jnp.zeros((1, size, size, 3), jnp.uint8))
+    return create_impala_train_state(network.apply, params, config.ppo)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _init_params(network, key, obs):
+    return network.init(key, obs)
+
+
+@functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
+def make_rollout(network: ImpalaActorCritic, env_params: Any, ppo: ImpalaPPOConfig) -> Callable:
+    """A jitted ``rollout(params, norm, levels, key) -> (ImpalaBatch, SlotStats, norm)``.
+
+    B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level from a fresh
+    reset, sampling actions from the policy; rewards are scaled by the running return statistics ``norm`` (a
+    :class:`~pathcl.agents.impala.RewardNormState`, returned updated) when ``ppo.normalize_rewards``; then GAE
+    (``ppo.gamma``, ``ppo.gae_lambda``) on the scaled rewards and the per-slot positive value loss, mean *raw*
+    return and completed-episode count, all on the device.
+    """
+    from pathcl.envs.leaper import reset, step
+
+    v_reset = jax.vmap(reset, in_axes=(None, 0))
+    v_step = jax.vmap(step, in_axes=(None, 0, 0))
+
+    def rollout(params, norm: RewardNormState, levels, key):
+        obs, state = v_reset(env_params, levels)
+        num_b = obs.shape[0]
+
+        def body(c, k):
+            obs, state, norm, ret = c
+            logits, value = network.apply(params, obs)
+            action = categorical_sample(k, logits)
+            log_prob = categorical_log_prob(logits, action)
+            next_obs, state, reward, done = v_step(env_params, state, action)
+            if ppo.normalize_rewards:
+                norm, ret, scaled = normalize_rewards(norm, ret, reward, done, ppo.reward_norm_gamma, ppo.reward_clip)
+            else:
+                scaled = reward
+            return (next_obs, state, norm, ret), (obs, action, log_prob, value, reward, scaled, done)
+
+        init = (obs, state, norm, jnp.zeros(num_b, jnp.float32))
+        (obs_t, _, norm, _), traj = jax.lax.scan(body, init, jax.random.split(key, ppo.rollout_len))
+        _, last_value = network.apply(params, obs_t)
+        obs_seq, actions, log_probs, values, rewards, scaled, dones = traj
+        advantages, targets = gae(scaled, values, dones, last_value, ppo.gamma, ppo.gae_lambda)
+        stats = slot_stats(rewards, dones, advantages, ppo.score_aggregate)
+        return ImpalaBatch(obs_seq, actions, log_probs, values, advantages, targets), stats, norm
+
+    return jax.jit(rollout)
+
+
+def _norm_to_meta(norm: RewardNormState) -> dict[str, np.ndarray]:
+    # float32 0-d arrays: the checkpoint stores numpy arrays natively, so the statistics come back bit-exact
+    return {k: np.asarray(v, np.float32) for k, v in zip(RewardNormState._fields, jax.device_get(norm), strict=True)}
+
+
+def _norm_from_meta(data: dict[str, Any]) -> RewardNormState:
+    return RewardNormState(*(jnp.asarray(np.asarray(data[k], np.float32)) for k in RewardNormState._fields))
+
+
+# --- the loop --------------------------------------------------------------------------------------------
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train (or resume) a Leaper run; write the run directory ``out_dir``.
+
+    Args:
+        config: the run's :class:`TrainConfig` (resolved here; the resolved form goes to ``config.json``).
+        out_dir: the run directory. Without ``resume`` it must not exist or be empty.
+        resume: continue the run in ``out_dir`` from its checkpoint up to ``config.updates`` PPO updates in
+            total; the result equals an uninterrupted run with the same config (exactly, on the same CPU).
+        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
+            updates; results go to ``eval/update_<N>.json`` and TensorBoard.
+        progress: show a tqdm progress bar.
+
+    Raises:
+        RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
+        FileNotFoundError: resuming without a run or checkpoint in ``out_dir``.
+        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
+            checkpoint.
+        KeyboardInterrupt: after Ctrl-C or SIGTERM, once a checkpoint of the last finished batch is written.
+    """
+    from pathcl.curricula import make_curriculum
+
+    config = config.resolved()
+    ppo = config.ppo
+    family = make_family(config)
+    curriculum = make_curriculum(  # validates the hyperparameters before anything is written
+        config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
+    )
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    network = make_network(config)
+    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
+    train_state = init_train_state(config, network, init_key)
+    norm = init_reward_norm()
+    counters = _Counters()
+    interval_state: dict[str, Any] = {}
+
+    if resume:
+        ckpt = load_checkpoint(run.ckpt_dir, train_state_template=train_state)
+        train_state, loop_key = ckpt.train_state, ckpt.rng
+        try:
+            counters = _Counters(**ckpt.meta["counters"])
+            curriculum.load_state_dict(ckpt.meta["curriculum"])
+            norm = _norm_from_meta(ckpt.meta["reward_norm"])
+            metrics_size = int(ckpt.meta["metrics_size"])
+            interval_state = ckpt.meta["interval"]
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"corrupt checkpoint in {run.ckpt_dir}: missing field {err}") from None
+        run.truncate_metrics(metrics_size)
+        run.remove_evals_after(counters.update)
+        run.mark_resumed(config.to_dict())
+
+    rollout_fn = make_rollout(network, make_env_params(config), ppo)
+    steps_per_batch = ppo.num_workers * ppo.rollout_len
+    complexity = _ComplexityCache(family)
+
+    def checkpoint() -> None:
+        save_checkpoint(
+            run.ckpt_dir,
+            train_state=train_state,
+            rng=loop_key,
+            meta={
+                "counters": counters.as_dict(),
+                "curriculum": curriculum.state_dict(),
+                "reward_norm": _norm_to_meta(norm),
+                "metrics_size": run.metrics_size(),
+                "interval": interval.state(),
+                "config": config.to_dict(),
+            },
+        )
+
+    def log(interval: _Interval) -> None:
+        row = _log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start)
+        timing = {k: row.pop(k) for k in TIMING_KEYS}
+        row["return_norm_std"] = float(np.sqrt(np.float64(jax.device_get(norm.var)) + 1e-8))
+        row.update(timing)
+        run.append_metrics(row)
+        _write_tb(writer, row)
+        bar.set_postfix(_postfix(row), refresh=False)
+
+    from tensorboardX import SummaryWriter
+    from tqdm.auto import tqdm
+
+    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
+    bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd", dynamic_ncols=True)
+    interval = _Interval.from_state(interval_state) if resume else _Interval()
+    run_start = time.perf_counter()
+    consistent = True
+    try:
+        with _DeferredInterrupt() as interrupt:
+            while counters.update < config.updates:
+                # 1. the curriculum proposes B levels
+                consistent = False  # from here until curriculum.update the state is mid-batch
+                batch = curriculum.sample()
+                levels = family.stack(batch.levels)
+                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
+
+                # 2. roll out B workers for T steps (jitted; reward scaling, GAE and per-slot stats on the device)
+                traj, stats, norm = rollout_fn(train_state.params, norm, levels, rollout_key)
+                stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
+
+                # 3. one PPO update, only for training batches (dispatched asynchronously: the host work
+                #    below overlaps with it)
+                losses = None
+                if batch.train:
+                    train_state, losses = update_impala(train_state, traj, update_key)
+                    counters.update += 1
+                else:
+                    counters.exploratory_batches += 1
+                counters.env_steps += steps_per_batch
+                del traj
+
+                # 4. feed the per-slot numbers (raw returns) back to the curriculum
+                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
+                consistent = True
+                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch)
+                if losses is not None:
+                    interval.losses.append(losses)
+
+                # 5. log / evaluate / checkpoint at PPO-update boundaries
+                if batch.train:
+                    bar.update(1)
+                    if counters.update % config.log_interval == 0:
+                        log(interval)
+                        interval = _Interval()
+                    if evaluate_fn is not None and config.eval_interval and (
+                        counters.update % config.eval_interval == 0
+                    ):
+                        _evaluate(evaluate_fn, train_state, counters, run, writer)
+                    if counters.update % config.checkpoint_interval == 0:
+                        checkpoint()
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        # As in the maze trainer: between batches everything is in step and can be saved; a second signal
+        # can land mid-batch, and then the last periodic checkpoint stays.
+        if consistent:
+            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
+            checkpoint()
+        else:
+            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
+        raise
+    finally:
+        bar.close()
+        writer.close()
+
+    # As in the maze trainer: the final checkpoint comes before the line of a last, partial log interval.
+    checkpoint()
+    if interval.updates:
+        log(interval)
+    jax.block_until_ready(train_state)
+    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
+
+
+def load_run(run_dir: str | Path) -> tuple[TrainConfig, ImpalaActorCritic, Any, dict[str, Any]]:
+    """``(config, network, params, counters)`` of the latest checkpoint in a Leaper run directory.
+
+    ``network.apply(params, obs) -> (logits, value)`` is the trained policy, on observations rendered with
+    :func:`make_env_params` of ``config`` (its ``obs_size``).
+
+    Raises:
+        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
+    """
+    run, config = TrainConfig.from_run_dir(run_dir)
+    network = make_network(config)
+    template = init_train_state(config, network, jax.random.key(0))
+    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
+    return config, network, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+
+
+# --- throughput ------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=8)
+def _raw_rollout(env_params: Any, num_t: int) -> Callable:
+    """Jitted ``(levels, key) -> rewards``: uniformly random actions, no policy, observations rendered."""
+    from pathcl.envs.leaper import NUM_ACTIONS, reset, step
+
+    v_reset = jax.vmap(reset, in_axes=(None, 0))
+    v_step = jax.vmap(step, in_axes=(None, 0, 0))
+
+    def run(levels, key):
+        obs, state = v_reset(env_params, levels)
+
+        def body(c, k):
+            state, checksum = c
+            action = jax.random.randint(k, (obs.shape[0],), 0, NUM_ACTIONS)
+            o, state, reward, _ = v_step(env_params, state, action)
+            # the observation feeds the result, so XLA cannot drop the rendering
+            return (state, checksum + o[:, 0, 0, 0].astype(jnp.float32) + reward), None
+
+        (_, checksum), _ = jax.lax.scan(body, (state, jnp.zeros(obs.shape[0])), jax.random.split(key, num_t))
+        return checksum
+
+    return jax.jit(run)
+
+
+def benchmark(preset: str = "paper", updates: int = 3, *, seed: int = 0, **overrides: Any) -> dict[str, Any]:
+    """Throughput of the Leaper trainer on DR levels (after compilation), in one run.
+
+    Args:
+        preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`).
+        updates: timed rollout + PPO updates after one untimed warm-up (compilation).
+        overrides: :meth:`TrainConfig.from_preset` overrides (e.g. ``ppo={"num_workers": 8}``).
+
+    Returns:
+        ``raw_env_steps_per_s`` (B workers, uniformly random actions, rendering included, no policy),
+        ``train_env_steps_per_s`` (B*T steps per rollout + update, wall clock, median; also as the maze's
+        ``env_steps_per_s``), ``seconds_per_update``, ``rollout_s`` and ``update_s`` (median wall seconds),
+        ``cpu_s_per_update`` (median process CPU seconds of rollout + update, all threads: on a shared machine
+        the cost that does not depend on the other jobs), ``compile_s``, the settings and the device.
+    """
+    config = TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
+    ppo = config.ppo
+    family = make_family(config)
+    network = make_network(config)
+    env_params = make_env_params(config)
+    rng = np.random.default_rng(seed)
+    key = jax.random.key(seed)
+    train_state = init_train_state(config, network, key)
+    rollout_fn = make_rollout(network, env_params, ppo)
+    norm = init_reward_norm()
+
+    def levels():
+        return family.stack([family.sample_uniform(rng) for _ in range(ppo.num_workers)])
+
+    raw_fn = _raw_rollout(env_params, ppo.rollout_len)
+    jax.block_until_ready(raw_fn(levels(), key))  # compile
+    lv = levels()
+    t0 = time.perf_counter()
+    jax.block_until_ready(raw_fn(lv, jax.random.fold_in(key, 1)))
+    raw = ppo.num_workers * ppo.rollout_len / (time.perf_counter() - t0)
+
+    t0 = time.perf_counter()
+    traj, stats, norm = rollout_fn(train_state.params, norm, levels(), key)
+    jax.block_until_ready(stats)
+    train_state, losses = update_impala(train_state, traj, key)
+    jax.block_until_ready(losses)
+    compile_s = time.perf_counter() - t0
+
+    rollout_times, update_times, totals, cpu = [], [], [], []
+    for i in range(updates):
+        lv = levels()
+        k = jax.random.fold_in(key, i)
+        c0, t0 = time.process_time(), time.perf_counter()
+        traj, stats, norm = rollout_fn(train_state.params, norm, lv, k)
+        jax.block_until_ready(stats)
+        t1 = time.perf_counter()
+        train_state, losses = update_impala(train_state, traj, k)
+        jax.block_until_ready(losses)
+        t2 = time.perf_counter()
+        cpu.append(time.process_time() - c0)
+        rollout_times.append(t1 - t0)
+        update_times.append(t2 - t1)
+        totals.append(t2 - t0)
+    steps = ppo.num_workers * ppo.rollout_len
+    return {
+        "preset": preset,
+        "device": str(jax.devices()[0]),
+        "num_workers": ppo.num_workers,
+        "rollout_len": ppo.rollout_len,
+        "epochs": ppo.epochs,
+        "minibatches": ppo.minibatches,
+        "channels": list(config.network.channels),
+        "hidden": config.network.hidden,
+        "blocks": config.network.blocks,
+        "downsample": config.network.downsample,
+        "obs_size": config.leaper.obs_size,
+        "steps_per_update": steps,
+        "updates_timed": updates,
+        "compile_s": compile_s,
+        "raw_env_steps_per_s": raw,
+        "rollout_s": float(np.median(rollout_times)),
+        "update_s": float(np.median(update_times)),
+        "seconds_per_update": float(np.median(totals)),
+        "cpu_s_per_update": float(np.median(cpu)),
+        "train_env_steps_per_s": steps / float(np.median(totals)),
+        "env_steps_per_s": steps / float(np.median(totals)),
+    }
