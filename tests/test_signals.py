@@ -22,7 +22,7 @@ import pytest
 
 from pathcl.train.rundir import CHECKPOINT_NAME, RunDir
 
-TIMEOUT_S = 300  # generous: a loaded CI machine compiles slowly; the runs take about 15 s each here
+TIMEOUT_S = 600  # generous: each run takes about 15 s on 2 idle cores, but minutes on a machine shared with other jobs
 
 
 def _argv(out: Path, updates: int, *extra: str) -> list[str]:
