@@ -68,24 +68,31 @@ def summarize(lengths, successes, seed: int = 0) -> dict:
 
 
 # --- C++ half (runs under the procgen-gym interpreter) -----------------------------------------------
-def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
+def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all") -> dict:
     from procgen_gym import ProcgenVecEnv
 
     def make():
-        return ProcgenVecEnv(num_envs=envs, env_name="leaper", distribution_mode="easy", rand_seed=seed, num_threads=1)
+        # 2 C++ threads: the same 2 cores the JAX side uses (XLA's CPU thread pool spans all cores)
+        threads = min(2, os.cpu_count() or 1)
+        return ProcgenVecEnv(
+            num_envs=envs, env_name="leaper", distribution_mode="easy", rand_seed=seed, num_threads=threads
+        )
 
     rng = np.random.default_rng(seed)
     out = {}
-    env = make()
-    env.reset()
-    actions = rng.integers(NUM_ACTIONS, size=(bench_steps, envs)).astype(np.int32)
-    for a in actions[:20]:  # warm-up
-        env.step(a)
-    t0 = time.perf_counter()
-    for a in actions:
-        env.step(a)
-    out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
-    env.close()
+    if part in ("all", "throughput"):
+        env = make()
+        env.reset()
+        actions = rng.integers(NUM_ACTIONS, size=(bench_steps, envs)).astype(np.int32)
+        for a in actions[:20]:  # warm-up
+            env.step(a)
+        t0 = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
+        env.close()
+    if part == "throughput":
+        return out
 
     per_env = -(-episodes // envs)
     for name in ("random", "up"):
@@ -109,12 +116,12 @@ def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int) -> dic
 
 
 # --- JAX half --------------------------------------------------------------------------------------
-def jax_half(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
+def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all") -> dict:
     import functools
 
     import jax
 
-    from pathcl.envs.leaper import LeaperParams, reset, step
+    from pathcl.envs.leaper import LeaperParams
     from pathcl.envs.leaper.dataset import sample_levels
     from pathcl.envs.leaper.policies import always_up_action, play_episodes, random_action
 
@@ -122,24 +129,10 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
     key = jax.random.PRNGKey(seed)
     out = {}
 
-    levels = sample_levels(key, envs, "procgen-easy")
-    _, states = jax.vmap(reset, in_axes=(None, 0))(params, levels)
-
-    @jax.jit
-    def run(states, key):
-        def body(carry, k):
-            s = carry
-            a = jax.random.randint(k, (envs,), 0, NUM_ACTIONS)
-            obs, s, r, d = jax.vmap(step, in_axes=(None, 0, 0))(params, s, a)
-            return s, obs[:, 0, 0, 0].sum() + r.sum()  # keep the observation live
-
-        return jax.lax.scan(body, states, jax.random.split(key, bench_steps))
-
-    jax.block_until_ready(run(states, key))  # compile
-    t0 = time.perf_counter()
-    jax.block_until_ready(run(states, jax.random.PRNGKey(seed + 1)))
-    out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
-
+    if part in ("all", "throughput"):
+        out["raw_env_steps_per_s"] = _jax_throughput(params, envs, bench_steps, key)
+    if part == "throughput":
+        return out
     chunk = 500
     for name, policy in (("random", random_action), ("up", always_up_action)):
         play = jax.jit(functools.partial(play_episodes, params, policy=policy))
@@ -152,6 +145,34 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int) -> dict:
             succ += np.asarray(stats.success)[:n].tolist()
         out[name] = summarize(lengths, succ)
     return out
+
+
+def _jax_throughput(params, envs: int, bench_steps: int, key) -> float:
+    """Steps/s of ``envs`` vmapped environments with uniform random actions, observations included."""
+    import jax
+    import jax.numpy as jnp
+
+    from pathcl.envs.leaper import reset, step
+    from pathcl.envs.leaper.dataset import sample_levels
+
+    levels = sample_levels(key, envs, "procgen-easy")
+    _, states = jax.vmap(reset, in_axes=(None, 0))(params, levels)
+
+    @jax.jit
+    def run(states, key):
+        def body(carry, k):
+            s = carry
+            a = jax.random.randint(k, (envs,), 0, NUM_ACTIONS)
+            obs, s, r, d = jax.vmap(step, in_axes=(None, 0, 0))(params, s, a)
+            # every pixel feeds the output, so XLA cannot drop any of the drawing as dead code
+            return s, obs.sum(dtype=jnp.int32) + r.sum().astype(jnp.int32)
+
+        return jax.lax.scan(body, states, jax.random.split(key, bench_steps))
+
+    jax.block_until_ready(run(states, key))  # compile
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(states, jax.random.split(key)[1]))
+    return bench_steps * envs / (time.perf_counter() - t0)
 
 
 def compare(a: dict, b: dict) -> list[dict]:
@@ -176,37 +197,35 @@ def main(argv=None) -> int:
     parser.add_argument("--envs", type=int, default=32, help="parallel environments (default 32)")
     parser.add_argument("--bench-steps", type=int, default=500, help="vector steps timed for steps/s (default 500)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--part",
+        choices=("all", "throughput", "stats"),
+        default="all",
+        help="measure steps/s, the policy statistics, or both (default)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--procgen-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
     if args.procgen_worker:
-        print(json.dumps(procgen_worker(args.episodes, args.envs, args.bench_steps, args.seed)))
+        print(json.dumps(procgen_worker(args.episodes, args.envs, args.bench_steps, args.seed, args.part)))
         return 0
 
     result = {"settings": vars(args) | {"timeout": TIMEOUT, "distribution": "procgen-easy"}}
-    result["jax"] = jax_half(args.episodes, args.envs, args.bench_steps, args.seed)
+    result["jax"] = jax_half(args.episodes, args.envs, args.bench_steps, args.seed, args.part)
     if Path(args.procgen_python).exists():
-        cmd = [
-            args.procgen_python,
-            os.path.abspath(__file__),
-            "--procgen-worker",
-            "--episodes",
-            str(args.episodes),
-            "--envs",
-            str(args.envs),
-            "--bench-steps",
-            str(args.bench_steps),
-            "--seed",
-            str(args.seed),
-        ]
+        cmd = [args.procgen_python, os.path.abspath(__file__), "--procgen-worker", "--part", args.part]
+        cmd += ["--episodes", str(args.episodes), "--envs", str(args.envs), "--bench-steps", str(args.bench_steps)]
+        cmd += ["--seed", str(args.seed)]
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env={**os.environ, "PYTHONPATH": ""})
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
             return 1
         result["procgen"] = json.loads(proc.stdout.strip().splitlines()[-1])
-        result["comparison"] = compare(result["jax"], result["procgen"])
-        result["speedup"] = result["jax"]["raw_env_steps_per_s"] / result["procgen"]["raw_env_steps_per_s"]
+        if args.part != "throughput":
+            result["comparison"] = compare(result["jax"], result["procgen"])
+        if args.part != "stats":
+            result["speedup"] = result["jax"]["raw_env_steps_per_s"] / result["procgen"]["raw_env_steps_per_s"]
     else:
         result["procgen"] = None
         print(
@@ -218,23 +237,23 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
-    print(
-        f"raw env steps/s ({args.envs} envs, observations included): JAX {result['jax']['raw_env_steps_per_s']:.0f}",
-        end="",
-    )
-    if result["procgen"]:
-        print(f", C++ Procgen {result['procgen']['raw_env_steps_per_s']:.0f} (JAX / C++ = {result['speedup']:.2f}x)")
+    jax_r, cpp = result["jax"], result["procgen"]
+    if args.part != "stats":
+        line = f"raw env steps/s ({args.envs} envs, observations included): JAX {jax_r['raw_env_steps_per_s']:.0f}"
+        if cpp:
+            line += f", C++ Procgen {cpp['raw_env_steps_per_s']:.0f} (JAX / C++ = {result['speedup']:.2f}x)"
+        print(line)
+    if args.part != "throughput":
         print(f"{'policy':8s} {'statistic':14s} {'JAX':>18s} {'C++ Procgen':>18s} {'z':>6s}")
-        for row in result["comparison"]:
-            j, p, stat = result["jax"][row["policy"]], result["procgen"][row["policy"]], row["stat"]
-            print(
-                f"{row['policy']:8s} {stat:14s} {j[stat]:11.3f} +- {j[stat + '_se']:.3f} "
-                f"{p[stat]:11.3f} +- {p[stat + '_se']:.3f} {row['z']:6.1f}{'' if row['agree'] else '  DIFFERS'}"
-            )
-    else:
-        print()
         for policy in ("random", "up"):
-            print(policy, result["jax"][policy])
+            for stat in ("mean_length", "median_length", "success_rate"):
+                j = jax_r[policy]
+                row = f"{policy:8s} {stat:14s} {j[stat]:11.3f} +- {j[stat + '_se']:.3f}"
+                if cpp:
+                    p = cpp[policy]
+                    z = next(r["z"] for r in result["comparison"] if r["policy"] == policy and r["stat"] == stat)
+                    row += f" {p[stat]:11.3f} +- {p[stat + '_se']:.3f} {z:6.1f}{'' if abs(z) <= 3 else '  DIFFERS'}"
+                print(row)
     return 0
 
 
