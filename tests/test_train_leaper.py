@@ -62,13 +62,14 @@ def test_presets_are_the_papers_settings():
 
 
 def test_network_shapes_and_heads():
+    # shapes only (jax.eval_shape traces without compiling): the full net costs seconds to compile on a CPU
     net = ImpalaActorCritic()
-    params = net.init(jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
+    params = jax.eval_shape(net.init, jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
     assert params["params"]["fc"]["kernel"].shape == (2048, 256)  # 8 x 8 x 32 after three stride-2 pools
-    logits, value = net.apply(params, jnp.zeros((2, 3, 64, 64, 3), jnp.uint8))
+    logits, value = jax.eval_shape(net.apply, params, jnp.zeros((2, 3, 64, 64, 3), jnp.uint8))
     assert logits.shape == (2, 3, 15) and value.shape == (2, 3)
     small = ImpalaActorCritic(channels=(8,), hidden=32, blocks=1, downsample=2)
-    p = small.init(jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
+    p = jax.eval_shape(small.init, jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
 
 
@@ -118,7 +119,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     assert serialization.to_bytes(a.train_state) == serialization.to_bytes(b.train_state)
     for k in ("mean", "var", "count"):  # the reward statistics came back bit for bit
         assert np.asarray(a.meta["reward_norm"][k]).tobytes() == np.asarray(b.meta["reward_norm"][k]).tobytes()
-    assert float(np.asarray(a.meta["reward_norm"]["count"])) > 5 * 4 * 16  # it absorbed every step
+    assert float(np.asarray(a.meta["reward_norm"]["count"])) >= 5 * 4 * 16  # 4 returns per step, every step
 
 
 @pytest.mark.parametrize(
@@ -128,7 +129,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
         ({"ppo": {"reward_norm_gamma": 1.5}}, "reward_norm_gamma"),
         ({"network": {"channels": ()}}, "channels"),
         ({"network": {"hidden": 0}}, "hidden"),
-        ({"network": {"downsample": 3}}, "downsample"),
+        ({"network": {"downsample": 4}}, "downsample"),  # 4 does not divide the cpu preset's 18 pixels
         ({"leaper": {"obs_size": 0}}, "obs_size"),
         ({"leaper": {"mutation": "swap"}}, "mutation"),
         ({"updates": 0}, "updates"),

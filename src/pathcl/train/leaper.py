@@ -218,15 +218,36 @@ class TrainConfig(RunConfig):
             )
 
 
-#: ``paper``: the PLR paper's Procgen settings and Appendix "Leaper" (32 workers x 256 steps, 1000 updates, IMPALA 16-32-32).
-#: ``cpu``: the same run with a smaller student (provisional sizes; measured costs to follow).
+#: ``paper``: the PLR paper's Procgen settings (spec section 8) and Appendix "Leaper": 32 workers x 256 steps, 1000
+#: PPO updates, 3 epochs x 8 minibatches, the IMPALA CNN 16-32-32 with 256 hidden units on 64x64 observations
+#: (30.6M multiply-adds per observation).
+#:
+#: ``cpu``: the same run - the same levels, dynamics, time limit, 32 workers x 256 steps, every PPO setting and the
+#: paper's 1000 updates, hence the paper's curriculum values unscaled - with a smaller student: observations
+#: rendered at 18x18 (2 pixels per cell of the 9x9 world) and average-pooled by 2 to 9x9 (one pixel per cell, its
+#: shade the 2x2 samples of the cell, so a frog or car half-way between cells shows in both), one IMPALA stage of
+#: 8 channels with 1 residual block, 64 hidden units: ~60k multiply-adds per observation, 500x fewer than the
+#: paper's. The trade: the coarse picture keeps which cells hold the frog, cars, logs and water, at half-cell
+#: resolution, but mostly loses the cars' 0.2-cell lighter noses (their heading; with no frame stack the student
+#: must infer lane directions from positions); a small net may also reach a lower solved rate than the paper's.
+#:
+#: Measured on this 2-core machine, niced (nice 19) while another session's ``pathcl sweep --preset main --scale
+#: cpu --workers 2`` held both cores un-niced (load average 9-20; a niced process got ~2% of a core), so as process
+#: CPU seconds (all threads), extrapolated from a 32 workers x 8 steps slice: rollout 0.32 CPU-s per 8,192 steps
+#: (the environment with rendering plus the policy, 39 us per step), PPO update 2.5 CPU-s (24 gradient steps;
+#: 103 us per sample and step, measured on 256-sample minibatches, so the paper's 1,024 should cost less per
+#: sample), in all ~2.85 CPU-s per update: with two runs at once on 2 cores ~2.85 s per update, 4-5x the issue's
+#: target of 0.6-0.7 s; the cpu-scale ``main`` sweep (20 runs x 1000 updates) would take ~8 h on 2 cores, not 2.
+#: Small convolutions run far below the CPU's peak in XLA (~3.5 GFLOP/s here), so the next steps down are no longer
+#: a CNN (an MLP on the 9x9x3 picture) or fewer epochs or workers (a change of the dynamics): left to the registry
+#: owner. ``pathcl.train.leaper.benchmark("cpu")`` measures it again on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
         preset="cpu",
         checkpoint_interval=25,
-        network=LeaperNetworkConfig(channels=(8, 16, 16), hidden=128, blocks=1),
-        leaper=LeaperEnvConfig(obs_size=32),
+        network=LeaperNetworkConfig(channels=(8,), hidden=64, blocks=1, downsample=2),
+        leaper=LeaperEnvConfig(obs_size=18),
     ),
 }
 
