@@ -176,7 +176,8 @@ def test_planner_solves_most_easy_levels(family):
     levels = source + [lv for lv in one_lane if lv not in source][: 6 - len(source)]
     stats = _player("planner")(build_level_arrays(levels), key=jax.random.PRNGKey(0))
     assert float(stats.success.mean()) >= 0.75
-    assert np.all(np.asarray(stats.length)[np.asarray(stats.success)] >= 6 * 5)  # at least 6F steps, F = 5
+    min_steps = 6 * np.array([lv.context.finish_row for lv in levels])  # a hop takes 6 steps, F hops
+    assert np.all(np.asarray(stats.length)[np.asarray(stats.success)] >= min_steps[np.asarray(stats.success)])
 
 
 def test_random_policy_is_a_floor():
