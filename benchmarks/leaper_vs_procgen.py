@@ -27,6 +27,24 @@ Measured:
   The standard error of the median is a bootstrap (1000 resamples).
 
 A statistic whose two values differ by more than 3 combined standard errors is flagged ``DIFFERS``.
+
+Measured 2026-12-15 on the 2-core CPU machine (procgen-gym 0.1.1, seed 0, 2000 JAX / 2016 C++ episodes):
+
+=========  ==============  ===============  ===============  =====
+policy     statistic       JAX              C++ Procgen      z
+=========  ==============  ===============  ===============  =====
+random     mean length     115.7 +- 2.2     112.9 +- 2.2      0.9
+random     median length    87.0 +- 2.3      85.0 +- 2.1      0.6
+random     success rate    0.248 +- 0.010   0.248 +- 0.010    0.0
+up         mean length     14.64 +- 0.23    14.51 +- 0.22     0.4
+up         median length    12.0 +- 0.0      12.0 +- 0.0      0.0
+up         success rate    0.337 +- 0.011   0.325 +- 0.010    0.8
+=========  ==============  ===============  ===============  =====
+
+The always-up median of 12 steps on both sides is the 6-step hop (12 = 6F for the lane-less levels,
+F = 2). Raw steps/s (32 envs) were measured while two other un-niced processes held both cores (load
+average ~20, every process here at nice 19): JAX 1628, C++ 2714 (0.60x); those figures say little about
+an idle machine (the JAX figure was ~15,000 steps/s with 32 envs early in the same session, lightly loaded).
 """
 
 from __future__ import annotations
