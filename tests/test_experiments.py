@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from pathcl.experiments import presets, report, sweep
+from pathcl.envs.registry import get_env
+from pathcl.experiments import presets, report, reproduce, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUTS = ("NineRooms", "Maze", "Labyrinth")
@@ -415,7 +416,7 @@ def test_presets_parse_and_have_the_paper_structure(scale):
     for name in presets.SWEEP_PRESETS:
         specs = sweep.expand(sweep.parse_config(presets.sweep_preset(name, scale, "maze"), name))
         n[name] = specs
-    full = 20_000 if scale == "paper" else presets.CPU_UPDATES
+    full = 20_000 if scale == "paper" else get_env("maze").sweep.cpu_updates
     assert len(n["main"]) == 20 and {s.updates for s in n["main"]} == {full}
     # the paper's "PLR" is Robust PLR (pathcl.experiments.paper_numbers); no budget overrides: the rule resolves them
     assert {s.curriculum for s in n["main"]} == {"dr", "robust-plr", "accel", "path"}
@@ -519,9 +520,9 @@ def _toml(path: Path) -> dict:
 def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
     _maze_fixture(tmp_path / "root")
     parser = argparse.ArgumentParser()
-    presets.add_reproduce_arguments(parser)
+    reproduce.add_reproduce_arguments(parser)
     args = parser.parse_args(["--env", "maze", "--scale", "cpu", "--out", str(tmp_path / "root"), "--report-only"])
-    assert presets.reproduce_main(args) == 0
+    assert reproduce.reproduce_main(args) == 0
     out = capsys.readouterr().out
     assert "| NineRooms | 0.30 ± 0.06 | 1.00 ± 0.00 | 0.87 ± 0.09 | 1.00 ± 0.00 |" in out
     assert "| DR | 0.910 ± 0.006 | 0.950 ± 0.000 |" in out  # generalization, tab:mg_solved_rates
@@ -530,7 +531,7 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
 
 def test_walker_presets_use_the_walker_budget_and_validate():
     specs = sweep.expand(sweep.parse_config(presets.sweep_preset("main", "cpu", "bipedal"), "main"))
-    assert {s.updates for s in specs} == {presets.CPU_UPDATES_BIPEDAL} and len(specs) == 20
+    assert {s.updates for s in specs} == {get_env("bipedal").sweep.cpu_updates} and len(specs) == 20
     # every walker run's settings are checked (commands.validate_run) before anything is written
     bad = presets.sweep_preset("main", "cpu", "bipedal")
     bad["overrides"] = {"eps_p": -1}

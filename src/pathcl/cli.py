@@ -42,9 +42,16 @@ def _nonneg_int(text: str) -> int:
     return value
 
 
+def _one_of(names: Sequence[str]) -> str:
+    """``("a", "b", "c")`` -> ``"a, b or c"``."""
+    return " or ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else list(names))
+
+
 def _add_bench(sub) -> None:
-    bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, maze and walker "
-                                         "throughput")
+    from pathcl.envs.registry import env_names, get_env
+
+    bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, "
+                                         f"{', '.join(env_names())} throughput")
     which = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
     from pathcl.overhead import add_bench_overhead_arguments
     from pathcl.sim import add_bench_curricula_arguments
@@ -53,21 +60,28 @@ def _add_bench(sub) -> None:
         "curricula", help="simulated-student testbed: coverage vs budget for all seven curricula"))
     add_bench_overhead_arguments(which.add_parser(
         "overhead", help="time one sample()+update() per curriculum (N=4000, B=32)"))
-    maze = which.add_parser("maze", help="maze training throughput (rollout + PPO update)")
-    maze.add_argument("--preset", choices=("paper", "cpu"), default="paper")
-    maze.add_argument("--updates", type=_positive_int, default=5, help="timed updates after compilation")
-    maze.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    walker = which.add_parser("bipedal", help="walker throughput: raw env steps/s, training steps/s, update time")
-    walker.add_argument("--preset", choices=("paper", "cpu"), default="paper")
-    walker.add_argument("--updates", type=_positive_int, default=2, help="timed updates after a warm-up update")
-    walker.add_argument("--vector", choices=("sync", "async"), default=None,
-                        help="vector env (default: the preset's, sync)")
-    walker.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    for name in env_names():  # one subcommand per registered environment (EnvSpec.bench)
+        spec = get_env(name)
+        env = which.add_parser(name, help=spec.bench.help)
+        env.add_argument("--preset", choices=spec.presets, default=spec.presets[0])
+        env.add_argument("--updates", type=_positive_int, default=spec.bench.updates, help=spec.bench.updates_help)
+        for opt in spec.bench.options:
+            env.add_argument(opt.flag, choices=opt.choices, default=None, help=opt.help)
+        env.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+
+
+def _sizes_help(index: int) -> str:
+    """``--episodes`` / ``--layouts`` help: what the number counts in each environment, and its default."""
+    from pathcl.envs.registry import env_names, get_env
+
+    return "; ".join(f"{n} {get_env(n).eval_size_names[index]} ({get_env(n).eval_sizes[index]})" for n in env_names())
 
 
 def _add_train(sub) -> None:
+    from pathcl.envs.registry import env_names
+
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
-    train.add_argument("env", help="environment: maze or bipedal")
+    train.add_argument("env", help=f"environment: {_one_of(env_names())}")
     train.add_argument("--curriculum", required=True,
                        help="path, path-random, path-active, dr, plr, robust-plr or accel")
     train.add_argument("--updates", type=_positive_int, required=True, help="total PPO updates")
@@ -80,40 +94,41 @@ def _add_train(sub) -> None:
                        help="evaluate every k PPO updates (0: only at the end); default from the preset")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a curriculum hyperparameter, e.g. --set eps_es=0.5 (repeatable)")
-    train.add_argument("--eval-episodes", type=_positive_int, default=None,
-                       help="evaluation size: maze robustness episodes per layout (100); "
-                            "bipedal robustness terrains per class (128)")
-    train.add_argument("--eval-layouts", type=_positive_int, default=None,
-                       help="evaluation size: generalization layouts (maze) or terrains (bipedal), 1000")
+    train.add_argument("--eval-episodes", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(0)}")
+    train.add_argument("--eval-layouts", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(1)}")
 
 
 def _add_eval(sub) -> None:
+    from pathcl.envs.registry import env_names, get_env
+
+    policies = ["trained"] + list(dict.fromkeys(p for n in env_names() for p in get_env(n).policies))
     ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites")
     ev.add_argument("run_dir", nargs="?", help="run directory written by `pathcl train`")
-    ev.add_argument("--env", help="evaluate a reference policy without a run (maze or bipedal)")
+    ev.add_argument("--env", help=f"evaluate a reference policy without a run ({_one_of(env_names())})")
     ev.add_argument("--suite", choices=("robustness", "generalization", "all"), default="all")
-    ev.add_argument("--policy", choices=("trained", "random", "oracle", "zero"), default=None,
-                    help="default: trained with a run directory; with --env: oracle (maze), random (bipedal); "
-                         "oracle is maze only, zero bipedal only")
-    ev.add_argument("--episodes", type=_positive_int, default=None,
-                    help="maze: robustness episodes per layout (100); bipedal: robustness terrains per class (128)")
-    ev.add_argument("--layouts", type=_positive_int, default=None,
-                    help="generalization layouts (maze) / terrains (bipedal), 1000")
+    ev.add_argument("--policy", choices=policies, default=None,
+                    help="default: trained with a run directory; with --env the first of the env's reference "
+                         "policies: " + "; ".join(f"{n}: {', '.join(get_env(n).policies)}" for n in env_names()))
+    ev.add_argument("--episodes", type=_positive_int, default=None, help=_sizes_help(0))
+    ev.add_argument("--layouts", type=_positive_int, default=None, help=_sizes_help(1))
     ev.add_argument("--max-steps", type=_positive_int, default=None,
                     help="override the robustness layouts' own step limits")
     ev.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
 
 
 def _add_demo(sub) -> None:
-    demo = sub.add_parser("demo", help="train PATH on the maze (cpu preset), evaluate, write a report")
+    from pathcl.envs.registry import DEFAULT_ENV, get_env
+
+    demo = sub.add_parser("demo", help=f"train PATH on {get_env(DEFAULT_ENV).title} (cpu preset), evaluate, "
+                                       "write a report")
     demo.add_argument("--out", default="runs/demo")
     demo.add_argument("--updates", type=_positive_int, default=None, help="default: the cpu preset's demo budget")
     demo.add_argument("--seed", type=_nonneg_int, default=0)
 
 
 def _add_experiments(sub) -> None:
-    from pathcl.experiments.presets import add_reproduce_arguments
     from pathcl.experiments.report import add_report_arguments
+    from pathcl.experiments.reproduce import add_reproduce_arguments
     from pathcl.experiments.sweep import add_sweep_arguments
 
     add_sweep_arguments(sub.add_parser("sweep", help="a grid of training runs (local processes or Ray)"))
@@ -146,17 +161,21 @@ def _run(args: argparse.Namespace) -> int:
             from pathcl.overhead import bench_overhead_main
 
             return bench_overhead_main(args) or 0
-        from pathcl.commands import bench_bipedal, bench_maze
+        from pathcl.commands import bench
 
-        return bench_bipedal(args) if args.bench == "bipedal" else bench_maze(args)
+        return bench(args)
     if args.command in ("sweep", "report", "reproduce"):
-        from pathcl.experiments import presets, report, sweep
+        from pathcl.experiments import report, reproduce, sweep
 
-        run = {"sweep": sweep.sweep_main, "report": report.report_main, "reproduce": presets.reproduce_main}
+        run = {"sweep": sweep.sweep_main, "report": report.report_main, "reproduce": reproduce.reproduce_main}
         return run[args.command](args)
+    if args.command == "demo":
+        from pathcl.experiments.demo import demo_main
+
+        return demo_main(args)
     from pathcl import commands
 
-    return {"train": commands.train, "eval": commands.evaluate, "demo": commands.demo}[args.command](args)
+    return {"train": commands.train, "eval": commands.evaluate}[args.command](args)
 
 
 class _SigtermAsInterrupt:

@@ -81,6 +81,8 @@ __all__ = [
     "robustness",
     "generalization",
     "markdown_table",
+    "policy_of_run",
+    "run_suites",
 ]
 
 OBS_DIM = 24  # BipedalWalker observation: hull (4) + joints and contacts (10) + 10 lidar readings
@@ -615,3 +617,40 @@ def markdown_table(results: Mapping[str, Mapping[str, Any]] | Iterable[Mapping[s
             "",
         ]
     return "\n".join(lines)
+
+
+# --- what the commands call (pathcl.envs.registry: this module is the walker's ``suites``) ------------------
+def policy_of_run(config: Any, network: Any, params: Any) -> WalkerPolicy:
+    """The trained policy of a run: the MLP's deterministic mean action (:func:`mlp_mean_policy`) with the hidden
+    sizes of ``config.network.hidden``; ``network`` is unused (the policy rebuilds it in each worker)."""
+    return mlp_mean_policy(params, config.network.hidden)
+
+
+def run_suites(policy: PolicyLike, suite: str = "all", *, episodes: int = ROBUSTNESS_TERRAINS,
+               layouts: int = GENERALIZATION_TERRAINS, max_steps: int | None = None,
+               png: Callable[[str], Path | None] | None = None, workers: int | None = 1) -> dict[str, Any]:
+    """``{"robustness": ..., "generalization": ..., "generalization-solvable": ...}`` (those of ``suite``:
+    ``"robustness"``, ``"generalization"`` or ``"all"``); the second generalization set is the cropped solvable
+    subspace ``[6, 6, 3, 3, 6]`` (Appendix "Solvable Subspace").
+
+    ``episodes``: robustness terrains per class (128); ``layouts``: terrains per generalization set (1000);
+    ``max_steps``: an episode limit (default: 2000); ``png(name)``: where suite ``name``'s picture goes (None:
+    none); ``workers``: evaluation processes, 1 (training evaluates in its own process); None: every core when
+    there are 64 episodes or more, else 1.
+    """
+    import os
+
+    png = png or (lambda name: None)
+    if workers is None:
+        n = (6 * episodes if suite != "generalization" else 0) + (layouts if suite != "robustness" else 0)
+        workers = (os.cpu_count() or 1) if n >= 64 else 1
+    results: dict[str, Any] = {}
+    if suite in ("robustness", "all"):
+        results["robustness"] = robustness(policy, episodes, max_steps=max_steps, workers=workers,
+                                           png=png("robustness"))
+    if suite in ("generalization", "all"):
+        results["generalization"] = generalization(policy, layouts, max_steps=max_steps, workers=workers,
+                                                   png=png("generalization"))
+        results["generalization-solvable"] = generalization(policy, layouts, subspace=True, max_steps=max_steps,
+                                                            workers=workers, png=png("generalization-solvable"))
+    return results

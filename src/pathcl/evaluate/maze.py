@@ -45,8 +45,8 @@ from pathcl.envs.maze import (
 )
 
 __all__ = ["MazePolicy", "random_policy", "oracle_policy", "trained_policy", "robustness", "generalization",
-           "generalization_suite", "markdown_table", "ROBUSTNESS_EPISODES", "GENERALIZATION_LAYOUTS",
-           "GENERALIZATION_SEED"]
+           "generalization_suite", "markdown_table", "policy_of_run", "run_suites", "ROBUSTNESS_EPISODES",
+           "GENERALIZATION_LAYOUTS", "GENERALIZATION_SEED"]
 
 ROBUSTNESS_EPISODES = 100  # Appendix C.1.1: 100 episodes per layout
 GENERALIZATION_LAYOUTS = 1000  # Appendix C.1.2: 1000 uniform layouts
@@ -226,3 +226,27 @@ def markdown_table(results: dict[str, dict[str, Any]]) -> str:
             lines += [f"| {k} | {v:.3f} |" for k, v in gen["solved_rate_by_blocks"].items()]
             lines.append("")
     return "\n".join(lines)
+
+
+# --- what the commands call (pathcl.envs.registry: this module is the maze's ``suites``) --------------------
+def policy_of_run(config: Any, network: Any, params: Any) -> MazePolicy:
+    """The trained policy of a run: ``network`` (``pathcl.train.maze.make_network(config)`` or from
+    ``load_run``) with ``params``; ``config`` is unused (the network holds everything)."""
+    return trained_policy(network, params, network.initial_carry)
+
+
+def run_suites(policy: MazePolicy, suite: str = "all", *, episodes: int = ROBUSTNESS_EPISODES,
+               layouts: int = GENERALIZATION_LAYOUTS, max_steps: int | None = None,
+               png: Callable[[str], Path | None] | None = None, workers: int | None = None) -> dict[str, Any]:
+    """``{"robustness": ..., "generalization": ...}`` (those of ``suite``: ``"robustness"``,
+    ``"generalization"`` or ``"all"``). ``episodes``: stochastic episodes per robustness layout (100);
+    ``layouts``: generalization layouts (1000); ``max_steps``: the robustness layouts' step limit (default:
+    each layout's own); ``png(name)``: where the layout picture of suite ``name`` goes (None: none);
+    ``workers`` is unused (the suites run batched in one JAX process)."""
+    png = png or (lambda name: None)
+    results: dict[str, Any] = {}
+    if suite in ("robustness", "all"):
+        results["robustness"] = robustness(policy, episodes=episodes, max_steps=max_steps, png=png("robustness"))
+    if suite in ("generalization", "all"):
+        results["generalization"] = generalization(policy, layouts=layouts, png=png("generalization"))
+    return results

@@ -1,4 +1,5 @@
-"""``pathcl demo``: PATH on the maze with the cpu preset, both test suites, and a short report.
+"""``pathcl demo``: PATH on the maze (:data:`pathcl.envs.registry.DEFAULT_ENV`) with the cpu preset, both test
+suites, and a short report.
 
 Re-running the demo continues (or keeps) the run already in ``--out``: nothing is overwritten.
 """
@@ -11,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from pathcl.envs.registry import DEFAULT_ENV, get_env
+
 #: PPO updates of the demo: the cpu preset's budget; 5.1 min of training + ~15 s of evaluation on a 2-core CPU
 DEMO_UPDATES = 2000
-
-
 
 def learning_curve_png(metrics: list[dict[str, Any]], evals: list[dict[str, Any]], path: Path) -> Path:
     """Training return / solved rate, sampled-level complexity and robustness over PPO updates."""
@@ -65,8 +66,9 @@ def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
     from pathcl.train.rundir import read_metrics
 
     # the paper's PATH after 20k updates with the paper preset: a reference, not a result of this run
-    paper_rob = reference("tab:mg_envwise_solved")["values"]["path"]["Mean"][0]
-    paper_gen = reference("tab:mg_solved_rates")["values"]["path"]["solved_rate"][0]
+    labels = get_env(DEFAULT_ENV).report
+    paper_rob = reference(labels.robustness_label)["values"]["path"]["Mean"][0]
+    paper_gen = reference(labels.generalization_label)["values"]["path"]["solved_rate"][0]
 
     config = json.loads((run / "config.json").read_text())
     metrics = read_metrics(run / "metrics.jsonl")
@@ -79,7 +81,7 @@ def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
     gen = {"trained": trained["generalization"], **{k: v["generalization"] for k, v in references.items()}}
     cols = list(rob)
     lines = [
-        "# pathcl demo: PATH on the MiniGrid maze (cpu preset)",
+        f"# pathcl demo: PATH on {get_env(DEFAULT_ENV).title} (cpu preset)",
         "",
         f"- curriculum `{cfg['curriculum']}`, preset `{cfg['preset']}`, seed {cfg['seed']}, "
         f"{done['counters']['update']} PPO updates, {done['counters']['env_steps']:,} environment steps, "
@@ -124,15 +126,16 @@ def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
 
 
 def run_demo(out: Path, updates: int | None = None, seed: int = 0) -> int:
-    from pathcl.commands import evaluate_maze, train_run
+    from pathcl.commands import evaluate_policy, train_run
 
+    env = get_env(DEFAULT_ENV)
     updates = updates or DEMO_UPDATES
     resume = out.exists() and any(out.iterdir())
-    print(f"pathcl demo: training PATH on the maze, cpu preset, {updates} PPO updates -> {out}")
-    train_run("maze", "path", updates, seed, out, preset="cpu", resume=resume)
+    print(f"pathcl demo: training PATH on the {env.name}, cpu preset, {updates} PPO updates -> {out}")
+    train_run(env.name, "path", updates, seed, out, preset="cpu", resume=resume)
     print("evaluating the final policy and the reference policies on both suites ...")
-    trained = evaluate_maze("trained", out, "all")
-    references = {name: evaluate_maze(name, out, "all") for name in ("random", "oracle")}
+    trained = evaluate_policy(env.name, "trained", out, "all")
+    references = {name: evaluate_policy(env.name, name, out, "all") for name in ("random", "oracle")}
     report = write_report(out, trained, references)
     rob, gen = trained["robustness"], trained["generalization"]
     print(f"robustness mean solved rate {rob['mean_solved_rate']:.3f} "
@@ -141,3 +144,8 @@ def run_demo(out: Path, updates: int | None = None, seed: int = 0) -> int:
           f"(random {references['random']['generalization']['solved_rate']:.3f})")
     print(f"report: {report}")
     return 0
+
+
+def demo_main(args: Any) -> int:
+    """``pathcl demo [--out DIR] [--updates N] [--seed S]``"""
+    return run_demo(out=Path(args.out), updates=args.updates, seed=args.seed)

@@ -1,7 +1,8 @@
 """The paper's published numbers, as labelled *reference values* for reports (never as results).
 
 Each entry is keyed by the LaTeX label of the table it is copied from in
-``PATH-active-curriculum-refinement.tex``; values are ``(mean, standard error)`` pairs exactly as printed
+``PATH-active-curriculum-refinement.tex`` (an environment's registry entry lists its tables,
+:attr:`pathcl.envs.registry.ReportSpec.paper_tables`); values are ``(mean, standard error)`` pairs exactly as printed
 (5 seeds, 20k PPO updates unless the table says otherwise). Reports show them in a column or section
 marked "paper (reference)", next to -- never instead of -- what the run directories hold.
 
@@ -55,39 +56,39 @@ def _by_column(rows: dict[str, tuple]) -> dict[str, dict[str, tuple[float, float
 PAPER: dict[str, dict] = {
     # Appendix C.1.1: maze robustness solved rate per layout, 20k updates, 100 stochastic episodes per layout.
     "tab:mg_envwise_solved": {
-        "env": "maze", "suite": "robustness", "metric": "solved_rate", "updates": 20000,
+        "suite": "robustness", "metric": "solved_rate", "updates": 20000,
         "values": _by_column(_MG_SOLVED)},
     # Section 4.1: maze generalization solved rate, 1000 uniform valid layouts, deterministic policy.
     "tab:mg_solved_rates": {
-        "env": "maze", "suite": "generalization", "metric": "solved_rate", "updates": 20000,
+        "suite": "generalization", "metric": "solved_rate", "updates": 20000,
         "values": {"dr": {"solved_rate": (0.950, 0.0)}, "robust-plr": {"solved_rate": (0.977, 0.0)},
                    "accel": {"solved_rate": (0.976, 0.0)}, "path": {"solved_rate": (0.994, 0.0)}}},
     # Appendix C.2.1: BipedalWalker robustness mean return per class, 128 terrains per class.
     "tab:bw_envwise_returns": {
-        "env": "bipedal", "suite": "robustness", "metric": "mean_return", "updates": 20000,
+        "suite": "robustness", "metric": "mean_return", "updates": 20000,
         "values": _by_column(_BW_RETURNS)},
     # Section 4.2: BipedalWalker generalization, 1000 uniform terrains.
     "tab:bw_general_results": {
-        "env": "bipedal", "suite": "generalization", "metric": "mean_return", "updates": 20000,
+        "suite": "generalization", "metric": "mean_return", "updates": 20000,
         "values": {"dr": {"mean_return": (9.94, 5.75), "solved_rate": (0.01, 0.00)},
                    "robust-plr": {"mean_return": (15.39, 2.84), "solved_rate": (0.02, 0.00)},
                    "accel": {"mean_return": (18.14, 5.31), "solved_rate": (0.04, 0.00)},
                    "path": {"mean_return": (42.95, 1.31), "solved_rate": (0.11, 0.01)}}},
     # Appendix "Robustness to DAG Misspecification": mean robustness at 10k updates, PATH switching at 5k.
     "tab:perturb_mg": {
-        "env": "maze", "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
+        "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
         "values": {"dr": {"Mean": (0.18, 0.1)}, "robust-plr": {"Mean": (0.34, 0.0)}, "accel": {"Mean": (0.56, 0.1)},
                    "path[perturb0.5]": {"Mean": (0.43, 0.1)}, "path[perturb0.3]": {"Mean": (0.53, 0.1)},
                    "path[perturb0.1]": {"Mean": (0.67, 0.1)}, "path[switch-half]": {"Mean": (0.76, 0.0)}}},
     "tab:perturb_bw": {
-        "env": "bipedal", "suite": "robustness", "metric": "mean_return", "updates": 10000,
+        "suite": "robustness", "metric": "mean_return", "updates": 10000,
         "values": {"dr": {"Mean": (51.60, 10.4)}, "robust-plr": {"Mean": (69.47, 4.7)},
                    "accel": {"Mean": (142.31, 9.7)},
                    "path[perturb0.5]": {"Mean": (139.06, 12.3)}, "path[perturb0.3]": {"Mean": (168.24, 8.1)},
                    "path[perturb0.1]": {"Mean": (184.63, 7.3)}, "path[switch-half]": {"Mean": (198.12, 9.7)}}},
     # Appendix "Two-Phase Validation on MiniGrid": mean robustness solved rate at 5k and 10k updates.
     "tab:mg_shortened": {
-        "env": "maze", "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
+        "suite": "robustness", "metric": "mean_solved_rate", "updates": 10000,
         "values": {"dr": {"5000": (0.17, 0.1), "10000": (0.18, 0.1)},
                    "robust-plr": {"5000": (0.19, 0.1), "10000": (0.38, 0.0)},
                    "accel": {"5000": (0.30, 0.1), "10000": (0.56, 0.1)},
@@ -100,7 +101,8 @@ MAZE_LAYOUTS = _MG_LAYOUTS
 
 
 def reference(label: str) -> dict:
-    """The paper's table ``label`` (e.g. ``"tab:mg_envwise_solved"``): env, suite, metric, updates, values.
+    """The paper's table ``label`` (e.g. ``"tab:mg_envwise_solved"``): suite, metric, updates, values
+    (which environment's table it is: :attr:`pathcl.envs.registry.ReportSpec.paper_tables`).
 
     ``values`` maps a group key (``curriculum`` or ``curriculum[label]``) to ``{task: (mean, se)}``.
     """

@@ -1,10 +1,11 @@
 """The report's figures (PNG), drawn with matplotlib's object API (no pyplot: no global backend state).
 
 - ``robustness.png``: mean robustness over PPO updates, mean +- s.e. over seeds, one panel per task too.
-- ``training.png``: complexity of the sampled levels (maze: blocks, shortest path) and training return over
-  updates (the paper's Figure "emergent complexity"; walker: the sampled terrain parameters, Figure
-  "Ablation results on PitGap").
-- ``radar.png``: terrain parameters of the solved generalization terrains, one run per group (walker only).
+- ``training.png``: complexity of the sampled levels (``ReportSpec.train_plot_keys``, e.g. the maze's blocks and
+  shortest path; else every logged ``level_*`` mean, e.g. the walker's terrain parameters) and training return
+  over updates (the paper's Figures "emergent complexity" and "Ablation results on PitGap").
+- ``radar.png``: level parameters of the solved generalization levels, one run per group (environments with
+  ``ReportSpec.radar_axes``: the walker).
 - ``aggregate.png``: IQM and mean with 95% stratified-bootstrap CIs per group (rliable's interval plot).
 
 Every function returns None (and writes nothing) when the runs hold no data for its figure.
@@ -18,18 +19,10 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from pathcl.envs.registry import report_spec
+from pathcl.experiments.tasks import task_values
+
 __all__ = ["robustness_curves", "training_curves", "radar", "aggregate_intervals", "all_plots"]
-
-_TRAIN_KEYS = {  # env -> metrics.jsonl keys of the training-curve panels, in order, with titles
-    "maze": (("level_blocks", "blocks (sampled levels)"),
-             ("level_shortest_path", "shortest path (sampled levels)"),
-             ("mean_return", "training return")),
-}
-#: The walker's exact terrain axes and their maxima (radar order; pathcl.envs.bipedal.suites.EXACT_AXES,
-#: GENERALIZATION_UPPER), copied here so a report needs no Box2D install.
-_RADAR_AXES = (("roughness", 10.0), ("pit_gap", 10.0), ("stump_height", 5.0), ("stair_height", 5.0),
-               ("stair_steps", 9.0))
-
 
 def _mean_se(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     m = mat.mean(axis=0)
@@ -57,8 +50,6 @@ def _grid(n: int) -> tuple[int, int]:
 
 def robustness_curves(groups: list, out: Path) -> Path | None:
     """Robustness (mean over tasks, then per task) over PPO updates, mean +- s.e. over seeds per group."""
-    from pathcl.experiments.report import _TASK_METRIC, task_values
-
     series = []  # (group, updates, {task: (runs, updates) matrix})
     for g in groups:
         runs = [r for r in g.runs if r.evals]
@@ -79,7 +70,7 @@ def robustness_curves(groups: list, out: Path) -> Path | None:
     fig = Figure(figsize=(max(6.0, 3.6 * cols), 2.7 * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     colors = _colors(len(series))
-    what = _TASK_METRIC.get(series[0][0].env, ("", "value"))[1]
+    what = report_spec(series[0][0].env).task_name
     for k, name in enumerate(panels):
         ax = axes[k]
         for (g, x, mats), c in zip(series, colors, strict=True):
@@ -101,7 +92,7 @@ def robustness_curves(groups: list, out: Path) -> Path | None:
 def _train_keys(groups: list) -> list[tuple[str, str]]:
     env = groups[0].env
     present = {k for g in groups for r in g.runs for row in r.metrics[:3] for k in row}
-    keys = [(k, t) for k, t in _TRAIN_KEYS.get(env, ()) if k in present]
+    keys = [(k, t) for k, t in report_spec(env).train_plot_keys or () if k in present]
     if not keys:  # generic (the walker's terrain parameters): every sampled-level mean logged, then the return
         keys = [(k, k.removeprefix("level_").removesuffix("_mean").replace("_", " ") + " (sampled levels)")
                 for k in sorted(present) if k.startswith("level_") and k != "level_solvable"]
@@ -139,7 +130,7 @@ def training_curves(groups: list, out: Path, name: str = "training.png") -> Path
     return path
 
 
-def _solved_params(ev: dict) -> list[list[float]]:
+def _solved_params(ev: dict, axes: tuple[tuple[str, float], ...]) -> list[list[float]]:
     gen = ev.get("generalization") or {}
     solved, params = gen.get("solved"), gen.get("params")
     if not isinstance(solved, list) or not isinstance(params, list) or len(solved) != len(params):
@@ -149,10 +140,10 @@ def _solved_params(ev: dict) -> list[list[float]]:
         if not ok:
             continue
         if isinstance(p, dict):
-            vec = [p.get(a) for a, _ in _RADAR_AXES]
+            vec = [p.get(a) for a, _ in axes]
             if any(v is None for v in vec):
                 return []
-        elif isinstance(p, list | tuple) and len(p) == len(_RADAR_AXES):
+        elif isinstance(p, list | tuple) and len(p) == len(axes):
             vec = list(p)
         else:
             return []
@@ -160,19 +151,24 @@ def _solved_params(ev: dict) -> list[list[float]]:
     return out
 
 
-def radar(groups: list, out: Path) -> Path | None:
-    """Radar plots of the solved generalization terrains (walker), one run (the first seed) per group."""
+def radar(groups: list, out: Path, axes: tuple[tuple[str, float], ...] | None = None) -> Path | None:
+    """Radar plots of the solved generalization levels, one run (the first seed) per group; ``axes``:
+    ``(parameter, maximum)`` per spoke (default: the env's ``ReportSpec.radar_axes``; None there: no plot)."""
+    if axes is None:
+        axes = report_spec(groups[0].env).radar_axes if groups else None
+    if not axes:
+        return None
     data = []
     for g in groups:
         for r in g.runs:
             if r.evals:
-                solved = _solved_params(r.evals[max(r.evals)])
+                solved = _solved_params(r.evals[max(r.evals)], axes)
                 if solved or (r.evals[max(r.evals)].get("generalization") or {}).get("params") is not None:
                     data.append((g, r, solved))
                     break
     if not data:
         return None
-    angles = np.linspace(0, 2 * np.pi, len(_RADAR_AXES), endpoint=False)
+    angles = np.linspace(0, 2 * np.pi, len(axes), endpoint=False)
     closed = np.append(angles, angles[0])
     fig = Figure(figsize=(3.2 * len(data), 3.4), layout="constrained")
     for k, (g, r, solved) in enumerate(data):
@@ -180,9 +176,9 @@ def radar(groups: list, out: Path) -> Path | None:
         ax.set_theta_offset(np.pi / 2)
         ax.set_theta_direction(-1)  # clockwise from 12 o'clock, as in the paper's figure
         for vec in solved:
-            v = np.array([x / m for x, (_, m) in zip(vec, _RADAR_AXES, strict=True)])
+            v = np.array([x / m for x, (_, m) in zip(vec, axes, strict=True)])
             ax.plot(closed, np.append(v, v[0]), lw=0.6, alpha=0.5)
-        ax.set_xticks(angles, [f"{a} ({m:g})" for a, m in _RADAR_AXES], fontsize=6)
+        ax.set_xticks(angles, [f"{a} ({m:g})" for a, m in axes], fontsize=6)
         ax.set_ylim(0, 1)
         ax.set_yticklabels([])
         ax.set_title(f"{g.name} (seed {r.seed}): {len(solved)} solved", fontsize=8)
@@ -220,7 +216,7 @@ def all_plots(groups: list, stats: list[dict[str, Any]], out: Path, env: str) ->
     made = []
     for title, fn in (("Robustness over training", lambda: robustness_curves(groups, out)),
                       ("Sampled levels and training return", lambda: training_curves(groups, out)),
-                      ("Solved generalization terrains", lambda: radar(groups, out) if env == "bipedal" else None),
+                      ("Solved generalization terrains", lambda: radar(groups, out, report_spec(env).radar_axes)),
                       ("Aggregate robustness statistics", lambda: aggregate_intervals(stats, out))):
         path = fn()
         if path is not None:

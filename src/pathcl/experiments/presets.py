@@ -44,40 +44,20 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-__all__ = ["SWEEP_PRESETS", "SCALES", "CPU_UPDATES", "CPU_UPDATES_BIPEDAL", "NOTES", "sweep_preset"]
+from pathcl.envs.registry import DEFAULT_ENV, get_env
+
+__all__ = ["SWEEP_PRESETS", "SCALES", "NOTES", "sweep_preset"]
 
 SCALES = ("paper", "cpu")
 PAPER_UPDATES = 20_000  # Section 4: "Agents are trained for 20k PPO updates"
 PAPER_SEEDS = 5  # every table: 5 runs per method
 PAPER_EVAL_INTERVAL = 1_000  # Figure fig:bw_robust_train_curve: "evaluated every 1k PPO updates"
 
-#: cpu scale, maze: PPO updates per run of ``main`` (the module docstring has the measured arithmetic).
-CPU_UPDATES = 1600
 CPU_SEEDS = 5
-CPU_EVALS = 5  # evaluation points per run at cpu scale (both suites: ~5 s, about 15 updates)
-#: cpu scale, walker: PPO updates per run. The walker's cpu trainer preset (8 workers x 2000 steps) takes
-#: ~3.8 s per update on the 2-core machine, so 200 updates (3.2M env steps, 1/100 of the paper's budget)
-#: are ~13 min of training per run; each evaluation (768 robustness + 2 x 1000 generalization episodes of up to
-#: 2000 steps, one process per run) would cost up to ~12 min for a policy that survives the whole horizon,
-#: hence the smaller cpu-scale suites below. A walker ``main`` at cpu scale is still a ~3-4 h job on 2 cores
-#: (10 rounds of two runs x ~20 min: training + two evaluations; not measured end to end), for a bigger machine or a Ray
-#: cluster. 200 divides into the budgets below (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the
-#: curricula's buffers (``BudgetWarning``): the walker's cpu-scale sweeps are a smoke test, not a reproduction.
-CPU_UPDATES_BIPEDAL = 200
-#: cpu scale, walker: 2 evaluations per run (half-way and the end) on smaller suites - 32 terrains per
-#: robustness class (not 128) and 200 generalization terrains per set (not 1000) - so an evaluation is at most
-#: ~600 episodes (~4 min of one core) instead of ~2800. The paper scale keeps the paper's suite sizes.
-CPU_EVALS_BIPEDAL = 2
-CPU_EVAL_SIZES_BIPEDAL = {"eval_episodes": 32, "eval_layouts": 200}
+# the cpu scale's budget, evaluation points and suite sizes per environment: EnvSpec.sweep
+# (pathcl.envs.registry.SweepKnobs); the early-stop variants too
 
 NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
-
-_MAZE_ES = (("es0.7-p25", 0.7, 25, "PATH^25_0.7"), ("es0.7-p38", 0.7, 38, "PATH^38_0.7"),
-            ("es0.5-p25", 0.5, 25, "PATH^25_0.5"), ("es0.9-p25", 0.9, 25, "PATH^25_0.9"),
-            ("esnone-p25", None, 25, "PATH^25_None"))
-_BW_ES = (("es150-p20", 150.0, 20, "PATH^20_150"), ("es150-p30", 150.0, 30, "PATH^30_150"),
-          ("es100-p20", 100.0, 20, "PATH^20_100"), ("es200-p20", 200.0, 20, "PATH^20_200"),
-          ("esnone-p20", None, 20, "PATH^20_None"))
 
 
 def _switch(at: int) -> dict[str, Any]:
@@ -97,26 +77,25 @@ def _run_fn_supports_init_from(run_fn: str) -> bool:
 
 def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -> dict[str, Any]:
     paper = scale == "paper"
-    walker_cpu = env == "bipedal" and not paper
-    evals = PAPER_EVAL_INTERVAL if paper else max(1, updates // (CPU_EVALS_BIPEDAL if walker_cpu else CPU_EVALS))
+    knobs = get_env(env).sweep
+    evals = PAPER_EVAL_INTERVAL if paper else max(1, updates // knobs.cpu_evals)
     sweep = {"name": f"{name}-{env}-{scale}", "env": env, "curricula": curricula,
              "seeds": PAPER_SEEDS if paper else CPU_SEEDS, "updates": updates, "preset": scale,
              "eval_interval": evals}
-    if walker_cpu:
-        sweep.update(CPU_EVAL_SIZES_BIPEDAL)
+    if not paper:
+        sweep.update(knobs.cpu_eval_sizes)
     return {"sweep": sweep}
 
 
-def sweep_preset(name: str, scale: str = "cpu", env: str = "maze",
+def sweep_preset(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
                  run_fn: str = "pathcl.commands:train_run") -> dict[str, Any]:
-    """The sweep config (TOML schema, as a dict) of preset ``name`` at ``scale`` for ``env``."""
+    """The sweep config (TOML schema, as a dict) of preset ``name`` at ``scale`` for ``env`` (a registered
+    environment, :mod:`pathcl.envs.registry`; its ``EnvSpec.sweep`` gives the cpu-scale budget)."""
     if name not in SWEEP_PRESETS:
         raise ValueError(f"unknown sweep preset {name!r}; allowed: {', '.join(SWEEP_PRESETS)}")
     if scale not in SCALES:
         raise ValueError(f"unknown scale {scale!r}; allowed: {', '.join(SCALES)}")
-    if env not in ("maze", "bipedal"):
-        raise ValueError(f"unknown env {env!r}; allowed: maze, bipedal")
-    full = PAPER_UPDATES if scale == "paper" else (CPU_UPDATES if env == "maze" else CPU_UPDATES_BIPEDAL)
+    full = PAPER_UPDATES if scale == "paper" else get_env(env).sweep.cpu_updates
     NOTES.clear()
     return SWEEP_PRESETS[name](scale, env, full, run_fn)
 
@@ -129,8 +108,9 @@ def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
 
 def _components(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
     cfg = _base("components", scale, env, ["path", "path-random", "path-active"], full)
-    if env == "bipedal":
-        switch = int(full * 0.4)  # the paper: PATH switches at 8k of 20k on the walker
+    from_switch = get_env(env).sweep.components_from_switch
+    if from_switch is not None:
+        switch = int(full * from_switch)  # the paper's walker: PATH switches at 8k of 20k
         cfg["sweep"]["curricula"] = ["path", "path-active", "path-random"]
         base = {"label": "", "curricula": ["path", "path-active"], "overrides": _switch(switch)}
         if _run_fn_supports_init_from(run_fn):
@@ -140,7 +120,7 @@ def _components(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
         else:
             cfg["sweep"]["curricula"] = ["path", "path-active"]
             cfg["variant"] = [base]
-            NOTES.append(f"components/bipedal: PATH:Random continued from PATH's update-{switch} checkpoint is left "
+            NOTES.append(f"components/{env}: PATH:Random continued from PATH's update-{switch} checkpoint is left "
                          f"out: the run function {run_fn} has no init_from parameter")
     return cfg
 
@@ -150,7 +130,7 @@ def _early_stop(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
     switch = _switch(int(full * 0.4))  # the paper: same PATH:Random phase for 8k of 20k, then PATH:Active
     cfg["variant"] = [{"label": label, "display": disp, "overrides": {**switch, "eps_es": "none" if es is None
                                                                       else es, "eps_p": p}}
-                      for label, es, p, disp in (_MAZE_ES if env == "maze" else _BW_ES)]
+                      for label, es, p, disp in get_env(env).sweep.early_stop]
     return cfg
 
 
@@ -182,78 +162,3 @@ def _short_horizon(scale: str, env: str, full: int, run_fn: str) -> dict[str, An
 
 SWEEP_PRESETS = {"main": _main, "components": _components, "early-stop": _early_stop,
                  "perturbation": _perturbation, "short-horizon": _short_horizon}
-
-
-# --- pathcl reproduce ----------------------------------------------------------------------------------------
-#: the presets ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
-#: 5 cost 2 h more on 2 cores; 3 show whether the phases differ, and the report says 3)
-REPRODUCE_PRESETS = ("main", "components", "short-horizon")
-REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3}
-
-
-def add_reproduce_arguments(parser: Any) -> None:
-    """``pathcl reproduce --env maze --scale cpu [--preset main] [--out ROOT] [--results DIR] [--report-only]``"""
-    from pathcl.experiments.sweep import add_backend_arguments
-
-    parser.add_argument("--env", default="maze", help="maze or bipedal")
-    parser.add_argument("--scale", choices=SCALES, default="cpu")
-    parser.add_argument("--preset", choices=REPRODUCE_PRESETS, default="main",
-                        help="which experiment (default: main); cpu-scale seeds: "
-                             + ", ".join(f"{k} {v}" for k, v in REPRODUCE_CPU_SEEDS.items()))
-    parser.add_argument("--out", default=None, help="sweep root (default: runs/reproduce-<env>-<scale>; the presets "
-                                                    "may share one root: identical runs are trained once)")
-    parser.add_argument("--results", default="results",
-                        help="where the published report goes: RESULTS/<env>-<scale>/<preset>/ (default: results)")
-    add_backend_arguments(parser)
-    parser.add_argument("--report-only", action="store_true", help="skip the sweep; report what is there")
-
-
-def reproduce_main(args: Any) -> int:
-    """Run a preset's sweep, then write its report with the paper's numbers under ``RESULTS/<env>-<scale>/<preset>/``
-    (``report.md``, ``tables.tex``, ``summary.json``, PNGs and ``provenance.json``: the command, the pathcl commit of
-    every run, the date); prints the comparison table."""
-    import json
-    import shlex
-    import time
-    from pathlib import Path
-
-    from pathcl.experiments import report, sweep
-
-    name = getattr(args, "preset", "main")
-    root = Path(args.out or f"runs/reproduce-{args.env}-{args.scale}")
-    data = sweep_preset(name, args.scale, args.env)
-    if args.scale == "cpu":
-        data["sweep"]["seeds"] = REPRODUCE_CPU_SEEDS[name]
-    cfg = sweep.parse_config(data, source=f"preset {name}")
-    status = 0
-    if not args.report_only:
-        status = sweep.summarize(sweep.run_sweep(cfg, root, backend=args.backend, workers=args.workers,
-                                                 address=args.address), root)
-    wanted = {spec.name for spec in sweep.expand(cfg)}
-    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()) \
-        if root.is_dir() else []
-    if not run_dirs:
-        raise FileNotFoundError(f"no runs of preset {name!r} under {root}: run without --report-only first")
-    out = Path(args.results) / f"{args.env}-{args.scale}" / name
-    md = report.write_report(run_dirs, out, paper=True)
-    commits = sorted({str(report.read_json(d / "config.json").get("git_commit")) for d in run_dirs})
-    provenance = {
-        "command": " ".join(shlex.quote(a) for a in [
-            "pathcl", "reproduce", "--env", args.env, "--scale", args.scale, "--preset", name, "--out", str(root),
-            "--results", str(args.results)]),
-        "preset": name, "env": args.env, "scale": args.scale, "seeds": cfg.seeds,
-        "runs": [d.name for d in run_dirs], "missing_runs": sorted(wanted - {d.name for d in run_dirs}),
-        "pathcl_commits": commits, "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
-    }
-    (out / "provenance.json").write_text(json.dumps(provenance, indent=2) + "\n")
-    groups = [g for g in report.group_runs(report.load_runs(run_dirs)) if g.env == args.env]
-    table = report.paper_comparison(groups)
-    if table is not None:
-        print(table.caption)
-        print(table.markdown())
-    for t in report.paper_summaries(groups):
-        print()
-        print(t.caption)
-        print(t.markdown())
-    print(f"\nreport: {md}")
-    return status

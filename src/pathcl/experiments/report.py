@@ -27,17 +27,17 @@ from typing import Any
 import numpy as np
 
 from pathcl import __version__
+from pathcl.envs.registry import report_spec
+from pathcl.experiments.tasks import score_values, task_values
 
 __all__ = ["RunData", "Group", "Table", "load_runs", "group_runs", "robustness_table", "generalization_table",
            "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
-           "read_metrics_tolerant", "last_update", "check_version"]
+           "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
            "path-random": "PATH:Random", "path-active": "PATH:Active"}
 _ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "path")
-#: env -> (per-task key in eval["robustness"], its name, digits in tables)
-_TASK_METRIC = {"maze": ("solved_rate", "solved rate", 2), "bipedal": ("mean_return", "return", 1)}
 _GEN_METRICS = (("solved_rate", "Solved rate"), ("mean_return", "Test return"))
 
 
@@ -244,28 +244,6 @@ def final_eval(run: RunData, at: int | None = None) -> tuple[int, dict] | None:
     return (ups[-1], run.evals[ups[-1]]) if ups else None
 
 
-def task_values(env: str, ev: dict) -> dict[str, float]:
-    """Per-task robustness numbers of one evaluation (maze: solved rate per layout; walker: class return)."""
-    rob = ev.get("robustness") or {}
-    key = _TASK_METRIC.get(env, ("solved_rate",))[0]
-    vals = rob.get(key)
-    if not isinstance(vals, dict):
-        vals = next((v for v in rob.values() if isinstance(v, dict)), {})
-    return {k: float(v) for k, v in vals.items()}
-
-
-def score_values(env: str, ev: dict) -> dict[str, float]:
-    """Per-task scores in [0, 1] for aggregate statistics: solved rate (maze), normalized return (walker)."""
-    rob = ev.get("robustness") or {}
-    if env == "maze":
-        return task_values(env, ev)
-    from pathcl.evaluate.metrics import normalized_return
-
-    if isinstance(rob.get("normalized"), dict):
-        return {k: float(v) for k, v in rob["normalized"].items()}
-    return {k: float(normalized_return(v)) for k, v in task_values(env, ev).items()}
-
-
 def _tasks(groups: list[Group], at: int | None) -> list[str]:
     tasks: list[str] = []
     for g in groups:
@@ -374,7 +352,7 @@ def robustness_table(groups: list[Group], at: int | None = None) -> Table | None
     tasks = _tasks(groups, at)
     if not tasks:
         return None
-    key, what, digits = _TASK_METRIC.get(env, ("value", "value", 2))
+    spec = report_spec(env)
     mats = [_seed_matrix(g, tasks, at) for g in groups]
     cells = [[_cell([v for v in m[:, t] if np.isfinite(v)]) if len(m) else None for m in mats]
              for t in range(len(tasks))]
@@ -388,14 +366,12 @@ def robustness_table(groups: list[Group], at: int | None = None) -> Table | None
         over_seeds.append(_cell(list(m.mean(axis=1))))
     seeds = sorted({len(m) for m in mats})
     ups = _eval_updates(groups, at)
-    caption = (f"Robustness test {what} per {'layout' if env == 'maze' else 'class'} at {ups} PPO updates "
+    caption = (f"Robustness test {spec.task_name} per {spec.task_noun} at {ups} PPO updates "
                f"(mean ± standard error over {'/'.join(map(str, seeds))} seeds). Bold: within one standard "
                f"error of the best mean. 'Mean (tasks)': ± s.e. over tasks, as in the paper; 'Mean (seeds)': "
                f"± s.e. over seeds.")
-    label = "tab:mg_envwise_solved" if env == "maze" else "tab:bw_envwise_returns" if env == "bipedal" else \
-        f"tab:{env}_robustness"
-    return Table(label, caption, "", tasks + ["Mean (tasks)", "Mean (seeds)"], [g.name for g in groups],
-                 cells + [over_tasks, over_seeds], digits)
+    return Table(spec.robustness_label, caption, "", tasks + ["Mean (tasks)", "Mean (seeds)"], [g.name for g in groups],
+                 cells + [over_tasks, over_seeds], spec.digits)
 
 
 def _eval_updates(groups: list[Group], at: int | None) -> str:
@@ -423,13 +399,10 @@ def generalization_table(groups: list[Group], at: int | None = None) -> Table | 
             cells.append(row)
     if not rows:
         return None
-    env = groups[0].env
-    label = "tab:mg_solved_rates" if env == "maze" else "tab:bw_general_results" if env == "bipedal" else \
-        f"tab:{env}_generalization"
     caption = (f"Generalization test at {_eval_updates(groups, at)} PPO updates (mean ± standard error over "
                f"seeds). Bold: within one standard error of the best mean.")
-    return Table(label, caption, "Metric", rows, [g.name for g in groups], cells,
-                 2 if env == "maze" else 2)
+    return Table(report_spec(groups[0].env).generalization_label, caption, "Metric", rows, [g.name for g in groups],
+                 cells, 2)
 
 
 def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
@@ -450,10 +423,10 @@ def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
             row.append(_cell(vals))
         cells.append(row)
     env = groups[0].env
-    what = _TASK_METRIC.get(env, ("", "value", 2))[1]
-    caption = f"Mean robustness {what} over training (mean ± standard error over seeds)."
+    spec = report_spec(env)
+    caption = f"Mean robustness {spec.task_name} over training (mean ± standard error over seeds)."
     return Table(f"tab:{env}_robustness_over_updates", caption, "Updates", [g.name for g in groups],
-                 [str(u) for u in ups], cells, _TASK_METRIC.get(env, ("", "", 2))[2], bold_axis=0)
+                 [str(u) for u in ups], cells, spec.digits, bold_axis=0)
 
 
 # --- aggregate statistics ---------------------------------------------------------------------------------
@@ -492,7 +465,7 @@ def aggregate_stats(groups: list[Group], at: int | None = None, reps: int = 2000
 
 def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
     ref = next((s["poi_ref"] for s in stats if "poi_ref" in s), None)
-    score = "solved rate" if env == "maze" else "normalized return ([-100, 300] -> [0, 1])"
+    score = report_spec(env).score_name
     head = f"| Group | Runs | IQM [95% CI] | Mean [95% CI] |{f' P({ref} > group) |' if ref else ''}"
     lines = [f"Scores: robustness {score} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
              head, "|---" * (5 if ref else 4) + "|"]
@@ -568,10 +541,11 @@ def paper_comparison(groups: list[Group], at: int | None = None) -> Table | None
     """Our robustness table's columns interleaved with the paper's reference values (labelled as such)."""
     from pathcl.experiments.paper_numbers import PAPER
 
-    env = groups[0].env if groups else None
-    label = {"maze": "tab:mg_envwise_solved", "bipedal": "tab:bw_envwise_returns"}.get(env or "")
+    if not groups:
+        return None
+    label = report_spec(groups[0].env).robustness_label
     ours = robustness_table(groups, at)
-    if label is None or ours is None:
+    if label not in PAPER or ours is None:
         return None
     ref = PAPER[label]["values"]
     cols, cells = [], []
@@ -608,9 +582,9 @@ def paper_summaries(groups: list[Group]) -> list[Table]:
 
     if not groups:
         return []
-    env, out = groups[0].env, []
+    spec, out = report_spec(groups[0].env), []
     for label, table in PAPER.items():
-        if table["env"] != env or label in ("tab:mg_envwise_solved", "tab:bw_envwise_returns"):
+        if label not in spec.paper_tables or label == spec.robustness_label:
             continue
         ref = table["values"]
         present = [g for g in groups if g.key in ref]

@@ -75,14 +75,14 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from pathcl import __version__
+from pathcl.envs.registry import DEFAULT_ENV, env_names
 from pathcl.experiments.report import CONFIG, last_update, read_config, read_json
 from pathcl.train.rundir import write_json_atomic
 
 __all__ = ["SweepConfig", "Variant", "RunSpec", "Outcome", "load_config", "parse_config", "expand",
-           "plan", "run_sweep", "execute_run", "DEFAULT_RUN_FN", "ENVS", "TRAINER_PRESETS"]
+           "plan", "run_sweep", "execute_run", "DEFAULT_RUN_FN", "TRAINER_PRESETS"]
 
 DEFAULT_RUN_FN = "pathcl.commands:train_run"
-ENVS = ("maze", "bipedal")
 TRAINER_PRESETS = ("paper", "cpu")
 _LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 _SCALAR = (bool, int, float, str)
@@ -389,7 +389,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>", name: str | None 
     if not isinstance(sweep_name, str) or not _LABEL.match(sweep_name):
         _fail(source, f"name must be a word of letters, digits and _.+=-, got {sweep_name!r}")
     cfg = SweepConfig(
-        name=sweep_name, envs=_names(source, "env", sw["env"], ENVS), curricula=curricula, seeds=tuple(seeds),
+        name=sweep_name, envs=_names(source, "env", sw["env"], env_names()), curricula=curricula, seeds=tuple(seeds),
         updates=_int(source, "updates", sw["updates"], 1), preset=preset, eval_interval=eval_interval,
         **sizes, run_fn=run_fn, cpus_per_run=float(cpus), jax_cache=jax_cache,
         overrides=_overrides(source, "[overrides]", data.get("overrides", {})),
@@ -1100,7 +1100,9 @@ def add_sweep_arguments(parser: Any) -> None:
                         help="a built-in sweep: main, components, early-stop, perturbation, short-horizon")
     parser.add_argument("--scale", choices=("paper", "cpu"), default="cpu",
                         help="with --preset: paper budgets (20k updates, 5 seeds) or the 2-core cpu scale")
-    parser.add_argument("--env", default="maze", help="with --preset: maze or bipedal")
+    parser.add_argument("--env", default=DEFAULT_ENV,
+                        help=f"with --preset: a registered environment, {', '.join(env_names())} "
+                             f"(default: {DEFAULT_ENV})")
     parser.add_argument("--seeds", type=int, default=None,
                         help="with --preset: seeds 0..N-1 instead of the preset's 5 (e.g. 3 for a shorter study)")
     parser.add_argument("--out", required=True, help="sweep root: one run directory per run")

@@ -1,0 +1,292 @@
+"""The environment registry: what each environment provides to the commands, one :class:`EnvSpec` per name.
+
+``pathcl train|eval|bench|sweep|report|reproduce`` look an environment up here (:func:`get_env`) and never
+branch on its name. Everything heavy is named by a dotted path (``"package.module"`` or
+``"package.module:attribute"``) and imported only when a command uses it, so importing this module (and
+``pathcl``, and the numpy-only core) imports no JAX, Gymnasium or environment code.
+
+Adding an environment is one new package plus one :func:`register` call at the bottom of this module. An
+entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
+
+- ``name``: the command-line name (``pathcl train NAME``), also the ``env`` of its run directories' configs and
+  the first part of sweep run names; ``title``: a few words for help texts and errors ("the MiniGrid maze").
+- ``family``: ``"module:Class"`` of the level family (the protocol of :class:`pathcl.dag.LevelFamily`).
+- ``trainer``: the trainer module. It must hold ``TrainConfig`` (a :class:`pathcl.train.config.RunConfig`
+  with ``from_preset(preset, curriculum=, updates=, seed=, curriculum_hparams=, **fields)`` and
+  ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_PRESET`` equal to ``curriculum_column``),
+  ``PRESETS`` (whose keys are ``presets``), ``make_network(config)``, ``train(config, out_dir, *, resume,
+  evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
+  ``load_run(run_dir) -> (config, network, params, counters)``.
+- ``presets``: the trainer preset names (``--preset``), ``("paper", "cpu")``.
+- ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against.
+- ``suites``: the evaluation module. It must hold ``policy_of_run(config, network, params) -> policy``,
+  ``run_suites(policy, suite, *, episodes, layouts, max_steps, png, workers) -> {"robustness": ...,
+  "generalization": ..., ...}`` (``suite``: ``"robustness"``, ``"generalization"`` or ``"all"``; ``png(name)``
+  a path or None; ``workers=None``: the suite's own choice) and ``markdown_table(results)``.
+- ``eval_sizes``: default ``(robustness episodes per task, generalization levels)`` of ``run_suites``
+  (``--episodes`` / ``--layouts``, the sweeps' ``eval_episodes`` / ``eval_layouts``); ``eval_size_names``:
+  what the two numbers count, for help texts.
+- ``policies``: reference policies for ``pathcl eval --env NAME --policy P``, ``{P: "module:factory"}``
+  (``factory() -> policy``); the first is the default.
+- ``bench``: a :class:`BenchSpec`, ``pathcl bench NAME``.
+- ``sweep``: a :class:`SweepKnobs`, what :mod:`pathcl.experiments.presets` needs of the environment.
+- ``report``: a :class:`ReportSpec`, the environment's tables and figures in :mod:`pathcl.experiments.report`.
+
+Leaper (``pathcl.envs.leaper``) is not registered yet; it becomes one more entry once its trainer and suites
+exist.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["EnvSpec", "BenchSpec", "BenchOption", "SweepKnobs", "ReportSpec", "register", "unregister",
+           "get_env", "env_names", "report_spec", "resolve", "DEFAULT_ENV"]
+
+
+def resolve(path: str) -> Any:
+    """``"package.module"`` -> the module; ``"package.module:attr"`` -> the attribute (imported now)."""
+    module, _, attr = path.partition(":")
+    mod = importlib.import_module(module)
+    return getattr(mod, attr) if attr else mod
+
+
+@dataclass(frozen=True)
+class BenchOption:
+    """One extra option of ``pathcl bench NAME``, passed to the benchmark as ``kwarg=value`` when given.
+
+    Attributes:
+        flag: the option, e.g. ``"--vector"``; kwarg: the benchmark's keyword; choices: allowed values (None:
+        any string); help: its help text. Not given (default None): the benchmark's own default.
+    """
+
+    flag: str
+    kwarg: str
+    choices: tuple[str, ...] | None = None
+    help: str = ""
+
+
+@dataclass(frozen=True)
+class BenchSpec:
+    """``pathcl bench NAME [--preset P] [--updates N] [options] [--json]``.
+
+    Attributes:
+        function: ``"module:function"``, called as ``function(preset, updates, **options)`` and returning a
+            dict of figures (printed one per line, or as one JSON object).
+        help: the subcommand's help text.
+        updates: default of ``--updates`` (timed PPO updates); updates_help: its help text.
+        options: extra :class:`BenchOption` s.
+    """
+
+    function: str
+    help: str
+    updates: int
+    updates_help: str
+    options: tuple[BenchOption, ...] = ()
+
+
+@dataclass(frozen=True)
+class SweepKnobs:
+    """What the paper's sweep presets (:mod:`pathcl.experiments.presets`) take from an environment.
+
+    Attributes:
+        cpu_updates: PPO updates per run of ``main`` at the cpu scale (the paper scale is 20k for every env).
+        cpu_evals: evaluation points per run at the cpu scale.
+        cpu_eval_sizes: ``eval_episodes`` / ``eval_layouts`` of every run at the cpu scale (empty: the suites'
+            own :attr:`EnvSpec.eval_sizes`).
+        early_stop: the ``early-stop`` preset's PATH variants, ``(label, eps_es or None, eps_p, display)``.
+        components_from_switch: None, or the fraction of the budget at which PATH switches in ``components``,
+            where PATH:Random continues from PATH's checkpoint there (a dependent run, ``init_from``) instead of
+            training from scratch (the paper's walker: 8k of 20k, 0.4).
+    """
+
+    cpu_updates: int
+    cpu_evals: int
+    early_stop: tuple[tuple[str, float | None, int, str], ...]
+    cpu_eval_sizes: dict[str, int] = field(default_factory=dict)
+    components_from_switch: float | None = None
+
+
+@dataclass(frozen=True)
+class ReportSpec:
+    """An environment's tables and figures in ``pathcl report``.
+
+    Attributes:
+        task_key: the per-task dict in an evaluation's ``robustness`` (e.g. ``"solved_rate"`` per layout).
+        task_name: what that number is, in captions ("solved rate"); task_noun: what a task is ("layout").
+        digits: decimals of the robustness tables.
+        normalized_scores: aggregate statistics on returns min-max normalized from [-100, 300] (the
+            evaluation's ``robustness["normalized"]`` when present) instead of the task values themselves.
+        score_name: the aggregate statistics' score, in the report's text.
+        robustness_label / generalization_label: LaTeX labels of the robustness and generalization tables
+            (the paper's, so :mod:`pathcl.experiments.paper_numbers` finds the reference values).
+        paper_tables: labels of the paper's tables of this env in :data:`pathcl.experiments.paper_numbers.PAPER`
+            (the robustness table first, if the paper has one).
+        train_plot_keys: ``metrics.jsonl`` keys of the training-curve panels with titles; None: every logged
+            ``level_*`` mean and the training return.
+        radar_axes: ``(parameter, maximum)`` of the radar plot of solved generalization levels (from the
+            evaluation's ``generalization["params"]``); None: no radar plot.
+    """
+
+    task_key: str = "solved_rate"
+    task_name: str = "value"
+    task_noun: str = "class"
+    digits: int = 2
+    normalized_scores: bool = True
+    score_name: str = "normalized return ([-100, 300] -> [0, 1])"
+    robustness_label: str = ""
+    generalization_label: str = ""
+    paper_tables: tuple[str, ...] = ()
+    train_plot_keys: tuple[tuple[str, str], ...] | None = None
+    radar_axes: tuple[tuple[str, float], ...] | None = None
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What one environment provides to the commands (the module docstring says what each field must hold)."""
+
+    name: str
+    title: str
+    family: str
+    trainer: str
+    curriculum_column: str
+    suites: str
+    eval_sizes: tuple[int, int]
+    eval_size_names: tuple[str, str]
+    policies: dict[str, str]
+    bench: BenchSpec
+    sweep: SweepKnobs
+    report: ReportSpec
+    presets: tuple[str, ...] = ("paper", "cpu")
+
+    def trainer_module(self) -> Any:
+        """The trainer module (imported now)."""
+        return resolve(self.trainer)
+
+    def suites_module(self) -> Any:
+        """The evaluation module (imported now)."""
+        return resolve(self.suites)
+
+    def reference_policy(self, name: str) -> Any:
+        """A new reference policy ``name``; ValueError naming the ones this env has."""
+        if name not in self.policies:
+            raise ValueError(f"policy {name!r} is not available for {self.title} ({self.name}); "
+                             f"choose trained, {', '.join(self.policies)}")
+        return resolve(self.policies[name])()
+
+
+_REGISTRY: dict[str, EnvSpec] = {}
+
+
+def register(spec: EnvSpec, *, replace: bool = False) -> EnvSpec:
+    """Add ``spec`` under ``spec.name``; ValueError if the name is taken (unless ``replace``)."""
+    if spec.name in _REGISTRY and not replace:
+        raise ValueError(f"environment {spec.name!r} is already registered")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> None:
+    """Remove environment ``name`` (tests register fakes and take them out again)."""
+    _REGISTRY.pop(name, None)
+
+
+def env_names() -> tuple[str, ...]:
+    """The registered environment names, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def get_env(name: str) -> EnvSpec:
+    """The :class:`EnvSpec` of ``name``; ValueError naming the registered environments."""
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown environment {name!r}; choose one of {', '.join(_REGISTRY)}") from None
+
+
+def report_spec(name: str) -> ReportSpec:
+    """The report settings of ``name``; an unregistered env (runs from another pathcl) gets generic ones."""
+    spec = _REGISTRY.get(name)
+    if spec is not None:
+        return spec.report
+    return ReportSpec(robustness_label=f"tab:{name}_robustness", generalization_label=f"tab:{name}_generalization")
+
+
+# --- the environments -------------------------------------------------------------------------------------
+register(EnvSpec(
+    name="maze",
+    title="the MiniGrid maze",
+    family="pathcl.envs.maze:MazeFamily",
+    trainer="pathcl.train.maze",
+    curriculum_column="minigrid",
+    suites="pathcl.evaluate.maze",
+    eval_sizes=(100, 1000),  # Appendix C.1: 100 episodes per robustness layout, 1000 generalization layouts
+    eval_size_names=("robustness episodes per layout", "generalization layouts"),
+    policies={"oracle": "pathcl.evaluate.maze:oracle_policy", "random": "pathcl.evaluate.maze:random_policy"},
+    bench=BenchSpec(function="pathcl.train.maze:benchmark",
+                    help="maze training throughput (rollout + PPO update)",
+                    updates=5, updates_help="timed updates after compilation"),
+    sweep=SweepKnobs(
+        # 1600 updates x 20 runs of main finish on 2 cores in about two hours (the measured arithmetic is in
+        # pathcl.experiments.presets); 1600 also divides into the presets' budgets (1/2, 1/4, 2/5, 1/20).
+        # 5 evaluations per run (both suites: ~5 s, about 15 updates)
+        cpu_updates=1600, cpu_evals=5,
+        # the paper ablates the walker only; the same ratios around the maze defaults (eps_es 0.7, eps_p 25)
+        early_stop=(("es0.7-p25", 0.7, 25, "PATH^25_0.7"), ("es0.7-p38", 0.7, 38, "PATH^38_0.7"),
+                    ("es0.5-p25", 0.5, 25, "PATH^25_0.5"), ("es0.9-p25", 0.9, 25, "PATH^25_0.9"),
+                    ("esnone-p25", None, 25, "PATH^25_None"))),
+    report=ReportSpec(
+        task_key="solved_rate", task_name="solved rate", task_noun="layout", digits=2, normalized_scores=False,
+        score_name="solved rate", robustness_label="tab:mg_envwise_solved", generalization_label="tab:mg_solved_rates",
+        paper_tables=("tab:mg_envwise_solved", "tab:mg_solved_rates", "tab:perturb_mg", "tab:mg_shortened"),
+        train_plot_keys=(("level_blocks", "blocks (sampled levels)"),
+                         ("level_shortest_path", "shortest path (sampled levels)"),
+                         ("mean_return", "training return"))),
+))
+
+register(EnvSpec(
+    name="bipedal",
+    title="the bipedal walker",
+    family="pathcl.envs.bipedal:BipedalFamily",
+    trainer="pathcl.train.bipedal",
+    curriculum_column="bipedal",
+    suites="pathcl.evaluate.bipedal",
+    eval_sizes=(128, 1000),  # Appendix C.2: 128 terrains per robustness class, 1000 generalization terrains
+    eval_size_names=("robustness terrains per class", "generalization terrains"),
+    policies={"random": "pathcl.evaluate.bipedal:random_policy", "zero": "pathcl.evaluate.bipedal:zero_policy"},
+    bench=BenchSpec(function="pathcl.train.bipedal:benchmark",
+                    help="walker throughput: raw env steps/s, training steps/s, update time",
+                    updates=2, updates_help="timed updates after a warm-up update",
+                    options=(BenchOption("--vector", "vector", ("sync", "async"),
+                                         "vector env (default: the preset's, sync)"),)),
+    sweep=SweepKnobs(
+        # The walker's cpu trainer preset (8 workers x 2000 steps) takes ~3.8 s per update on the 2-core machine,
+        # so 200 updates (3.2M env steps, 1/100 of the paper's budget) are ~13 min of training per run; each
+        # evaluation (768 robustness + 2 x 1000 generalization episodes of up to 2000 steps, one process per run)
+        # would cost up to ~12 min for a policy that survives the whole horizon, hence 2 evaluations per run
+        # (half-way and the end) on smaller suites: 32 terrains per robustness class (not 128) and 200
+        # generalization terrains per set (not 1000), at most ~600 episodes (~4 min of one core). A walker
+        # main at cpu scale is still a ~3-4 h job on 2 cores (not measured end to end). 200 divides into the
+        # presets' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
+        # (BudgetWarning): the walker's cpu-scale sweeps are a smoke test, not a reproduction.
+        cpu_updates=200, cpu_evals=2, cpu_eval_sizes={"eval_episodes": 32, "eval_layouts": 200},
+        # Appendix "Hyperparameter ablation": eps_es 100/150/200, eps_p 20/30, no early stop
+        early_stop=(("es150-p20", 150.0, 20, "PATH^20_150"), ("es150-p30", 150.0, 30, "PATH^30_150"),
+                    ("es100-p20", 100.0, 20, "PATH^20_100"), ("es200-p20", 200.0, 20, "PATH^20_200"),
+                    ("esnone-p20", None, 20, "PATH^20_None")),
+        components_from_switch=0.4),  # the paper: PATH:Random continues PATH's switch checkpoint, 8k of 20k
+    report=ReportSpec(
+        task_key="mean_return", task_name="return", task_noun="class", digits=1, normalized_scores=True,
+        score_name="normalized return ([-100, 300] -> [0, 1])", robustness_label="tab:bw_envwise_returns",
+        generalization_label="tab:bw_general_results",
+        paper_tables=("tab:bw_envwise_returns", "tab:bw_general_results", "tab:perturb_bw"),
+        # the walker's exact terrain axes and their maxima (pathcl.envs.bipedal.suites.EXACT_AXES,
+        # GENERALIZATION_UPPER), written out so a report needs no Box2D install
+        radar_axes=(("roughness", 10.0), ("pit_gap", 10.0), ("stump_height", 5.0), ("stair_height", 5.0),
+                    ("stair_steps", 9.0))),
+))
+
+#: the environment of ``pathcl demo`` and the default ``--env`` of ``pathcl sweep --preset`` and ``reproduce``
+DEFAULT_ENV = "maze"

@@ -1,0 +1,84 @@
+"""``pathcl reproduce``: one of the paper's experiments (a sweep preset of :mod:`pathcl.experiments.presets`) at the
+cpu or paper scale, then its report beside the paper's numbers, published under ``RESULTS/<env>-<scale>/<preset>/``
+with its provenance.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from pathlib import Path
+from typing import Any
+
+from pathcl.envs.registry import DEFAULT_ENV, env_names
+from pathcl.experiments import report, sweep
+from pathcl.experiments.presets import SCALES, sweep_preset
+from pathcl.experiments.sweep import add_backend_arguments
+
+__all__ = ["REPRODUCE_PRESETS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
+
+#: the presets ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
+#: 5 cost 2 h more on 2 cores; 3 show whether the phases differ, and the report says 3)
+REPRODUCE_PRESETS = ("main", "components", "short-horizon")
+REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3}
+
+
+def add_reproduce_arguments(parser: Any) -> None:
+    """``pathcl reproduce [--env ENV] --scale cpu [--preset main] [--out ROOT] [--results DIR] [--report-only]``"""
+    parser.add_argument("--env", default=DEFAULT_ENV,
+                        help=f"a registered environment: {', '.join(env_names())} (default: {DEFAULT_ENV})")
+    parser.add_argument("--scale", choices=SCALES, default="cpu")
+    parser.add_argument("--preset", choices=REPRODUCE_PRESETS, default="main",
+                        help="which experiment (default: main); cpu-scale seeds: "
+                             + ", ".join(f"{k} {v}" for k, v in REPRODUCE_CPU_SEEDS.items()))
+    parser.add_argument("--out", default=None, help="sweep root (default: runs/reproduce-<env>-<scale>; the presets "
+                                                    "may share one root: identical runs are trained once)")
+    parser.add_argument("--results", default="results",
+                        help="where the published report goes: RESULTS/<env>-<scale>/<preset>/ (default: results)")
+    add_backend_arguments(parser)
+    parser.add_argument("--report-only", action="store_true", help="skip the sweep; report what is there")
+
+
+def reproduce_main(args: Any) -> int:
+    """Run a preset's sweep, then write its report with the paper's numbers under ``RESULTS/<env>-<scale>/<preset>/``
+    (``report.md``, ``tables.tex``, ``summary.json``, PNGs and ``provenance.json``: the command, the pathcl commit of
+    every run, the date); prints the comparison table."""
+    name = getattr(args, "preset", "main")
+    root = Path(args.out or f"runs/reproduce-{args.env}-{args.scale}")
+    data = sweep_preset(name, args.scale, args.env)
+    if args.scale == "cpu":
+        data["sweep"]["seeds"] = REPRODUCE_CPU_SEEDS[name]
+    cfg = sweep.parse_config(data, source=f"preset {name}")
+    status = 0
+    if not args.report_only:
+        status = sweep.summarize(sweep.run_sweep(cfg, root, backend=args.backend, workers=args.workers,
+                                                 address=args.address), root)
+    wanted = {spec.name for spec in sweep.expand(cfg)}
+    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()) \
+        if root.is_dir() else []
+    if not run_dirs:
+        raise FileNotFoundError(f"no runs of preset {name!r} under {root}: run without --report-only first")
+    out = Path(args.results) / f"{args.env}-{args.scale}" / name
+    md = report.write_report(run_dirs, out, paper=True)
+    commits = sorted({str(report.read_json(d / "config.json").get("git_commit")) for d in run_dirs})
+    provenance = {
+        "command": " ".join(shlex.quote(a) for a in [
+            "pathcl", "reproduce", "--env", args.env, "--scale", args.scale, "--preset", name, "--out", str(root),
+            "--results", str(args.results)]),
+        "preset": name, "env": args.env, "scale": args.scale, "seeds": cfg.seeds,
+        "runs": [d.name for d in run_dirs], "missing_runs": sorted(wanted - {d.name for d in run_dirs}),
+        "pathcl_commits": commits, "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+    (out / "provenance.json").write_text(json.dumps(provenance, indent=2) + "\n")
+    groups = [g for g in report.group_runs(report.load_runs(run_dirs)) if g.env == args.env]
+    table = report.paper_comparison(groups)
+    if table is not None:
+        print(table.caption)
+        print(table.markdown())
+    for t in report.paper_summaries(groups):
+        print()
+        print(t.caption)
+        print(t.markdown())
+    print(f"\nreport: {md}")
+    return status

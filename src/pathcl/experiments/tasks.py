@@ -1,0 +1,35 @@
+"""Per-task numbers of one evaluation record (``eval/update_<N>.json``), as the report's tables and figures read them.
+
+A record holds a dict of per-task numbers under ``robustness`` (which key: the environment's
+:attr:`pathcl.envs.registry.ReportSpec.task_key`, e.g. a solved rate per layout or a mean return per class);
+aggregate statistics use scores in [0, 1] (:func:`score_values`).
+"""
+
+from __future__ import annotations
+
+from pathcl.envs.registry import report_spec
+
+__all__ = ["task_values", "score_values"]
+
+
+def task_values(env: str, ev: dict) -> dict[str, float]:
+    """Per-task robustness numbers of one evaluation (``ReportSpec.task_key``; else the first per-task dict)."""
+    rob = ev.get("robustness") or {}
+    vals = rob.get(report_spec(env).task_key)
+    if not isinstance(vals, dict):
+        vals = next((v for v in rob.values() if isinstance(v, dict)), {})
+    return {k: float(v) for k, v in vals.items()}
+
+
+def score_values(env: str, ev: dict) -> dict[str, float]:
+    """Per-task scores in [0, 1] for aggregate statistics: the task values themselves, or (``ReportSpec.
+    normalized_scores``) returns min-max normalized from [-100, 300] (the record's ``robustness["normalized"]``
+    when present)."""
+    if not report_spec(env).normalized_scores:
+        return task_values(env, ev)
+    from pathcl.evaluate.metrics import normalized_return
+
+    rob = ev.get("robustness") or {}
+    if isinstance(rob.get("normalized"), dict):
+        return {k: float(v) for k, v in rob["normalized"].items()}
+    return {k: float(normalized_return(v)) for k, v in task_values(env, ev).items()}
