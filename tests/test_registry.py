@@ -1,0 +1,342 @@
+"""The environment registry (pathcl.envs.registry): every entry is complete, unknown names are one clear error, a new
+entry reaches the commands without touching them, and nothing above the registry names an environment."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pathcl.cli import main
+from pathcl.envs import registry
+from pathcl.envs.registry import BenchSpec, EnvSpec, ReportSpec, SweepKnobs, env_names, get_env
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "pathcl"
+
+
+def _resolve_or_skip(path: str):
+    try:
+        return registry.resolve(path)
+    except ModuleNotFoundError as err:  # an optional dependency of that env (e.g. Box2D for the walker)
+        if err.name and not err.name.startswith("pathcl"):
+            pytest.skip(f"{path}: {err.name} is not installed")
+        raise
+
+
+# --- (a) every registered env provides every field --------------------------------------------------------------
+def test_registered_envs():
+    assert env_names()[:2] == ("maze", "bipedal")
+    assert registry.DEFAULT_ENV in env_names()
+
+
+@pytest.mark.parametrize("name", env_names())
+def test_every_field_is_given_and_well_formed(name):
+    spec = get_env(name)
+    assert spec.name == name and spec.title
+    for f in dataclasses.fields(EnvSpec):
+        assert getattr(spec, f.name) not in (None, "", (), {}), f.name
+    assert all(isinstance(n, int) and n >= 1 for n in spec.eval_sizes) and len(spec.eval_size_names) == 2
+    assert isinstance(spec.bench, BenchSpec) and spec.bench.updates >= 1 and ":" in spec.bench.function
+    knobs = spec.sweep
+    assert isinstance(knobs, SweepKnobs) and knobs.cpu_updates >= 1 and knobs.cpu_evals >= 1
+    assert set(knobs.cpu_eval_sizes) <= {"eval_episodes", "eval_layouts"}
+    assert len({label for label, *_ in knobs.early_stop}) == len(knobs.early_stop)
+    for label, eps_es, eps_p, display in knobs.early_stop:
+        assert re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+=-]*", label) and display
+        assert eps_es is None or eps_es > 0
+        assert eps_p >= 1
+    rep = spec.report
+    assert isinstance(rep, ReportSpec) and rep.task_key and rep.task_name and rep.task_noun and rep.score_name
+    from pathcl.experiments.paper_numbers import PAPER
+
+    assert rep.robustness_label and rep.generalization_label
+    assert set(rep.paper_tables) <= set(PAPER), set(rep.paper_tables) - set(PAPER)
+    assert rep.robustness_label in rep.paper_tables and rep.generalization_label in rep.paper_tables
+
+
+@pytest.mark.parametrize("name", env_names())
+def test_every_dotted_path_resolves_to_what_the_commands_call(name):
+    spec = get_env(name)
+    trainer = _resolve_or_skip(spec.trainer)
+    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_run"):
+        assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
+    assert trainer.TrainConfig.ENV == name
+    assert trainer.TrainConfig.CURRICULUM_PRESET == spec.curriculum_column
+    assert set(trainer.PRESETS) == set(spec.presets)
+    suites = _resolve_or_skip(spec.suites)
+    for attr in ("policy_of_run", "run_suites", "markdown_table"):
+        assert callable(getattr(suites, attr, None)), f"{spec.suites} lacks {attr}"
+    family = _resolve_or_skip(spec.family)
+    for method in ("sample_source", "sample_successor", "is_sink", "sample_uniform", "mutate", "encode", "decode",
+                   "complexity"):
+        assert callable(getattr(family, method, None)), f"{spec.family} lacks {method}"
+    assert all(callable(_resolve_or_skip(p)) for p in spec.policies.values())
+    assert callable(_resolve_or_skip(spec.bench.function))
+    from pathcl.curricula.presets import preset
+
+    assert preset(spec.curriculum_column, "path")  # the column exists
+
+
+# --- (b) an unknown env is one clear error --------------------------------------------------------------------
+def test_unknown_env_names_the_allowed_ones():
+    with pytest.raises(ValueError, match=r"unknown environment 'nosuchenv'; choose one of maze, bipedal"):
+        get_env("nosuchenv")
+    from pathcl.experiments import presets, sweep
+
+    with pytest.raises(ValueError, match="unknown environment 'nosuchenv'"):
+        presets.sweep_preset("main", "cpu", "nosuchenv")
+    with pytest.raises(ValueError, match=r"unknown env 'nosuchenv'; allowed: maze, bipedal"):
+        sweep.parse_config({"sweep": {"env": "nosuchenv", "curricula": ["dr"], "seeds": 1, "updates": 2}})
+
+
+def test_unknown_env_on_the_command_line_exits_2_with_one_line(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "pathcl.cli", "train", "nosuchenv", "--curriculum", "dr",
+                          "--updates", "2", "--out", str(tmp_path / "r")], capture_output=True, text=True)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == ["pathcl: error: unknown environment 'nosuchenv'; choose one of maze, "
+                                               "bipedal"]
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("argv", [["eval", "--env", "nosuchenv"], ["bench", "nosuchenv"],
+                                  ["sweep", "--preset", "main", "--env", "nosuchenv", "--out", "x", "--dry-run"]])
+def test_unknown_env_in_every_command_exits_2(capsys, argv):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # bench: argparse's invalid choice, also one line and code 2
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "nosuchenv" in err, err
+
+
+# --- (c) a new entry reaches the commands without touching them ------------------------------------------------
+# A fake environment whose trainer, suites, policy and benchmark live in this module.
+class TrainConfig:
+    """A stand-in for a trainer's TrainConfig: validates the preset and the curriculum's hyperparameters only."""
+
+    ENV = "toy"
+    CURRICULUM_PRESET = "minigrid"
+
+    def __init__(self, **fields):
+        self.fields = fields
+
+    @classmethod
+    def from_preset(cls, preset="paper", **fields):
+        if preset not in PRESETS:
+            raise ValueError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
+        if (fields.get("curriculum_hparams") or {}).get("eps_p", 1) < 0:
+            raise ValueError("eps_p must be >= 0")
+        return cls(preset=preset, **fields)
+
+    def resolved(self):
+        return self
+
+
+PRESETS = {"paper": None, "cpu": None}
+
+
+def make_network(config):
+    return None
+
+
+def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
+    raise NotImplementedError("the fake env is never trained")
+
+
+def load_run(run_dir):
+    raise FileNotFoundError(f"run directory {run_dir} has no checkpoint")
+
+
+def policy_of_run(config, network, params):
+    return "trained"
+
+
+def const_policy():
+    return "const"
+
+
+def run_suites(policy, suite="all", *, episodes=3, layouts=5, max_steps=None, png=None, workers=None):
+    out = {}
+    if suite in ("robustness", "all"):
+        out["robustness"] = {"policy": policy, "score": {"A": 1.0, "B": 0.5}, "episodes": episodes}
+    if suite in ("generalization", "all"):
+        out["generalization"] = {"policy": policy, "solved_rate": 0.25, "levels": layouts}
+    return out
+
+
+def markdown_table(results):
+    return f"toy results: {sorted(results)}"
+
+
+def toy_benchmark(preset="paper", updates=1, **options):
+    return {"preset": preset, "updates": updates, **options}
+
+
+TOY = EnvSpec(
+    name="toy", title="a toy environment", family="pathcl.dag:ExplicitDAG", trainer="test_registry",
+    curriculum_column="minigrid", suites="test_registry", eval_sizes=(3, 5),
+    eval_size_names=("episodes per task", "generalization levels"), policies={"const": "test_registry:const_policy"},
+    bench=BenchSpec("test_registry:toy_benchmark", "toy throughput", 1, "timed updates",
+                    options=(registry.BenchOption("--speed", "speed", ("slow", "fast"), "how fast"),)),
+    sweep=SweepKnobs(cpu_updates=40, cpu_evals=4, early_stop=(("es1-p3", 1.0, 3, "PATH^3_1"),),
+                     cpu_eval_sizes={"eval_episodes": 2}),
+    report=ReportSpec(task_key="score", task_name="score", task_noun="task", digits=3, normalized_scores=False,
+                      score_name="score", robustness_label="tab:toy_rob", generalization_label="tab:toy_gen"),
+)
+
+
+@pytest.fixture
+def toy():
+    registry.register(TOY)
+    yield TOY
+    registry.unregister("toy")
+
+
+def test_fake_env_sweep_dry_run(toy, tmp_path, capsys):
+    assert main(["sweep", "--preset", "main", "--env", "toy", "--scale", "cpu", "--seeds", "2", "--out",
+                 str(tmp_path / "root"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    for name in ("toy-dr-s0", "toy-robust-plr-s1", "toy-accel-s0", "toy-path-s1"):
+        assert re.search(rf"^{re.escape(name)}\s+40 updates", out, re.M), out
+    assert "8 runs" in out and not (tmp_path / "root").exists()
+    from pathcl.experiments import presets, sweep
+
+    cfg = presets.sweep_preset("early-stop", "cpu", "toy")
+    assert cfg["sweep"]["eval_interval"] == 10 and cfg["sweep"]["eval_episodes"] == 2
+    specs = sweep.expand(sweep.parse_config(cfg))
+    assert {s.name for s in specs} == {f"toy-path-es1-p3-s{i}" for i in range(5)}
+    assert all(s.overrides["eps_p"] == 3 and s.overrides["switch_check_interval"] == 16 for s in specs)
+    bad = {**cfg, "overrides": {"eps_p": -1}}  # validated by the fake trainer before anything runs
+    with pytest.raises(ValueError, match="eps_p"):
+        sweep.run_sweep(sweep.parse_config(bad), tmp_path / "never", dry_run=True, stream=None)
+
+
+def test_fake_env_report_groups_and_labels(toy, tmp_path):
+    from pathcl.experiments import report
+
+    for seed in (0, 1):
+        d = tmp_path / "runs" / f"toy-dr-s{seed}"
+        (d / "eval").mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"config": {"env": "toy", "curriculum": "dr", "seed": seed,
+                                                              "updates": 10}}))
+        (d / "eval" / "update_10.json").write_text(json.dumps(
+            {"update": 10, "robustness": {"score": {"A": 1.0, "B": 0.5 + 0.1 * seed}},
+             "generalization": {"solved_rate": 0.25}}))
+    groups = report.group_runs(report.load_runs([tmp_path / "runs"]))
+    assert [(g.env, g.curriculum, len(g.runs)) for g in groups] == [("toy", "dr", 2)]
+    rob = report.robustness_table(groups)
+    assert rob.label == "tab:toy_rob" and rob.digits == 3 and "score per task" in rob.caption
+    assert rob.rows[:2] == ["A", "B"] and rob.cells[1][0][0] == pytest.approx(0.55)
+    assert report.generalization_table(groups).label == "tab:toy_gen"
+    assert report.score_values("toy", {"robustness": {"score": {"A": 0.5}}}) == {"A": 0.5}  # not normalized
+    md = report.write_report([tmp_path / "runs"], tmp_path / "rep", plots=False, reps=100, paper=True)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert {"tab:toy_rob", "tab:toy_gen"} <= set(summary["tables"]) and "## toy" in md.read_text()
+
+
+def test_fake_env_bench_and_eval(toy, capsys):
+    assert main(["bench", "toy", "--json", "--speed", "fast"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"preset": "paper", "updates": 1, "speed": "fast"}
+    assert main(["eval", "--env", "toy", "--json"]) == 0  # the first policy is the default, sizes from the spec
+    res = json.loads(capsys.readouterr().out)
+    assert res["env"] == "toy" and res["policy"] == "const" and res["robustness"]["episodes"] == 3
+    assert res["generalization"]["levels"] == 5
+    assert main(["eval", "--env", "toy", "--policy", "oracle"]) == 2
+    assert "choose trained, const" in capsys.readouterr().err
+
+
+# --- (d) nothing above the registry names an environment -----------------------------------------------------
+def _above_registry() -> list[Path]:
+    return [SRC / "commands.py", SRC / "cli.py", *sorted((SRC / "experiments").glob("*.py"))]
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                ids.add(id(first.value))
+    return ids
+
+
+@pytest.mark.parametrize("path", _above_registry(), ids=lambda p: p.name)
+def test_no_env_names_above_the_registry(path):
+    tree = ast.parse(path.read_text())
+    docs = _docstrings(tree)
+    names = "|".join(map(re.escape, env_names()))
+    found = [(node.lineno, node.value) for node in ast.walk(tree)
+             if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs
+             and re.search(rf"\b({names})\b", node.value)]
+    assert not found, f"{path.name}: string literals naming an environment: {found}"
+
+
+def _imports() -> dict[str, set[str]]:
+    """pathcl module -> the pathcl modules it imports (top-level and inside functions)."""
+    mods = {}
+    for p in SRC.rglob("*.py"):
+        rel = p.relative_to(SRC.parent).with_suffix("")
+        mods[".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)] = p
+
+    def owner(name: str) -> str | None:
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for name, p in mods.items():
+        pkg = name if p.name == "__init__.py" else name.rpartition(".")[0]
+        deps = set()
+        for node in ast.walk(ast.parse(p.read_text())):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+            deps |= {owner(t) for t in targets if t.startswith("pathcl")}
+        graph[name] = deps - {None, name}
+    return graph
+
+
+def test_imports_point_one_way():
+    graph = _imports()
+    for a, b in (("pathcl.commands", "pathcl.experiments.demo"), ("pathcl.experiments.plots",
+                                                                  "pathcl.experiments.report"),
+                 ("pathcl.experiments.presets", "pathcl.experiments.sweep")):
+        assert not (b in graph[a] and a in graph[b]), f"{a} <-> {b}"
+
+    def reaches(start: str, goal: str) -> bool:
+        seen, todo = set(), [start]
+        while todo:
+            m = todo.pop()
+            if m == goal:
+                return True
+            if m not in seen:
+                seen.add(m)
+                todo += graph.get(m, ())
+        return False
+
+    # no circles at all, but inside one environment's package (a package re-exporting its submodules)
+    for m in graph:
+        for d in graph[m]:
+            if reaches(d, m):
+                assert m.startswith("pathcl.envs.") and d.startswith(".".join(m.split(".")[:3])), f"{m} <-> {d}"
+    # layers: cli -> experiments -> commands / train / evaluate -> envs -> curricula / dag
+    for m, deps in graph.items():
+        if not m.startswith("pathcl.cli"):
+            assert "pathcl.cli" not in deps, m
+        if not m.startswith(("pathcl.cli", "pathcl.experiments")):
+            assert not any(d.startswith("pathcl.experiments") for d in deps), (m, deps)
+        if m.startswith(("pathcl.envs", "pathcl.curricula", "pathcl.dag")):
+            assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
+    assert graph["pathcl.envs.registry"] == set()  # only dotted paths, imported when used
