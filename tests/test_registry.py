@@ -212,7 +212,7 @@ def test_fake_env_sweep_dry_run(toy, tmp_path, capsys):
     specs = sweep.expand(sweep.parse_config(cfg))
     assert {s.name for s in specs} == {f"toy-path-es1-p3-s{i}" for i in range(5)}
     assert all(s.overrides["eps_p"] == 3 and s.overrides["switch_check_interval"] == 16 for s in specs)
-    bad = {**cfg, "overrides": {"eps_p": -1}}  # validated by the fake trainer before anything runs
+    bad = {**cfg, "variant": [{**cfg["variant"][0], "overrides": {"eps_p": -1}}]}  # the fake trainer refuses it
     with pytest.raises(ValueError, match="eps_p"):
         sweep.run_sweep(sweep.parse_config(bad), tmp_path / "never", dry_run=True, stream=None)
 
