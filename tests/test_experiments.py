@@ -521,12 +521,18 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
     _maze_fixture(tmp_path / "root")
     parser = argparse.ArgumentParser()
     reproduce.add_reproduce_arguments(parser)
-    args = parser.parse_args(["--env", "maze", "--scale", "cpu", "--out", str(tmp_path / "root"), "--report-only"])
+    args = parser.parse_args(["--env", "maze", "--scale", "cpu", "--out", str(tmp_path / "root"), "--report-only",
+                              "--results", str(tmp_path / "results")])
     assert reproduce.reproduce_main(args) == 0
     out = capsys.readouterr().out
     assert "| NineRooms | 0.30 ± 0.06 | 1.00 ± 0.00 | 0.87 ± 0.09 | 1.00 ± 0.00 |" in out
     assert "| DR | 0.910 ± 0.006 | 0.950 ± 0.000 |" in out  # generalization, tab:mg_solved_rates
-    assert (tmp_path / "root" / "report" / "report.md").exists()
+    published = tmp_path / "results" / "maze-cpu" / "main"
+    assert (published / "report.md").exists() and (published / "summary.json").exists()
+    prov = json.loads((published / "provenance.json").read_text())
+    # the preset's runs that exist are reported; the ones never trained are listed, not invented
+    assert "maze-dr-s0" in prov["runs"] and "maze-robust-plr-s0" in prov["missing_runs"]
+    assert prov["command"].startswith("pathcl reproduce --env maze --scale cpu --preset main")
 
 
 def test_walker_presets_use_the_walker_budget_and_validate():

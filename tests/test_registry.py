@@ -333,7 +333,7 @@ def test_imports_point_one_way():
                 assert m.startswith("pathcl.envs.") and d.startswith(".".join(m.split(".")[:3])), f"{m} <-> {d}"
     # layers: cli -> experiments -> commands / train / evaluate -> envs -> curricula / dag
     for m, deps in graph.items():
-        if not m.startswith("pathcl.cli"):
+        if not m.startswith(("pathcl.cli", "pathcl.__main__")):  # python -m pathcl runs the CLI
             assert "pathcl.cli" not in deps, m
         if not m.startswith(("pathcl.cli", "pathcl.experiments")):
             assert not any(d.startswith("pathcl.experiments") for d in deps), (m, deps)
