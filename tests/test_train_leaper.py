@@ -8,13 +8,7 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from pathcl.agents.impala import (
-    ImpalaActorCritic,
-    ImpalaPPOConfig,
-    init_reward_norm,
-    max_pool_3x3_s2,
-    normalize_rewards,
-)
+from pathcl.agents.impala import ImpalaActorCritic, ImpalaPPOConfig, init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
 from pathcl.train.leaper import PRESETS, TIMING_KEYS, TrainConfig, load_run, train
 from pathcl.train.rundir import read_metrics
@@ -77,15 +71,6 @@ def test_network_shapes_and_heads():
     small = ImpalaActorCritic(channels=(8,), hidden=32, blocks=1, downsample=2)
     p = jax.eval_shape(small.init, jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
-
-
-def test_strided_max_pool_equals_flax_max_pool_same():
-    import flax.linen as nn
-
-    for shape in [(2, 9, 9, 3), (1, 16, 16, 2), (1, 5, 7, 2)]:  # odd, even and mixed sides
-        x = jax.random.normal(jax.random.key(1), shape)
-        expected = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
-        assert np.array_equal(np.asarray(max_pool_3x3_s2(x)), np.asarray(expected))
 
 
 def test_reward_normalization_matches_the_walkers_host_normalizer():

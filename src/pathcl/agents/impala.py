@@ -46,7 +46,6 @@ from pathcl.agents.ppo import PPOConfigBase, TrainState, clipped_objective, crea
 
 __all__ = [
     "ImpalaActorCritic",
-    "max_pool_3x3_s2",
     "ImpalaPPOConfig",
     "ImpalaBatch",
     "RewardNormState",
@@ -59,26 +58,6 @@ __all__ = [
 
 
 # --- the network -------------------------------------------------------------------------------------------
-def max_pool_3x3_s2(x: jax.Array) -> jax.Array:
-    """``nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")`` on ``(N, H, W, C)``, as a maximum of 9 strided slices.
-
-    The same values as the windowed reduction (SAME: output ``ceil(H / 2)``, padding ``total // 2`` before, the
-    rest after, with -inf), but its gradient is elementwise selects that XLA fuses: on CPU the gradient of
-    ``reduce_window`` max (``select_and_scatter``) made a small student's PPO update ~10x slower.
-    """
-    n, h, w, c = x.shape
-    out_h, out_w = -(-h // 2), -(-w // 2)
-    pad_h, pad_w = max(2 * (out_h - 1) + 3 - h, 0), max(2 * (out_w - 1) + 3 - w, 0)
-    xp = jnp.pad(x, ((0, 0), (pad_h // 2, pad_h - pad_h // 2), (pad_w // 2, pad_w - pad_w // 2), (0, 0)),
-                 constant_values=-jnp.inf)
-    out = None
-    for dy in range(3):
-        for dx in range(3):
-            part = xp[:, dy : dy + 2 * (out_h - 1) + 1 : 2, dx : dx + 2 * (out_w - 1) + 1 : 2, :]
-            out = part if out is None else jnp.maximum(out, part)
-    return out
-
-
 class _ResidualBlock(nn.Module):
     """``x + conv(relu(conv(relu(x))))`` with 3x3 SAME convolutions of ``x``'s width (LR ``BasicBlock``)."""
 
@@ -128,7 +107,7 @@ class ImpalaActorCritic(nn.Module):
         for s, width in enumerate(self.channels):
             x = nn.Conv(width, (3, 3), padding="SAME", kernel_init=xavier_uniform(), bias_init=constant(0.0),
                         name=f"stage{s}_conv")(x)
-            x = max_pool_3x3_s2(x)
+            x = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
             for b in range(self.blocks):
                 x = _ResidualBlock(width, name=f"stage{s}_block{b}")(x)
         x = nn.relu(x).reshape(x.shape[0], -1)

@@ -231,16 +231,20 @@ class TrainConfig(RunConfig):
 #: resolution, but mostly loses the cars' 0.2-cell lighter noses (their heading; with no frame stack the student
 #: must infer lane directions from positions); a small net may also reach a lower solved rate than the paper's.
 #:
-#: Measured on this 2-core machine, niced (nice 19) while another session's ``pathcl sweep --preset main --scale
-#: cpu --workers 2`` held both cores un-niced (load average 9-20; a niced process got ~2% of a core), so as process
-#: CPU seconds (all threads), extrapolated from a 32 workers x 8 steps slice: rollout 0.32 CPU-s per 8,192 steps
-#: (the environment with rendering plus the policy, 39 us per step), PPO update 2.5 CPU-s (24 gradient steps;
-#: 103 us per sample and step, measured on 256-sample minibatches, so the paper's 1,024 should cost less per
-#: sample), in all ~2.85 CPU-s per update: with two runs at once on 2 cores ~2.85 s per update, 4-5x the issue's
-#: target of 0.6-0.7 s; the cpu-scale ``main`` sweep (20 runs x 1000 updates) would take ~8 h on 2 cores, not 2.
-#: Small convolutions run far below the CPU's peak in XLA (~3.5 GFLOP/s here), so the next steps down are no longer
-#: a CNN (an MLP on the 9x9x3 picture) or fewer epochs or workers (a change of the dynamics): left to the registry
-#: owner. ``pathcl.train.leaper.benchmark("cpu")`` measures it again on a quiet machine.
+#: Measured on this 2-core machine, niced (nice 19) while an un-niced ``pathcl sweep --preset main --scale cpu
+#: --workers 2`` (not ours) held both cores (load average 9-23; a niced process got ~2% of a core), so as process CPU
+#: seconds (all threads), extrapolated from a 32 workers x 8 steps slice (rollout x 32; one gradient step on 256
+#: samples, x 96 for 3 epochs x 8,192): this preset ~2.5-2.85 CPU-s per update (two measurements): rollout
+#: 0.26-0.32 (the environment with rendering plus the policy, 32-39 us per step), PPO update 2.2-2.5 (~90-100 us per
+#: sample and gradient step). With two runs at once on 2 cores that is ~2.5 s per update, ~4x the issue's target of
+#: 0.6-0.7 s: the cpu-scale ``main`` sweep (20 runs x 1000 updates) would take ~7 h on 2 cores, not 2. Larger
+#: students cost far more, all of it in the gradient (XLA's CPU convolution gradients at these small channel counts
+#: run at well under 1 GFLOP/s): 16 px, IMPALA stages (8, 16), 1 block, 64 hidden: 18-21 CPU-s per update (rollout
+#: 0.46-0.56); 32 px, (8, 16, 16), 1 block, 128 hidden: ~210 (rollout 1.8). The paper's student could not be
+#: measured in the time left (its rollout alone, forward only, should be ~30x the 32 px one's network part). The
+#: next steps down are a faster convolution gradient (e.g. convolutions as patch extraction + matrix products), an
+#: MLP on the 9x9x3 picture, or fewer epochs or workers (a change of the dynamics): left open.
+#: ``pathcl.train.leaper.benchmark("cpu")`` measures it again (wall and CPU seconds) on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
