@@ -239,11 +239,11 @@ class TrainConfig(RunConfig):
 #: sample and gradient step). With two runs at once on 2 cores that is ~2.5 s per update, ~4x the issue's target of
 #: 0.6-0.7 s: the cpu-scale ``main`` sweep (20 runs x 1000 updates) would take ~7 h on 2 cores, not 2. Larger
 #: students cost far more, all of it in the gradient (XLA's CPU convolution gradients at these small channel counts
-#: run at well under 1 GFLOP/s): 16 px, IMPALA stages (8, 16), 1 block, 64 hidden: 18-21 CPU-s per update (rollout
+#: run at ~1-2.5 GFLOP/s): 16 px, IMPALA stages (8, 16), 1 block, 64 hidden: 18-21 CPU-s per update (rollout
 #: 0.46-0.56); 32 px, (8, 16, 16), 1 block, 128 hidden: ~210 (rollout 1.8). The paper's student could not be
-#: measured in the time left (its rollout alone, forward only, should be ~30x the 32 px one's network part). The
-#: next steps down are a faster convolution gradient (e.g. convolutions as patch extraction + matrix products), an
-#: MLP on the 9x9x3 picture, or fewer epochs or workers (a change of the dynamics): left open.
+#: measured in the time left. The next steps down are a faster convolution gradient (e.g. convolutions as patch
+#: extraction + matrix products), an MLP on the 9x9x3 picture, or fewer epochs or workers (a change of the
+#: dynamics): left open.
 #: ``pathcl.train.leaper.benchmark("cpu")`` measures it again (wall and CPU seconds) on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
