@@ -108,10 +108,11 @@ def test_fresh_run_writes_the_run_directory(tmp_path):
 
 
 def test_resume_equals_uninterrupted_run(tmp_path):
-    # 5 updates in one go == 3 (stopping inside a log interval) + resume to 5; ACCEL mixes in exploratory batches
-    full = train(tiny("accel", updates=5), tmp_path / "full", evaluate_fn=fake_eval, progress=False)
-    train(tiny("accel", updates=3), tmp_path / "split", evaluate_fn=fake_eval, progress=False)
-    resumed = train(tiny("accel", updates=5), tmp_path / "split", resume=True, evaluate_fn=fake_eval, progress=False)
+    # 5 updates in one go == 3 (stopping inside a log interval) + resume to 5; Robust PLR mixes in exploratory batches
+    full = train(tiny("robust-plr", updates=5), tmp_path / "full", evaluate_fn=fake_eval, progress=False)
+    train(tiny("robust-plr", updates=3), tmp_path / "split", evaluate_fn=fake_eval, progress=False)
+    resumed = train(tiny("robust-plr", updates=5), tmp_path / "split", resume=True, evaluate_fn=fake_eval,
+                    progress=False)
     assert _params_bytes(resumed) == _params_bytes(full)
     assert _strip(resumed.metrics) == _strip(full.metrics) and resumed.counters == full.counters
     a = load_checkpoint(tmp_path / "full" / "ckpt", train_state_template=full.train_state)
