@@ -42,9 +42,10 @@ up         success rate    0.337 +- 0.011   0.325 +- 0.010    0.8
 =========  ==============  ===============  ===============  =====
 
 The always-up median of 12 steps on both sides is the 6-step hop (12 = 6F for the lane-less levels,
-F = 2). Raw steps/s (32 envs) were measured while two other un-niced processes held both cores (load
-average ~20, every process here at nice 19): JAX 1628, C++ 2714 (0.60x); those figures say little about
-an idle machine (the JAX figure was ~15,000 steps/s with 32 envs early in the same session, lightly loaded).
+F = 2). Raw steps/s, 32 envs, observations included, measured at load average ~3-6 (other jobs running,
+everything here at nice 19): JAX 12,994, C++ Procgen (2 threads) 26,600: the JAX Leaper is 0.49x, short of
+the 2x target; drawing the 64x64 picture per env is most of its step. Under load ~20 the same run gave
+1,628 vs 2,714 (0.60x).
 """
 
 from __future__ import annotations
