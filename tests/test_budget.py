@@ -60,6 +60,7 @@ def test_leaper_column_is_the_appendix_and_needs_no_scaling_at_its_budget():
     assert (hp["buffer_size"], hp["eps_es"], hp["eps_p"]) == (30, 10.0, 20)
     assert (hp["switch_after"], hp["switch_check_interval"]) == (0, 500)  # "a phase shift after 500 PPO updates"
     assert preset("leaper", "robust-plr")["buffer_size"] == 30
+    assert preset("leaper", "accel")["generator"] == "uniform"  # the easy bucket alone cannot fill the buffer
 
 
 def test_buffer_smaller_than_the_batch_replays():

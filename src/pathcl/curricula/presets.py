@@ -63,7 +63,9 @@ PRESETS["leaper"] = {
     "dr": {},
     "plr": dict(_LEAPER_PLR),
     "robust-plr": dict(_LEAPER_PLR),
-    "accel": {**_LEAPER_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "easy"},
+    # generator "uniform": Leaper's easy levels (bucket [0,0,0,0]) are a handful of the 300, so an easy-level generator
+    # could never fill the 30-level buffer to its replay threshold, and without replays ACCEL never edits (deadlock)
+    "accel": {**_LEAPER_PLR, "replay_rate": 0.8, "num_edits": 5, "edit_base": "easy", "generator": "uniform"},
     "path": dict(_LEAPER_PATH),
     "path-random": dict(_LEAPER_PATH),
     "path-active": dict(_LEAPER_PATH),
