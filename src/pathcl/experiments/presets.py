@@ -23,9 +23,13 @@ Scales (maze; the walker uses the same structure):
 - ``paper``: 20k PPO updates, 5 seeds, evaluation every 1k updates (the paper's budgets), trainer preset
   ``paper``.
 - ``cpu``: trainer preset ``cpu`` (16 workers x 256 steps, LSTM 64, Adam 3e-4), 5 seeds, 1600 PPO updates, 5
-  evaluations per run; ``main`` on the maze finishes on a 2-core machine in about two hours:
+  evaluations per run; ``main`` on the maze finishes on a 2-core machine in about an hour and ten minutes:
+  measured 2026-12-15, 19 runs in 69 min with the local backend pinning each of its two workers to one core
+  (``results/maze-cpu/main``; ~0.2 s per PPO update per run, 6-8 min per run including compilation and the 5
+  evaluations), while helper jobs also used the machine. The curricula's buffers, T_switch, switch checks and
+  top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no preset overrides them.
 
-  Measured on the project's 2-core machine (2 runs at once, as the local backend runs them): a run spends
+  Earlier measurement, before the workers were pinned (2 runs at once sharing both cores): a run spends
   ~45 s starting and compiling, then ~0.32 s per PPO update (PATH 1000 updates in 337 s, PLR alike; DR and
   ACCEL 300 updates in 140-154 s including the start; one process alone does ~0.1 s per update, but two
   share the two cores), and ~5 s per evaluation (both suites). ``main`` is 4 curricula x 5 seeds = 20 runs,
