@@ -38,11 +38,11 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from flax.linen.initializers import constant, orthogonal, xavier_uniform
 
 from pathcl.agents.networks import categorical_entropy, categorical_log_prob
 from pathcl.agents.ppo import PPOConfigBase, TrainState, clipped_objective, create_train_state
+from pathcl.agents.ppo_mlp import flat_minibatch_epochs
 
 __all__ = [
     "ImpalaActorCritic",
@@ -287,22 +287,4 @@ def update_impala(train_state: TrainState, batch: ImpalaBatch, rng: jax.Array):
     if ppo.normalize_advantages:  # once over the batch (LR algo/ppo.py L45-47)
         adv = flat.advantages
         flat = flat._replace(advantages=(adv - adv.mean()) / (adv.std() + 1e-5))
-    num = flat.actions.shape[0]
-    per_mb = num // ppo.minibatches
-    grad_fn = jax.value_and_grad(categorical_ppo_loss, has_aux=True)
-
-    def minibatch_step(state: TrainState, idx):
-        mb = jax.tree.map(lambda x: jnp.take(x, idx, axis=0), flat)
-        (loss, aux), grads = grad_fn(state.params, state.apply_fn, mb, ppo)
-        aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
-        return state.apply_gradients(grads=grads), aux
-
-    def epoch(state: TrainState, key):
-        order = jax.random.permutation(key, num).reshape(ppo.minibatches, per_mb)
-        state, aux = jax.lax.scan(minibatch_step, state, order)
-        return state, jax.tree.map(jnp.mean, aux)
-
-    # A scan over epochs as in update_mlp: one compiled epoch keeps compile time flat in ``epochs``; the CNN's
-    # parameters are small (~0.6M), so the loop-carried copies cost little next to the convolutions.
-    train_state, aux = jax.lax.scan(epoch, train_state, jax.random.split(rng, ppo.epochs))
-    return train_state, jax.tree.map(jnp.mean, aux)
+    return flat_minibatch_epochs(train_state, flat, categorical_ppo_loss, rng)

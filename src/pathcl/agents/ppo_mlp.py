@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -136,11 +136,21 @@ def update_mlp(train_state: TrainState, batch: MLPBatch, rng: jax.Array):
         ``(train_state, losses)``: ``losses`` is a dict of scalars averaged over all gradient steps
         (``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``, ``grad_norm``).
     """
-    ppo = train_state.ppo
     flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), batch)
-    num = flat.actions.shape[0]
+    return flat_minibatch_epochs(train_state, flat, gaussian_ppo_loss, rng)
+
+
+def flat_minibatch_epochs(train_state: TrainState, flat: Any, loss_fn: Any, rng: jax.Array):
+    """``ppo.epochs`` passes of ``ppo.minibatches`` shuffled minibatches over the flattened samples ``flat``
+    (a pytree with a leading sample axis); ``loss_fn(params, apply_fn, minibatch, ppo) -> (loss, aux)``.
+
+    Shared by the walker's Gaussian and Leaper's categorical feed-forward PPO. Returns ``(train_state, losses)``,
+    the aux scalars plus ``loss`` and ``grad_norm`` averaged over all gradient steps.
+    """
+    ppo = train_state.ppo
+    num = jax.tree.leaves(flat)[0].shape[0]
     per_mb = num // ppo.minibatches
-    grad_fn = jax.value_and_grad(gaussian_ppo_loss, has_aux=True)
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
     def minibatch_step(state: TrainState, idx):
         mb = jax.tree.map(lambda x: jnp.take(x, idx, axis=0), flat)
@@ -153,7 +163,7 @@ def update_mlp(train_state: TrainState, batch: MLPBatch, rng: jax.Array):
         state, aux = jax.lax.scan(minibatch_step, state, order)
         return state, jax.tree.map(jnp.mean, aux)
 
-    # A scan over epochs too (unlike the maze update): the MLP is small, so loop-carried copies are cheap, and
-    # one compiled epoch keeps compile time flat in ``epochs``.
+    # A scan over epochs too (unlike the maze update): the feed-forward nets are small, so loop-carried copies are
+    # cheap, and one compiled epoch keeps compile time flat in ``epochs``.
     train_state, aux = jax.lax.scan(epoch, train_state, jax.random.split(rng, ppo.epochs))
     return train_state, jax.tree.map(jnp.mean, aux)
