@@ -144,15 +144,44 @@ def test_restart_unstarted_checks_the_configuration_and_never_touches_a_checkpoi
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 def test_deferred_interrupt_takes_sigint_and_sigterm_and_restores_the_handlers():
-    from pathcl.train.maze import _DeferredInterrupt
+    from pathcl.train.interrupts import DeferredInterrupt
 
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for signum in (signal.SIGINT, signal.SIGTERM):
         with pytest.raises(KeyboardInterrupt) as err:
-            with _DeferredInterrupt() as interrupt:
+            with DeferredInterrupt() as interrupt:
                 os.kill(os.getpid(), signum)
                 time.sleep(0.05)  # the handler runs here and only sets the flag
                 assert interrupt.requested and interrupt.signum == signum
                 raise KeyboardInterrupt  # what the trainer does at the batch boundary
         assert err.value.signum == signum
         assert {s: signal.getsignal(s) for s in before} == before
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_a_signal_swallowed_by_a_gc_callback_still_ends_the_command(capsys):
+    """CI saw SIGTERM land in JAX's GC callback during start-up: Python printed "Exception ignored" and the
+    run went on to the end with exit 0. The record of the signal must survive and end the command."""
+    import gc
+
+    from pathcl.train.interrupts import DeferredInterrupt, SigtermAsInterrupt, pending, raise_pending
+
+    def callback(phase, info):
+        if phase == "start":
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler runs inside the callback, whose exception Python cannot raise
+
+    with pytest.raises(KeyboardInterrupt) as err:
+        with SigtermAsInterrupt():
+            gc.callbacks.append(callback)
+            try:
+                gc.collect()
+            finally:
+                gc.callbacks.remove(callback)
+            assert pending() == signal.SIGTERM  # swallowed, but recorded
+            with DeferredInterrupt() as interrupt:  # a trainer entered after it sees it as requested
+                assert interrupt.requested and interrupt.signum == signal.SIGTERM
+            raise_pending()
+    assert err.value.signum == signal.SIGTERM
+    assert pending() is None  # the record ends with the command
+    assert "Exception ignored" not in capsys.readouterr().err

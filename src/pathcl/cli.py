@@ -9,8 +9,9 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
 from collections.abc import Sequence
+
+from pathcl.train import interrupts
 
 EXIT_USAGE = 2
 
@@ -178,40 +179,14 @@ def _run(args: argparse.Namespace) -> int:
     return {"train": commands.train, "eval": commands.evaluate}[args.command](args)
 
 
-class _SigtermAsInterrupt:
-    """SIGTERM raises ``KeyboardInterrupt`` (with ``signum``) for the duration of a command, as SIGINT does.
-
-    SLURM, Ray and ``timeout`` stop jobs with SIGTERM; its default action kills the process on the spot,
-    leaving whatever was half written. The trainers defer both signals to a batch boundary and checkpoint
-    there (:class:`pathcl.train.maze._DeferredInterrupt`); this covers the rest of the command (start-up,
-    JIT compilation, evaluation), so every path out is the Ctrl-C one. Main thread only.
-    """
-
-    def __enter__(self):
-        self._old = None
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.getsignal(signal.SIGTERM)
-            signal.signal(signal.SIGTERM, self._raise)
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        err = KeyboardInterrupt()
-        err.signum = signum
-        raise err
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGTERM, self._old)
-        return False
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _SigtermAsInterrupt():
-            return _run(args)
+        with interrupts.SigtermAsInterrupt():
+            code = _run(args)
+            interrupts.raise_pending()  # a signal whose exception was swallowed (see pathcl.train.interrupts)
+        return code
     except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as err:
         msg = str(err) if not isinstance(err, OSError) or not err.filename else f"{err.strerror}: {err.filename}"
         print(f"pathcl: error: {msg}", file=sys.stderr)

@@ -69,12 +69,12 @@ from pathcl.agents.networks import categorical_log_prob, categorical_sample
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.config import RunConfig
+from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.maze import (
     TIMING_KEYS,
     TrainResult,
     _ComplexityCache,
     _Counters,
-    _DeferredInterrupt,
     _evaluate,
     _Interval,
     _log_row,
@@ -443,13 +443,14 @@ def train(
     from tensorboardX import SummaryWriter
     from tqdm.auto import tqdm
 
+    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
     bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd", dynamic_ncols=True)
     interval = _Interval.from_state(interval_state) if resume else _Interval()
     run_start = time.perf_counter()
     consistent = True
     try:
-        with _DeferredInterrupt() as interrupt:
+        with DeferredInterrupt() as interrupt:
             while counters.update < config.updates:
                 # 1. the curriculum proposes B levels
                 consistent = False  # from here until curriculum.update the state is mid-batch

@@ -47,8 +47,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -68,6 +66,7 @@ from pathcl.agents.ppo import PPOConfig, RolloutBatch, SlotStats, TrainState, cr
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.config import RunConfig, json_safe
+from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.rundir import RunDir
 
 __all__ = [
@@ -390,47 +389,6 @@ def _mean(parts: list[np.ndarray]) -> float | None:
     return float(x.mean()) if x.size else None
 
 
-class _DeferredInterrupt:
-    """Turn Ctrl-C (SIGINT) and SIGTERM into a flag checked between batches (main thread only; elsewhere a
-    no-op).
-
-    SLURM, Ray, ``timeout`` and ``kill`` stop a job with SIGTERM, so it gets what Ctrl-C gets: the trainer
-    finishes the batch, writes a checkpoint and raises ``KeyboardInterrupt``. A second signal of either kind
-    interrupts at once. The ``KeyboardInterrupt`` leaving the block carries the first signal's number as
-    ``signum`` (the CLI exits with ``128 + signum``: 130 for SIGINT, 143 for SIGTERM, as a shell reports).
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.requested = False
-        self.signum: int | None = None
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-
-            def handler(signum, frame):
-                if self.requested:  # a second signal interrupts at once
-                    raise KeyboardInterrupt
-                self.requested = True
-                self.signum = signum
-
-            for signum in self.SIGNALS:
-                self._old[signum] = signal.getsignal(signum)
-                signal.signal(signum, handler)
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        for signum, old in self._old.items():
-            # getsignal gives None for a handler installed from C; SIG_DFL is the nearest we can restore
-            signal.signal(signum, signal.SIG_DFL if old is None else old)
-        self._old = {}
-        if isinstance(exc, KeyboardInterrupt) and self.signum is not None and not hasattr(exc, "signum"):
-            exc.signum = self.signum
-        return False
-
-
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -513,6 +471,7 @@ def train(
     from tensorboardX import SummaryWriter
     from tqdm.auto import tqdm
 
+    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
     bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd",
                dynamic_ncols=True)
@@ -520,7 +479,7 @@ def train(
     run_start = time.perf_counter()
     consistent = True
     try:
-        with _DeferredInterrupt() as interrupt:
+        with DeferredInterrupt() as interrupt:
             while counters.update < config.updates:
                 # 1. the curriculum proposes B levels
                 consistent = False  # from here until curriculum.update the state is mid-batch
