@@ -71,6 +71,12 @@ def test_network_shapes_and_heads():
     small = ImpalaActorCritic(channels=(8,), hidden=32, blocks=1, downsample=2)
     p = jax.eval_shape(small.init, jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
+    # the cpu preset's student: no convolution, the 18x18 picture flattened into the Dense layer
+    mlp = ImpalaActorCritic(channels=(), hidden=256, blocks=1, downsample=1)
+    p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 18, 18, 3), jnp.uint8))
+    assert set(p["params"]) == {"fc", "actor", "critic"} and p["params"]["fc"]["kernel"].shape == (18 * 18 * 3, 256)
+    cpu = TrainConfig.from_preset("cpu", curriculum="dr")
+    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()  # the PLR paper's PPO, unchanged
 
 
 def test_reward_normalization_matches_the_walkers_host_normalizer():
@@ -128,7 +134,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     [
         ({"ppo": {"minibatches": 3}}, "minibatches"),
         ({"ppo": {"reward_norm_gamma": 1.5}}, "reward_norm_gamma"),
-        ({"network": {"channels": ()}}, "channels"),
+        ({"network": {"channels": (8, 0)}}, "channels"),
         ({"network": {"hidden": 0}}, "hidden"),
         ({"network": {"downsample": 4}}, "downsample"),  # 4 does not divide the cpu preset's 18 pixels
         ({"leaper": {"obs_size": 0}}, "obs_size"),

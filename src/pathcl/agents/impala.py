@@ -79,7 +79,8 @@ class ImpalaActorCritic(nn.Module):
         num_actions: 15 (Procgen's action space, ``pathcl.envs.leaper.NUM_ACTIONS``).
         channels: convolution widths, one stage each, ``(16, 32, 32)`` (spec section 8). Every stage halves
             the resolution (max-pool stride 2), so a 64-pixel input flattens to ``(64 / 2^stages)^2 x
-            channels[-1]`` = 2048 features.
+            channels[-1]`` = 2048 features. ``()``: no convolution at all, the (pooled) picture flattened straight
+            into the Dense layer (a one-hidden-layer MLP on pixels, the cpu preset's student).
         hidden: width of the fully connected layer before the heads, 256.
         blocks: residual blocks per stage, 2.
         downsample: average-pool the input by this factor before the first convolution, 1 (none). A

@@ -111,7 +111,8 @@ class LeaperNetworkConfig:
     """Sizes of :class:`~pathcl.agents.impala.ImpalaActorCritic` (spec section 8, LR ``model.py`` "large").
 
     Attributes:
-        channels: convolution widths, one stage each, ``(16, 32, 32)``.
+        channels: convolution widths, one stage each, ``(16, 32, 32)``; ``()`` for no convolution (an MLP on the
+            pooled picture).
         hidden: units of the fully connected layer, 256.
         blocks: residual blocks per stage, 2.
         downsample: average-pool factor applied to the observation before the first convolution, 1 (none).
@@ -124,8 +125,8 @@ class LeaperNetworkConfig:
 
     def __post_init__(self):
         channels = tuple(self.channels) if isinstance(self.channels, list | tuple) else self.channels
-        if not isinstance(channels, tuple) or not channels:
-            raise ValueError(f"LeaperNetworkConfig.channels must be a non-empty list of integers, got "
+        if not isinstance(channels, tuple):
+            raise ValueError(f"LeaperNetworkConfig.channels must be a list of integers, got "
                              f"{self.channels!r}")
         for c in channels:
             _positive_int("LeaperNetworkConfig", "channels", c)
@@ -224,33 +225,39 @@ class TrainConfig(RunConfig):
 #:
 #: ``cpu``: the same run - the same levels, dynamics, time limit, 32 workers x 256 steps, every PPO setting and the
 #: paper's 1000 updates, hence the paper's curriculum values unscaled - with a smaller student: observations
-#: rendered at 18x18 (2 pixels per cell of the 9x9 world) and average-pooled by 2 to 9x9 (one pixel per cell, its
-#: shade the 2x2 samples of the cell, so a frog or car half-way between cells shows in both), one IMPALA stage of
-#: 8 channels with 1 residual block, 64 hidden units: ~60k multiply-adds per observation, 500x fewer than the
-#: paper's. The trade: the coarse picture keeps which cells hold the frog, cars, logs and water, at half-cell
-#: resolution, but mostly loses the cars' 0.2-cell lighter noses (their heading; with no frame stack the student
-#: must infer lane directions from positions); a small net may also reach a lower solved rate than the paper's.
+#: rendered at 18x18 (2 pixels per cell of the 9x9 world; same world, coarser picture) and no convolution at all:
+#: the 972 pixels go straight into the 256-unit Dense layer (``channels=()``, a one-hidden-layer MLP; 0.25M
+#: multiply-adds per observation, 120x fewer than the paper's 30.6M). The trade: no translation equivariance (the
+#: camera is fixed, so a cell is always the same pixels), and at 2 pixels per cell a car's 0.2-cell lighter nose
+#: (its heading) shows only as a shade at the car's leading edge; a small student may reach a lower solved rate
+#: than the paper's.
 #:
-#: Measured on this 2-core machine, niced (nice 19) while an un-niced ``pathcl sweep --preset main --scale cpu
-#: --workers 2`` (not ours) held both cores (load average 9-23; a niced process got ~2% of a core), so as process CPU
-#: seconds (all threads), extrapolated from a 32 workers x 8 steps slice (rollout x 32; one gradient step on 256
-#: samples, x 96 for 3 epochs x 8,192): this preset ~2.5-2.85 CPU-s per update (two measurements): rollout
-#: 0.26-0.32 (the environment with rendering plus the policy, 32-39 us per step), PPO update 2.2-2.5 (~90-100 us per
-#: sample and gradient step). With two runs at once on 2 cores that is ~2.5 s per update, ~4x the issue's target of
-#: 0.6-0.7 s: the cpu-scale ``main`` sweep (20 runs x 1000 updates) would take ~7 h on 2 cores, not 2. Larger
-#: students cost far more, all of it in the gradient (XLA's CPU convolution gradients at these small channel counts
-#: run at ~1-2.5 GFLOP/s): 16 px, IMPALA stages (8, 16), 1 block, 64 hidden: 18-21 CPU-s per update (rollout
-#: 0.46-0.56); 32 px, (8, 16, 16), 1 block, 128 hidden: ~210 (rollout 1.8). The paper's student could not be
-#: measured in the time left. The next steps down are a faster convolution gradient (e.g. convolutions as patch
-#: extraction + matrix products), an MLP on the 9x9x3 picture, or fewer epochs or workers (a change of the
-#: dynamics): left open.
-#: ``pathcl.train.leaper.benchmark("cpu")`` measures it again (wall and CPU seconds) on a quiet machine.
+#: Why this one (2-core x86_64 machine, 2026-12-16, process CPU seconds per update, all threads, measured with
+#: ``benchmark("cpu")`` while other jobs loaded the machine): XLA's CPU convolution gradients at these small
+#: channel counts are slow (1-4 GFLOP/s; convolutions as shifted slices + matrix products were slower still),
+#: so every convolutional student cost too much: one IMPALA stage of 8 channels, 1 block, 64 hidden on 9x9
+#: (18 px pooled by 2): 2.7-2.8 CPU-s per update (rollout 0.24-0.27 s wall, update 1.8-2.1 s); 16 px, stages (8,
+#: 16): 18-21; 32 px, (8, 16, 16): ~210. This MLP: 0.59 CPU-s per update (0.42 s wall on 2 threads; rollout 0.13,
+#: update 0.30); pooled to 9x9 first: 0.50. Pinned to one core per run, two runs at a time, 1000 updates take
+#: ~7.5 min, so the cpu ``main`` sweep (20 runs) is ~1.5 h of training plus its evaluations.
+#:
+#: Whether it learns (DR and PATH, seeds 0 and 1, 300-400 updates, no evaluation; ``solved_rate`` = training
+#: slots that reached the goal): on the 3 source-bucket levels alone (uniform random play solves 2-5% of
+#: episodes there, 0.4% on all 300 training levels) the 9x9-pooled MLP reached 0.9 within 100 updates on one
+#: seed and never left 0 on another; at 18x18 unpooled, DR seed 0 began solving at update ~280 (0.18 at 320), DR
+#: seed 1 reached 0.21 at update 120 and fell back to 0 by 200, PATH seed 1 solved 0.77 of its source levels by
+#: update 40 and 0.74 of its frontier levels at 320, PATH seed 0 stayed at 0. The failure mode is the same every
+#: time: the student learns to stay on the safe rows (completed episodes per slot fall from ~1.5 to ~0.01 per
+#: 256-step rollout) before it has seen enough successes; dying is the only thing that ends an episode early,
+#: and once the critic's values are positive a death has a negative advantage. Expect seed-to-seed variance at
+#: least as large as the paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
+#: ``pathcl.train.leaper.benchmark("cpu")`` measures the cost again (wall and CPU seconds) on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
         preset="cpu",
         checkpoint_interval=25,
-        network=LeaperNetworkConfig(channels=(8,), hidden=64, blocks=1, downsample=2),
+        network=LeaperNetworkConfig(channels=(), hidden=256, blocks=1, downsample=1),
         leaper=LeaperEnvConfig(obs_size=18),
     ),
 }
