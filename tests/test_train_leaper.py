@@ -76,7 +76,7 @@ def test_network_shapes_and_heads():
     p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 18, 18, 3), jnp.uint8))
     assert set(p["params"]) == {"fc", "actor", "critic"} and p["params"]["fc"]["kernel"].shape == (18 * 18 * 3, 256)
     cpu = TrainConfig.from_preset("cpu", curriculum="dr")
-    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()  # the PLR paper's PPO, unchanged
+    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()
 
 
 def test_reward_normalization_matches_the_walkers_host_normalizer():
