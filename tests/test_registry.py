@@ -31,7 +31,7 @@ def _resolve_or_skip(path: str):
 
 # --- (a) every registered env provides every field --------------------------------------------------------------
 def test_registered_envs():
-    assert env_names()[:2] == ("maze", "bipedal")
+    assert env_names()[:3] == ("maze", "bipedal", "leaper")
     assert registry.DEFAULT_ENV in env_names()
 
 
@@ -57,7 +57,11 @@ def test_every_field_is_given_and_well_formed(name):
 
     assert rep.robustness_label and rep.generalization_label
     assert set(rep.paper_tables) <= set(PAPER), set(rep.paper_tables) - set(PAPER)
-    assert rep.robustness_label in rep.paper_tables and rep.generalization_label in rep.paper_tables
+    # the robustness label is the paper's table where the paper has per-task results (maze, walker), else ours
+    assert rep.generalization_label in rep.paper_tables
+    assert (rep.robustness_label in rep.paper_tables) == (rep.robustness_label in PAPER)
+    assert rep.task_suite in ("robustness", "generalization") and rep.task_title
+    assert rep.generalization_sets and rep.generalization_metrics
 
 
 @pytest.mark.parametrize("name", env_names())
@@ -100,7 +104,7 @@ def test_unknown_env_on_the_command_line_exits_2_with_one_line(tmp_path):
                           "--updates", "2", "--out", str(tmp_path / "r")], capture_output=True, text=True)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == ["pathcl: error: unknown environment 'nosuchenv'; choose one of maze, "
-                                               "bipedal"]
+                                               "bipedal, leaper"]
     assert not (tmp_path / "r").exists()
 
 

@@ -32,8 +32,13 @@ entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` 
 - ``sweep``: a :class:`SweepKnobs`, what :mod:`pathcl.experiments.presets` needs of the environment.
 - ``report``: a :class:`ReportSpec`, the environment's tables and figures in :mod:`pathcl.experiments.report`.
 
-Leaper (``pathcl.envs.leaper``) is not registered yet; it becomes one more entry once its trainer and suites
-exist.
+The two parts of ``run_suites`` are named after the paper's maze and walker suites; an environment fills them with
+what it has and says so in its suites module. Leaper (``pathcl.evaluate.leaper``) has no hand-made robustness suite:
+its ``"generalization"`` is the paper's headline, the solved rate on the 100 held-out test levels (10 sampled
+episodes per level, also argmax: 1 episode per level, and by bucket tier), and its ``"robustness"`` the same
+measurements on the 300 training levels. Its report reads the per-task values (the test levels' solved rate by
+tier on each of the four bucket axes) from ``generalization`` (``ReportSpec.task_suite``) and shows both level
+sets in the generalization table (``ReportSpec.generalization_sets``); the maze and walker keep the defaults.
 """
 
 from __future__ import annotations
@@ -128,6 +133,11 @@ class ReportSpec:
             ``level_*`` mean and the training return.
         radar_axes: ``(parameter, maximum)`` of the radar plot of solved generalization levels (from the
             evaluation's ``generalization["params"]``); None: no radar plot.
+        task_suite: the evaluation part that holds the per-task dict ``task_key`` (default ``"robustness"``).
+        task_title: what the per-task tables are called in the report ("Robustness").
+        generalization_sets: ``(evaluation part, row suffix)`` of the generalization table's rows (default: the
+            walker's full-range and solvable-subspace sets, absent parts skipped).
+        generalization_metrics: ``(key, row name)`` of the numbers of each set in the generalization table.
     """
 
     task_key: str = "solved_rate"
@@ -141,6 +151,12 @@ class ReportSpec:
     paper_tables: tuple[str, ...] = ()
     train_plot_keys: tuple[tuple[str, str], ...] | None = None
     radar_axes: tuple[tuple[str, float], ...] | None = None
+    task_suite: str = "robustness"
+    task_title: str = "Robustness"
+    generalization_sets: tuple[tuple[str, str], ...] = (("generalization", ""),
+                                                        ("generalization-solvable", " (solvable subspace)"))
+    generalization_metrics: tuple[tuple[str, str], ...] = (("solved_rate", "Solved rate"),
+                                                           ("mean_return", "Test return"))
 
 
 @dataclass(frozen=True)
@@ -286,6 +302,45 @@ register(EnvSpec(
         # GENERALIZATION_UPPER), written out so a report needs no Box2D install
         radar_axes=(("roughness", 10.0), ("pit_gap", 10.0), ("stump_height", 5.0), ("stair_height", 5.0),
                     ("stair_steps", 9.0))),
+))
+
+register(EnvSpec(
+    name="leaper",
+    title="the Procgen Leaper",
+    family="pathcl.envs.leaper:LeaperFamily",
+    trainer="pathcl.train.leaper",
+    curriculum_column="leaper",
+    suites="pathcl.evaluate.leaper",
+    # spec leaper.md section 9: 10 sampled episodes per level (and 1 argmax), 100 test levels (and 300 training)
+    eval_sizes=(10, 100),
+    eval_size_names=("sampled episodes per level", "test levels (x3 training levels, at most 300)"),
+    policies={"random": "pathcl.evaluate.leaper:random_policy", "scripted": "pathcl.evaluate.leaper:scripted_policy"},
+    bench=BenchSpec(function="pathcl.train.leaper:benchmark",
+                    help="Leaper throughput: raw env steps/s (32 envs, random actions, rendering included), "
+                         "training steps/s, rollout and update time",
+                    updates=3, updates_help="timed rollout + PPO updates after a warm-up update"),
+    sweep=SweepKnobs(
+        # the paper's own budget, 1000 PPO updates of 32 workers x 256 steps, also at the cpu scale (the cpu
+        # trainer preset changes the student only); 5 evaluations per run on the full suites: 4400 episodes
+        # (100 test + 300 training levels x 11), ~45 s of one core for the random policy (measured), more for a
+        # student that survives longer (at most 1000 steps per episode)
+        cpu_updates=1000, cpu_evals=5,
+        # around the paper's eps_es 10 / eps_p 20 (Appendix "Leaper"). Returns are 0 or 10 per episode, so a mean
+        # return above 10 never happens: the thresholds go down (7.5, 5), not up; eps_p x1.5
+        early_stop=(("es10-p20", 10.0, 20, "PATH^20_10"), ("es10-p30", 10.0, 30, "PATH^30_10"),
+                    ("es7.5-p20", 7.5, 20, "PATH^20_7.5"), ("es5-p20", 5.0, 20, "PATH^20_5"),
+                    ("esnone-p20", None, 20, "PATH^20_None"))),
+    report=ReportSpec(
+        task_key="tasks", task_name="test solved rate", task_noun="bucket tier", digits=2, normalized_scores=False,
+        score_name="test solved rate per bucket tier", robustness_label="tab:leaper_tiers",
+        generalization_label="tab:leaper_results", paper_tables=("tab:leaper_results",),
+        task_suite="generalization", task_title="Solved rate by bucket tier (test levels)",
+        generalization_sets=(("generalization", " (100 test levels)"), ("robustness", " (training levels)")),
+        generalization_metrics=(("solved_rate", "Solved rate (sampled, 10 episodes per level)"),
+                                ("solved_rate_argmax", "Solved rate (argmax, 1 episode per level)"),
+                                ("mean_return", "Return (sampled)")),
+        train_plot_keys=(("level_depth", "bucket depth (sampled levels)"),
+                         ("solved_rate", "training solved rate"), ("mean_return", "training return"))),
 ))
 
 #: the environment of ``pathcl demo`` and the default ``--env`` of ``pathcl sweep --preset`` and ``reproduce``

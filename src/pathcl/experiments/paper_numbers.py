@@ -3,7 +3,7 @@
 Each entry is keyed by the LaTeX label of the table it is copied from in
 ``PATH-active-curriculum-refinement.tex`` (an environment's registry entry lists its tables,
 :attr:`pathcl.envs.registry.ReportSpec.paper_tables`); values are ``(mean, standard error)`` pairs exactly as printed
-(5 seeds, 20k PPO updates unless the table says otherwise). Reports show them in a column or section
+(5 seeds, 20k PPO updates unless the table says otherwise; Leaper: 1000). Reports show them in a column or section
 marked "paper (reference)", next to -- never instead of -- what the run directories hold.
 
 Note on the tables' "Mean" rows: the printed standard error there is over the layouts / classes (the
@@ -95,6 +95,11 @@ PAPER: dict[str, dict] = {
                    "path-active": {"5000": (0.33, 0.1), "10000": (0.59, 0.1)},
                    "path-random": {"5000": (0.35, 0.0), "10000": (0.70, 0.1)},
                    "path[switch-half]": {"5000": (0.35, 0.0), "10000": (0.76, 0.0)}}},
+    # Appendix "Leaper": solved rate of the 100 held-out test levels, 1000 PPO updates, 5 seeds ("PLR" as above)
+    "tab:leaper_results": {
+        "suite": "generalization", "metric": "solved_rate", "updates": 1000,
+        "values": {"dr": {"solved_rate": (0.57, 0.13)}, "robust-plr": {"solved_rate": (0.45, 0.08)},
+                   "accel": {"solved_rate": (0.51, 0.16)}, "path": {"solved_rate": (0.66, 0.04)}}},
 }
 
 MAZE_LAYOUTS = _MG_LAYOUTS

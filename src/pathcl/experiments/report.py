@@ -38,7 +38,6 @@ __all__ = ["RunData", "Group", "Table", "load_runs", "group_runs", "robustness_t
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
            "path-random": "PATH:Random", "path-active": "PATH:Active"}
 _ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "path")
-_GEN_METRICS = (("solved_rate", "Solved rate"), ("mean_return", "Test return"))
 
 
 # --- reading run directories (DESIGN.md: reports read only these files) --------------------------------
@@ -366,7 +365,7 @@ def robustness_table(groups: list[Group], at: int | None = None) -> Table | None
         over_seeds.append(_cell(list(m.mean(axis=1))))
     seeds = sorted({len(m) for m in mats})
     ups = _eval_updates(groups, at)
-    caption = (f"Robustness test {spec.task_name} per {spec.task_noun} at {ups} PPO updates "
+    caption = (f"{spec.task_title} test {spec.task_name} per {spec.task_noun} at {ups} PPO updates "
                f"(mean ± standard error over {'/'.join(map(str, seeds))} seeds). Bold: within one standard "
                f"error of the best mean. 'Mean (tasks)': ± s.e. over tasks, as in the paper; 'Mean (seeds)': "
                f"± s.e. over seeds.")
@@ -382,9 +381,11 @@ def _eval_updates(groups: list[Group], at: int | None) -> str:
 def generalization_table(groups: list[Group], at: int | None = None) -> Table | None:
     """Generalization solved rate and test return (rows) by group (columns), mean +- s.e. over seeds."""
     rows, cells = [], []
-    # the walker's second set, the cropped solvable subspace, is Table tab:bw_cropped of the paper
-    sets = (("generalization", ""), ("generalization-solvable", " (solvable subspace)"))
-    for (suite, suffix), (key, name) in ((s, m) for s in sets for m in _GEN_METRICS):
+    # ReportSpec.generalization_sets: by default the walker's second set, the cropped solvable subspace (Table
+    # tab:bw_cropped of the paper), is a second block of rows
+    spec = report_spec(groups[0].env) if groups else report_spec("")
+    sets, metrics = spec.generalization_sets, spec.generalization_metrics
+    for (suite, suffix), (key, name) in ((s, m) for s in sets for m in metrics):
         row = []
         for g in groups:
             vals = []
@@ -424,7 +425,8 @@ def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
         cells.append(row)
     env = groups[0].env
     spec = report_spec(env)
-    caption = f"Mean robustness {spec.task_name} over training (mean ± standard error over seeds)."
+    caption = (f"Mean {spec.task_title[0].lower() + spec.task_title[1:]} {spec.task_name} over training (mean ± "
+               f"standard error over seeds).")
     return Table(f"tab:{env}_robustness_over_updates", caption, "Updates", [g.name for g in groups],
                  [str(u) for u in ups], cells, spec.digits, bold_axis=0)
 
@@ -465,9 +467,10 @@ def aggregate_stats(groups: list[Group], at: int | None = None, reps: int = 2000
 
 def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
     ref = next((s["poi_ref"] for s in stats if "poi_ref" in s), None)
-    score = report_spec(env).score_name
+    spec = report_spec(env)
     head = f"| Group | Runs | IQM [95% CI] | Mean [95% CI] |{f' P({ref} > group) |' if ref else ''}"
-    lines = [f"Scores: robustness {score} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
+    what = "robustness" if spec.task_title == "Robustness" else spec.task_title
+    lines = [f"Scores: {what} {spec.score_name} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
              head, "|---" * (5 if ref else 4) + "|"]
     for s in stats:
         poi = f" {s['poi']:.2f} |" if "poi" in s else (" - |" if ref else "")
@@ -642,9 +645,10 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
     for env in envs:
         eg = [g for g in groups if g.env == env]
         md += [f"## {env}", ""]
-        for title, table in (("Robustness", robustness_table(eg, at)),
+        task_title = report_spec(env).task_title
+        for title, table in ((task_title, robustness_table(eg, at)),
                              ("Generalization", generalization_table(eg, at)),
-                             ("Robustness over training", over_updates_table(eg))):
+                             (f"{task_title} over training", over_updates_table(eg))):
             if table is None:
                 continue
             md += [f"### {title}", "", table.caption, "", table.markdown(), ""]
@@ -659,7 +663,8 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
                    "(values of different seeds separated by /; `-`: not applicable).", "", *settings, ""]
         stats = aggregate_stats(eg, at, reps)
         if stats:
-            md += ["### Aggregate robustness statistics (rliable)", "", _stats_markdown(stats, env), ""]
+            md += [f"### Aggregate {task_title[0].lower() + task_title[1:]} statistics (rliable)", "",
+                   _stats_markdown(stats, env), ""]
             summary["aggregate"][env] = stats
         if plots:
             from pathcl.experiments import plots as P

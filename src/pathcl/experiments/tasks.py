@@ -13,9 +13,11 @@ __all__ = ["task_values", "score_values"]
 
 
 def task_values(env: str, ev: dict) -> dict[str, float]:
-    """Per-task robustness numbers of one evaluation (``ReportSpec.task_key``; else the first per-task dict)."""
-    rob = ev.get("robustness") or {}
-    vals = rob.get(report_spec(env).task_key)
+    """Per-task numbers of one evaluation (``ReportSpec.task_key`` of its ``task_suite`` part, ``robustness`` by
+    default; else the part's first per-task dict)."""
+    spec = report_spec(env)
+    rob = ev.get(spec.task_suite) or {}
+    vals = rob.get(spec.task_key)
     if not isinstance(vals, dict):
         vals = next((v for v in rob.values() if isinstance(v, dict)), {})
     return {k: float(v) for k, v in vals.items()}
@@ -29,7 +31,7 @@ def score_values(env: str, ev: dict) -> dict[str, float]:
         return task_values(env, ev)
     from pathcl.evaluate.metrics import normalized_return
 
-    rob = ev.get("robustness") or {}
+    rob = ev.get(report_spec(env).task_suite) or {}
     if isinstance(rob.get("normalized"), dict):
         return {k: float(v) for k, v in rob["normalized"].items()}
     return {k: float(normalized_return(v)) for k, v in task_values(env, ev).items()}

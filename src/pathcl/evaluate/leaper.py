@@ -1,0 +1,276 @@
+"""The Leaper evaluation (spec ``leaper.md`` section 9; paper Appendix "Leaper") as pure results, plus PNG and
+markdown views.
+
+Success = the episode ends at the finish line (return 10). On a set of levels the suites report:
+
+- ``solved_rate``: mean success of the *sampled* (stochastic) policy, ``episodes`` episodes per level (10), over
+  the levels - the paper's number (Table ``tab:leaper_results``: 100 held-out test levels, 5 seeds);
+- ``solved_rate_argmax``: the *argmax* policy, one episode per level;
+- ``solved_rate_by_tier``: the sampled solved rate by tier (0/1/2) on each of the four bucket axes (max car speed,
+  max log speed, road lanes, water lanes; the levels' bucket coordinates ship with the data, tier thresholds of
+  the training set), and the same flattened as ``tasks`` (``"car speed 0"`` ... ``"water lanes 2"``, empty tiers
+  left out): the report's per-task values;
+- ``mean_return``, ``mean_length`` (sampled episodes), and per level its bucket, sampled solved fraction and
+  argmax success.
+
+The two parts of the registry protocol (:mod:`pathcl.envs.registry`): ``"generalization"`` is the 100 test levels
+(``layouts`` of them, in shipped order: the paper's headline), ``"robustness"`` the 300 training levels (``3 x
+layouts`` of them, at most 300: how well the student plays the levels its curriculum drew from). Leaper has no
+hand-made robustness suite; the name only says which part of the protocol the training levels fill.
+
+Episodes run batched in one jitted ``while_loop`` over a pool of environment slots (:func:`play`): each slot plays
+one episode after another from a queue, so a long episode costs its own steps, not the whole batch's. Policies
+are :class:`LeaperPolicy`: ``act(params, key, obs, states, deterministic) -> actions`` over a batch, with
+``obs`` rendered only for policies that need it. Reference policies: :func:`random_policy` (uniform actions, the
+floor) and :func:`scripted_policy` (:func:`pathcl.envs.leaper.planner_action`, a planner on the full state).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache, partial
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pathcl.envs.leaper import NUM_ACTIONS, LeaperParams, build_level_arrays, observe, paper_dataset, planner_action
+from pathcl.envs.leaper.dataset import AXES, NUM_TEST, NUM_TRAIN
+from pathcl.envs.leaper.env import _start_state, transition
+
+__all__ = ["LeaperPolicy", "random_policy", "scripted_policy", "trained_policy", "play", "evaluate_levels",
+           "policy_of_run", "run_suites", "markdown_table", "EPISODES_PER_LEVEL", "TEST_LEVELS", "AXIS_NAMES"]
+
+EPISODES_PER_LEVEL = 10  # spec section 9: 10 sampled episodes per level
+TEST_LEVELS = NUM_TEST  # the paper's 100 held-out test levels
+AXIS_NAMES = {"max_car_speed": "car speed", "max_log_speed": "log speed", "n_road": "road lanes",
+              "n_water": "water lanes"}
+DEFAULT_SLOTS = 512  # environments stepped at once
+
+
+@dataclass(frozen=True)
+class LeaperPolicy:
+    """A batched policy: ``act(params, key, obs, states, deterministic) -> int32[B]`` (static, hashable);
+    ``params`` is traced; ``env_params`` the environment it plays (observation size, time limit); ``needs_obs``:
+    render observations for it."""
+
+    name: str
+    act: Callable[..., jax.Array]
+    params: Any = None
+    env_params: LeaperParams = field(default_factory=LeaperParams)
+    needs_obs: bool = False
+
+
+def _random_act(params, key, obs, states, deterministic):
+    return jax.random.randint(key, states.t.shape, 0, NUM_ACTIONS, jnp.int32)
+
+
+def random_policy() -> LeaperPolicy:
+    """Uniform random actions of the 15: the floor."""
+    return LeaperPolicy("random", _random_act)
+
+
+def _scripted_act(env_params, params, key, obs, states, deterministic):
+    return jax.vmap(planner_action, in_axes=(None, 0))(env_params, states)
+
+
+def scripted_policy(env_params: LeaperParams | None = None) -> LeaperPolicy:
+    """The scripted planner (full state, receding-horizon search on the true simulator): the ceiling."""
+    env_params = env_params or LeaperParams()
+    return LeaperPolicy("scripted", partial(_scripted_act, env_params), env_params=env_params)
+
+
+@lru_cache(maxsize=16)
+def _trained_act(network: Any) -> Callable[..., jax.Array]:
+    # one function per network, so jit reuses its compilation from one evaluation point to the next
+    def act(params, key, obs, states, deterministic):
+        logits, _ = network.apply(params, obs)
+        sampled = jax.random.categorical(key, logits, axis=-1)
+        return jnp.where(deterministic, jnp.argmax(logits, axis=-1), sampled).astype(jnp.int32)
+
+    return act
+
+
+def trained_policy(network: Any, params: Any, env_params: LeaperParams) -> LeaperPolicy:
+    """``network.apply(params, obs) -> (logits, value)`` on ``uint8[B, S, S, 3]`` observations of ``env_params``."""
+    return LeaperPolicy("trained", _trained_act(network), params, env_params, needs_obs=True)
+
+
+@partial(jax.jit, static_argnames=("act", "env_params", "slots", "needs_obs", "deterministic"))
+def _play(act, params, levels, level_idx, key, env_params: LeaperParams, slots: int, needs_obs: bool,
+          deterministic: bool):
+    """Episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` in a pool of ``slots`` environments; (success,
+    return, length) per episode."""
+    num_e = level_idx.shape[0]
+
+    def level_of(ep):
+        return jax.tree.map(lambda a: a[level_idx[jnp.minimum(ep, num_e - 1)]], levels)
+
+    ep = jnp.arange(slots)
+    ep = jnp.where(ep < num_e, ep, num_e)  # num_e: no episode (an idle slot)
+    states = jax.vmap(_start_state)(level_of(ep))
+    zeros_e = jnp.zeros(num_e, jnp.float32)
+    init = (states, ep, jnp.asarray(min(slots, num_e), jnp.int32), jnp.zeros(slots, jnp.float32),
+            jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
+
+    def cond(c):
+        return jnp.any(c[1] < num_e)
+
+    def body(c):
+        states, ep, nxt, ret, length, success, returns, lengths, key = c
+        key, k = jax.random.split(key)
+        obs = jax.vmap(observe, in_axes=(None, 0))(env_params, states) if needs_obs else None
+        action = act(params, k, obs, states, deterministic)
+        s2, r, done, info = jax.vmap(transition, in_axes=(None, 0, 0))(env_params, states, action)
+        live = ep < num_e
+        ret = ret + jnp.where(live, r, 0.0)
+        length = length + live.astype(jnp.int32)
+        fin = done & live
+        slot_ep = jnp.where(fin, ep, num_e)
+        success = success.at[slot_ep].set(info.success, mode="drop")
+        returns = returns.at[slot_ep].set(ret, mode="drop")
+        lengths = lengths.at[slot_ep].set(length, mode="drop")
+        # finished slots take the next episodes of the queue, in slot order
+        new_ep = jnp.where(fin, jnp.minimum(nxt + jnp.cumsum(fin) - 1, num_e), ep)
+        nxt = nxt + jnp.sum(fin).astype(jnp.int32)
+        fresh = jax.vmap(_start_state)(level_of(new_ep))
+        refill = fin & (new_ep < num_e)
+        states = jax.tree.map(lambda a, b: jnp.where(refill.reshape(refill.shape + (1,) * (a.ndim - 1)), a, b),
+                              fresh, s2)
+        ret = jnp.where(fin, 0.0, ret)
+        length = jnp.where(fin, 0, length)
+        return states, new_ep, nxt, ret, length, success, returns, lengths, key
+
+    out = jax.lax.while_loop(cond, body, init)
+    return out[5], out[6], out[7]
+
+
+def play(policy: LeaperPolicy, levels: list, episodes: int, *, deterministic: bool, seed: int = 0,
+         max_steps: int | None = None, slots: int = DEFAULT_SLOTS) -> dict[str, np.ndarray]:
+    """``episodes`` episodes on each of ``levels`` (:class:`~pathcl.envs.leaper.LeaperLevel`); numpy arrays of
+    shape ``(len(levels), episodes)``: ``success``, ``returns``, ``lengths``. ``max_steps``: the episode time
+    limit (default: the policy's environment's, 1000)."""
+    env_params = policy.env_params
+    if max_steps is not None:
+        env_params = LeaperParams(max_episode_steps=int(max_steps), goal_reward=env_params.goal_reward,
+                                  obs_size=env_params.obs_size)
+    arrays = _stacked(tuple(levels))
+    level_idx = jnp.repeat(jnp.arange(len(levels), dtype=jnp.int32), episodes)
+    n = len(levels) * episodes
+    success, returns, lengths = _play(policy.act, policy.params, arrays, level_idx, jax.random.PRNGKey(seed),
+                                      env_params, min(slots, n), policy.needs_obs, deterministic)
+    shape = (len(levels), episodes)
+    return {"success": np.asarray(success).reshape(shape), "returns": np.asarray(returns).reshape(shape),
+            "lengths": np.asarray(lengths).reshape(shape)}
+
+
+@lru_cache(maxsize=8)
+def _stacked(levels: tuple) -> Any:
+    return build_level_arrays(list(levels))
+
+
+def evaluate_levels(policy: LeaperPolicy, levels: list, buckets: list, *, episodes: int = EPISODES_PER_LEVEL,
+                    seed: int = 0, max_steps: int | None = None) -> dict[str, Any]:
+    """The measurements of the module docstring on ``levels`` with their ``buckets`` (one JSON-safe dict)."""
+    sampled = play(policy, levels, episodes, deterministic=False, seed=seed, max_steps=max_steps)
+    argmax = play(policy, levels, 1, deterministic=True, seed=seed + 1, max_steps=max_steps)
+    per_level = sampled["success"].mean(axis=1)
+    b = np.asarray(buckets, np.int64).reshape(len(levels), len(AXES))
+    by_tier: dict[str, dict[str, float]] = {}
+    tasks: dict[str, float] = {}
+    for a, axis in enumerate(AXES):
+        by_tier[axis] = {}
+        for tier in range(3):
+            mask = b[:, a] == tier
+            if np.any(mask):
+                by_tier[axis][str(tier)] = float(per_level[mask].mean())
+                tasks[f"{AXIS_NAMES[axis]} {tier}"] = by_tier[axis][str(tier)]
+    return {
+        "policy": policy.name,
+        "levels": len(levels),
+        "episodes_per_level": episodes,
+        "solved_rate": float(sampled["success"].mean()),
+        "solved_rate_argmax": float(argmax["success"].mean()),
+        "mean_return": float(sampled["returns"].mean()),
+        "mean_length": float(sampled["lengths"].mean()),
+        "solved_rate_by_tier": by_tier,
+        "tasks": tasks,
+        "per_level": {"bucket": b.tolist(), "solved": [float(x) for x in per_level],
+                      "solved_argmax": [bool(x) for x in argmax["success"][:, 0]]},
+    }
+
+
+def _save_png(levels: list, solved: list[float], path: Path) -> None:
+    from pathcl.envs.leaper import save_level_grid
+
+    save_level_grid(levels, path, solved=[s >= 0.5 for s in solved], size=96, columns=10)
+
+
+# --- what the commands call (pathcl.envs.registry: this module is Leaper's ``suites``) -----------------------
+def policy_of_run(config: Any, network: Any, params: Any) -> LeaperPolicy:
+    """The trained policy of a run (``pathcl.train.leaper`` config, network and parameters): observations of
+    the run's size, the run's time limit."""
+    env_params = LeaperParams(max_episode_steps=config.leaper.max_episode_steps, obs_size=config.leaper.obs_size)
+    return trained_policy(network, params, env_params)
+
+
+def run_suites(policy: LeaperPolicy, suite: str = "all", *, episodes: int = EPISODES_PER_LEVEL,
+               layouts: int = TEST_LEVELS, max_steps: int | None = None,
+               png: Callable[[str], Path | None] | None = None, workers: int | None = None) -> dict[str, Any]:
+    """``{"robustness": training levels, "generalization": test levels}`` (those of ``suite``). ``episodes``:
+    sampled episodes per level (10); ``layouts``: test levels (100; the first of the shipped order), and 3x as
+    many training levels (at most 300); ``max_steps``: the episode time limit (default the policy's, 1000);
+    ``png(name)``: where the picture of the test levels goes (green frame: the sampled policy solved the level in
+    at least half its episodes; red: it did not); ``workers`` is unused (one batched JAX loop)."""
+    if suite not in ("robustness", "generalization", "all"):
+        raise ValueError(f"suite must be robustness, generalization or all, got {suite!r}")
+    if int(episodes) != episodes or episodes < 1 or int(layouts) != layouts or layouts < 1:
+        raise ValueError(f"episodes and layouts must be integers >= 1, got {episodes!r}, {layouts!r}")
+    if layouts > NUM_TEST:
+        raise ValueError(f"Leaper has {NUM_TEST} test levels; --layouts {layouts} is too many")
+    png = png or (lambda name: None)
+    data = paper_dataset()
+    results: dict[str, Any] = {}
+    if suite in ("robustness", "all"):
+        n = min(NUM_TRAIN, 3 * int(layouts))
+        results["robustness"] = {"suite": "robustness", "set": "paper-train", **evaluate_levels(
+            policy, list(data.train[:n]), list(data.train_buckets[:n]), episodes=episodes, seed=1,
+            max_steps=max_steps)}
+    if suite in ("generalization", "all"):
+        n = int(layouts)
+        levels = list(data.test[:n])
+        gen = {"suite": "generalization", "set": "paper-test", **evaluate_levels(
+            policy, levels, list(data.test_buckets[:n]), episodes=episodes, seed=0, max_steps=max_steps)}
+        path = png("generalization")
+        if path is not None:
+            _save_png(levels, gen["per_level"]["solved"], Path(path))
+            gen["png"] = str(path)
+        results["generalization"] = gen
+    return results
+
+
+def markdown_table(results: dict[str, Any]) -> str:
+    """Markdown: solved rates (sampled and argmax) of each part, and the by-tier table."""
+    lines: list[str] = []
+    parts = [(k, t) for k, t in (("generalization", "Test levels (held out; the paper's Table tab:leaper_results)"),
+                                 ("robustness", "Training levels")) if results.get(k)]
+    for key, title in parts:
+        r = results[key]
+        lines += [f"{title}, {r['policy']} policy, {r['levels']} levels: solved rate **{r['solved_rate']:.3f}** "
+                  f"({r['episodes_per_level']} sampled episodes per level), argmax (1 episode per level) "
+                  f"{r['solved_rate_argmax']:.3f}, mean return {r['mean_return']:.2f}, mean episode length "
+                  f"{r['mean_length']:.1f}", ""]
+        lines += ["| Axis | Tier 0 | Tier 1 | Tier 2 |", "|---|---|---|---|"]
+        for axis in AXES:
+            tiers = r["solved_rate_by_tier"].get(axis, {})
+            cells = [f"{tiers[str(t)]:.3f}" if str(t) in tiers else "-" for t in range(3)]
+            lines.append(f"| {AXIS_NAMES[axis]} | " + " | ".join(cells) + " |")
+        lines.append("")
+        if r.get("png"):
+            lines += [f"![{key} levels]({Path(r['png']).name})", "",
+                      "Green frame: the sampled policy solved the level in at least half of its episodes; red: it "
+                      "did not.", ""]
+    return "\n".join(lines)

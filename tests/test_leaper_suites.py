@@ -1,0 +1,118 @@
+"""Leaper's suites (pathcl.evaluate.leaper) and every command on Leaper through the registry, at tiny sizes."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pathcl.cli import main
+from pathcl.envs.leaper import LeaperFamily, LeaperParams
+from pathcl.evaluate import leaper as L
+
+# tiny runs sit far below the paper's budget: the curriculum presets clamp and say so (a smoke test, known)
+pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetWarning")
+
+
+def test_scripted_planner_solves_the_source_bucket_and_random_is_a_floor():
+    family = LeaperFamily()
+    source = list(family.pools[(0, 0, 0, 0)])
+    buckets = [family.bucket(lv) for lv in source]
+    planner = L.scripted_policy(LeaperParams(max_episode_steps=300))  # it solves in ~50 steps
+    res = L.evaluate_levels(planner, source, buckets, episodes=1)
+    assert res["solved_rate"] >= 0.75 and res["solved_rate_argmax"] >= 0.75
+    assert res["solved_rate_by_tier"]["n_road"] == {"0": res["solved_rate"]}  # one tier: the source bucket
+    rnd = L.run_suites(L.random_policy(), "generalization", episodes=2, layouts=8, max_steps=300)["generalization"]
+    assert rnd["solved_rate"] <= 0.25 and rnd["levels"] == 8 and rnd["episodes_per_level"] == 2
+    assert rnd["mean_return"] == pytest.approx(10 * rnd["solved_rate"])
+
+
+def test_results_shape_json_markdown_and_png(tmp_path):
+    res = L.run_suites(L.random_policy(), "all", episodes=1, layouts=2, max_steps=50,
+                       png=lambda name: tmp_path / f"{name}.png")
+    assert set(res) == {"robustness", "generalization"}
+    gen, rob = res["generalization"], res["robustness"]
+    assert (gen["set"], gen["levels"], rob["set"], rob["levels"]) == ("paper-test", 2, "paper-train", 6)
+    for part in (gen, rob):
+        assert set(part["solved_rate_by_tier"]) == {"max_car_speed", "max_log_speed", "n_road", "n_water"}
+        assert all(0 <= v <= 1 for v in part["tasks"].values())
+        assert len(part["per_level"]["bucket"]) == part["levels"] and max(part["per_level"]["solved"]) <= 1
+    assert (tmp_path / "generalization.png").is_file() and gen["png"].endswith("generalization.png")
+    json.loads(json.dumps(res))
+    md = L.markdown_table(res)
+    assert "Test levels" in md and "Training levels" in md and "| water lanes |" in md and "Green frame" in md
+    assert L.run_suites(L.random_policy(), "robustness", episodes=1, layouts=1, max_steps=20).keys() == {"robustness"}
+    with pytest.raises(ValueError, match="100 test levels"):
+        L.run_suites(L.random_policy(), "generalization", layouts=101)
+
+
+def _tiny_cpu_preset(monkeypatch):
+    """The cli runs the real cpu preset path; only the student and the rollout are made tiny."""
+    from pathcl.train import leaper as T
+
+    tiny = T.TrainConfig.from_preset(
+        "cpu", log_interval=1, eval_interval=1, checkpoint_interval=1,
+        ppo={"num_workers": 4, "rollout_len": 16, "epochs": 1, "minibatches": 2},
+        network={"channels": (4,), "hidden": 16, "blocks": 1, "downsample": 1}, leaper={"obs_size": 9})
+    monkeypatch.setitem(T.PRESETS, "cpu", tiny)
+
+
+def test_commands_on_leaper(monkeypatch, tmp_path, capsys):
+    _tiny_cpu_preset(monkeypatch)
+    run = tmp_path / "run"
+    assert main(["train", "leaper", "--curriculum", "dr", "--updates", "2", "--preset", "cpu", "--out", str(run),
+                 "--eval-episodes", "1", "--eval-layouts", "2"]) == 0
+    final = json.loads((run / "eval" / "update_2.json").read_text())
+    assert final["env"] == "leaper" and final["generalization"]["levels"] == 2
+    assert (run / "eval" / "update_1.json").is_file()
+    capsys.readouterr()
+    assert main(["eval", str(run), "--episodes", "1", "--layouts", "2", "--max-steps", "50", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["policy"] == "trained" and res["generalization"]["policy"] == "trained"
+    assert (run / "eval" / "generalization_trained.png").is_file()
+    assert main(["eval", "--env", "leaper", "--episodes", "1", "--layouts", "1", "--max-steps", "20", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["policy"] == "random" and res["robustness"]["levels"] == 3  # the first policy is the default
+    assert main(["eval", "--env", "leaper", "--policy", "scripted", "--suite", "generalization", "--episodes", "1",
+                 "--layouts", "1", "--max-steps", "10"]) == 0
+    assert "scripted policy, 1 levels" in capsys.readouterr().out
+    assert main(["bench", "leaper", "--preset", "cpu", "--updates", "1", "--json"]) == 0
+    bench = json.loads(capsys.readouterr().out)
+    assert bench["raw_env_steps_per_s"] > 0 and bench["train_env_steps_per_s"] > 0 and bench["num_workers"] == 4
+    out = tmp_path / "report"
+    assert main(["report", str(run), "--out", str(out), "--paper", "--no-plots"]) == 0
+    md = (out / "report.md").read_text()
+    assert "## leaper" in md and "### Solved rate by bucket tier (test levels)" in md
+    assert "Solved rate (sampled, 10 episodes per level) (100 test levels)" in md
+    assert "Solved rate (sampled, 10 episodes per level) (training levels)" in md
+    assert "tab:leaper_results" in md and "| DR | " in md  # ours beside the paper's DR 0.57
+    assert "0.57 ± 0.13" in md
+
+
+def test_sweep_presets_dry_run(tmp_path, capsys):
+    for preset, runs in (("main", 20), ("components", 15), ("short-horizon", 30), ("early-stop", 25)):
+        assert main(["sweep", "--preset", preset, "--env", "leaper", "--scale", "cpu", "--dry-run", "--out",
+                     str(tmp_path / preset)]) == 0
+        text = capsys.readouterr().out
+        assert f"{runs} runs" in text, text
+        assert not (tmp_path / preset).exists()
+    from pathcl.experiments import presets
+
+    main_cfg = presets.sweep_preset("main", "cpu", "leaper")["sweep"]
+    assert (main_cfg["updates"], main_cfg["eval_interval"], main_cfg["preset"]) == (1000, 200, "cpu")
+    assert presets.sweep_preset("short-horizon", "cpu", "leaper")["sweep"]["updates"] == 500
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["eval", "--env", "leaper", "--layouts", "101"], "100 test levels"),
+    (["eval", "--env", "leaper", "--policy", "oracle"], "choose trained, random, scripted"),
+    (["train", "leaper", "--curriculum", "nosuch", "--updates", "2", "--out", "X"], "unknown curriculum"),
+    (["eval", "NOSUCHDIR"], "does not exist"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not (tmp_path / "X").exists()
+
