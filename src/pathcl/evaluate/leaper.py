@@ -19,9 +19,10 @@ layouts`` of them, at most 300: how well the student plays the levels its curric
 hand-made robustness suite; the name only says which part of the protocol the training levels fill.
 
 Episodes run batched in one jitted ``while_loop`` over a pool of environment slots (:func:`play`): each slot plays
-one episode after another from a queue, so a long episode costs its own steps, not the whole batch's. Policies
-are :class:`LeaperPolicy`: ``act(params, key, obs, states, deterministic) -> actions`` over a batch, with
-``obs`` rendered only for policies that need it. Reference policies: :func:`random_policy` (uniform actions, the
+one episode after another from a queue, so a long episode costs its own steps, not the whole batch's; the sampled
+and the argmax episodes of every level asked for share one compiled loop. Policies are :class:`LeaperPolicy`:
+``act(params, key, obs, states, deterministic) -> actions`` over a batch (``deterministic``: bool per environment,
+argmax instead of sampling), with ``obs`` rendered only for policies that need it. Reference policies: :func:`random_policy` (uniform actions, the
 floor) and :func:`scripted_policy` (:func:`pathcl.envs.leaper.planner_action`, a planner on the full state).
 """
 
@@ -99,11 +100,10 @@ def trained_policy(network: Any, params: Any, env_params: LeaperParams) -> Leape
     return LeaperPolicy("trained", _trained_act(network), params, env_params, needs_obs=True)
 
 
-@partial(jax.jit, static_argnames=("act", "env_params", "slots", "needs_obs", "deterministic"))
-def _play(act, params, levels, level_idx, key, env_params: LeaperParams, slots: int, needs_obs: bool,
-          deterministic: bool):
-    """Episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` in a pool of ``slots`` environments; (success,
-    return, length) per episode."""
+@partial(jax.jit, static_argnames=("act", "env_params", "slots", "needs_obs"))
+def _play(act, params, levels, level_idx, argmax, key, env_params: LeaperParams, slots: int, needs_obs: bool):
+    """Episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` (argmax actions where ``argmax[e]``) in a pool of
+    ``slots`` environments; (success, return, length) per episode."""
     num_e = level_idx.shape[0]
 
     def level_of(ep):
@@ -123,7 +123,7 @@ def _play(act, params, levels, level_idx, key, env_params: LeaperParams, slots: 
         states, ep, nxt, ret, length, success, returns, lengths, key = c
         key, k = jax.random.split(key)
         obs = jax.vmap(observe, in_axes=(None, 0))(env_params, states) if needs_obs else None
-        action = act(params, k, obs, states, deterministic)
+        action = act(params, k, obs, states, argmax[jnp.minimum(ep, num_e - 1)])
         s2, r, done, info = jax.vmap(transition, in_axes=(None, 0, 0))(env_params, states, action)
         live = ep < num_e
         ret = ret + jnp.where(live, r, 0.0)
@@ -148,23 +148,26 @@ def _play(act, params, levels, level_idx, key, env_params: LeaperParams, slots: 
     return out[5], out[6], out[7]
 
 
-def play(policy: LeaperPolicy, levels: list, episodes: int, *, deterministic: bool, seed: int = 0,
-         max_steps: int | None = None, slots: int = DEFAULT_SLOTS) -> dict[str, np.ndarray]:
-    """``episodes`` episodes on each of ``levels`` (:class:`~pathcl.envs.leaper.LeaperLevel`); numpy arrays of
-    shape ``(len(levels), episodes)``: ``success``, ``returns``, ``lengths``. ``max_steps``: the episode time
-    limit (default: the policy's environment's, 1000)."""
+def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, max_steps: int | None = None,
+         slots: int = DEFAULT_SLOTS) -> dict[str, np.ndarray]:
+    """``episodes`` sampled episodes and one argmax episode on each of ``levels``
+    (:class:`~pathcl.envs.leaper.LeaperLevel`), all in one jitted loop. Numpy arrays ``success``, ``returns``,
+    ``lengths`` of shape ``(len(levels), episodes)`` (sampled) and ``argmax_success`` ``(len(levels),)``.
+    ``max_steps``: the episode time limit (default: the policy's environment's, 1000)."""
     env_params = policy.env_params
     if max_steps is not None:
         env_params = LeaperParams(max_episode_steps=int(max_steps), goal_reward=env_params.goal_reward,
                                   obs_size=env_params.obs_size)
+    n = len(levels)
     arrays = _stacked(tuple(levels))
-    level_idx = jnp.repeat(jnp.arange(len(levels), dtype=jnp.int32), episodes)
-    n = len(levels) * episodes
-    success, returns, lengths = _play(policy.act, policy.params, arrays, level_idx, jax.random.PRNGKey(seed),
-                                      env_params, min(slots, n), policy.needs_obs, deterministic)
-    shape = (len(levels), episodes)
-    return {"success": np.asarray(success).reshape(shape), "returns": np.asarray(returns).reshape(shape),
-            "lengths": np.asarray(lengths).reshape(shape)}
+    per = episodes + 1  # the last episode of each level is the argmax one
+    level_idx = jnp.repeat(jnp.arange(n, dtype=jnp.int32), per)
+    argmax = jnp.tile(jnp.arange(per) == episodes, n)
+    success, returns, lengths = _play(policy.act, policy.params, arrays, level_idx, argmax,
+                                      jax.random.PRNGKey(seed), env_params, min(slots, n * per), policy.needs_obs)
+    success, returns, lengths = (np.asarray(x).reshape(n, per) for x in (success, returns, lengths))
+    return {"success": success[:, :episodes], "returns": returns[:, :episodes], "lengths": lengths[:, :episodes],
+            "argmax_success": success[:, episodes]}
 
 
 @lru_cache(maxsize=8)
@@ -175,10 +178,13 @@ def _stacked(levels: tuple) -> Any:
 def evaluate_levels(policy: LeaperPolicy, levels: list, buckets: list, *, episodes: int = EPISODES_PER_LEVEL,
                     seed: int = 0, max_steps: int | None = None) -> dict[str, Any]:
     """The measurements of the module docstring on ``levels`` with their ``buckets`` (one JSON-safe dict)."""
-    sampled = play(policy, levels, episodes, deterministic=False, seed=seed, max_steps=max_steps)
-    argmax = play(policy, levels, 1, deterministic=True, seed=seed + 1, max_steps=max_steps)
-    per_level = sampled["success"].mean(axis=1)
-    b = np.asarray(buckets, np.int64).reshape(len(levels), len(AXES))
+    return _summary(policy, play(policy, levels, episodes, seed=seed, max_steps=max_steps), buckets, episodes)
+
+
+def _summary(policy: LeaperPolicy, res: dict[str, np.ndarray], buckets: list, episodes: int) -> dict[str, Any]:
+    per_level = res["success"].mean(axis=1)
+    n = len(per_level)
+    b = np.asarray(buckets, np.int64).reshape(n, len(AXES))
     by_tier: dict[str, dict[str, float]] = {}
     tasks: dict[str, float] = {}
     for a, axis in enumerate(AXES):
@@ -190,23 +196,36 @@ def evaluate_levels(policy: LeaperPolicy, levels: list, buckets: list, *, episod
                 tasks[f"{AXIS_NAMES[axis]} {tier}"] = by_tier[axis][str(tier)]
     return {
         "policy": policy.name,
-        "levels": len(levels),
+        "levels": n,
         "episodes_per_level": episodes,
-        "solved_rate": float(sampled["success"].mean()),
-        "solved_rate_argmax": float(argmax["success"].mean()),
-        "mean_return": float(sampled["returns"].mean()),
-        "mean_length": float(sampled["lengths"].mean()),
+        "solved_rate": float(res["success"].mean()),
+        "solved_rate_argmax": float(res["argmax_success"].mean()),
+        "mean_return": float(res["returns"].mean()),
+        "mean_length": float(res["lengths"].mean()),
         "solved_rate_by_tier": by_tier,
         "tasks": tasks,
         "per_level": {"bucket": b.tolist(), "solved": [float(x) for x in per_level],
-                      "solved_argmax": [bool(x) for x in argmax["success"][:, 0]]},
+                      "solved_argmax": [bool(x) for x in res["argmax_success"]]},
     }
 
 
-def _save_png(levels: list, solved: list[float], path: Path) -> None:
-    from pathcl.envs.leaper import save_level_grid
+def _save_png(levels: list, solved: list[float], path: Path, size: int = 96) -> None:
+    """The test levels at the start of an episode in a grid, each framed green (solved in at least half the
+    sampled episodes) or red (:mod:`pathcl.envs.leaper.render`'s frame and grid)."""
+    from pathcl.envs.leaper import render, save_png
 
-    save_level_grid(levels, path, solved=[s >= 0.5 for s in solved], size=96, columns=10)
+    images = np.asarray(_draw_starts(_stacked(tuple(levels)), size))
+    frames = [render._frame(img, render.SOLVED if s >= 0.5 else render.FAILED) for img, s in zip(images, solved,
+                                                                                                   strict=True)]
+    save_png(render._grid(frames, 10), path)
+
+
+@partial(jax.jit, static_argnums=1)
+def _draw_starts(levels: Any, size: int) -> jax.Array:
+    from pathcl.envs.leaper.raster import draw_world
+
+    states = jax.vmap(_start_state)(levels)
+    return jax.vmap(lambda s: draw_world(s.level, s.traffic, s.x, s.y, size))(states)
 
 
 # --- what the commands call (pathcl.envs.registry: this module is Leaper's ``suites``) -----------------------
@@ -233,23 +252,26 @@ def run_suites(policy: LeaperPolicy, suite: str = "all", *, episodes: int = EPIS
         raise ValueError(f"Leaper has {NUM_TEST} test levels; --layouts {layouts} is too many")
     png = png or (lambda name: None)
     data = paper_dataset()
-    results: dict[str, Any] = {}
+    parts = []  # (key, set name, levels, buckets); one jitted loop plays them all
     if suite in ("robustness", "all"):
         n = min(NUM_TRAIN, 3 * int(layouts))
-        results["robustness"] = {"suite": "robustness", "set": "paper-train", **evaluate_levels(
-            policy, list(data.train[:n]), list(data.train_buckets[:n]), episodes=episodes, seed=1,
-            max_steps=max_steps)}
+        parts.append(("robustness", "paper-train", list(data.train[:n]), list(data.train_buckets[:n])))
     if suite in ("generalization", "all"):
         n = int(layouts)
-        levels = list(data.test[:n])
-        gen = {"suite": "generalization", "set": "paper-test", **evaluate_levels(
-            policy, levels, list(data.test_buckets[:n]), episodes=episodes, seed=0, max_steps=max_steps)}
-        path = png("generalization")
+        parts.append(("generalization", "paper-test", list(data.test[:n]), list(data.test_buckets[:n])))
+    levels = [lv for part in parts for lv in part[2]]
+    res = play(policy, levels, int(episodes), seed=0, max_steps=max_steps)
+    results: dict[str, Any] = {}
+    start = 0
+    for key, name, lvs, buckets in parts:
+        part = {k: v[start:start + len(lvs)] for k, v in res.items()}
+        start += len(lvs)
+        results[key] = {"suite": key, "set": name, **_summary(policy, part, buckets, int(episodes))}
+        path = png(key) if key == "generalization" else None
         if path is not None:
-            _save_png(levels, gen["per_level"]["solved"], Path(path))
-            gen["png"] = str(path)
-        results["generalization"] = gen
-    return results
+            _save_png(lvs, results[key]["per_level"]["solved"], Path(path))
+            results[key]["png"] = str(path)
+    return {k: results[k] for k in ("robustness", "generalization") if k in results}
 
 
 def markdown_table(results: dict[str, Any]) -> str:
