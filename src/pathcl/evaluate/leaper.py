@@ -23,7 +23,8 @@ one episode after another from a queue, so a long episode costs its own steps, n
 and the argmax episodes of every level asked for share one compiled loop. Policies are :class:`LeaperPolicy`:
 ``act(params, key, obs, states, deterministic) -> actions`` over a batch (``deterministic``: bool per environment,
 argmax instead of sampling), with ``obs`` rendered only for policies that need it. Reference policies:
-:func:`random_policy` (uniform actions, the floor) and :func:`scripted_policy` (:func:`pathcl.envs.leaper.planner_action`, a planner on the full state).
+:func:`random_policy` (uniform actions, the floor) and :func:`scripted_policy`
+(:func:`pathcl.envs.leaper.planner_action`, a planner on the full state).
 """
 
 from __future__ import annotations
