@@ -97,3 +97,57 @@ def test_bench_overhead_json(capsys):
 def test_console_script_runs():
     res = subprocess.run([sys.executable, "-m", "pathcl.cli", "--version"], capture_output=True, text=True)
     assert res.returncode == 0 and "pathcl" in res.stdout
+
+
+# --- resume: the saved configuration for every flag not given; given flags are compared -----------------------
+TINY_FIELDS = {"log_interval": 1, "checkpoint_interval": 1,
+               "ppo": {"num_workers": 4, "rollout_len": 16, "epochs": 1}, "network": {"lstm_features": 8}}
+
+
+def _fake_evaluator(env, config, **sizes):
+    return lambda params: {"env": env, "fake": 1.0}
+
+
+@pytest.fixture
+def finished_dr_run(tmp_path, monkeypatch):
+    """A finished tiny maze run (dr, seed 1, cpu preset, eval_interval 0) with a stand-in evaluator."""
+    from pathcl import commands
+
+    monkeypatch.setattr(commands, "run_evaluator", _fake_evaluator)
+    out = tmp_path / "run"
+    commands.train_run("maze", "dr", 2, 1, out, preset="cpu", eval_interval=0, progress=False,
+                       config_fields=TINY_FIELDS)
+    return out
+
+
+def test_resume_of_a_finished_run_with_other_flags_is_refused(capsys, finished_dr_run):
+    out = finished_dr_run
+    before = {p.name: p.read_bytes() for p in (out / "done.json", out / "config.json", out / "metrics.jsonl")}
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "plr", "--updates", "5", "--seed", "7",
+                       "--preset", "paper", "--resume", "--out", str(out))
+    one_line_error(code, err, "differs from the saved one in", "curriculum (saved 'dr', now 'plr')",
+                   "seed (saved 1, now 7)", "preset (saved 'cpu', now 'paper')")
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out), "--eval-interval", "3")
+    one_line_error(code, err, "eval_interval (saved 0, now 3)")
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out), "--set", "replay_rate=0.5")
+    one_line_error(code, err, "curriculum_hparams.replay_rate")
+    assert {n: (out / n).read_bytes() for n in before} == before  # nothing written
+
+
+def test_resume_takes_the_saved_configuration_for_flags_not_given(capsys, finished_dr_run):
+    out = finished_dr_run
+    saved = json.loads((out / "config.json").read_text())["config"]
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out))  # same budget: nothing to do
+    assert code == 0, err
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out), "--updates", "3", "--seed", "1")
+    assert code == 0, err
+    now = json.loads((out / "config.json").read_text())["config"]
+    assert now == {**saved, "updates": 3}  # eval_interval 0, the tiny PPO and network sizes kept
+    assert json.loads((out / "done.json").read_text())["updates"] == 3
+    assert [r["update"] for r in map(json.loads, (out / "metrics.jsonl").read_text().splitlines())] == [1, 2, 3]
+
+
+def test_a_fresh_run_needs_curriculum_and_updates(capsys, tmp_path):
+    code, _, err = run(capsys, "train", "maze", "--out", str(tmp_path / "r"))
+    one_line_error(code, err, "--curriculum and --updates are required")
+    assert not (tmp_path / "r").exists()

@@ -79,18 +79,21 @@ def _sizes_help(index: int) -> str:
 
 
 def _add_train(sub) -> None:
-    from pathcl.envs.registry import env_names
+    from pathcl.envs.registry import env_names, get_env
 
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
     train.add_argument("env", help=f"environment: {_one_of(env_names())}")
-    train.add_argument("--curriculum", required=True,
-                       help="path, path-random, path-active, dr, plr, robust-plr or accel")
-    train.add_argument("--updates", type=_positive_int, required=True, help="total PPO updates")
-    train.add_argument("--seed", type=_nonneg_int, default=0)
+    train.add_argument("--curriculum", default=None,
+                       help="path, path-random, path-active, dr, plr, robust-plr or accel (required unless --resume)")
+    train.add_argument("--updates", type=_positive_int, default=None,
+                       help="total PPO updates (required unless --resume; may grow on resume to extend a run)")
+    train.add_argument("--seed", type=_nonneg_int, default=None, help="default 0")
     train.add_argument("--out", required=True, help="run directory (must not exist, unless --resume)")
-    train.add_argument("--preset", choices=("paper", "cpu"), default="paper",
-                       help="paper: Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
-    train.add_argument("--resume", action="store_true", help="continue the run in --out up to --updates")
+    train.add_argument("--preset", default=None, choices=sorted({p for n in env_names() for p in get_env(n).presets}),
+                       help="paper (default): Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
+    train.add_argument("--resume", action="store_true",
+                       help="continue the run in --out (up to --updates): flags not given are taken from its saved "
+                            "configuration, flags given must equal it")
     train.add_argument("--eval-interval", type=_nonneg_int, default=None,
                        help="evaluate every k PPO updates (0: only at the end); default from the preset")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

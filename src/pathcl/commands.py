@@ -112,6 +112,9 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     config = run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
     done = out / DONE_FILE
     if resume and done.exists():
+        from pathcl.train.rundir import RunDir
+
+        RunDir.open(out, config.to_dict(), resume=True)  # a finished run is checked like any other; writes nothing
         info = json.loads(done.read_text())
         if info.get("updates") == updates:
             return out
@@ -182,11 +185,60 @@ def run_env(run_dir: str | Path) -> str:
 
 
 # --- CLI entry points --------------------------------------------------------------------------------
+#: ``pathcl train`` flags that a resume takes from the saved configuration when they are not given: flag ->
+#: the ``TrainConfig`` field.
+RESUME_FLAGS = {"curriculum": "curriculum", "seed": "seed", "preset": "preset", "eval_interval": "eval_interval"}
+
+
+def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any] | None:
+    """The :func:`train_run` arguments of ``pathcl train --resume``: the saved configuration of the run in
+    ``out`` for every flag not given (``given``: flag -> value, None when not given; ``overrides``: the
+    ``--set`` values). Only given flags are compared with the saved configuration: any difference is the
+    "differs from the saved one in ..." ``ValueError`` of every resume, finished run or not. ``updates`` may
+    grow (extend the run); not given, it is the saved one. None when ``out`` has no ``config.json`` (the
+    ordinary resume then says why it cannot resume)."""
+    from pathcl.train.rundir import read_config, resume_mismatch
+
+    saved = read_config(out)
+    if saved is None:
+        return None
+    diffs = [(field, saved.get(field), given[flag]) for flag, field in RESUME_FLAGS.items()
+             if given.get(flag) is not None and given[flag] != saved.get(field)]
+    hparams = dict(saved.get("curriculum_hparams") or {})
+    diffs += [(f"curriculum_hparams.{k}", hparams.get(k), v) for k, v in overrides.items()
+              if k not in hparams or hparams[k] != v]
+    if diffs:
+        raise resume_mismatch(out, diffs)
+    spec = get_env(str(saved.get("env", DEFAULT_ENV)))
+    klass = spec.trainer_module().TrainConfig
+    fixed = {"env", "preset", "curriculum", "curriculum_hparams", "seed", "updates", "eval_interval"}
+    fields = {k: v for k, v in saved.items() if k not in fixed}
+    klass.from_preset(str(saved.get("preset", "paper")), **fields)  # the saved fields still fit this version
+    updates = given.get("updates")
+    return {"env": spec.name, "curriculum": saved.get("curriculum"), "seed": saved.get("seed"),
+            "preset": saved.get("preset"), "eval_interval": saved.get("eval_interval"),
+            "updates": saved.get("updates") if updates is None else updates,
+            "overrides": hparams, "config_fields": fields}
+
+
 def train(args) -> int:
     get_env(args.env)
-    out = train_run(args.env, args.curriculum, args.updates, args.seed, args.out, preset=args.preset,
-                    overrides=parse_overrides(args.set), resume=args.resume, eval_interval=args.eval_interval,
-                    eval_episodes=args.eval_episodes, eval_layouts=args.eval_layouts)
+    overrides = parse_overrides(args.set)
+    given = {flag: getattr(args, flag) for flag in (*RESUME_FLAGS, "updates")}
+    kwargs = resume_arguments(args.out, given, overrides) if args.resume else None
+    if kwargs is not None and kwargs["env"] != get_env(args.env).name:
+        raise ValueError(f"cannot resume {args.out}: it is a {kwargs['env']} run, not {args.env}")
+    if kwargs is None:
+        missing = [f"--{flag}" for flag in ("curriculum", "updates") if given[flag] is None]
+        if missing and not args.resume:
+            raise ValueError(f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required "
+                             "(a resume takes them from the run directory)")
+        kwargs = {"env": args.env, "curriculum": args.curriculum or "dr", "updates": args.updates or 1,
+                  "seed": args.seed or 0, "preset": args.preset or "paper", "eval_interval": args.eval_interval,
+                  "overrides": overrides}
+    env, curriculum, updates, seed = (kwargs.pop(k) for k in ("env", "curriculum", "updates", "seed"))
+    out = train_run(env, curriculum, updates, seed, args.out, resume=args.resume, eval_episodes=args.eval_episodes,
+                    eval_layouts=args.eval_layouts, **kwargs)
     print(f"run directory: {out}")
     return 0
 

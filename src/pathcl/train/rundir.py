@@ -29,6 +29,8 @@ __all__ = [
     "RunDir",
     "RunDirExistsError",
     "config_diff",
+    "read_config",
+    "resume_mismatch",
     "git_commit",
     "read_metrics",
     "write_json_atomic",
@@ -138,6 +140,28 @@ def config_diff(saved: Mapping[str, Any], new: Mapping[str, Any], ignore: Iterab
     return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k, _MISSING) != b.get(k, _MISSING))
 
 
+def resume_mismatch(path: str | os.PathLike, diffs: Iterable[tuple[str, Any, Any]]) -> ValueError:
+    """The error of a resume whose configuration differs from the saved one: ``diffs`` holds
+    ``(dotted key, saved value, new value)``."""
+    details = ", ".join(f"{k} (saved {old!r}, now {new!r})" for k, old, new in diffs)
+    return ValueError(f"cannot resume {path}: the configuration differs from the saved one in {details}; "
+                      "only 'updates' may change on resume")
+
+
+def read_config(path: str | os.PathLike) -> dict[str, Any] | None:
+    """The saved configuration (``config.json``'s ``"config"``) of run directory ``path``; None when it has no
+    ``config.json``. Raises ``ValueError`` for a damaged one."""
+    config_path = Path(path) / "config.json"
+    if not config_path.is_file():
+        return None
+    try:
+        config = json.loads(config_path.read_text())["config"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"cannot resume: {config_path} is not a valid run config ({err})") from None
+    if not isinstance(config, dict):
+        raise ValueError(f"cannot resume: {config_path} is not a valid run config")
+    return config
+
 
 def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
     """All lines of a ``metrics.jsonl`` (a run directory or the file itself) as dicts."""
@@ -212,11 +236,7 @@ class RunDir:
             raise ValueError(f"cannot resume: {run.config_path} is not a valid run config ({err})") from None
         diff = config_diff(saved_config, config)
         if diff:
-            details = ", ".join(f"{k} (saved {_get(saved_config, k)!r}, now {_get(config, k)!r})" for k in diff)
-            raise ValueError(
-                f"cannot resume {run.path}: the configuration differs from the saved one in {details}; "
-                "only 'updates' may change on resume"
-            )
+            raise resume_mismatch(run.path, [(k, _get(saved_config, k), _get(config, k)) for k in diff])
         return run
 
     @property
