@@ -151,3 +151,27 @@ def test_a_fresh_run_needs_curriculum_and_updates(capsys, tmp_path):
     code, _, err = run(capsys, "train", "maze", "--out", str(tmp_path / "r"))
     one_line_error(code, err, "--curriculum and --updates are required")
     assert not (tmp_path / "r").exists()
+
+
+def test_eval_keeps_every_result_and_names_its_checkpoint(capsys, finished_dr_run):
+    from pathcl.experiments.report import read_evals
+
+    out = finished_dr_run
+    for layouts in ("1", "2"):
+        code, stdout, err = run(capsys, "eval", str(out), "--suite", "generalization", "--layouts", layouts, "--json")
+        assert code == 0, err
+        res = json.loads(stdout)
+        assert res["update"] == 2 and res["checkpoint"] == "ckpt/latest.npz"
+        assert res["settings"]["layouts"] == int(layouts)
+        assert str(out / "eval" / f"final_update_2_generalization_lay{layouts}.json") in err  # says where it went
+    kept = sorted(p.name for p in (out / "eval").glob("final_*.json"))
+    assert kept == ["final_update_2_generalization_lay1.json", "final_update_2_generalization_lay2.json"]
+    saved = json.loads((out / "eval" / kept[0]).read_text())
+    assert saved["update"] == 2 and saved["generalization"]["layouts"] == 1 and "files" not in saved
+    assert (out / "eval" / "final_update_2_generalization_lay1.md").exists()
+    assert sorted(read_evals(out)) == [2]  # reports read only the training-time evaluations
+    # the latest checkpoint by its update; another update names what there is
+    code, _, err = run(capsys, "eval", str(out), "--suite", "generalization", "--layouts", "1", "--checkpoint", "2")
+    assert code == 0, err
+    code, _, err = run(capsys, "eval", str(out), "--checkpoint", "5")
+    one_line_error(code, err, "no checkpoint at update 5", "available: 2")

@@ -192,12 +192,14 @@ def test_train_run_and_cli_eval(tmp_path, capsys):
     assert final["env"] == "bipedal" and final["robustness"]["terrains_per_class"] == 1
     assert final["generalization"]["terrains"] == 2 and len(read_metrics(out)) == 2
     # a finished run asked again is left as it is
-    assert train_run("bipedal", "dr", 2, 0, out, preset="cpu", resume=True, progress=False) == out
+    assert train_run("bipedal", "dr", 2, 0, out, preset="cpu", resume=True, progress=False, eval_interval=0,
+                     config_fields={"ppo": dict(TINY_PPO), "log_interval": 1, "checkpoint_interval": 1}) == out
 
     code = main(["eval", str(out), "--suite", "robustness", "--episodes", "1", "--max-steps", "20", "--json"])
     res = json.loads(capsys.readouterr().out)
     assert code == 0 and res["policy"] == "trained" and len(res["robustness"]["classes"]) == 6
-    assert (out / "eval" / "cli_trained_robustness.json").exists()
+    assert res["update"] == 2 and res["checkpoint"] == "ckpt/latest.npz"
+    assert (out / "eval" / "final_update_2_robustness_ep1_steps20.json").exists()
 
     code = main(["eval", "--env", "bipedal", "--policy", "random", "--suite", "robustness", "--episodes", "1",
                  "--max-steps", "30", "--json"])

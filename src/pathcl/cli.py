@@ -106,7 +106,8 @@ def _add_eval(sub) -> None:
     from pathcl.envs.registry import env_names, get_env
 
     policies = ["trained"] + list(dict.fromkeys(p for n in env_names() for p in get_env(n).policies))
-    ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites")
+    ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites; each result is kept "
+                                     "in RUN_DIR/eval/ under a name of its checkpoint and settings")
     ev.add_argument("run_dir", nargs="?", help="run directory written by `pathcl train`")
     ev.add_argument("--env", help=f"evaluate a reference policy without a run ({_one_of(env_names())})")
     ev.add_argument("--suite", choices=("robustness", "generalization", "all"), default="all")
@@ -117,6 +118,9 @@ def _add_eval(sub) -> None:
     ev.add_argument("--layouts", type=_positive_int, default=None, help=_sizes_help(1))
     ev.add_argument("--max-steps", type=_positive_int, default=None,
                     help="override the robustness layouts' own step limits")
+    ev.add_argument("--checkpoint", type=_nonneg_int, default=None, metavar="UPDATE",
+                    help="evaluate the run's checkpoint at this PPO update (its latest, or one it kept) instead of "
+                         "the latest")
     ev.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
 
 

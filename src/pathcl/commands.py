@@ -142,36 +142,143 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
 
 
 # --- evaluation -------------------------------------------------------------------------------------
+def checkpoint_dirs(run_dir: str | Path) -> dict[int, Path]:
+    """The checkpoints of a run directory that ``pathcl eval --checkpoint`` can evaluate: update -> the
+    directory holding its ``latest.npz`` (``ckpt/`` for the latest checkpoint, ``ckpt/update_<N>/`` for those a
+    trainer keeps, e.g. the walker's at every evaluation)."""
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    ckpt = Path(run_dir) / "ckpt"
+    out: dict[int, Path] = {}
+    for d in ckpt.glob("update_*"):
+        n = d.name.split("_", 1)[1]
+        if n.isdigit() and (d / CHECKPOINT_NAME).is_file():
+            out[int(n)] = d
+    latest = _checkpoint_update(ckpt)
+    if latest is not None:
+        out[latest] = ckpt
+    return dict(sorted(out.items()))
+
+
+def _checkpoint_update(ckpt_dir: Path) -> int | None:
+    """The ``update`` counter of ``ckpt_dir/latest.npz`` (None when missing or unreadable)."""
+    import numpy as np
+
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    try:
+        with np.load(ckpt_dir / CHECKPOINT_NAME, allow_pickle=False) as files:
+            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tuple[Any, Any, Any, dict[str, Any]]:
+    """``(config, network, params, which)`` of the latest checkpoint of ``run_dir`` or the one kept at update
+    ``checkpoint``; ``which``: ``{"update", "checkpoint"}`` (the file evaluated, relative to the run)."""
+    import jax
+
+    from pathcl.train.checkpoint import load_checkpoint
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    trainer = spec.trainer_module()
+    run_dir = Path(run_dir)
+    if checkpoint is None:
+        config, network, params, counters = trainer.load_run(run_dir)
+        where = run_dir / "ckpt"
+        update = counters.get("update")
+    else:
+        available = checkpoint_dirs(run_dir)
+        if checkpoint not in available:
+            kept = ", ".join(map(str, available)) or "none"
+            raise ValueError(f"{run_dir} has no checkpoint at update {checkpoint}; available: {kept} (a run keeps "
+                             "its latest checkpoint, and the walker also one at every evaluation)")
+        where = available[checkpoint]
+        _, config = trainer.TrainConfig.from_run_dir(run_dir)
+        network = trainer.make_network(config)
+        template = trainer.init_train_state(config, network, jax.random.key(0))
+        ckpt = load_checkpoint(where, train_state_template=template)
+        params, update = ckpt.train_state.params, ckpt.meta.get("counters", {}).get("update", checkpoint)
+    return config, network, params, {"update": update,
+                                     "checkpoint": str((where / CHECKPOINT_NAME).relative_to(run_dir))}
+
+
+def eval_stem(policy: str, suite: str, episodes: int, layouts: int, max_steps: int | None,
+              which: dict[str, Any] | None = None, finished: bool = False) -> str:
+    """The name (without suffix) under which ``pathcl eval`` keeps one evaluation in ``eval/``, e.g.
+    ``final_update_1600_ep100_lay1000``: which policy (``final``/``latest``/``checkpoint_update_<N>`` for a
+    run's own, else the reference policy's name), the suite when not both, and the settings. Never
+    ``update_<N>``, the names of the training-time evaluations that reports read."""
+    if which is None:
+        parts = [policy]
+    elif which["checkpoint"].startswith("ckpt/update_"):
+        parts = [f"checkpoint_update_{which['update']}"]
+    else:
+        parts = [f"{'final' if finished else 'latest'}_update_{which['update']}"]
+    if suite != "all":
+        parts.append(suite)
+    if suite in ("all", "robustness"):
+        parts.append(f"ep{episodes}")
+    if suite in ("all", "generalization"):
+        parts.append(f"lay{layouts}")
+    if max_steps is not None:
+        parts.append(f"steps{max_steps}")
+    return "_".join(parts)
+
+
 def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suite: str, *,
                     episodes: int | None = None, layouts: int | None = None, max_steps: int | None = None,
-                    workers: int | None = None) -> dict[str, Any]:
+                    workers: int | None = None, checkpoint: int | None = None) -> dict[str, Any]:
     """Results of ``suite`` ("robustness", "generalization" or "all") for policy ``policy_name``: ``"trained"``
-    (the latest checkpoint of ``run_dir``, never modified) or one of ``EnvSpec.policies``. With a ``run_dir`` the
-    results and pictures also go to ``run_dir/eval/cli_<policy>_<suite>.{json,md}`` and ``<suite>_<policy>.png``.
-    ``episodes`` / ``layouts``: suite sizes (default ``EnvSpec.eval_sizes``); ``workers``: evaluation processes
-    (default: the suites' own choice)."""
+    (the latest checkpoint of ``run_dir``, or the one kept at update ``checkpoint``; never modified) or one of
+    ``EnvSpec.policies``.
+
+    With a ``run_dir`` every evaluation is kept (none replaces another unless its policy, checkpoint and
+    settings are the same): ``run_dir/eval/<stem>.json`` and ``.md`` and ``<stem>_<suite>.png``, ``<stem>`` from
+    :func:`eval_stem`; the JSON records the update and checkpoint evaluated and the settings. The returned
+    results hold the same plus ``"files"``: the paths written. ``episodes`` / ``layouts``: suite sizes (default
+    ``EnvSpec.eval_sizes``); ``workers``: evaluation processes (default: the suites' own choice)."""
     spec = get_env(env)
     suites = spec.suites_module()
+    episodes = spec.eval_sizes[0] if episodes is None else episodes
+    layouts = spec.eval_sizes[1] if layouts is None else layouts
+    which = None
     if policy_name == "trained":
         if run_dir is None:
             raise ValueError("--policy trained needs a run directory")
-        config, network, params, _ = spec.trainer_module().load_run(run_dir)
+        config, network, params, which = _load_trained(spec, run_dir, checkpoint)
         policy = suites.policy_of_run(config, network, params)
     else:
+        if checkpoint is not None:
+            raise ValueError("--checkpoint needs --policy trained (a run's own policy)")
         policy = spec.reference_policy(policy_name)
-    out_dir = None
+    out_dir = stem = None
+    pngs: list[Path] = []
     if run_dir is not None:
         out_dir = Path(run_dir) / "eval"
         out_dir.mkdir(exist_ok=True)
-    png = (lambda name: None) if out_dir is None else (lambda name: out_dir / f"{name}_{policy_name}.png")
-    results = {"env": spec.name, "policy": policy_name, **suites.run_suites(
-        policy, suite, episodes=spec.eval_sizes[0] if episodes is None else episodes,
-        layouts=spec.eval_sizes[1] if layouts is None else layouts, max_steps=max_steps, png=png, workers=workers)}
+        stem = eval_stem(policy_name, suite, episodes, layouts, max_steps, which,
+                         finished=(Path(run_dir) / DONE_FILE).exists())
+
+    def png(name: str) -> Path | None:
+        if out_dir is None:
+            return None
+        pngs.append(out_dir / f"{stem}_{name}.png")
+        return pngs[-1]
+
+    settings = {"suite": suite, "episodes": episodes, "layouts": layouts, "max_steps": max_steps}
+    results = {"env": spec.name, "policy": policy_name, **(which or {}), "settings": settings,
+               **suites.run_suites(policy, suite, episodes=episodes, layouts=layouts, max_steps=max_steps, png=png,
+                                   workers=workers)}
     if out_dir is not None:
         from pathcl.train.rundir import write_json_atomic
 
-        write_json_atomic(out_dir / f"cli_{policy_name}_{suite}.json", results)
-        (out_dir / f"cli_{policy_name}_{suite}.md").write_text(suites.markdown_table(results))
+        files = {"json": out_dir / f"{stem}.json", "markdown": out_dir / f"{stem}.md",
+                 "png": [p for p in pngs if p.exists()]}
+        write_json_atomic(files["json"], results)
+        files["markdown"].write_text(suites.markdown_table(results))
+        results = {**results, "files": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
+                                        for k, v in files.items()}}
     return results
 
 
@@ -257,8 +364,15 @@ def evaluate(args) -> int:
             raise FileNotFoundError(f"run directory {args.run_dir} does not exist")
         spec = get_env(run_env(args.run_dir))
     results = evaluate_policy(spec.name, policy, args.run_dir, args.suite, episodes=getattr(args, "episodes", None),
-                              layouts=getattr(args, "layouts", None), max_steps=args.max_steps)
+                              layouts=getattr(args, "layouts", None), max_steps=args.max_steps,
+                              checkpoint=getattr(args, "checkpoint", None))
     print(json.dumps(results) if args.json else spec.suites_module().markdown_table(results))
+    files = results.get("files")
+    if files:  # on stderr, so that --json keeps stdout one JSON object
+        print(f"evaluation of {results.get('checkpoint', policy)}"
+              + (f" (update {results['update']})" if "update" in results else "")
+              + f": {files['json']}, {files['markdown']}"
+              + (f"; pictures: {', '.join(files['png'])}" if files["png"] else ""), file=sys.stderr)
     return 0
 
 

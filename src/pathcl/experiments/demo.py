@@ -115,11 +115,9 @@ def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
         "",
         "## Layouts (final policy; green frame: solved rate >= 0.5)",
         "",
-        "![robustness layouts](eval/robustness_trained.png)",
-        "",
-        "![generalization layouts](eval/generalization_trained.png)",
-        "",
     ]
+    for png in trained.get("files", {}).get("png", []):
+        lines += [f"![{Path(png).stem.rsplit('_', 1)[-1]} layouts](eval/{Path(png).name})", ""]
     path = run / "report.md"
     path.write_text("\n".join(lines))
     return path
