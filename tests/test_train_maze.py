@@ -207,3 +207,79 @@ def test_p_perturb_wraps_the_family_and_is_validated():
         with pytest.raises(ValueError, match="p_perturb"):
             tiny(p_perturb=bad)
     assert TrainConfig.from_dict(tiny(p_perturb=0.3).to_dict()).p_perturb == 0.3
+
+
+# --- progress and logs ------------------------------------------------------------------------------------
+class _Scalars:
+    """A stand-in TensorBoard writer: records add_scalar calls."""
+
+    def __init__(self):
+        self.calls = []
+
+    def add_scalar(self, tag, value, step):
+        self.calls.append((tag, value, step))
+
+    def flush(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_progress_off_a_terminal_is_plain_lines_with_one_rate():
+    import io
+
+    from pathcl.train.maze import Progress, _postfix
+
+    stream = io.StringIO()
+    bar = Progress(10, 0, stream=stream, tty=False)
+    bar.write("compiling ...")
+    for n in range(1, 11):
+        bar.update(1)
+        if n % 5 == 0:
+            bar.set_postfix(_postfix({"env_steps": 64 * n, "mean_return": 0.5, "phase": 1, "terminated_paths": 2,
+                                      "updates_per_s": 3.0, "env_steps_per_s": 192.0}))
+    bar.close()
+    text = stream.getvalue()
+    assert "\r" not in text
+    lines = text.splitlines()
+    assert lines[0] == "compiling ..." and len(lines) == 3
+    assert lines[1].startswith("update 5/10 (50%), ") and "ETA" in lines[1] and "steps 320" in lines[1]
+    assert lines[2].startswith("update 10/10 (100%), ") and "paths 2" in lines[2] and "ETA" not in lines[2]
+    assert all(line.count("/s") == 1 for line in lines[1:])  # one rate, not the bar's and the postfix's
+    quiet = io.StringIO()
+    off = Progress(10, stream=quiet, tty=False, enabled=False)
+    off.update(5)
+    off.set_postfix({"return": "1"})
+    off.write("interrupted")  # messages still get out when the display is off
+    assert quiet.getvalue() == "interrupted\n"
+
+
+def test_tensorboard_gets_evaluations_and_an_env_steps_axis():
+    from pathcl.train.maze import _write_tb, write_eval_tb
+
+    writer = _Scalars()
+    _write_tb(writer, {"update": 3, "env_steps": 192, "mean_return": 0.5, "loss": 1.0, "curriculum": {}})
+    write_eval_tb(writer, {"robustness": {"mean_solved_rate": 0.25}}, 3, 192)
+    assert ("train/mean_return", 0.5, 3) in writer.calls
+    assert ("train_by_env_steps/mean_return", 0.5, 192) in writer.calls
+    assert ("eval/robustness/mean_solved_rate", 0.25, 3) in writer.calls
+    assert ("eval_by_env_steps/robustness/mean_solved_rate", 0.25, 192) in writer.calls
+
+
+def test_a_logged_run_says_it_compiles_and_evaluates_and_never_redraws(tmp_path, capsys, monkeypatch):
+    from pathcl import commands
+    from pathcl.train import maze
+
+    writers = []
+    monkeypatch.setattr(commands, "run_evaluator", lambda env, config, **kw: lambda params: {"score": 1.0})
+    monkeypatch.setattr("tensorboardX.SummaryWriter", lambda *a, **kw: writers.append(_Scalars()) or writers[-1])
+    commands.train_run("maze", "dr", 4, 0, tmp_path / "run", preset="cpu", eval_interval=0, progress=True,
+                       config_fields={"log_interval": 2, "checkpoint_interval": 2,
+                                      "ppo": {"num_workers": 4, "rollout_len": 16, "epochs": 1},
+                                      "network": {"lstm_features": 8}})
+    err = capsys.readouterr().err  # not a terminal under pytest: plain lines
+    assert "\r" not in err
+    assert err.index(maze.COMPILE_NOTICE) < err.index("update 2/4") < err.index("update 4/4")
+    assert err.index("update 4/4") < err.index("evaluating the final policy (update 4)")
+    assert ("eval/score", 1.0, 4) in writers[-1].calls and ("eval_by_env_steps/score", 1.0, 256) in writers[-1].calls

@@ -134,11 +134,29 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     result = trainer.train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress, **extra)
     final = out / "eval" / f"update_{result.counters['update']}.json"
     if not final.exists():
+        if progress:
+            print(f"evaluating the final policy (update {result.counters['update']}) on the test suites ...",
+                  file=sys.stderr, flush=True)
         params = result.train_state.params
-        record = {"update": result.counters["update"], "env_steps": result.counters["env_steps"], **evaluate(params)}
+        results = evaluate(params)
+        record = {"update": result.counters["update"], "env_steps": result.counters["env_steps"], **results}
         write_json_atomic(final, record)
+        _final_eval_tb(out, results, result.counters)
     write_json_atomic(done, {"updates": updates, "counters": result.counters, "wall_s": time.time() - start})
     return out
+
+
+def _final_eval_tb(out: Path, results: dict[str, Any], counters: dict[str, Any]) -> None:
+    """The final evaluation (made after the trainer closed its TensorBoard writer) in ``tb/`` too."""
+    from tensorboardX import SummaryWriter
+
+    from pathcl.train.maze import write_eval_tb
+
+    writer = SummaryWriter(str(out / "tb"))
+    try:
+        write_eval_tb(writer, results, counters["update"], counters.get("env_steps"))
+    finally:
+        writer.close()
 
 
 # --- evaluation -------------------------------------------------------------------------------------

@@ -79,7 +79,9 @@ from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.config import RunConfig
 from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.maze import (
+    COMPILE_NOTICE,
     TIMING_KEYS,
+    Progress,
     TrainResult,
     _ComplexityCache,
     _Counters,
@@ -571,12 +573,13 @@ def train(
         bar.set_postfix(_postfix(row), refresh=False)
 
     from tensorboardX import SummaryWriter
-    from tqdm.auto import tqdm
 
     envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
     raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd", dynamic_ncols=True)
+    bar = Progress(config.updates, counters.update, enabled=progress)
+    if progress and counters.update < config.updates:
+        bar.write(COMPILE_NOTICE)
     interval = _WalkerInterval.from_state(interval_state) if resume else _WalkerInterval()
     run_start = time.perf_counter()
     consistent = True

@@ -469,12 +469,12 @@ def train(
         bar.set_postfix(_postfix(row), refresh=False)
 
     from tensorboardX import SummaryWriter
-    from tqdm.auto import tqdm
 
     raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd",
-               dynamic_ncols=True)
+    bar = Progress(config.updates, counters.update, enabled=progress)
+    if progress and counters.update < config.updates:
+        bar.write(COMPILE_NOTICE)
     interval = _Interval.from_state(interval_state) if resume else _Interval()
     run_start = time.perf_counter()
     consistent = True
@@ -546,6 +546,80 @@ def train(
     return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
 
 
+#: What a trainer prints before its first batch, so that the first ETA (compilation included) is not read as the
+#: run's.
+COMPILE_NOTICE = "compiling the rollout and PPO update (about 15 s on first use; the first ETA includes it) ..."
+
+
+class Progress:
+    """A training loop's progress: a tqdm bar on a terminal; elsewhere (a sweep's ``log.txt``, CI, a pipe) one
+    plain line per log interval instead of a redrawn bar. The interface is the part of tqdm the trainers use:
+    ``update``, ``set_postfix``, ``write``, ``close``.
+
+    The bar shows one rate, tqdm's PPO updates per second (and its ETA); the postfix (:func:`_postfix`) adds the
+    env steps so far, the latest mean training return, the curriculum phase and ``paths``, the number of PATH's
+    paths terminated so far (``terminated_paths`` of ``metrics.jsonl``; ``None`` for other curricula).
+    """
+
+    def __init__(self, total: int, initial: int = 0, *, enabled: bool = True, stream: Any = None,
+                 tty: bool | None = None):
+        import sys
+
+        self.total, self.n = total, initial
+        self.enabled = enabled
+        self.stream = sys.stderr if stream is None else stream
+        if tty is None:
+            tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.tty = tty
+        self._bar = None
+        self._last = (time.perf_counter(), initial)
+        self._postfix: dict[str, str] = {}
+        if enabled and tty:
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(total=total, initial=initial, unit="upd", dynamic_ncols=True, file=self.stream)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def set_postfix(self, postfix: dict[str, str], refresh: bool = False) -> None:
+        self._postfix = dict(postfix)
+        if self._bar is not None:
+            self._bar.set_postfix(postfix, refresh=refresh)
+        elif self.enabled:
+            self._line()
+
+    def _line(self) -> None:
+        now, n = time.perf_counter(), self.n
+        t0, n0 = self._last
+        self._last = (now, n)
+        rate = (n - n0) / max(now - t0, 1e-9)
+        eta = f", ETA {_duration((self.total - n) / rate)}" if rate > 0 and n < self.total else ""
+        extra = "".join(f", {k} {v}" for k, v in self._postfix.items())
+        self.write(f"update {n}/{self.total} ({100 * n / max(self.total, 1):.0f}%), {rate:.2f} upd/s{eta}{extra}")
+
+    def write(self, message: str) -> None:
+        """Print ``message`` on its own line (above the bar), even when the progress display is off."""
+        if self._bar is not None:
+            self._bar.write(message, file=self.stream)
+        else:
+            print(message, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s" if m else f"{s}s"
+
+
 def _log_row(counters: _Counters, interval: _Interval, cur_stats: dict[str, Any], elapsed: float) -> dict:
     losses: dict[str, float] = {}
     if interval.losses:
@@ -583,6 +657,10 @@ def _json_scalar(v: Any) -> Any:
     return v if isinstance(v, int | float | str | bool) or v is None else str(v)
 
 
+#: ``metrics.jsonl`` keys that TensorBoard also gets against environment steps (``train_by_env_steps/``).
+BY_ENV_STEPS = ("mean_return", "solved_rate", "score_mean", "episodes_per_slot")
+
+
 def _write_tb(writer: Any, row: dict[str, Any]) -> None:
     step = row["update"]
     for k, v in row.items():
@@ -592,14 +670,17 @@ def _write_tb(writer: Any, row: dict[str, Any]) -> None:
                     writer.add_scalar(f"curriculum/{ck}", cv, step)
         elif isinstance(v, int | float) and not isinstance(v, bool) and k != "update":
             writer.add_scalar(f"train/{k}", v, step)
+            if k in BY_ENV_STEPS:  # the same numbers against environment steps (TensorBoard: one axis per tag)
+                writer.add_scalar(f"train_by_env_steps/{k}", v, row["env_steps"])
     writer.flush()
 
 
 def _postfix(row: dict[str, Any]) -> dict[str, str]:
+    """The bar's postfix: no rate (the bar has its own, one is enough); ``paths``: PATH's terminated paths."""
     ret = row["mean_return"]
+    steps = row["env_steps"]
     return {
-        "upd/s": f"{row['updates_per_s']:.2f}",
-        "steps/s": f"{row['env_steps_per_s']:.0f}",
+        "steps": f"{steps / 1e6:.2f}M" if steps >= 1e5 else str(steps),
         "return": "-" if ret is None else f"{ret:.3f}",
         "phase": str(row["phase"]),
         "paths": str(row["terminated_paths"]),
@@ -612,8 +693,16 @@ def _evaluate(evaluate_fn, train_state: TrainState, counters: _Counters, run: Ru
         raise ValueError(f"evaluate_fn must return a dict, got {type(results).__name__}")
     record = {"update": counters.update, "env_steps": counters.env_steps, **results}
     run.write_eval(counters.update, json_safe(record))
+    write_eval_tb(writer, results, counters.update, counters.env_steps)
+
+
+def write_eval_tb(writer: Any, results: dict[str, Any], update: int, env_steps: int | None) -> None:
+    """An evaluation's numbers in TensorBoard: ``eval/...`` against PPO updates and ``eval_by_env_steps/...``
+    against environment steps."""
     for k, v in _flat_numbers(results).items():
-        writer.add_scalar(f"eval/{k}", v, counters.update)
+        writer.add_scalar(f"eval/{k}", v, update)
+        if env_steps is not None:
+            writer.add_scalar(f"eval_by_env_steps/{k}", v, env_steps)
     writer.flush()
 
 
