@@ -409,6 +409,61 @@ def test_report_errors_name_the_problem(tmp_path):
                                                  "--no-plots"])) == 0
 
 
+def _saved_figures(monkeypatch):
+    """Figures saved while the fixture is active (savefig writes nothing)."""
+    from matplotlib.figure import Figure
+
+    saved = []
+    monkeypatch.setattr(Figure, "savefig", lambda self, path, **kw: saved.append(self) or Path(path).touch())
+    return saved
+
+
+def test_one_seed_reports_say_n_a_and_draw_single_points(tmp_path, capsys, monkeypatch):
+    root = tmp_path / "runs"
+    for cur, row in (("dr", [0.2, 0.5, 1.0]), ("path", [0.9, 1.0, 0.8])):  # one seed, one evaluation each
+        _fixture_run(root, f"maze-{cur}-s0", "maze", cur, 0, dict(zip(LAYOUTS, row, strict=True)),
+                     gen={"solved_rate": 0.5, "mean_return": 0.1}, metrics=[{"update": 10, "mean_return": 0.3}])
+    figures = _saved_figures(monkeypatch)
+    md = report.write_report([root], tmp_path / "rep", reps=50).read_text()
+    assert "| NineRooms | 0.20 ± n/a | **0.90 ± n/a** |" in md and "± 0.00" not in md
+    assert report.NA_NOTE in md
+    assert "[n/a]" in md and "one run, no confidence interval" in md
+    tex = (tmp_path / "rep" / "tables.tex").read_text()
+    assert r"$0.20$ (n/a)" in tex and r"\pm 0.00" not in tex
+    assert capsys.readouterr().err == ""  # same budgets: no warning
+    curves = figures[0]  # robustness over training: one evaluation per run is one marker, not empty axes
+    drawn = [line for line in curves.axes[0].get_lines() if len(line.get_xdata()) == 1]
+    assert len(drawn) == 2 and all(line.get_marker() == "o" for line in drawn)
+
+
+def test_report_warns_on_different_budgets_and_skips_what_is_not_a_run(tmp_path, capsys):
+    root = tmp_path / "runs"
+    _fixture_run(root, "maze-dr-s0", "maze", "dr", 0, dict(zip(LAYOUTS, [0.2, 0.5, 1.0], strict=True)), update=10)
+    _fixture_run(root, "maze-path-s0", "maze", "path", 0, dict(zip(LAYOUTS, [0.9, 1.0, 0.8], strict=True)),
+                 update=20)
+    (root / "sweep.json").write_text("{}")  # what a shell glob over a sweep root also matches
+    (root / "report").mkdir()
+    md = report.write_report(sorted(root.iterdir()), tmp_path / "rep", plots=False).read_text()
+    err = capsys.readouterr().err
+    assert "skipping what is not a run directory" in err and "sweep.json" in err and "report" in err
+    assert "different budgets (workers x updates): ? x 10 (DR s0); ? x 20 (PATH s0)" in err
+    assert "**Warning:** the maze runs compared have different budgets" in md and "2 runs in 2 groups" in md
+    with pytest.raises(FileNotFoundError, match="none of the 2 paths"):
+        report.write_report([root / "sweep.json", root / "report"], tmp_path / "rep2")
+
+
+def test_layout_pictures_say_what_the_frame_colour_means(tmp_path, monkeypatch):
+    from pathcl.envs.maze.render import save_layout_grid
+    from pathcl.envs.maze.suites import robustness_layouts
+
+    figures = _saved_figures(monkeypatch)
+    levels = list(robustness_layouts().values())[:2]
+    save_layout_grid(levels, ["a", "b"], [True, False], tmp_path / "a.png")
+    save_layout_grid(levels, ["a", "b"], [True, False], tmp_path / "b.png", caption="frame: green = rate >= 0.5")
+    assert [f.texts[0].get_text() for f in figures] == ["frame: green = solved, red = failed",
+                                                        "frame: green = rate >= 0.5"]
+
+
 # --- presets --------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("scale", presets.SCALES)
 def test_presets_parse_and_have_the_paper_structure(scale):

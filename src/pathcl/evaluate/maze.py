@@ -165,7 +165,9 @@ def robustness(policy: MazePolicy, *, episodes: int = ROBUSTNESS_EPISODES, max_s
     }
     if png is not None:
         save_layout_grid([layouts[n] for n in names], [f"{n} {per_layout[n]:.2f}" for n in names],
-                         [per_layout[n] >= 0.5 for n in names], png)
+                         [per_layout[n] >= 0.5 for n in names], png,
+                         caption=f"title: layout and solved rate over {episodes} stochastic episodes; frame: green = "
+                                 "solved rate >= 0.5 (\"solved\"), red = below 0.5 (\"failed\")")
     return result
 
 
@@ -204,7 +206,9 @@ def generalization(policy: MazePolicy, *, layouts: int = GENERALIZATION_LAYOUTS,
     if png is not None:
         k = min(png_count, layouts)
         save_layout_grid(levels[:k], [f"#{i} ({levels[i].num_blocks} blocks)" for i in range(k)],
-                         [bool(s) for s in res["solved"][:k]], png)
+                         [bool(s) for s in res["solved"][:k]], png,
+                         caption=f"the first {k} of {layouts} layouts; frame: green = solved in its one deterministic "
+                                 "episode, red = not solved")
     return result
 
 

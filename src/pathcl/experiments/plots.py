@@ -31,8 +31,13 @@ def _mean_se(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _curve(ax: Any, x: np.ndarray, mat: np.ndarray, label: str, color: Any) -> None:
+    """Mean +- s.e. over seeds; markers where there are few points (a single point would draw nothing), an
+    error bar for a single point with several seeds."""
     m, se = _mean_se(mat)
-    ax.plot(x, m, label=label, color=color, lw=1.5)
+    if len(x) == 1:
+        ax.errorbar(x, m, yerr=se if len(mat) > 1 else None, label=label, color=color, fmt="o", ms=5, capsize=3)
+        return
+    ax.plot(x, m, label=label, color=color, lw=1.5, marker="o" if len(x) <= 5 else None, ms=4)
     ax.fill_between(x, m - se, m + se, color=color, alpha=0.2, lw=0)
 
 
@@ -198,12 +203,14 @@ def aggregate_intervals(stats: list[dict[str, Any]], out: Path, title: str = "")
     for ax, key, name in ((axes[0], "iqm", "IQM"), (axes[1], "mean", "Mean")):
         for yi, s, c in zip(y, stats, colors, strict=True):
             lo, hi = s[f"{key}_ci"]
-            ax.barh(yi, hi - lo, left=lo, height=0.6, color=c, alpha=0.6)
+            if s.get("runs", 2) >= 2:  # one run: no interval (the bootstrap would return the point)
+                ax.barh(yi, hi - lo, left=lo, height=0.6, color=c, alpha=0.6)
             ax.vlines(s[key], yi - 0.3, yi + 0.3, color="k", lw=1.5)
         ax.set_title(name, fontsize=9)
         ax.tick_params(labelsize=7)
         ax.grid(axis="x", alpha=0.3)
-    axes[0].set_yticks(y, [s["group"] for s in stats], fontsize=8)
+    axes[0].set_yticks(y, [s["group"] + (" (1 run: CI n/a)" if s.get("runs", 2) < 2 else "") for s in stats],
+                       fontsize=8)
     fig.suptitle(title or "Aggregate robustness (95% stratified-bootstrap CIs)", fontsize=10)
     path = Path(out) / "aggregate.png"
     fig.savefig(path, dpi=110)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -197,8 +198,21 @@ def load_runs(paths: list[str | Path]) -> list[RunData]:
     if not paths:
         raise ValueError("no run directories given")
     seen, runs = set(), []
+    found: dict[Path, list[Path]] = {}
+    skipped = []
     for p in paths:
-        for d in _find_runs(Path(p)):
+        try:
+            found[Path(p)] = _find_runs(Path(p))
+        except (FileNotFoundError, NotADirectoryError) as err:
+            if len(paths) == 1:
+                raise
+            skipped.append(f"{p} ({err})")
+    if skipped:  # e.g. a shell glob over a sweep root also matches the sweep's own files
+        print(f"pathcl report: skipping what is not a run directory: {'; '.join(skipped)}", file=sys.stderr)
+    if not found:
+        raise FileNotFoundError(f"none of the {len(paths)} paths is a run directory or a sweep root holding them")
+    for dirs in found.values():
+        for d in dirs:
             key = d.resolve()
             if key not in seen:
                 seen.add(key)
@@ -256,6 +270,8 @@ def _tasks(groups: list[Group], at: int | None) -> list[str]:
 
 # --- tables -----------------------------------------------------------------------------------------------
 Cell = tuple[float, float, int] | None  # mean, s.e., n
+#: The caption's note on cells of a single value (one seed): no standard error to show.
+NA_NOTE = "± n/a: a single value (one seed), no standard error."
 
 
 @dataclass
@@ -269,6 +285,10 @@ class Table:
     digits: int = 2
     bold_axis: int = 1  # 1: best within each row (columns compete); 0: within each column
     bold_rows: tuple[int, ...] | None = None  # rows where bold applies (None: all)
+
+    def __post_init__(self):
+        if any(c is not None and c[2] < 2 for row in self.cells for c in row) and NA_NOTE not in self.caption:
+            self.caption = f"{self.caption} {NA_NOTE}"
 
     def bold(self) -> list[list[bool]]:
         out = [[False] * len(self.cols) for _ in self.rows]
@@ -290,7 +310,10 @@ class Table:
         return out
 
     def fmt(self, cell: Cell) -> str:
-        return "-" if cell is None else f"{cell[0]:.{self.digits}f} ± {cell[1]:.{self.digits}f}"
+        if cell is None:
+            return "-"
+        se = "n/a" if cell[2] < 2 else f"{cell[1]:.{self.digits}f}"
+        return f"{cell[0]:.{self.digits}f} ± {se}"
 
     def markdown(self) -> str:
         bold = self.bold()
@@ -306,8 +329,9 @@ class Table:
         def tex(cell: Cell, b: bool) -> str:
             if cell is None:
                 return "--"
-            s = f"{cell[0]:.{self.digits}f} \\pm {cell[1]:.{self.digits}f}"
-            return f"$\\mathbf{{{s}}}$" if b else f"${s}$"
+            s = f"{cell[0]:.{self.digits}f}" + ("" if cell[2] < 2 else f" \\pm {cell[1]:.{self.digits}f}")
+            out = f"$\\mathbf{{{s}}}$" if b else f"${s}$"
+            return out + (" (n/a)" if cell[2] < 2 else "")
 
         esc = str.maketrans({"_": r"\_", "%": r"\%", "&": r"\&", "#": r"\#"})
         caption = self.caption.translate(esc).replace("±", r"$\pm$")
@@ -469,10 +493,17 @@ def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
     head = f"| Group | Runs | IQM [95% CI] | Mean [95% CI] |{f' P({ref} > group) |' if ref else ''}"
     lines = [f"Scores: robustness {score} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
              head, "|---" * (5 if ref else 4) + "|"]
+    def ci(s: dict[str, Any], key: str) -> str:
+        if s["runs"] < 2:  # resampling one run per task gives the point estimate back: no interval to show
+            return "[n/a]"
+        return f"[{s[key][0]:.3f}, {s[key][1]:.3f}]"
+
     for s in stats:
         poi = f" {s['poi']:.2f} |" if "poi" in s else (" - |" if ref else "")
-        lines.append(f"| {s['group']} | {s['runs']} | {s['iqm']:.3f} [{s['iqm_ci'][0]:.3f}, {s['iqm_ci'][1]:.3f}] "
-                     f"| {s['mean']:.3f} [{s['mean_ci'][0]:.3f}, {s['mean_ci'][1]:.3f}] |{poi}")
+        lines.append(f"| {s['group']} | {s['runs']} | {s['iqm']:.3f} {ci(s, 'iqm_ci')} "
+                     f"| {s['mean']:.3f} {ci(s, 'mean_ci')} |{poi}")
+    if any(s["runs"] < 2 for s in stats):
+        lines += ["", "[n/a]: one run, no confidence interval (the bootstrap resamples runs)."]
     return "\n".join(lines)
 
 
@@ -612,6 +643,28 @@ def paper_summaries(groups: list[Group]) -> list[Table]:
 
 
 # --- the report -------------------------------------------------------------------------------------------
+def run_budget(r: RunData) -> tuple[int | None, int]:
+    """``(workers, updates)`` of a run: the budget of the curriculum (``ppo.num_workers`` x ``updates``)."""
+    ppo = r.config.get("ppo") if isinstance(r.config.get("ppo"), dict) else {}
+    workers = ppo.get("num_workers")
+    return (None if workers is None else int(workers), int(r.config.get("updates", 0)))
+
+
+def budget_warning(groups: list[Group]) -> str | None:
+    """A sentence when the runs compared (one env) were trained with different budgets, else None."""
+    budgets: dict[tuple[int | None, int], list[str]] = {}
+    for g in groups:
+        for r in g.runs:
+            budgets.setdefault(run_budget(r), []).append(f"{g.name} s{r.seed}")
+    if len(budgets) < 2:
+        return None
+    parts = [f"{'?' if w is None else w} x {u} ({', '.join(names)})" for (w, u), names in sorted(
+        budgets.items(), key=lambda kv: (kv[0][0] or 0, kv[0][1]))]
+    env = groups[0].env
+    return (f"the {env} runs compared have different budgets (workers x updates): {'; '.join(parts)}; their "
+            "numbers are not comparable as they stand (use --at-update, or runs of one budget)")
+
+
 def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = None, paper: bool = False,
                  plots: bool = True, reps: int = 2000) -> Path:
     """Read the run directories in ``paths`` and write ``out/report.md``, ``out/tables.tex``, ``out/*.png``
@@ -635,6 +688,11 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
         md.append(f"| {g.env} | {g.name} | {', '.join(str(r.seed) for r in g.runs)} | "
                   f"{'/'.join(map(str, updates))} | {'/'.join(map(str, sorted(set(last)))) or 'none'} |")
     md.append("")
+    for env in envs:
+        warning = budget_warning([g for g in groups if g.env == env])
+        if warning:
+            print(f"pathcl report: warning: {warning}", file=sys.stderr)
+            md += [f"**Warning:** {warning}", ""]
     tex, summary = [], {"groups": [], "tables": {}, "aggregate": {}}
     for g in groups:
         summary["groups"].append({"env": g.env, "curriculum": g.curriculum, "label": g.label, "name": g.name,

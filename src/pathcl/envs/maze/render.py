@@ -131,6 +131,7 @@ def save_layout_grid(
     path: str | PathLike,
     ncols: int = 5,
     tile: int = 16,
+    caption: str | None = None,
 ) -> Path:
     """A PNG grid of layouts, each titled with its name and, where given, "solved"/"failed" + frame.
 
@@ -140,6 +141,8 @@ def save_layout_grid(
         path: output PNG (parent folders are created).
         ncols: layouts per row; default 5 (10 robustness layouts -> 2 rows).
         tile: pixels per cell of each layout.
+        caption: a line under the grid, e.g. what the frame colour means (default, when flags are given: green
+            "solved", red "failed").
     """
     if len(names) != len(levels):
         raise ValueError(f"names has {len(names)} entries for {len(levels)} levels")
@@ -159,7 +162,11 @@ def save_layout_grid(
         mark = "" if flag is None else (" - solved" if flag else " - failed")
         color = "black" if flag is None else ("green" if flag else "red")
         ax.set_title(f"{name}{mark}", fontsize=9, color=color)
-    fig.tight_layout()
+    if caption is None and any(f is not None for f in flags):
+        caption = "frame: green = solved, red = failed"
+    if caption:
+        fig.text(0.5, 0.005, caption, ha="center", va="bottom", fontsize=9)
+    fig.tight_layout(rect=(0, 0.04 if caption else 0, 1, 1))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png")
