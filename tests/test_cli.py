@@ -175,3 +175,27 @@ def test_eval_keeps_every_result_and_names_its_checkpoint(capsys, finished_dr_ru
     assert code == 0, err
     code, _, err = run(capsys, "eval", str(out), "--checkpoint", "5")
     one_line_error(code, err, "no checkpoint at update 5", "available: 2")
+
+
+def test_set_reaches_trainer_fields(capsys, tmp_path):
+    from pathcl.commands import split_overrides
+
+    hparams, fields = split_overrides("maze", {"eps_es": 0.5, "ppo.num_workers": 4, "network.lstm_features": 8,
+                                               "log_interval": 5})
+    assert hparams == {"eps_es": 0.5}
+    assert fields == {"ppo": {"num_workers": 4}, "network": {"lstm_features": 8}, "log_interval": 5}
+    for item, needle in (("seed=3", "give it with --seed"), ("ppo=4", "--set ppo.FIELD=VALUE"),
+                         ("optim.lr=1", "'optim' is not a sub-configuration"),
+                         ("ppo.num_wrkers=4", "num_wrkers")):
+        code, _, err = run(capsys, "train", "maze", "--curriculum", "dr", "--updates", "2", "--out",
+                           str(tmp_path / "r"), "--set", item)
+        one_line_error(code, err, needle)
+    assert not (tmp_path / "r").exists()
+
+
+def test_resume_compares_trainer_fields_given_with_set(capsys, finished_dr_run):
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(finished_dr_run), "--set", "ppo.num_workers=8")
+    one_line_error(code, err, "ppo.num_workers (saved 4, now 8)")
+    code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(finished_dr_run), "--set", "ppo.num_workers=4",
+                       "--set", "log_interval=1")
+    assert code == 0, err

@@ -275,6 +275,24 @@ def test_dry_run_writes_nothing_and_cli_functions(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
+def test_dry_run_needs_no_out_and_estimates_the_wall_time(tmp_path, capsys, monkeypatch):
+    parser = argparse.ArgumentParser()
+    sweep.add_sweep_arguments(parser)
+    toml = tmp_path / "s.toml"
+    toml.write_text('[sweep]\nenv = "maze"\ncurricula = ["dr", "path"]\nseeds = 2\nupdates = 100\n'
+                    'preset = "cpu"\neval_interval = 50\nrun_fn = "test_experiments:stub_train_run"\n')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert sweep.sweep_main(parser.parse_args([str(toml), "--dry-run"])) == 0
+    out = capsys.readouterr().out
+    assert "maze-path-s1" in out and "4 runs, 4 to run (dry run: nothing written)" in out
+    # 4 runs x (45 s start + 100 x 0.3 s + 3 evaluations x 5 s) / 2 at once = 180 s
+    assert "estimated wall time: 0:03:00 with 2 runs at once (an estimate" in out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # nothing written
+    with pytest.raises(ValueError, match="--out .* is required, except with --dry-run"):
+        sweep.sweep_main(parser.parse_args([str(toml)]))
+
+
 def test_unreachable_ray_address_is_one_error(tmp_path):
     pytest.importorskip("ray")
     with pytest.raises(ValueError, match="cannot reach the Ray cluster at 127.0.0.1:1"):

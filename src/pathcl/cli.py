@@ -97,7 +97,9 @@ def _add_train(sub) -> None:
     train.add_argument("--eval-interval", type=_nonneg_int, default=None,
                        help="evaluate every k PPO updates (0: only at the end); default from the preset")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a curriculum hyperparameter, e.g. --set eps_es=0.5 (repeatable)")
+                       help="override a curriculum hyperparameter (--set eps_es=0.5) or a trainer field, top-level "
+                            "(--set log_interval=5) or dotted (--set ppo.num_workers=4, network.lstm_features=32); "
+                            "repeatable")
     train.add_argument("--eval-episodes", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(0)}")
     train.add_argument("--eval-layouts", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(1)}")
 

@@ -315,6 +315,40 @@ def run_env(run_dir: str | Path) -> str:
 RESUME_FLAGS = {"curriculum": "curriculum", "seed": "seed", "preset": "preset", "eval_interval": "eval_interval"}
 
 
+#: ``TrainConfig`` fields that have their own ``pathcl train`` flag (``--set`` refuses them).
+_FLAG_FIELDS = {"preset": "--preset", "env": "the env argument", "curriculum": "--curriculum", "seed": "--seed",
+                "updates": "--updates", "eval_interval": "--eval-interval", "curriculum_hparams": "--set KEY=VALUE"}
+
+
+def split_overrides(env: str, overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--set`` values as ``(curriculum hyperparameters, trainer fields)``: ``ppo.num_workers=4`` (a sub-config
+    field, dotted) and ``log_interval=5`` (a top-level ``TrainConfig`` field of ``env``'s trainer) are trainer
+    fields, in :func:`run_config`'s ``fields`` form (``{"ppo": {"num_workers": 4}, "log_interval": 5}``);
+    every other key is a curriculum hyperparameter."""
+    import dataclasses
+
+    klass = get_env(env).trainer_module().TrainConfig
+    top = {f.name for f in dataclasses.fields(klass)}
+    hparams: dict[str, Any] = {}
+    fields: dict[str, Any] = {}
+    for key, value in overrides.items():
+        head, dot, rest = key.partition(".")
+        if head in _FLAG_FIELDS and head in top:
+            raise ValueError(f"--set {key}: give it with {_FLAG_FIELDS[head]}")
+        if dot:
+            if head not in klass.SUB_CONFIGS or "." in rest:
+                raise ValueError(f"--set {key}: {head!r} is not a sub-configuration of the {env} trainer; "
+                                 f"allowed: {', '.join(f'{n}.FIELD' for n in klass.SUB_CONFIGS)}")
+            fields.setdefault(head, {})[rest] = value
+        elif key in top:
+            if key in klass.SUB_CONFIGS:
+                raise ValueError(f"--set {key}: set its fields one by one, e.g. --set {key}.FIELD=VALUE")
+            fields[key] = value
+        else:
+            hparams[key] = value
+    return hparams, fields
+
+
 def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any] | None:
     """The :func:`train_run` arguments of ``pathcl train --resume``: the saved configuration of the run in
     ``out`` for every flag not given (``given``: flag -> value, None when not given; ``overrides``: the
@@ -327,15 +361,21 @@ def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str
     saved = read_config(out)
     if saved is None:
         return None
-    diffs = [(field, saved.get(field), given[flag]) for flag, field in RESUME_FLAGS.items()
-             if given.get(flag) is not None and given[flag] != saved.get(field)]
-    hparams = dict(saved.get("curriculum_hparams") or {})
-    diffs += [(f"curriculum_hparams.{k}", hparams.get(k), v) for k, v in overrides.items()
-              if k not in hparams or hparams[k] != v]
-    if diffs:
-        raise resume_mismatch(out, diffs)
     spec = get_env(str(saved.get("env", DEFAULT_ENV)))
     klass = spec.trainer_module().TrainConfig
+    diffs = [(field, saved.get(field), given[flag]) for flag, field in RESUME_FLAGS.items()
+             if given.get(flag) is not None and given[flag] != saved.get(field)]
+    set_hparams, set_fields = split_overrides(spec.name, overrides)
+    hparams = dict(saved.get("curriculum_hparams") or {})
+    diffs += [(f"curriculum_hparams.{k}", hparams.get(k), v) for k, v in set_hparams.items()
+              if k not in hparams or hparams[k] != v]
+    for key, value in set_fields.items():
+        for sub, v in (value.items() if isinstance(value, dict) else [(None, value)]):
+            old = saved.get(key, {}).get(sub) if sub is not None else saved.get(key)
+            if old != v:
+                diffs.append((key if sub is None else f"{key}.{sub}", old, v))
+    if diffs:
+        raise resume_mismatch(out, diffs)
     fixed = {"env", "preset", "curriculum", "curriculum_hparams", "seed", "updates", "eval_interval"}
     fields = {k: v for k, v in saved.items() if k not in fixed}
     klass.from_preset(str(saved.get("preset", "paper")), **fields)  # the saved fields still fit this version
@@ -358,9 +398,10 @@ def train(args) -> int:
         if missing and not args.resume:
             raise ValueError(f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required "
                              "(a resume takes them from the run directory)")
+        hparams, fields = split_overrides(get_env(args.env).name, overrides)
         kwargs = {"env": args.env, "curriculum": args.curriculum or "dr", "updates": args.updates or 1,
                   "seed": args.seed or 0, "preset": args.preset or "paper", "eval_interval": args.eval_interval,
-                  "overrides": overrides}
+                  "overrides": hparams, "config_fields": fields}
     env, curriculum, updates, seed = (kwargs.pop(k) for k in ("env", "curriculum", "updates", "seed"))
     out = train_run(env, curriculum, updates, seed, args.out, resume=args.resume, eval_episodes=args.eval_episodes,
                     eval_layouts=args.eval_layouts, **kwargs)

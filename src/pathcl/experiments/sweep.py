@@ -562,10 +562,39 @@ def _inspect(root: Path, spec: RunSpec) -> Planned:
     return Planned(spec, "restart")  # started, but no checkpoint yet: nothing to resume from
 
 
-def plan(cfg: SweepConfig, root: str | Path) -> list[Planned]:
-    """The state of every run of ``cfg`` under ``root``; any conflict is a ValueError before anything runs."""
+def plan(cfg: SweepConfig, root: str | Path | None) -> list[Planned]:
+    """The state of every run of ``cfg`` under ``root``; any conflict is a ValueError before anything runs.
+    ``root`` None: no sweep root yet, every run is new."""
     specs = expand(cfg)
+    if root is None:
+        return [Planned(s, "new") for s in specs]
     return [_inspect(Path(root), s) for s in specs]
+
+
+#: Wall-clock seconds per PPO update of one run, by (env, trainer preset), and seconds to start a run (imports,
+#: compilation) and per evaluation: figures measured on a shared 2-core CPU with one run per core (see
+#: :mod:`pathcl.experiments.presets` and the trainers' ``PRESETS`` notes). ``pathcl sweep --dry-run`` turns them
+#: into an estimate of the sweep's wall time; other machines, presets or trainer sizes differ.
+SECONDS_PER_UPDATE = {("maze", "cpu"): 0.3, ("bipedal", "cpu"): 3.8, ("leaper", "cpu"): 2.5}
+START_S, EVAL_S = 45.0, 5.0
+
+
+def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None, list[str]]:
+    """``(seconds, unknown)``: the estimated wall time of the unfinished runs in ``planned`` with ``parallel``
+    runs at once (:data:`SECONDS_PER_UPDATE`; None when no run has a figure), and the ``env/preset`` pairs
+    without a figure (left out of the estimate)."""
+    total, unknown, known = 0.0, [], False
+    for p in planned:
+        if p.state == "done":
+            continue
+        per = SECONDS_PER_UPDATE.get((p.spec.env, p.spec.preset))
+        if per is None:
+            unknown.append(f"{p.spec.env}/{p.spec.preset}")
+            continue
+        known = True
+        evals = (p.spec.updates // p.spec.eval_interval if p.spec.eval_interval else 0) + 1
+        total += START_S + (p.spec.updates - p.at) * per + evals * EVAL_S
+    return (total / max(parallel, 1) if known else None), sorted(set(unknown))
 
 
 # --- executing one run (in a worker process) -------------------------------------------------------------
@@ -922,7 +951,7 @@ def _fmt_eta(seconds: float | None) -> str:
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def run_sweep(cfg: SweepConfig, root: str | Path, *, backend: str = "local", workers: int | None = None,
+def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "local", workers: int | None = None,
               address: str | None = None, dry_run: bool = False, stream: TextIO | None | str = "stderr",
               poll_s: float = 0.5) -> list[Outcome]:
     """Run (or, with ``dry_run``, list) every unfinished run of ``cfg`` under ``root``.
@@ -941,8 +970,10 @@ def run_sweep(cfg: SweepConfig, root: str | Path, *, backend: str = "local", wor
         raise ValueError("--address is only for --backend ray")
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    root = Path(root)
-    if root.exists() and not root.is_dir():
+    if root is None and not dry_run:
+        raise ValueError("--out (the sweep root) is required, except with --dry-run")
+    root = None if root is None else Path(root)
+    if root is not None and root.exists() and not root.is_dir():
         raise ValueError(f"sweep root {root} exists and is not a directory")
     planned = plan(cfg, root)
     check_run_fn(cfg, [p.spec for p in planned])
@@ -953,6 +984,16 @@ def run_sweep(cfg: SweepConfig, root: str | Path, *, backend: str = "local", wor
                     "restart": f"restart (no checkpoint; the partial directory goes to {ABORTED}/)"}[p.state]
             print(f"{p.spec.name:<40} {p.spec.updates:>7} updates  {what}")
         print(f"{len(planned)} runs, {sum(p.state != 'done' for p in planned)} to run (dry run: nothing written)")
+        cores = os.cpu_count() or 1
+        parallel = (workers or cores) if backend == "ray" else min(workers or cores, cores)
+        seconds, unknown = estimate_wall_s(planned, parallel)
+        if seconds is not None:
+            figures = ", ".join(f"{e}/{pr} {v} s" for (e, pr), v in SECONDS_PER_UPDATE.items())
+            print(f"estimated wall time: {_fmt_eta(seconds)} with {parallel} runs at once (an estimate from the "
+                  f"seconds per PPO update measured on a shared 2-core CPU, {figures}, plus ~{START_S:.0f} s to "
+                  f"start each run and ~{EVAL_S:.0f} s per evaluation; other machines and sizes differ)")
+        if unknown:
+            print(f"no seconds-per-update figure for {', '.join(unknown)}: left out of the estimate")
         return [Outcome(p.spec.name, "skipped" if p.state == "done" else "pending") for p in planned]
 
     outcomes = {p.spec.name: Outcome(p.spec.name, "skipped") for p in planned if p.state == "done"}
@@ -1105,9 +1146,11 @@ def add_sweep_arguments(parser: Any) -> None:
                              f"(default: {DEFAULT_ENV})")
     parser.add_argument("--seeds", type=int, default=None,
                         help="with --preset: seeds 0..N-1 instead of the preset's 5 (e.g. 3 for a shorter study)")
-    parser.add_argument("--out", required=True, help="sweep root: one run directory per run")
+    parser.add_argument("--out", default=None, help="sweep root: one run directory per run (required unless --dry-run)")
     add_backend_arguments(parser)
-    parser.add_argument("--dry-run", action="store_true", help="list the runs and their state; write nothing")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="list the runs, their state (all new without --out) and an estimated wall time; write "
+                             "nothing")
 
 
 def config_from_args(args: Any) -> SweepConfig:
