@@ -393,15 +393,18 @@ def train(args) -> int:
     kwargs = resume_arguments(args.out, given, overrides) if args.resume else None
     if kwargs is not None and kwargs["env"] != get_env(args.env).name:
         raise ValueError(f"cannot resume {args.out}: it is a {kwargs['env']} run, not {args.env}")
+    if kwargs is None and args.resume:
+        raise FileNotFoundError(f"cannot resume: {Path(args.out) / 'config.json'} does not exist (is {args.out} a "
+                                "pathcl run directory?)")
     if kwargs is None:
         missing = [f"--{flag}" for flag in ("curriculum", "updates") if given[flag] is None]
-        if missing and not args.resume:
+        if missing:
             raise ValueError(f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required "
                              "(a resume takes them from the run directory)")
         hparams, fields = split_overrides(get_env(args.env).name, overrides)
-        kwargs = {"env": args.env, "curriculum": args.curriculum or "dr", "updates": args.updates or 1,
-                  "seed": args.seed or 0, "preset": args.preset or "paper", "eval_interval": args.eval_interval,
-                  "overrides": hparams, "config_fields": fields}
+        kwargs = {"env": args.env, "curriculum": args.curriculum, "updates": args.updates, "seed": args.seed or 0,
+                  "preset": args.preset or "paper", "eval_interval": args.eval_interval, "overrides": hparams,
+                  "config_fields": fields}
     env, curriculum, updates, seed = (kwargs.pop(k) for k in ("env", "curriculum", "updates", "seed"))
     out = train_run(env, curriculum, updates, seed, args.out, resume=args.resume, eval_episodes=args.eval_episodes,
                     eval_layouts=args.eval_layouts, **kwargs)
