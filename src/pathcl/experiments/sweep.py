@@ -75,7 +75,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from pathcl import __version__
-from pathcl.envs.registry import DEFAULT_ENV, env_names
+from pathcl.envs.registry import DEFAULT_ENV, env_names, get_env
 from pathcl.experiments.report import CONFIG, last_update, read_config, read_json
 from pathcl.train.rundir import write_json_atomic
 
@@ -571,23 +571,28 @@ def plan(cfg: SweepConfig, root: str | Path | None) -> list[Planned]:
     return [_inspect(Path(root), s) for s in specs]
 
 
-#: Wall-clock seconds per PPO update of one run, by (env, trainer preset), and seconds to start a run (imports,
-#: compilation) and per evaluation: figures measured on a shared 2-core CPU with one run per core (see
-#: :mod:`pathcl.experiments.presets` and the trainers' ``PRESETS`` notes). ``pathcl sweep --dry-run`` turns them
-#: into an estimate of the sweep's wall time; other machines, presets or trainer sizes differ.
-SECONDS_PER_UPDATE = {("maze", "cpu"): 0.3, ("bipedal", "cpu"): 3.8, ("leaper", "cpu"): 2.5}
+#: Seconds to start a run (imports, compilation) and per evaluation, for ``pathcl sweep --dry-run``'s estimate
+#: (measured on a shared 2-core CPU with one run per core: :mod:`pathcl.experiments.presets`).
 START_S, EVAL_S = 45.0, 5.0
+
+
+def seconds_per_update(env: str, preset: str) -> float | None:
+    """Measured wall-clock seconds per PPO update of one run of ``env``'s trainer preset: the trainer module's
+    ``SECONDS_PER_UPDATE`` (preset -> seconds; see its ``PRESETS`` notes), None where it has no figure."""
+    figures = getattr(get_env(env).trainer_module(), "SECONDS_PER_UPDATE", None) or {}
+    value = figures.get(preset)
+    return None if value is None else float(value)
 
 
 def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None, list[str]]:
     """``(seconds, unknown)``: the estimated wall time of the unfinished runs in ``planned`` with ``parallel``
-    runs at once (:data:`SECONDS_PER_UPDATE`; None when no run has a figure), and the ``env/preset`` pairs
+    runs at once (:func:`seconds_per_update`; None when no run has a figure), and the ``env/preset`` pairs
     without a figure (left out of the estimate)."""
     total, unknown, known = 0.0, [], False
     for p in planned:
         if p.state == "done":
             continue
-        per = SECONDS_PER_UPDATE.get((p.spec.env, p.spec.preset))
+        per = seconds_per_update(p.spec.env, p.spec.preset)
         if per is None:
             unknown.append(f"{p.spec.env}/{p.spec.preset}")
             continue
@@ -988,7 +993,9 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
         parallel = (workers or cores) if backend == "ray" else min(workers or cores, cores)
         seconds, unknown = estimate_wall_s(planned, parallel)
         if seconds is not None:
-            figures = ", ".join(f"{e}/{pr} {v} s" for (e, pr), v in SECONDS_PER_UPDATE.items())
+            pairs = sorted({(p.spec.env, p.spec.preset) for p in planned if p.state != "done"} - {
+                tuple(u.split("/", 1)) for u in unknown})
+            figures = ", ".join(f"{e}/{pr} {seconds_per_update(e, pr)} s" for e, pr in pairs)
             print(f"estimated wall time: {_fmt_eta(seconds)} with {parallel} runs at once (an estimate from the "
                   f"seconds per PPO update measured on a shared 2-core CPU, {figures}, plus ~{START_S:.0f} s to "
                   f"start each run and ~{EVAL_S:.0f} s per evaluation; other machines and sizes differ)")

@@ -229,6 +229,12 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
+#: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU (~3.8 s on the loaded
+#: machine of the ``cpu`` note above). Read by ``pathcl sweep --dry-run`` for its estimated wall time; presets
+#: without a figure are left out of it.
+SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 3.8}
+
+
 # --- building blocks -------------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> MLPGaussianActorCritic:
     """The student network of ``config`` (one shared instance per size, so jit reuses compilations)."""

@@ -191,6 +191,12 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
+#: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU with one run per core
+#: (~0.2-0.32 s, :mod:`pathcl.experiments.presets`). Read by ``pathcl sweep --dry-run`` for its estimated wall
+#: time; presets without a figure are left out of it.
+SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
+
+
 # --- building blocks -------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> MazeActorCritic:
     """The student network of ``config`` (one shared instance per network config, see :func:`_network`)."""
