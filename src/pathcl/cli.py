@@ -79,22 +79,27 @@ def _sizes_help(index: int) -> str:
 
 
 def _add_train(sub) -> None:
-    from pathcl.envs.registry import env_names
+    from pathcl.envs.registry import env_names, get_env
 
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
     train.add_argument("env", help=f"environment: {_one_of(env_names())}")
-    train.add_argument("--curriculum", required=True,
-                       help="path, path-random, path-active, dr, plr, robust-plr or accel")
-    train.add_argument("--updates", type=_positive_int, required=True, help="total PPO updates")
-    train.add_argument("--seed", type=_nonneg_int, default=0)
+    train.add_argument("--curriculum", default=None,
+                       help="path, path-random, path-active, dr, plr, robust-plr or accel (required unless --resume)")
+    train.add_argument("--updates", type=_positive_int, default=None,
+                       help="total PPO updates (required unless --resume; may grow on resume to extend a run)")
+    train.add_argument("--seed", type=_nonneg_int, default=None, help="default 0")
     train.add_argument("--out", required=True, help="run directory (must not exist, unless --resume)")
-    train.add_argument("--preset", choices=("paper", "cpu"), default="paper",
-                       help="paper: Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
-    train.add_argument("--resume", action="store_true", help="continue the run in --out up to --updates")
+    train.add_argument("--preset", default=None, choices=sorted({p for n in env_names() for p in get_env(n).presets}),
+                       help="paper (default): Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
+    train.add_argument("--resume", action="store_true",
+                       help="continue the run in --out (up to --updates): flags not given are taken from its saved "
+                            "configuration, flags given must equal it")
     train.add_argument("--eval-interval", type=_nonneg_int, default=None,
                        help="evaluate every k PPO updates (0: only at the end); default from the preset")
     train.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a curriculum hyperparameter, e.g. --set eps_es=0.5 (repeatable)")
+                       help="override a curriculum hyperparameter (--set eps_es=0.5) or a trainer field, top-level "
+                            "(--set log_interval=5) or dotted (--set ppo.num_workers=4, network.lstm_features=32); "
+                            "repeatable")
     train.add_argument("--eval-episodes", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(0)}")
     train.add_argument("--eval-layouts", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(1)}")
 
@@ -103,7 +108,8 @@ def _add_eval(sub) -> None:
     from pathcl.envs.registry import env_names, get_env
 
     policies = ["trained"] + list(dict.fromkeys(p for n in env_names() for p in get_env(n).policies))
-    ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites")
+    ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites; each result is kept "
+                                     "in RUN_DIR/eval/ under a name of its checkpoint and settings")
     ev.add_argument("run_dir", nargs="?", help="run directory written by `pathcl train`")
     ev.add_argument("--env", help=f"evaluate a reference policy without a run ({_one_of(env_names())})")
     ev.add_argument("--suite", choices=("robustness", "generalization", "all"), default="all")
@@ -114,6 +120,9 @@ def _add_eval(sub) -> None:
     ev.add_argument("--layouts", type=_positive_int, default=None, help=_sizes_help(1))
     ev.add_argument("--max-steps", type=_positive_int, default=None,
                     help="override the robustness layouts' own step limits")
+    ev.add_argument("--checkpoint", type=_nonneg_int, default=None, metavar="UPDATE",
+                    help="evaluate the run's checkpoint at this PPO update (its latest, or one it kept) instead of "
+                         "the latest")
     ev.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
 
 

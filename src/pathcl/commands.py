@@ -112,6 +112,9 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     config = run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
     done = out / DONE_FILE
     if resume and done.exists():
+        from pathcl.train.rundir import RunDir
+
+        RunDir.open(out, config.to_dict(), resume=True)  # a finished run is checked like any other; writes nothing
         info = json.loads(done.read_text())
         if info.get("updates") == updates:
             return out
@@ -131,44 +134,169 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     result = trainer.train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress, **extra)
     final = out / "eval" / f"update_{result.counters['update']}.json"
     if not final.exists():
+        if progress:
+            print(f"evaluating the final policy (update {result.counters['update']}) on the test suites ...",
+                  file=sys.stderr, flush=True)
         params = result.train_state.params
-        record = {"update": result.counters["update"], "env_steps": result.counters["env_steps"], **evaluate(params)}
+        results = evaluate(params)
+        record = {"update": result.counters["update"], "env_steps": result.counters["env_steps"], **results}
         write_json_atomic(final, record)
+        _final_eval_tb(out, results, result.counters)
     write_json_atomic(done, {"updates": updates, "counters": result.counters, "wall_s": time.time() - start})
     return out
 
 
+def _final_eval_tb(out: Path, results: dict[str, Any], counters: dict[str, Any]) -> None:
+    """The final evaluation (made after the trainer closed its TensorBoard writer) in ``tb/`` too."""
+    from tensorboardX import SummaryWriter
+
+    from pathcl.train.maze import write_eval_tb
+
+    writer = SummaryWriter(str(out / "tb"))
+    try:
+        write_eval_tb(writer, results, counters["update"], counters.get("env_steps"))
+    finally:
+        writer.close()
+
+
 # --- evaluation -------------------------------------------------------------------------------------
+def checkpoint_dirs(run_dir: str | Path) -> dict[int, Path]:
+    """The checkpoints of a run directory that ``pathcl eval --checkpoint`` can evaluate: update -> the
+    directory holding its ``latest.npz`` (``ckpt/`` for the latest checkpoint, ``ckpt/update_<N>/`` for those a
+    trainer keeps, e.g. the walker's at every evaluation)."""
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    ckpt = Path(run_dir) / "ckpt"
+    out: dict[int, Path] = {}
+    for d in ckpt.glob("update_*"):
+        n = d.name.split("_", 1)[1]
+        if n.isdigit() and (d / CHECKPOINT_NAME).is_file():
+            out[int(n)] = d
+    latest = _checkpoint_update(ckpt)
+    if latest is not None:
+        out[latest] = ckpt
+    return dict(sorted(out.items()))
+
+
+def _checkpoint_update(ckpt_dir: Path) -> int | None:
+    """The ``update`` counter of ``ckpt_dir/latest.npz`` (None when missing or unreadable)."""
+    import numpy as np
+
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    try:
+        with np.load(ckpt_dir / CHECKPOINT_NAME, allow_pickle=False) as files:
+            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tuple[Any, Any, Any, dict[str, Any]]:
+    """``(config, network, params, which)`` of the latest checkpoint of ``run_dir`` or the one kept at update
+    ``checkpoint``; ``which``: ``{"update", "checkpoint"}`` (the file evaluated, relative to the run)."""
+    import jax
+
+    from pathcl.train.checkpoint import load_checkpoint
+    from pathcl.train.rundir import CHECKPOINT_NAME
+
+    trainer = spec.trainer_module()
+    run_dir = Path(run_dir)
+    if checkpoint is None:
+        config, network, params, counters = trainer.load_run(run_dir)
+        where = run_dir / "ckpt"
+        update = counters.get("update")
+    else:
+        available = checkpoint_dirs(run_dir)
+        if checkpoint not in available:
+            kept = ", ".join(map(str, available)) or "none"
+            raise ValueError(f"{run_dir} has no checkpoint at update {checkpoint}; available: {kept} (a run keeps "
+                             "its latest checkpoint, and the walker also one at every evaluation)")
+        where = available[checkpoint]
+        _, config = trainer.TrainConfig.from_run_dir(run_dir)
+        network = trainer.make_network(config)
+        template = trainer.init_train_state(config, network, jax.random.key(0))
+        ckpt = load_checkpoint(where, train_state_template=template)
+        params, update = ckpt.train_state.params, ckpt.meta.get("counters", {}).get("update", checkpoint)
+    return config, network, params, {"update": update,
+                                     "checkpoint": str((where / CHECKPOINT_NAME).relative_to(run_dir))}
+
+
+def eval_stem(policy: str, suite: str, episodes: int, layouts: int, max_steps: int | None,
+              which: dict[str, Any] | None = None, finished: bool = False) -> str:
+    """The name (without suffix) under which ``pathcl eval`` keeps one evaluation in ``eval/``, e.g.
+    ``final_update_1600_ep100_lay1000``: which policy (``final``/``latest``/``checkpoint_update_<N>`` for a
+    run's own, else the reference policy's name), the suite when not both, and the settings. Never
+    ``update_<N>``, the names of the training-time evaluations that reports read."""
+    if which is None:
+        parts = [policy]
+    elif which["checkpoint"].startswith("ckpt/update_"):
+        parts = [f"checkpoint_update_{which['update']}"]
+    else:
+        parts = [f"{'final' if finished else 'latest'}_update_{which['update']}"]
+    if suite != "all":
+        parts.append(suite)
+    if suite in ("all", "robustness"):
+        parts.append(f"ep{episodes}")
+    if suite in ("all", "generalization"):
+        parts.append(f"lay{layouts}")
+    if max_steps is not None:
+        parts.append(f"steps{max_steps}")
+    return "_".join(parts)
+
+
 def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suite: str, *,
                     episodes: int | None = None, layouts: int | None = None, max_steps: int | None = None,
-                    workers: int | None = None) -> dict[str, Any]:
+                    workers: int | None = None, checkpoint: int | None = None) -> dict[str, Any]:
     """Results of ``suite`` ("robustness", "generalization" or "all") for policy ``policy_name``: ``"trained"``
-    (the latest checkpoint of ``run_dir``, never modified) or one of ``EnvSpec.policies``. With a ``run_dir`` the
-    results and pictures also go to ``run_dir/eval/cli_<policy>_<suite>.{json,md}`` and ``<suite>_<policy>.png``.
-    ``episodes`` / ``layouts``: suite sizes (default ``EnvSpec.eval_sizes``); ``workers``: evaluation processes
-    (default: the suites' own choice)."""
+    (the latest checkpoint of ``run_dir``, or the one kept at update ``checkpoint``; never modified) or one of
+    ``EnvSpec.policies``.
+
+    With a ``run_dir`` every evaluation is kept (none replaces another unless its policy, checkpoint and
+    settings are the same): ``run_dir/eval/<stem>.json`` and ``.md`` and ``<stem>_<suite>.png``, ``<stem>`` from
+    :func:`eval_stem`; the JSON records the update and checkpoint evaluated and the settings. The returned
+    results hold the same plus ``"files"``: the paths written. ``episodes`` / ``layouts``: suite sizes (default
+    ``EnvSpec.eval_sizes``); ``workers``: evaluation processes (default: the suites' own choice)."""
     spec = get_env(env)
     suites = spec.suites_module()
+    episodes = spec.eval_sizes[0] if episodes is None else episodes
+    layouts = spec.eval_sizes[1] if layouts is None else layouts
+    which = None
     if policy_name == "trained":
         if run_dir is None:
             raise ValueError("--policy trained needs a run directory")
-        config, network, params, _ = spec.trainer_module().load_run(run_dir)
+        config, network, params, which = _load_trained(spec, run_dir, checkpoint)
         policy = suites.policy_of_run(config, network, params)
     else:
+        if checkpoint is not None:
+            raise ValueError("--checkpoint needs --policy trained (a run's own policy)")
         policy = spec.reference_policy(policy_name)
-    out_dir = None
+    out_dir = stem = None
+    pngs: list[Path] = []
     if run_dir is not None:
         out_dir = Path(run_dir) / "eval"
         out_dir.mkdir(exist_ok=True)
-    png = (lambda name: None) if out_dir is None else (lambda name: out_dir / f"{name}_{policy_name}.png")
-    results = {"env": spec.name, "policy": policy_name, **suites.run_suites(
-        policy, suite, episodes=spec.eval_sizes[0] if episodes is None else episodes,
-        layouts=spec.eval_sizes[1] if layouts is None else layouts, max_steps=max_steps, png=png, workers=workers)}
+        stem = eval_stem(policy_name, suite, episodes, layouts, max_steps, which,
+                         finished=(Path(run_dir) / DONE_FILE).exists())
+
+    def png(name: str) -> Path | None:
+        if out_dir is None:
+            return None
+        pngs.append(out_dir / f"{stem}_{name}.png")
+        return pngs[-1]
+
+    settings = {"suite": suite, "episodes": episodes, "layouts": layouts, "max_steps": max_steps}
+    results = {"env": spec.name, "policy": policy_name, **(which or {}), "settings": settings,
+               **suites.run_suites(policy, suite, episodes=episodes, layouts=layouts, max_steps=max_steps, png=png,
+                                   workers=workers)}
     if out_dir is not None:
         from pathcl.train.rundir import write_json_atomic
 
-        write_json_atomic(out_dir / f"cli_{policy_name}_{suite}.json", results)
-        (out_dir / f"cli_{policy_name}_{suite}.md").write_text(suites.markdown_table(results))
+        files = {"json": out_dir / f"{stem}.json", "markdown": out_dir / f"{stem}.md",
+                 "png": [p for p in pngs if p.exists()]}
+        write_json_atomic(files["json"], results)
+        files["markdown"].write_text(suites.markdown_table(results))
+        results = {**results, "files": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
+                                        for k, v in files.items()}}
     return results
 
 
@@ -182,11 +310,104 @@ def run_env(run_dir: str | Path) -> str:
 
 
 # --- CLI entry points --------------------------------------------------------------------------------
+#: ``pathcl train`` flags that a resume takes from the saved configuration when they are not given: flag ->
+#: the ``TrainConfig`` field.
+RESUME_FLAGS = {"curriculum": "curriculum", "seed": "seed", "preset": "preset", "eval_interval": "eval_interval"}
+
+
+#: ``TrainConfig`` fields that have their own ``pathcl train`` flag (``--set`` refuses them).
+_FLAG_FIELDS = {"preset": "--preset", "env": "the env argument", "curriculum": "--curriculum", "seed": "--seed",
+                "updates": "--updates", "eval_interval": "--eval-interval", "curriculum_hparams": "--set KEY=VALUE"}
+
+
+def split_overrides(env: str, overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``--set`` values as ``(curriculum hyperparameters, trainer fields)``: ``ppo.num_workers=4`` (a sub-config
+    field, dotted) and ``log_interval=5`` (a top-level ``TrainConfig`` field of ``env``'s trainer) are trainer
+    fields, in :func:`run_config`'s ``fields`` form (``{"ppo": {"num_workers": 4}, "log_interval": 5}``);
+    every other key is a curriculum hyperparameter."""
+    import dataclasses
+
+    klass = get_env(env).trainer_module().TrainConfig
+    top = {f.name for f in dataclasses.fields(klass)}
+    hparams: dict[str, Any] = {}
+    fields: dict[str, Any] = {}
+    for key, value in overrides.items():
+        head, dot, rest = key.partition(".")
+        if head in _FLAG_FIELDS and head in top:
+            raise ValueError(f"--set {key}: give it with {_FLAG_FIELDS[head]}")
+        if dot:
+            if head not in klass.SUB_CONFIGS or "." in rest:
+                raise ValueError(f"--set {key}: {head!r} is not a sub-configuration of the {env} trainer; "
+                                 f"allowed: {', '.join(f'{n}.FIELD' for n in klass.SUB_CONFIGS)}")
+            fields.setdefault(head, {})[rest] = value
+        elif key in top:
+            if key in klass.SUB_CONFIGS:
+                raise ValueError(f"--set {key}: set its fields one by one, e.g. --set {key}.FIELD=VALUE")
+            fields[key] = value
+        else:
+            hparams[key] = value
+    return hparams, fields
+
+
+def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any] | None:
+    """The :func:`train_run` arguments of ``pathcl train --resume``: the saved configuration of the run in
+    ``out`` for every flag not given (``given``: flag -> value, None when not given; ``overrides``: the
+    ``--set`` values). Only given flags are compared with the saved configuration: any difference is the
+    "differs from the saved one in ..." ``ValueError`` of every resume, finished run or not. ``updates`` may
+    grow (extend the run); not given, it is the saved one. None when ``out`` has no ``config.json`` (the
+    ordinary resume then says why it cannot resume)."""
+    from pathcl.train.rundir import read_config, resume_mismatch
+
+    saved = read_config(out)
+    if saved is None:
+        return None
+    spec = get_env(str(saved.get("env", DEFAULT_ENV)))
+    klass = spec.trainer_module().TrainConfig
+    diffs = [(field, saved.get(field), given[flag]) for flag, field in RESUME_FLAGS.items()
+             if given.get(flag) is not None and given[flag] != saved.get(field)]
+    set_hparams, set_fields = split_overrides(spec.name, overrides)
+    hparams = dict(saved.get("curriculum_hparams") or {})
+    diffs += [(f"curriculum_hparams.{k}", hparams.get(k), v) for k, v in set_hparams.items()
+              if k not in hparams or hparams[k] != v]
+    for key, value in set_fields.items():
+        for sub, v in (value.items() if isinstance(value, dict) else [(None, value)]):
+            old = saved.get(key, {}).get(sub) if sub is not None else saved.get(key)
+            if old != v:
+                diffs.append((key if sub is None else f"{key}.{sub}", old, v))
+    if diffs:
+        raise resume_mismatch(out, diffs)
+    fixed = {"env", "preset", "curriculum", "curriculum_hparams", "seed", "updates", "eval_interval"}
+    fields = {k: v for k, v in saved.items() if k not in fixed}
+    klass.from_preset(str(saved.get("preset", "paper")), **fields)  # the saved fields still fit this version
+    updates = given.get("updates")
+    return {"env": spec.name, "curriculum": saved.get("curriculum"), "seed": saved.get("seed"),
+            "preset": saved.get("preset"), "eval_interval": saved.get("eval_interval"),
+            "updates": saved.get("updates") if updates is None else updates,
+            "overrides": hparams, "config_fields": fields}
+
+
 def train(args) -> int:
     get_env(args.env)
-    out = train_run(args.env, args.curriculum, args.updates, args.seed, args.out, preset=args.preset,
-                    overrides=parse_overrides(args.set), resume=args.resume, eval_interval=args.eval_interval,
-                    eval_episodes=args.eval_episodes, eval_layouts=args.eval_layouts)
+    overrides = parse_overrides(args.set)
+    given = {flag: getattr(args, flag) for flag in (*RESUME_FLAGS, "updates")}
+    kwargs = resume_arguments(args.out, given, overrides) if args.resume else None
+    if kwargs is not None and kwargs["env"] != get_env(args.env).name:
+        raise ValueError(f"cannot resume {args.out}: it is a {kwargs['env']} run, not {args.env}")
+    if kwargs is None and args.resume:
+        raise FileNotFoundError(f"cannot resume: {Path(args.out) / 'config.json'} does not exist (is {args.out} a "
+                                "pathcl run directory?)")
+    if kwargs is None:
+        missing = [f"--{flag}" for flag in ("curriculum", "updates") if given[flag] is None]
+        if missing:
+            raise ValueError(f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required "
+                             "(a resume takes them from the run directory)")
+        hparams, fields = split_overrides(get_env(args.env).name, overrides)
+        kwargs = {"env": args.env, "curriculum": args.curriculum, "updates": args.updates, "seed": args.seed or 0,
+                  "preset": args.preset or "paper", "eval_interval": args.eval_interval, "overrides": hparams,
+                  "config_fields": fields}
+    env, curriculum, updates, seed = (kwargs.pop(k) for k in ("env", "curriculum", "updates", "seed"))
+    out = train_run(env, curriculum, updates, seed, args.out, resume=args.resume, eval_episodes=args.eval_episodes,
+                    eval_layouts=args.eval_layouts, **kwargs)
     print(f"run directory: {out}")
     return 0
 
@@ -205,8 +426,15 @@ def evaluate(args) -> int:
             raise FileNotFoundError(f"run directory {args.run_dir} does not exist")
         spec = get_env(run_env(args.run_dir))
     results = evaluate_policy(spec.name, policy, args.run_dir, args.suite, episodes=getattr(args, "episodes", None),
-                              layouts=getattr(args, "layouts", None), max_steps=args.max_steps)
+                              layouts=getattr(args, "layouts", None), max_steps=args.max_steps,
+                              checkpoint=getattr(args, "checkpoint", None))
     print(json.dumps(results) if args.json else spec.suites_module().markdown_table(results))
+    files = results.get("files")
+    if files:  # on stderr, so that --json keeps stdout one JSON object
+        print(f"evaluation of {results.get('checkpoint', policy)}"
+              + (f" (update {results['update']})" if "update" in results else "")
+              + f": {files['json']}, {files['markdown']}"
+              + (f"; pictures: {', '.join(files['png'])}" if files["png"] else ""), file=sys.stderr)
     return 0
 
 
