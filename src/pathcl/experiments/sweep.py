@@ -598,7 +598,8 @@ def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None
             continue
         known = True
         evals = (p.spec.updates // p.spec.eval_interval if p.spec.eval_interval else 0) + 1
-        total += START_S + (p.spec.updates - p.at) * per + evals * EVAL_S
+        eval_s = getattr(get_env(p.spec.env).trainer_module(), "SECONDS_PER_EVALUATION", EVAL_S)
+        total += START_S + (p.spec.updates - p.at) * per + evals * eval_s
     return (total / max(parallel, 1) if known else None), sorted(set(unknown))
 
 
@@ -998,7 +999,8 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
             figures = ", ".join(f"{e}/{pr} {seconds_per_update(e, pr)} s" for e, pr in pairs)
             print(f"estimated wall time: {_fmt_eta(seconds)} with {parallel} runs at once (an estimate from the "
                   f"seconds per PPO update measured on a shared 2-core CPU, {figures}, plus ~{START_S:.0f} s to "
-                  f"start each run and ~{EVAL_S:.0f} s per evaluation; other machines and sizes differ)")
+                  f"start each run and the trainer's seconds per evaluation (default {EVAL_S:.0f} s); other machines "
+                  "and sizes differ)")
         if unknown:
             print(f"no seconds-per-update figure for {', '.join(unknown)}: left out of the estimate")
         return [Outcome(p.spec.name, "skipped" if p.state == "done" else "pending") for p in planned]

@@ -71,7 +71,9 @@ from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.config import RunConfig
 from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.maze import (
+    COMPILE_NOTICE,
     TIMING_KEYS,
+    Progress,
     TrainResult,
     _ComplexityCache,
     _Counters,
@@ -263,6 +265,16 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
+#: Measured wall-clock seconds per PPO update of one run, by preset, one run pinned to each of the 2 cores of the
+#: shared CPU machine (the cpu-scale ``main`` sweep, 2026-12-16: 1000 updates in ~7.5 min, ~0.45 s per update).
+#: Read by ``pathcl sweep --dry-run`` for its estimated wall time.
+SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.45}
+#: Wall seconds of one evaluation (100 test + 300 training levels x 11 episodes, one core): 37 s alone (start-up
+#: included), ~60 s inside the 2026-12-16 sweep (a 1000-update run with 5 evaluations took ~13 min, ~7.5 of them
+#: training).
+SECONDS_PER_EVALUATION = 60.0
+
+
 # --- building blocks -------------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> ImpalaActorCritic:
     """The student network of ``config`` (one shared instance per network config, so jit reuses compilations)."""
@@ -448,11 +460,12 @@ def train(
         bar.set_postfix(_postfix(row), refresh=False)
 
     from tensorboardX import SummaryWriter
-    from tqdm.auto import tqdm
 
     raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = tqdm(total=config.updates, initial=counters.update, disable=not progress, unit="upd", dynamic_ncols=True)
+    bar = Progress(config.updates, counters.update, enabled=progress)
+    if progress and counters.update < config.updates:
+        bar.write(COMPILE_NOTICE)
     interval = _Interval.from_state(interval_state) if resume else _Interval()
     run_start = time.perf_counter()
     consistent = True
