@@ -88,7 +88,7 @@ def robustness_curves(groups: list, out: Path) -> Path | None:
     for ax in axes[len(panels):]:
         ax.set_visible(False)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Robustness over training (mean ± s.e. over seeds)", fontsize=10)
+    fig.suptitle(f"{report_spec(series[0][0].env).task_title} over training (mean ± s.e. over seeds)", fontsize=10)
     path = Path(out) / "robustness.png"
     fig.savefig(path, dpi=110)
     return path
@@ -221,10 +221,13 @@ def all_plots(groups: list, stats: list[dict[str, Any]], out: Path, env: str) ->
     """Every figure that the runs have data for, as (title, path); file names carry the env."""
     out = Path(out)
     made = []
-    for title, fn in (("Robustness over training", lambda: robustness_curves(groups, out)),
+    task_title = report_spec(env).task_title
+    agg = f"Aggregate {task_title[0].lower() + task_title[1:]}"
+    for title, fn in ((f"{task_title} over training", lambda: robustness_curves(groups, out)),
                       ("Sampled levels and training return", lambda: training_curves(groups, out)),
                       ("Solved generalization terrains", lambda: radar(groups, out, report_spec(env).radar_axes)),
-                      ("Aggregate robustness statistics", lambda: aggregate_intervals(stats, out))):
+                      (f"{agg} statistics",
+                       lambda: aggregate_intervals(stats, out, title=f"{agg} (95% stratified-bootstrap CIs)"))):
         path = fn()
         if path is not None:
             final = path.with_name(f"{env}_{path.name}")
