@@ -69,7 +69,8 @@ def test_commands_on_leaper(monkeypatch, tmp_path, capsys):
     assert main(["eval", str(run), "--episodes", "1", "--layouts", "2", "--max-steps", "50", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["policy"] == "trained" and res["generalization"]["policy"] == "trained"
-    assert (run / "eval" / "generalization_trained.png").is_file()
+    # kept under the evaluation's own name (checkpoint update and settings), beside its JSON and markdown
+    assert len(list((run / "eval").glob("final_update_2_*_generalization.png"))) == 1
     assert main(["eval", "--env", "leaper", "--episodes", "1", "--layouts", "1", "--max-steps", "20", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["policy"] == "random" and res["robustness"]["levels"] == 3  # the first policy is the default

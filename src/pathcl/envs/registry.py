@@ -135,6 +135,8 @@ class ReportSpec:
             evaluation's ``generalization["params"]``); None: no radar plot.
         task_suite: the evaluation part that holds the per-task dict ``task_key`` (default ``"robustness"``).
         task_title: what the per-task tables are called in the report ("Robustness").
+        task_phrase: how captions name one per-task value; empty (default): "<task_title> test <task_name>"
+            ("Robustness test solved rate"). Use :meth:`phrase`.
         generalization_sets: ``(evaluation part, row suffix)`` of the generalization table's rows (default: the
             walker's full-range and solvable-subspace sets, absent parts skipped).
         generalization_metrics: ``(key, row name)`` of the numbers of each set in the generalization table.
@@ -153,10 +155,16 @@ class ReportSpec:
     radar_axes: tuple[tuple[str, float], ...] | None = None
     task_suite: str = "robustness"
     task_title: str = "Robustness"
+    task_phrase: str = ""
     generalization_sets: tuple[tuple[str, str], ...] = (("generalization", ""),
                                                         ("generalization-solvable", " (solvable subspace)"))
     generalization_metrics: tuple[tuple[str, str], ...] = (("solved_rate", "Solved rate"),
                                                            ("mean_return", "Test return"))
+
+
+    def phrase(self) -> str:
+        """How captions name one per-task value (:attr:`task_phrase`, or "<task_title> test <task_name>")."""
+        return self.task_phrase or f"{self.task_title} test {self.task_name}"
 
 
 @dataclass(frozen=True)
@@ -331,10 +339,11 @@ register(EnvSpec(
                     ("es7.5-p20", 7.5, 20, "PATH^20_7.5"), ("es5-p20", 5.0, 20, "PATH^20_5"),
                     ("esnone-p20", None, 20, "PATH^20_None"))),
     report=ReportSpec(
-        task_key="tasks", task_name="test solved rate", task_noun="bucket tier", digits=2, normalized_scores=False,
-        score_name="test solved rate per bucket tier", robustness_label="tab:leaper_tiers",
+        task_key="tasks", task_name="solved rate", task_noun="bucket tier", digits=2, normalized_scores=False,
+        score_name="test solved rate", robustness_label="tab:leaper_tiers",
         generalization_label="tab:leaper_results", paper_tables=("tab:leaper_results",),
         task_suite="generalization", task_title="Solved rate by bucket tier (test levels)",
+        task_phrase="Sampled-policy solved rate on the 100 test levels",
         generalization_sets=(("generalization", " (100 test levels)"), ("robustness", " (training levels)")),
         generalization_metrics=(("solved_rate", "Solved rate (sampled, 10 episodes per level)"),
                                 ("solved_rate_argmax", "Solved rate (argmax, 1 episode per level)"),

@@ -389,7 +389,7 @@ def robustness_table(groups: list[Group], at: int | None = None) -> Table | None
         over_seeds.append(_cell(list(m.mean(axis=1))))
     seeds = sorted({len(m) for m in mats})
     ups = _eval_updates(groups, at)
-    caption = (f"{spec.task_title} test {spec.task_name} per {spec.task_noun} at {ups} PPO updates "
+    caption = (f"{spec.phrase()} per {spec.task_noun} at {ups} PPO updates "
                f"(mean ± standard error over {'/'.join(map(str, seeds))} seeds). Bold: within one standard "
                f"error of the best mean. 'Mean (tasks)': ± s.e. over tasks, as in the paper; 'Mean (seeds)': "
                f"± s.e. over seeds.")
@@ -449,7 +449,8 @@ def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
         cells.append(row)
     env = groups[0].env
     spec = report_spec(env)
-    caption = (f"Mean {spec.task_title[0].lower() + spec.task_title[1:]} {spec.task_name} over training (mean ± "
+    phrase = spec.phrase()
+    caption = (f"Mean {phrase[0].lower() + phrase[1:]} over {spec.task_noun}s, over training (mean ± "
                f"standard error over seeds).")
     return Table(f"tab:{env}_robustness_over_updates", caption, "Updates", [g.name for g in groups],
                  [str(u) for u in ups], cells, spec.digits, bold_axis=0)
@@ -493,8 +494,8 @@ def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
     ref = next((s["poi_ref"] for s in stats if "poi_ref" in s), None)
     spec = report_spec(env)
     head = f"| Group | Runs | IQM [95% CI] | Mean [95% CI] |{f' P({ref} > group) |' if ref else ''}"
-    what = "robustness" if spec.task_title == "Robustness" else spec.task_title
-    lines = [f"Scores: {what} {spec.score_name} per (run, task); 95% stratified-bootstrap confidence intervals.", "",
+    what = spec.task_phrase or f"{spec.task_title[0].lower() + spec.task_title[1:]} {spec.score_name}"
+    lines = [f"Scores: {what} per (run, {spec.task_noun}); 95% stratified-bootstrap confidence intervals.", "",
              head, "|---" * (5 if ref else 4) + "|"]
     def ci(s: dict[str, Any], key: str) -> str:
         if s["runs"] < 2:  # resampling one run per task gives the point estimate back: no interval to show
