@@ -18,11 +18,15 @@ green, unlike Procgen's monochrome palette where car theme 4 equals the frog col
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .level import FINISH, ROAD, WATER
-from .traffic import CAR_RX, CAR_RY, FROG_R, LOG_R, MAX_LANES, WORLD_DIM, road_lane_y, water_lane_y
+from .traffic import CAR_RX, CAR_RY, FROG_R, LOG_R, MAX_LANES, WORLD_DIM
 
 __all__ = [
     "OBS_SIZE",
@@ -71,12 +75,73 @@ CAR_NOSE = np.float32(0.2)  # nose length in cells, on the leading side
 _F = np.float32
 
 
-def _pixel_centres(size: int) -> tuple[np.ndarray, np.ndarray]:
-    """World x of each pixel column and world y of each pixel row (row 0 at the top: y flipped)."""
+class _Grid(NamedTuple):
+    """The pixel geometry of one image size, blocked by world row (numpy; nothing depends on the state).
+
+    Pixel rows are grouped by the world row their centre lies in: block ``k`` holds world row ``k``'s
+    pixel rows, padded to ``R`` (the most any world row has) by repeating its last one. Per-pixel-row
+    arrays are ``[W, R]``; a world row's pixel rows are contiguous in the picture, top-down within the block.
+    """
+
+    cx: np.ndarray  # float32[S] world x of each pixel column's centre
+    cy: np.ndarray  # float32[W, R] world y of each pixel row's centre
+    stripe: np.ndarray  # bool[W, R] pixel row in the top or bottom sixth of its world row (road kerbs)
+    car_band: np.ndarray  # bool[W, R] pixel row within CAR_RY of the centre of its world row's road lane
+    log_band: np.ndarray  # bool[W, R] pixel row within LOG_R of the centre of its world row's water lane
+    checker: np.ndarray  # bool[W, R, S] light square of the finish checker (2x2 per cell)
+    rows: tuple[int, ...]  # pixel rows of each world row (block k's first rows[k] rows are real)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid(size: int) -> _Grid:
+    """:class:`_Grid` of a ``size`` x ``size`` picture, with the float32 operations of a pixel-centre test."""
     scale = _F(WORLD_DIM) / _F(size)
     cx = (np.arange(size, dtype=np.float32) + _F(0.5)) * scale
-    cy = _F(WORLD_DIM) - (np.arange(size, dtype=np.float32) + _F(0.5)) * scale
-    return cx, cy
+    cy = _F(WORLD_DIM) - (np.arange(size, dtype=np.float32) + _F(0.5)) * scale  # pixel row 0 at the top
+    row = np.clip(np.floor(cy).astype(np.int32), 0, WORLD_DIM - 1)
+    frac = cy - row.astype(np.float32)
+    stripe = (frac < _F(1 / 6)) | (frac >= _F(5 / 6))
+    # Road row k = 1 + i holds road lane i, centred at f32(i) + 1.5 = k + 0.5; water row k = n_road + 2 + j
+    # holds water lane j, centred at (f32(n_road + 2) + f32(j)) + 0.5 = k + 0.5 (small integers: exact), so
+    # both bands are static per pixel row (car_band is only used on road rows, log_band on water rows).
+    lane_y = row.astype(np.float32) + _F(0.5)
+    car_band = np.abs(cy - lane_y) < CAR_RY
+    log_band = np.abs(cy - lane_y) < LOG_R
+    parity = lambda c: np.floor(c * 2).astype(np.int32) % 2  # noqa: E731 - c > 0 here
+    checker = parity(cx)[None, :] == parity(cy)[:, None]  # (floor(2x) + floor(2y)) % 2 == 0
+
+    members = [np.flatnonzero(row == k) for k in range(WORLD_DIM)]
+    r_max = max(1, max(len(m) for m in members))
+    pad = np.zeros((WORLD_DIM, r_max), np.int32)  # pixel row shown at block position (k, j)
+    for k, m in enumerate(members):
+        if len(m):
+            pad[k] = np.concatenate([m, np.full(r_max - len(m), m[-1])])
+    return _Grid(cx, cy[pad], stripe[pad], car_band[pad], log_band[pad], checker[pad], tuple(len(m) for m in members))
+
+
+def _car_lines(traffic, road_speed, cx):
+    """Per road lane and pixel column: ``(covered: bool[3, S], rgb: uint8[3, S, 3])``, the first covering
+    car's colour, its lighter nose where some covering car's leading 0.2 cells contain the pixel centre."""
+    d = cx[None, :, None] - traffic.car_x[:, None, :]  # [3, S, CAR_SLOTS]: one line per lane, not per pixel
+    cover = traffic.car_alive[:, None, :] & (jnp.abs(d) < CAR_RX)
+    car_idx = jnp.argmax(cover, axis=2)  # first covering car
+    color = jnp.take_along_axis(traffic.car_color, car_idx, axis=1)  # [3, S]
+    v = road_speed[:, None, None]
+    lead = jnp.where(
+        v > 0,
+        cx[None, :, None] > traffic.car_x[:, None, :] + (CAR_RX - CAR_NOSE),
+        cx[None, :, None] < traffic.car_x[:, None, :] - (CAR_RX - CAR_NOSE),
+    )
+    nose = jnp.any(cover & lead, axis=2)
+    rgb = jnp.where(nose[..., None], jnp.asarray(CAR_NOSE_COLORS)[color], jnp.asarray(CAR_COLORS)[color])
+    return jnp.any(cover, axis=2), rgb
+
+
+def _by_world_row(lanes):
+    """Road-lane rows ``[3, ...]`` placed on world rows ``[W, ...]`` (road lane i is row 1 + i; other rows get a
+    copy of a neighbour, masked by the caller), by static slicing: no gather."""
+    n_above = WORLD_DIM - 1 - MAX_LANES
+    return jnp.concatenate([lanes[:1], lanes, jnp.broadcast_to(lanes[-1:], (n_above, *lanes.shape[1:]))], axis=0)
 
 
 def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndarray:
@@ -87,48 +152,42 @@ def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndar
         traffic: its :class:`~pathcl.envs.leaper.traffic.Traffic`.
         frog_x, frog_y: the frog's centre in cells.
         size: image side in pixels; 64 for the observation.
+
+    The state is first reduced to small tables - per world row its flat colour and one line of ``size``
+    pixels for its cars or logs, the frog's rows and columns - which are materialised (an
+    ``optimization_barrier``, so XLA does not recompute them per pixel); the picture is then one
+    elementwise pass of broadcasts and selects over world-row blocks (:class:`_Grid`, static per
+    ``size``), stacked top-down by static slices.
     """
-    cx_np, cy_np = _pixel_centres(size)
-    cx, cy = jnp.asarray(cx_np), jnp.asarray(cy_np)
-    row = jnp.clip(jnp.floor(cy).astype(jnp.int32), 0, WORLD_DIM - 1)  # world row of each pixel row
-    frac = cy - row.astype(jnp.float32)
-    rtype = level.row_type[row]  # [size]
+    g = _grid(size)
+    cx = jnp.asarray(g.cx)
+    rt = level.row_type  # [W]
+    road, water, finish = rt == ROAD, rt == WATER, rt == FINISH
 
-    # 1-2: background, tiles
+    # per world row: a line of its cars (road row k = lane k - 1) or logs (water row k = lane k - n_road - 2)
+    car_cov, car_rgb = _car_lines(traffic, level.road_speed, cx)
+    log_lane = jnp.clip(np.arange(WORLD_DIM) - level.n_road - 2, 0, MAX_LANES - 1)
+    log_x, log_alive = traffic.log_x[log_lane], traffic.log_alive[log_lane]  # [W, LOG_SLOTS]
+    log_cov = jnp.any(log_alive[:, None, :] & (jnp.abs(cx[None, :, None] - log_x[:, None, :]) < LOG_R), axis=2)
+    car_cov, car_rgb = _by_world_row(car_cov), _by_world_row(car_rgb)
+    obj_cov = (road[:, None] & car_cov) | (water[:, None] & log_cov)  # [W, S]
+    obj_rgb = jnp.where(road[:, None, None], car_rgb, jnp.asarray(LOG_COLOR))  # [W, S, 3]
     bg = jnp.asarray(BACKGROUND_COLORS)[level.background]
-    stripe = (frac < _F(1 / 6)) | (frac >= _F(5 / 6))
-    road = jnp.where(stripe[:, None], jnp.asarray(STRIPE_COLOR), jnp.asarray(ROAD_COLOR))  # [size, 3]
-    checker = ((jnp.floor(cx * 2).astype(jnp.int32)[None, :] + jnp.floor(cy * 2).astype(jnp.int32)[:, None]) % 2) == 0
-    img = jnp.broadcast_to(bg, (size, size, 3))
-    img = jnp.where((rtype == ROAD)[:, None, None], road[:, None, :], img)
-    img = jnp.where((rtype == WATER)[:, None, None], jnp.asarray(WATER_COLOR), img)
-    img = jnp.where(((rtype == FINISH)[:, None] & checker)[..., None], jnp.asarray(FINISH_COLOR), img)
+    obj_cov, obj_rgb, bg = jax.lax.optimization_barrier((obj_cov, obj_rgb, bg))
 
-    # 3: cars, per (road lane, pixel column), then gathered onto pixel rows
-    cover = traffic.car_alive[:, None, :] & (jnp.abs(cx[None, :, None] - traffic.car_x[:, None, :]) < CAR_RX)
-    car_idx = jnp.argmax(cover, axis=2)  # first covering car
-    color = jnp.take_along_axis(traffic.car_color, car_idx, axis=1)  # [3, size]
-    v = level.road_speed[:, None, None]
-    lead = jnp.where(
-        v > 0,
-        cx[None, :, None] > traffic.car_x[:, None, :] + (CAR_RX - CAR_NOSE),
-        cx[None, :, None] < traffic.car_x[:, None, :] - (CAR_RX - CAR_NOSE),
-    )
-    nose = jnp.any(cover & lead, axis=2)
-    car_rgb = jnp.where(nose[..., None], jnp.asarray(CAR_NOSE_COLORS)[color], jnp.asarray(CAR_COLORS)[color])
-    lane = jnp.clip(row - 1, 0, MAX_LANES - 1)
-    in_band = (rtype == ROAD) & (jnp.abs(cy - road_lane_y(level)[lane]) < CAR_RY)
-    car_px = in_band[:, None] & jnp.any(cover, axis=2)[lane]
-    img = jnp.where(car_px[..., None], car_rgb[lane], img)
+    # per block row (k, j): flat colour, in its lane's band, frog rows; per column: frog columns
+    road_kj, water_kj = road[:, None], water[:, None]  # [W, 1]
+    flat = jnp.where(
+        road_kj[..., None],
+        np.where(g.stripe[..., None], STRIPE_COLOR, ROAD_COLOR),
+        jnp.where(water_kj[..., None], jnp.asarray(WATER_COLOR), bg),
+    )  # [W, R, 3]
+    band = (road_kj & g.car_band) | (water_kj & g.log_band)  # [W, R]
+    frog_r = jnp.abs(jnp.asarray(g.cy) - frog_y) < FROG_R  # [W, R]
+    frog_c = jnp.abs(cx - frog_x) < FROG_R  # [S]
 
-    # 3: logs
-    cover = traffic.log_alive[:, None, :] & (jnp.abs(cx[None, :, None] - traffic.log_x[:, None, :]) < LOG_R)
-    lane = jnp.clip(row - level.n_road - 2, 0, MAX_LANES - 1)
-    in_band = (rtype == WATER) & (jnp.abs(cy - water_lane_y(level)[lane]) < LOG_R)
-    log_px = in_band[:, None] & jnp.any(cover, axis=2)[lane]
-    img = jnp.where(log_px[..., None], jnp.asarray(LOG_COLOR), img)
-
-    # 4: frog
-    frog = (jnp.abs(cy - frog_y) < FROG_R)[:, None] & (jnp.abs(cx - frog_x) < FROG_R)[None, :]
-    img = jnp.where(frog[..., None], jnp.asarray(FROG_COLOR), img)
-    return img.astype(jnp.uint8)
+    img = jnp.where((finish[:, None, None] & g.checker)[..., None], jnp.asarray(FINISH_COLOR), flat[:, :, None])
+    img = jnp.where((band[..., None] & obj_cov[:, None, :])[..., None], obj_rgb[:, None], img)
+    img = jnp.where((frog_r[..., None] & frog_c)[..., None], jnp.asarray(FROG_COLOR), img)  # [W, R, S, 3]
+    # world row W - 1 is at the top; static slices keep the batch axis first under vmap (a gather would not)
+    return jnp.concatenate([img[k, :n] for k, n in reversed(list(enumerate(g.rows)))], axis=0).astype(jnp.uint8)
