@@ -24,18 +24,35 @@ from pathcl.envs.leaper import (
     step,
     transition,
 )
-from pathcl.envs.leaper.dataset import paper_dataset
+from pathcl.envs.leaper.dataset import paper_dataset, sample_levels
 from pathcl.envs.leaper.level import FINISH, ROAD, SAFE, WATER, warmup_iterations
 from pathcl.envs.leaper.raster import (
+    BACKGROUND_COLORS,
     CAR_COLORS,
+    CAR_NOSE,
     CAR_NOSE_COLORS,
+    FINISH_COLOR,
     FROG_COLOR,
     LOG_COLOR,
     ROAD_COLOR,
     STRIPE_COLOR,
     WATER_COLOR,
+    draw_world,
 )
-from pathcl.envs.leaper.traffic import CAR_SLOTS, LOG_SLOTS, empty_traffic, erase_offscreen, spawn_traffic
+from pathcl.envs.leaper.traffic import (
+    CAR_RX,
+    CAR_RY,
+    CAR_SLOTS,
+    FROG_R,
+    LOG_R,
+    LOG_SLOTS,
+    MAX_LANES,
+    empty_traffic,
+    erase_offscreen,
+    road_lane_y,
+    spawn_traffic,
+    water_lane_y,
+)
 
 PARAMS = LeaperParams()
 TRANSITION = jax.jit(transition, static_argnums=0)
@@ -380,6 +397,112 @@ def test_observation_pixels():
     obs = np.asarray(observe(PARAMS, left))
     np.testing.assert_array_equal(obs[_pixel(1.6, 1.5)], CAR_NOSE_COLORS[car_color])  # moving left: nose at -x
     np.testing.assert_array_equal(obs[_pixel(2.4, 1.5)], CAR_COLORS[car_color])
+
+
+# The observation must not change a pixel when the rasteriser is optimised: the first version, kept here.
+def _ref_pixel_centres(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """World x of each pixel column and world y of each pixel row (row 0 at the top: y flipped)."""
+    scale = F32(WORLD_DIM) / F32(size)
+    cx = (np.arange(size, dtype=np.float32) + F32(0.5)) * scale
+    cy = F32(WORLD_DIM) - (np.arange(size, dtype=np.float32) + F32(0.5)) * scale
+    return cx, cy
+
+
+def _reference_draw_world(level, traffic, frog_x, frog_y, size: int) -> jnp.ndarray:
+    """The rasteriser as first written (five full-image ``where``s, per-pixel gathers): the pixel reference."""
+    cx_np, cy_np = _ref_pixel_centres(size)
+    cx, cy = jnp.asarray(cx_np), jnp.asarray(cy_np)
+    row = jnp.clip(jnp.floor(cy).astype(jnp.int32), 0, WORLD_DIM - 1)  # world row of each pixel row
+    frac = cy - row.astype(jnp.float32)
+    rtype = level.row_type[row]  # [size]
+
+    # 1-2: background, tiles
+    bg = jnp.asarray(BACKGROUND_COLORS)[level.background]
+    stripe = (frac < F32(1 / 6)) | (frac >= F32(5 / 6))
+    road = jnp.where(stripe[:, None], jnp.asarray(STRIPE_COLOR), jnp.asarray(ROAD_COLOR))  # [size, 3]
+    checker = ((jnp.floor(cx * 2).astype(jnp.int32)[None, :] + jnp.floor(cy * 2).astype(jnp.int32)[:, None]) % 2) == 0
+    img = jnp.broadcast_to(bg, (size, size, 3))
+    img = jnp.where((rtype == ROAD)[:, None, None], road[:, None, :], img)
+    img = jnp.where((rtype == WATER)[:, None, None], jnp.asarray(WATER_COLOR), img)
+    img = jnp.where(((rtype == FINISH)[:, None] & checker)[..., None], jnp.asarray(FINISH_COLOR), img)
+
+    # 3: cars, per (road lane, pixel column), then gathered onto pixel rows
+    cover = traffic.car_alive[:, None, :] & (jnp.abs(cx[None, :, None] - traffic.car_x[:, None, :]) < CAR_RX)
+    car_idx = jnp.argmax(cover, axis=2)  # first covering car
+    color = jnp.take_along_axis(traffic.car_color, car_idx, axis=1)  # [3, size]
+    v = level.road_speed[:, None, None]
+    lead = jnp.where(
+        v > 0,
+        cx[None, :, None] > traffic.car_x[:, None, :] + (CAR_RX - CAR_NOSE),
+        cx[None, :, None] < traffic.car_x[:, None, :] - (CAR_RX - CAR_NOSE),
+    )
+    nose = jnp.any(cover & lead, axis=2)
+    car_rgb = jnp.where(nose[..., None], jnp.asarray(CAR_NOSE_COLORS)[color], jnp.asarray(CAR_COLORS)[color])
+    lane = jnp.clip(row - 1, 0, MAX_LANES - 1)
+    in_band = (rtype == ROAD) & (jnp.abs(cy - road_lane_y(level)[lane]) < CAR_RY)
+    car_px = in_band[:, None] & jnp.any(cover, axis=2)[lane]
+    img = jnp.where(car_px[..., None], car_rgb[lane], img)
+
+    # 3: logs
+    cover = traffic.log_alive[:, None, :] & (jnp.abs(cx[None, :, None] - traffic.log_x[:, None, :]) < LOG_R)
+    lane = jnp.clip(row - level.n_road - 2, 0, MAX_LANES - 1)
+    in_band = (rtype == WATER) & (jnp.abs(cy - water_lane_y(level)[lane]) < LOG_R)
+    log_px = in_band[:, None] & jnp.any(cover, axis=2)[lane]
+    img = jnp.where(log_px[..., None], jnp.asarray(LOG_COLOR), img)
+
+    # 4: frog
+    frog = (jnp.abs(cy - frog_y) < FROG_R)[:, None] & (jnp.abs(cx - frog_x) < FROG_R)[None, :]
+    img = jnp.where(frog[..., None], jnp.asarray(FROG_COLOR), img)
+    return img.astype(jnp.uint8)
+
+
+def _random_states(n_levels=48, steps=80, every=8):
+    """Batched states of ``n_levels`` levels (all lane counts) after random play: frogs mid-hop, on logs,
+    carried to the edge, cars entering and leaving; one batch every ``every`` steps."""
+    levels = sample_levels(jax.random.PRNGKey(11), n_levels, "procgen-easy")
+    levels = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), levels, build_level_arrays(paper_dataset().test[:16]))
+    vtrans = jax.jit(jax.vmap(transition, in_axes=(None, 0, 0)), static_argnums=0)
+    _, states = jax.vmap(reset, in_axes=(None, 0))(PARAMS, levels)
+    out = [states]
+    for t in range(steps):
+        a = jax.random.randint(jax.random.PRNGKey(100 + t), (states.x.shape[0],), 0, NUM_ACTIONS)
+        states, *_ = vtrans(PARAMS, states, a)
+        if (t + 1) % every == 0:
+            out.append(states)
+    return out
+
+
+@pytest.mark.parametrize("size", [64, 18, 144, 37, 5])
+def test_draw_world_equals_reference(size):
+    draw = lambda s: draw_world(s.level, s.traffic, s.x, s.y, size)  # noqa: E731
+    ref = lambda s: _reference_draw_world(s.level, s.traffic, s.x, s.y, size)  # noqa: E731
+    vnew, vref = jax.jit(jax.vmap(draw)), jax.jit(jax.vmap(ref))
+    batches = _random_states()
+    for states in batches:
+        a, b = np.asarray(vnew(states)), np.asarray(vref(states))
+        assert a.shape == (states.x.shape[0], size, size, 3) and a.dtype == np.uint8
+        np.testing.assert_array_equal(a, b)
+    # unbatched calls agree with the vmapped ones (and so with the reference)
+    one = jax.jit(draw)
+    for i in (0, 7, 30, 50):
+        s = _one(batches[-1], i)
+        np.testing.assert_array_equal(np.asarray(one(s)), np.asarray(vref(batches[-1]))[i])
+    # dense traffic, frogs everywhere (off the grid too): states no dynamics reach in a few steps
+    states = batches[-1]
+    key = jax.random.PRNGKey(5)
+    k1, k2, k3, k4 = jax.random.split(key, 4)
+    shape_c, shape_l = states.traffic.car_x.shape, states.traffic.log_x.shape
+    states = states._replace(
+        x=jax.random.uniform(k1, states.x.shape, jnp.float32, -0.5, 9.5),
+        y=jax.random.uniform(k2, states.y.shape, jnp.float32, -0.5, 9.5),
+        traffic=states.traffic._replace(
+            car_x=jax.random.uniform(k3, shape_c, jnp.float32, -1.0, 10.0),
+            car_alive=jnp.ones(shape_c, bool),
+            log_x=jax.random.uniform(k4, shape_l, jnp.float32, -1.0, 10.0),
+            log_alive=jnp.ones(shape_l, bool),
+        ),
+    )
+    np.testing.assert_array_equal(np.asarray(vnew(states)), np.asarray(vref(states)))
 
 
 def test_render_level_and_episode_png(tmp_path):
