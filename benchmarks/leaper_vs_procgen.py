@@ -105,10 +105,11 @@ def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: 
         actions = rng.integers(NUM_ACTIONS, size=(bench_steps, envs)).astype(np.int32)
         for a in actions[:20]:  # warm-up
             env.step(a)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for a in actions:
             env.step(a)
         out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
+        out["raw_env_steps_per_cpu_s"] = bench_steps * envs / (time.process_time() - c0)  # all threads
         env.close()
     if part == "throughput":
         return out
@@ -149,7 +150,7 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = 
     out = {}
 
     if part in ("all", "throughput"):
-        out["raw_env_steps_per_s"] = _jax_throughput(params, envs, bench_steps, key)
+        out["raw_env_steps_per_s"], out["raw_env_steps_per_cpu_s"] = _jax_throughput(params, envs, bench_steps, key)
     if part == "throughput":
         return out
     chunk = 500
@@ -166,8 +167,9 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = 
     return out
 
 
-def _jax_throughput(params, envs: int, bench_steps: int, key) -> float:
-    """Steps/s of ``envs`` vmapped environments with uniform random actions, observations included."""
+def _jax_throughput(params, envs: int, bench_steps: int, key) -> tuple[float, float]:
+    """Steps per wall second and per process CPU second (all threads) of ``envs`` vmapped environments with
+    uniform random actions, observations included."""
     import jax
     import jax.numpy as jnp
 
@@ -189,9 +191,10 @@ def _jax_throughput(params, envs: int, bench_steps: int, key) -> float:
         return jax.lax.scan(body, states, jax.random.split(key, bench_steps))
 
     jax.block_until_ready(run(states, key))  # compile
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     jax.block_until_ready(run(states, jax.random.split(key)[1]))
-    return bench_steps * envs / (time.perf_counter() - t0)
+    steps = bench_steps * envs
+    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
 
 
 def compare(a: dict, b: dict) -> list[dict]:
@@ -261,6 +264,9 @@ def main(argv=None) -> int:
         line = f"raw env steps/s ({args.envs} envs, observations included): JAX {jax_r['raw_env_steps_per_s']:.0f}"
         if cpp:
             line += f", C++ Procgen {cpp['raw_env_steps_per_s']:.0f} (JAX / C++ = {result['speedup']:.2f}x)"
+        line += f"; per CPU second: JAX {jax_r['raw_env_steps_per_cpu_s']:.0f}"
+        if cpp:
+            line += f", C++ Procgen {cpp['raw_env_steps_per_cpu_s']:.0f}"
         print(line)
     if args.part != "throughput":
         print(f"{'policy':8s} {'statistic':14s} {'JAX':>18s} {'C++ Procgen':>18s} {'z':>6s}")
