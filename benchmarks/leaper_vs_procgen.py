@@ -42,10 +42,19 @@ up         success rate    0.337 +- 0.011   0.325 +- 0.010    0.8
 =========  ==============  ===============  ===============  =====
 
 The always-up median of 12 steps on both sides is the 6-step hop (12 = 6F for the lane-less levels,
-F = 2). Raw steps/s, 32 envs, observations included, measured at load average ~3-6 (other jobs running,
-everything here at nice 19): JAX 12,994, C++ Procgen (2 threads) 26,600: the JAX Leaper is 0.49x, short of
-the 2x target; drawing the 64x64 picture per env is most of its step. Under load ~20 the same run gave
-1,628 vs 2,714 (0.60x).
+F = 2). Raw steps/s, 32 envs, observations included, measured 2026-12-16 at load average ~2-3 (other jobs
+running, everything here at nice 19), three runs alternating with the rasteriser before its rewrite (same
+pixels; the per-step picture is now small per-world-row tables and one gather-free elementwise pass):
+
+================  ===============  ===============  ===========  ===============  ===============
+rasteriser        JAX steps/s      C++ (2 threads)  JAX / C++    JAX per CPU s    C++ per CPU s
+================  ===============  ===============  ===========  ===============  ===============
+before (05999bf)  14,368 - 26,215  28,967 - 34,965  0.50 - 0.79  14,656 - 18,504  18,920 - 24,793
+after              7,729 - 35,037   8,469 - 35,076  0.91 - 1.04  20,016 - 29,461  18,778 - 25,338
+================  ===============  ===============  ===========  ===============  ===============
+
+(the 7,729 / 8,469 pair and the 0.50 ran during a burst of load). The JAX Leaper now matches C++ but is
+still short of the 2x target. Earlier, at load ~3-6: JAX 12,994 vs 26,600 (0.49x).
 """
 
 from __future__ import annotations
