@@ -38,6 +38,7 @@ from pathcl.envs.leaper.raster import (
     STRIPE_COLOR,
     WATER_COLOR,
     draw_world,
+    frog_window_shape,
 )
 from pathcl.envs.leaper.traffic import (
     CAR_RX,
@@ -503,6 +504,41 @@ def test_draw_world_equals_reference(size):
         ),
     )
     np.testing.assert_array_equal(np.asarray(vnew(states)), np.asarray(vref(states)))
+
+
+@pytest.mark.parametrize("ppc", [2, 4])
+def test_frog_view_is_the_world_picture_around_the_frog(ppc):
+    """``view="frog"``: a window of the whole-world picture that keeps the frog's cell at a fixed place
+    (column 4 of 9, row 1 from the bottom of 5), black outside the world, equal to a crop of the world view."""
+    size = WORLD_DIM * ppc
+    world, frog = LeaperParams(obs_size=size), LeaperParams(obs_size=size, view="frog")
+    assert frog.obs_shape == frog_window_shape(ppc) == (5 * ppc, 9 * ppc, 3) and world.obs_shape == (size, size, 3)
+    for fx, fy in [(4.5, 0.4), (0.4, 0.4), (8.6, 3.4), (2.0, 6.4), (5.25, 1.9)]:
+        state = make_state(frog=(fx, fy), cars=((0, 1.0), (1, 7.5)), logs=((0, 3.0),))
+        img, win = np.asarray(observe(world, state)), np.asarray(observe(frog, state))
+        assert win.shape == frog.obs_shape and win.dtype == np.uint8
+        # the window's pixel (r, c) is the world picture's (r + r0, c + c0), or black outside it
+        r0 = int(np.round((WORLD_DIM - (fy - 0.4 + 4)) * ppc))
+        c0 = int(np.round((fx - 4.5) * ppc))
+        for r in range(win.shape[0]):
+            for c in range(win.shape[1]):
+                rr, cc = r + r0, c + c0
+                inside = 0 <= rr < size and 0 <= cc < size
+                expected = img[rr, cc] if inside else np.zeros(3, np.uint8)
+                np.testing.assert_array_equal(win[r, c], expected)
+        if fy == 0.4 or fy == 3.4:  # at rest: the frog's own pixels are at the window's fixed frog cell
+            cell = win[3 * ppc:4 * ppc, int(4.5 * ppc) - 1:int(4.5 * ppc) + 1]
+            assert (cell == FROG_COLOR).all(axis=-1).any()
+    with pytest.raises(ValueError, match="view"):
+        LeaperParams(view="ego")
+    with pytest.raises(ValueError, match="multiple of 9"):
+        LeaperParams(obs_size=64, view="frog")
+    # reset and step give the frog view's shape, also batched
+    levels = sample_levels(jax.random.PRNGKey(0), 3, "paper-train")
+    obs, state = jax.vmap(reset, in_axes=(None, 0))(frog, levels)
+    assert obs.shape == (3, *frog.obs_shape)
+    obs, *_ = jax.vmap(step, in_axes=(None, 0, None))(frog, state, jnp.int32(UP))
+    assert obs.shape == (3, *frog.obs_shape)
 
 
 def test_render_level_and_episode_png(tmp_path):

@@ -10,7 +10,16 @@ from flax import serialization
 
 from pathcl.agents.impala import ImpalaActorCritic, ImpalaPPOConfig, init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
-from pathcl.train.leaper import PRESETS, TIMING_KEYS, TrainConfig, load_run, train
+from pathcl.train.leaper import (
+    PRESETS,
+    TIMING_KEYS,
+    LeaperEnvConfig,
+    TrainConfig,
+    load_run,
+    make_env_params,
+    make_network,
+    train,
+)
 from pathcl.train.rundir import read_metrics
 
 # the tiny runs sit far below the paper's budget: the curriculum presets clamp and say so (a smoke test, known)
@@ -71,12 +80,16 @@ def test_network_shapes_and_heads():
     small = ImpalaActorCritic(channels=(8,), hidden=32, blocks=1, downsample=2)
     p = jax.eval_shape(small.init, jax.random.key(0), jnp.zeros((1, 64, 64, 3), jnp.uint8))
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
-    # the cpu preset's student: no convolution, the 18x18 picture flattened into the Dense layer
-    mlp = ImpalaActorCritic(channels=(), hidden=256, blocks=1, downsample=1)
-    p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 18, 18, 3), jnp.uint8))
-    assert set(p["params"]) == {"fc", "actor", "critic"} and p["params"]["fc"]["kernel"].shape == (18 * 18 * 3, 256)
+    # the cpu preset's student: no convolution, the frog's 10x18 window of the 18x18 picture into the Dense layer
     cpu = TrainConfig.from_preset("cpu", curriculum="dr")
     assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()
+    assert cpu.leaper.view == "frog" and make_env_params(cpu).obs_shape == (10, 18, 3)
+    mlp = make_network(cpu)
+    p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 10, 18, 3), jnp.uint8))
+    assert set(p["params"]) == {"fc", "actor", "critic"} and p["params"]["fc"]["kernel"].shape == (10 * 18 * 3, 256)
+    assert TrainConfig.from_preset("paper").leaper.view == "world"
+    with pytest.raises(ValueError, match="LeaperEnvConfig: view 'frog' needs obs_size a multiple of 9"):
+        LeaperEnvConfig(obs_size=64, view="frog")
 
 
 def test_reward_normalization_matches_the_walkers_host_normalizer():

@@ -30,7 +30,7 @@ argmax instead of sampling), with ``obs`` rendered only for policies that need i
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any
@@ -157,8 +157,7 @@ def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, ma
     ``max_steps``: the episode time limit (default: the policy's environment's, 1000)."""
     env_params = policy.env_params
     if max_steps is not None:
-        env_params = LeaperParams(max_episode_steps=int(max_steps), goal_reward=env_params.goal_reward,
-                                  obs_size=env_params.obs_size)
+        env_params = replace(env_params, max_episode_steps=int(max_steps))
     n = len(levels)
     arrays = _stacked(tuple(levels))
     per = episodes + 1  # the last episode of each level is the argmax one
@@ -233,7 +232,7 @@ def _draw_starts(levels: Any, size: int) -> jax.Array:
 def policy_of_run(config: Any, network: Any, params: Any) -> LeaperPolicy:
     """The trained policy of a run (``pathcl.train.leaper`` config, network and parameters): observations of
     the run's size, the run's time limit."""
-    env_params = LeaperParams(max_episode_steps=config.leaper.max_episode_steps, obs_size=config.leaper.obs_size)
+    env_params = config.leaper.env_params()
     return trained_policy(network, params, env_params)
 
 

@@ -149,12 +149,15 @@ class LeaperEnvConfig:
             incremented").
         mutation: ACCEL's edit, ``"context"`` or ``"bucket"`` (:meth:`pathcl.envs.leaper.LeaperFamily.mutate`),
             ``"context"``.
+        view: ``"world"`` (the whole world, C++'s fixed camera) or ``"frog"`` (a window of the ``obs_size``
+            picture around the frog; :class:`pathcl.envs.leaper.LeaperParams`), ``"world"``.
     """
 
     max_episode_steps: int = 1000
     obs_size: int = 64
     k_max: int = 1
     mutation: str = "context"
+    view: str = "world"
 
     def __post_init__(self):
         from pathcl.envs.leaper.family import MUTATIONS
@@ -163,6 +166,16 @@ class LeaperEnvConfig:
             _positive_int("LeaperEnvConfig", name, getattr(self, name))
         if self.mutation not in MUTATIONS:
             raise ValueError(f"LeaperEnvConfig.mutation must be one of {MUTATIONS}, got {self.mutation!r}")
+        self.env_params()  # the environment's own checks (view, obs_size), named for this config
+
+    def env_params(self):
+        """:class:`pathcl.envs.leaper.LeaperParams` of these settings (time limit, picture size, view)."""
+        from pathcl.envs.leaper import LeaperParams
+
+        try:
+            return LeaperParams(max_episode_steps=self.max_episode_steps, obs_size=self.obs_size, view=self.view)
+        except ValueError as err:
+            raise ValueError(f"LeaperEnvConfig: {err}") from None
 
 
 @dataclass(frozen=True)
@@ -260,7 +273,7 @@ PRESETS: dict[str, TrainConfig] = {
         preset="cpu",
         checkpoint_interval=25,
         network=LeaperNetworkConfig(channels=(), hidden=256, blocks=1, downsample=1),
-        leaper=LeaperEnvConfig(obs_size=18),
+        leaper=LeaperEnvConfig(obs_size=18, view="frog"),
     ),
 }
 
@@ -292,10 +305,8 @@ def _network(n: LeaperNetworkConfig) -> ImpalaActorCritic:
 
 
 def make_env_params(config: TrainConfig):
-    """:class:`pathcl.envs.leaper.LeaperParams` of ``config.leaper`` (time limit, observation size)."""
-    from pathcl.envs.leaper import LeaperParams
-
-    return LeaperParams(max_episode_steps=config.leaper.max_episode_steps, obs_size=config.leaper.obs_size)
+    """:class:`pathcl.envs.leaper.LeaperParams` of ``config.leaper`` (time limit, picture size, view)."""
+    return config.leaper.env_params()
 
 
 def make_family(config: TrainConfig):
@@ -312,8 +323,8 @@ def make_family(config: TrainConfig):
 
 def init_train_state(config: TrainConfig, network: ImpalaActorCritic, key: jax.Array) -> TrainState:
     """Fresh parameters (from ``key``) and Adam state for ``network``."""
-    size = config.leaper.obs_size
-    params = _init_params(network, key, jnp.zeros((1, size, size, 3), jnp.uint8))
+    shape = make_env_params(config).obs_shape
+    params = _init_params(network, key, jnp.zeros((1, *shape), jnp.uint8))
     return create_impala_train_state(network.apply, params, config.ppo)
 
 
@@ -647,6 +658,7 @@ def benchmark(preset: str = "paper", updates: int = 3, *, seed: int = 0, **overr
         "blocks": config.network.blocks,
         "downsample": config.network.downsample,
         "obs_size": config.leaper.obs_size,
+        "view": config.leaper.view,
         "steps_per_update": steps,
         "updates_timed": updates,
         "compile_s": compile_s,

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .level import FROG_START_Y, WATER, LevelArrays
-from .raster import OBS_SIZE, draw_world
+from .raster import OBS_SIZE, draw_world, frog_window, frog_window_shape
 from .traffic import (
     CAR_FROG_X,
     CAR_FROG_Y,
@@ -68,6 +68,7 @@ __all__ = [
     "PROCGEN_MAX_EPISODE_STEPS",
     "GOAL_REWARD",
     "LeaperParams",
+    "VIEWS",
     "EnvState",
     "StepInfo",
     "reset",
@@ -83,6 +84,8 @@ LEFT, DOWN, NOOP, UP, RIGHT = 1, 3, 4, 5, 7  # representative actions (m // 3 - 
 DEFAULT_MAX_EPISODE_STEPS = 1000  # C-Procgen max_episode_steps (CL:131, DC:167)
 PROCGEN_MAX_EPISODE_STEPS = 500  # C++ Procgen's own Leaper timeout (L:38)
 GOAL_REWARD = 10.0  # GOAL_REWARD (L:15), C-Procgen goal_reward (CL:84)
+
+VIEWS = ("world", "frog")  # LeaperParams.view
 
 _F = np.float32
 _MAX_SPEED = _F(0.5)  # MAX_SPEED = 2 / (NSTEP - 1) (L:21)
@@ -102,19 +105,37 @@ class LeaperParams:
         max_episode_steps: time limit ``T_max`` in steps; default 1000 (C-Procgen, CL:131). C++ Procgen's own
             Leaper uses 500 (L:38, :data:`PROCGEN_MAX_EPISODE_STEPS`): use that to compare with procgen-gym.
         goal_reward: reward for reaching the finish line; default 10 (paper: "0 or 10").
-        obs_size: side of the square RGB observation in pixels; default 64 (paper). A smaller value
-            renders the same world coarser (for cheaper students); the dynamics do not change.
+        obs_size: side of the square RGB picture of the whole world in pixels; default 64 (paper). A smaller
+            value renders the same world coarser (for cheaper students); the dynamics do not change.
+        view: what the observation shows. ``"world"`` (default; C++: the whole world, fixed camera, L:125) is
+            the ``obs_size`` x ``obs_size`` picture. ``"frog"`` is a window of that picture that moves with the
+            frog (:func:`~pathcl.envs.leaper.raster.frog_window`: 9 cells wide, the frog's row, one below and
+            three above); cells outside the world are black. It adds no information C++'s picture lacks
+            (it only drops distant rows); it is a student-side choice for the ``cpu`` preset, not Procgen's view.
     """
 
     max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS
     goal_reward: float = GOAL_REWARD
     obs_size: int = OBS_SIZE
+    view: str = "world"
 
     def __post_init__(self):
         if int(self.max_episode_steps) != self.max_episode_steps or self.max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be an integer >= 1, got {self.max_episode_steps!r}")
         if int(self.obs_size) != self.obs_size or self.obs_size < 1:
             raise ValueError(f"obs_size must be an integer >= 1, got {self.obs_size!r}")
+        if self.view not in VIEWS:
+            raise ValueError(f"view must be one of {VIEWS}, got {self.view!r}")
+        if self.view == "frog" and self.obs_size % WORLD_DIM:
+            raise ValueError(f"view 'frog' needs obs_size a multiple of {WORLD_DIM} (whole pixels per cell), "
+                             f"got {self.obs_size}")
+
+    @property
+    def obs_shape(self) -> tuple[int, int, int]:
+        """``(height, width, 3)`` of one observation."""
+        if self.view == "frog":
+            return frog_window_shape(self.obs_size // WORLD_DIM)
+        return (self.obs_size, self.obs_size, 3)
 
 
 class EnvState(NamedTuple):
@@ -154,8 +175,11 @@ def _start_state(level: LevelArrays) -> EnvState:
 
 
 def observe(params: LeaperParams, state: EnvState) -> jnp.ndarray:
-    """The ``uint8[obs_size, obs_size, 3]`` picture of ``state``."""
-    return draw_world(state.level, state.traffic, state.x, state.y, params.obs_size)
+    """The ``uint8[*params.obs_shape]`` observation of ``state``: the whole world, or the frog's window of it."""
+    img = draw_world(state.level, state.traffic, state.x, state.y, params.obs_size)
+    if params.view == "frog":
+        return frog_window(img, state.x, state.y)
+    return img
 
 
 def reset(params: LeaperParams, level: LevelArrays) -> tuple[jnp.ndarray, EnvState]:

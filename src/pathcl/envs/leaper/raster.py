@@ -41,6 +41,9 @@ __all__ = [
     "CAR_NOSE_COLORS",
     "CAR_NOSE",
     "draw_world",
+    "FROG_WINDOW",
+    "frog_window_shape",
+    "frog_window",
 ]
 
 OBS_SIZE = 64  # 64x64x3 observation (paper P1551; Procgen's res)
@@ -191,3 +194,37 @@ def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndar
     img = jnp.where((frog_r[..., None] & frog_c)[..., None], jnp.asarray(FROG_COLOR), img)  # [W, R, S, 3]
     # world row W - 1 is at the top; static slices keep the batch axis first under vmap (a gather would not)
     return jnp.concatenate([img[k, :n] for k, n in reversed(list(enumerate(g.rows)))], axis=0).astype(jnp.uint8)
+
+
+#: The frog's window in cells: ``(columns, rows below the frog's row, rows above it)``. 9 columns = the world's
+#: width, so a frog at the centre sees the whole lane; at speed <= 0.2 cells per step a car covers at most 1.2
+#: cells during a 6-step hop, so the cells that can matter for the next hops are all inside it.
+FROG_WINDOW = (9, 1, 3)
+
+
+def frog_window_shape(pixels_per_cell: int) -> tuple[int, int, int]:
+    """``(height, width, 3)`` of :func:`frog_window` at ``pixels_per_cell``."""
+    cols, below, above = FROG_WINDOW
+    return ((below + 1 + above) * pixels_per_cell, cols * pixels_per_cell, 3)
+
+
+def frog_window(img: jnp.ndarray, frog_x, frog_y) -> jnp.ndarray:
+    """The part of the whole-world picture ``img`` (``uint8[S, S, 3]``, S a multiple of W) around the frog.
+
+    The window is :data:`FROG_WINDOW` cells, placed on whole pixels: horizontally centred on the frog's centre,
+    vertically from one cell below the frog's cell to three above it (the frog's centre sits 0.4 cells above
+    its cell's bottom at rest, so the offset is taken from ``frog_y - 0.4``, rounded to a pixel: mid-hop the
+    window moves with the frog). Outside the world the window is black (0). One ``dynamic_slice`` of a padded
+    picture (a small gather under vmap).
+    """
+    size = img.shape[0]
+    ppc = size // WORLD_DIM
+    cols, below, above = FROG_WINDOW
+    h, w, _ = frog_window_shape(ppc)
+    pad_top, pad_bottom, pad_side = (above + 1) * ppc, (below + 1) * ppc, (cols // 2 + 1) * ppc
+    padded = jnp.pad(img, ((pad_top, pad_bottom), (pad_side, pad_side), (0, 0)))
+    # picture rows run top-down from world y = W; the window's top edge is at world y = cell + 1 + above
+    top_y = frog_y - _F(0.4) + _F(1 + above)
+    row0 = jnp.round((_F(WORLD_DIM) - top_y) * ppc).astype(jnp.int32) + pad_top
+    col0 = jnp.round((frog_x - _F(cols / 2)) * ppc).astype(jnp.int32) + pad_side
+    return jax.lax.dynamic_slice(padded, (row0, col0, 0), (h, w, 3))
