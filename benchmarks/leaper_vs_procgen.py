@@ -96,7 +96,8 @@ def summarize(lengths, successes, seed: int = 0) -> dict:
 
 
 # --- C++ half (runs under the procgen-gym interpreter) -----------------------------------------------
-def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all") -> dict:
+def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all",
+                   repeats: int = 5) -> dict:
     from procgen_gym import ProcgenVecEnv
 
     def make():
@@ -114,11 +115,15 @@ def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: 
         actions = rng.integers(NUM_ACTIONS, size=(bench_steps, envs)).astype(np.int32)
         for a in actions[:20]:  # warm-up
             env.step(a)
-        c0, t0 = time.process_time(), time.perf_counter()
-        for a in actions:
-            env.step(a)
-        out["raw_env_steps_per_s"] = bench_steps * envs / (time.perf_counter() - t0)
-        out["raw_env_steps_per_cpu_s"] = bench_steps * envs / (time.process_time() - c0)  # all threads
+        wall, cpu = [], []
+        for _ in range(repeats):  # the median of repeated runs, as on the JAX side
+            c0, t0 = time.process_time(), time.perf_counter()
+            for a in actions:
+                env.step(a)
+            wall.append(bench_steps * envs / (time.perf_counter() - t0))
+            cpu.append(bench_steps * envs / (time.process_time() - c0))  # all threads
+        out["raw_env_steps_per_s"] = float(np.median(wall))
+        out["raw_env_steps_per_cpu_s"] = float(np.median(cpu))
         env.close()
     if part == "throughput":
         return out
@@ -145,7 +150,7 @@ def procgen_worker(episodes: int, envs: int, bench_steps: int, seed: int, part: 
 
 
 # --- JAX half --------------------------------------------------------------------------------------
-def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all") -> dict:
+def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = "all", repeats: int = 5) -> dict:
     import functools
 
     import jax
@@ -159,7 +164,8 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = 
     out = {}
 
     if part in ("all", "throughput"):
-        out["raw_env_steps_per_s"], out["raw_env_steps_per_cpu_s"] = _jax_throughput(params, envs, bench_steps, key)
+        out["raw_env_steps_per_s"], out["raw_env_steps_per_cpu_s"] = _jax_throughput(params, envs, bench_steps, key,
+                                                                                         repeats)
     if part == "throughput":
         return out
     chunk = 500
@@ -176,34 +182,49 @@ def jax_half(episodes: int, envs: int, bench_steps: int, seed: int, part: str = 
     return out
 
 
-def _jax_throughput(params, envs: int, bench_steps: int, key) -> tuple[float, float]:
-    """Steps per wall second and per process CPU second (all threads) of ``envs`` vmapped environments with
-    uniform random actions, observations included."""
+def _jax_throughput(params, envs: int, bench_steps: int, key, repeats: int = 5) -> tuple[float, float]:
+    """Median steps per wall second and per process CPU second (all threads) over ``repeats`` timed runs of
+    ``envs`` vmapped environments with uniform random actions, observations included.
+
+    The environments are split evenly over ``jax.local_device_count()`` XLA host devices (``--devices``),
+    one ``pmap`` shard each: XLA's CPU backend runs one scan of small fused loops on one thread, so a single
+    device leaves the second core idle while the C++ vector env's thread pool uses both."""
     import jax
     import jax.numpy as jnp
 
     from pathcl.envs.leaper import reset, step
     from pathcl.envs.leaper.dataset import sample_levels
 
+    devices = jax.local_device_count()
+    if envs % devices:
+        raise SystemExit(f"--envs ({envs}) must be a multiple of --devices ({devices})")
+    per = envs // devices
     levels = sample_levels(key, envs, "procgen-easy")
     _, states = jax.vmap(reset, in_axes=(None, 0))(params, levels)
+    states = jax.tree.map(lambda a: a.reshape(devices, per, *a.shape[1:]), states)
+    keys = jax.random.split(key, devices)
 
-    @jax.jit
+    @jax.pmap
     def run(states, key):
         def body(carry, k):
             s = carry
-            a = jax.random.randint(k, (envs,), 0, NUM_ACTIONS)
+            a = jax.random.randint(k, (per,), 0, NUM_ACTIONS)
             obs, s, r, d = jax.vmap(step, in_axes=(None, 0, 0))(params, s, a)
             # every pixel feeds the output, so XLA cannot drop any of the drawing as dead code
             return s, obs.sum(dtype=jnp.int32) + r.sum().astype(jnp.int32)
 
         return jax.lax.scan(body, states, jax.random.split(key, bench_steps))
 
-    jax.block_until_ready(run(states, key))  # compile
-    c0, t0 = time.process_time(), time.perf_counter()
-    jax.block_until_ready(run(states, jax.random.split(key)[1]))
+    jax.block_until_ready(run(states, keys))  # compile
     steps = bench_steps * envs
-    return steps / (time.perf_counter() - t0), steps / (time.process_time() - c0)
+    wall, cpu = [], []
+    for i in range(repeats):
+        k = jax.random.split(jax.random.fold_in(key, i + 1), devices)
+        c0, t0 = time.process_time(), time.perf_counter()
+        jax.block_until_ready(run(states, k))
+        wall.append(steps / (time.perf_counter() - t0))
+        cpu.append(steps / (time.process_time() - c0))
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def compare(a: dict, b: dict) -> list[dict]:
@@ -228,6 +249,15 @@ def main(argv=None) -> int:
     parser.add_argument("--envs", type=int, default=32, help="parallel environments (default 32)")
     parser.add_argument("--bench-steps", type=int, default=500, help="vector steps timed for steps/s (default 500)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="timed runs per side; the median is reported (default 5)")
+    parser.add_argument(
+        "--devices",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="XLA host devices the JAX side splits its environments over, one thread each (default: 2, the C++ "
+        "side's threads; 1 = a single device)",
+    )
     parser.add_argument(
         "--part",
         choices=("all", "throughput", "stats"),
@@ -238,16 +268,22 @@ def main(argv=None) -> int:
     parser.add_argument("--procgen-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
+    if args.devices < 1 or args.repeats < 1:
+        parser.error("--devices and --repeats must be >= 1")
     if args.procgen_worker:
-        print(json.dumps(procgen_worker(args.episodes, args.envs, args.bench_steps, args.seed, args.part)))
+        print(json.dumps(procgen_worker(args.episodes, args.envs, args.bench_steps, args.seed, args.part,
+                                        args.repeats)))
         return 0
 
+    # before JAX starts (jax_half imports it): the host platform's device count is fixed at start-up
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={args.devices}").strip()
     result = {"settings": vars(args) | {"timeout": TIMEOUT, "distribution": "procgen-easy"}}
-    result["jax"] = jax_half(args.episodes, args.envs, args.bench_steps, args.seed, args.part)
+    result["jax"] = jax_half(args.episodes, args.envs, args.bench_steps, args.seed, args.part, args.repeats)
     if Path(args.procgen_python).exists():
         cmd = [args.procgen_python, os.path.abspath(__file__), "--procgen-worker", "--part", args.part]
         cmd += ["--episodes", str(args.episodes), "--envs", str(args.envs), "--bench-steps", str(args.bench_steps)]
-        cmd += ["--seed", str(args.seed)]
+        cmd += ["--seed", str(args.seed), "--repeats", str(args.repeats)]
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env={**os.environ, "PYTHONPATH": ""})
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)

@@ -239,33 +239,39 @@ class TrainConfig(RunConfig):
 #: (30.6M multiply-adds per observation).
 #:
 #: ``cpu``: the same run - the same levels, dynamics, time limit, 32 workers x 256 steps, every PPO setting and the
-#: paper's 1000 updates, hence the paper's curriculum values unscaled - with a smaller student: observations
-#: rendered at 18x18 (2 pixels per cell of the 9x9 world; same world, coarser picture) and no convolution at all:
-#: the 972 pixels go straight into the 256-unit Dense layer (``channels=()``, a one-hidden-layer MLP; 0.25M
-#: multiply-adds per observation, 120x fewer than the paper's 30.6M). The trade: no translation equivariance (the
-#: camera is fixed, so a cell is always the same pixels), and at 2 pixels per cell a car's 0.2-cell lighter nose
-#: (its heading) shows only as a shade at the car's leading edge; a small student may reach a lower solved rate
-#: than the paper's.
+#: paper's 1000 updates, hence the paper's curriculum values unscaled - with a smaller student: the world drawn at
+#: 18x18 (2 pixels per cell of the 9x9 world; same world, coarser picture), of which the student sees the frog's
+#: window (``view="frog"``: 9 cells wide, centred on the frog, from one row below it to three above; 10x18x3 =
+#: 540 pixels; :func:`pathcl.envs.leaper.raster.frog_window`), and no convolution at all: the pixels go straight
+#: into the 256-unit Dense layer (``channels=()``, a one-hidden-layer MLP; 0.14M multiply-adds per observation,
+#: 220x fewer than the paper's 30.6M). The trade: the paper's CNN sees the whole world through a fixed camera
+#: and gets translation equivariance from its convolutions; this MLP has none, so the window supplies it in the
+#: one place that matters - the cells around the frog are always the same inputs. It drops what is more than
+#: 3 rows above or 4.5 columns beside the frog (at most 0.2 cells per step, a car needs 6+ steps per cell, so
+#: nothing outside can reach the frog within a hop), and at 2 pixels per cell a car's 0.2-cell lighter nose
+#: (its heading) shows only as a shade at its leading edge. The environment and its 64x64 observation are
+#: unchanged (``paper`` keeps ``view="world"``).
 #:
 #: Why this one (2-core x86_64 machine, 2026-12-16, process CPU seconds per update, all threads, measured with
 #: ``benchmark("cpu")`` while other jobs loaded the machine): XLA's CPU convolution gradients at these small
 #: channel counts are slow (1-4 GFLOP/s; convolutions as shifted slices + matrix products were slower still),
 #: so every convolutional student cost too much: one IMPALA stage of 8 channels, 1 block, 64 hidden on 9x9
 #: (18 px pooled by 2): 2.7-2.8 CPU-s per update (rollout 0.24-0.27 s wall, update 1.8-2.1 s); 16 px, stages (8,
-#: 16): 18-21; 32 px, (8, 16, 16): ~210. This MLP: 0.59 CPU-s per update (0.42 s wall on 2 threads; rollout 0.13,
-#: update 0.30); pooled to 9x9 first: 0.50. Pinned to one core per run, two runs at a time, 1000 updates take
-#: ~7.5 min, so the cpu ``main`` sweep (20 runs) is ~1.5 h of training plus its evaluations.
+#: 16): 18-21; 32 px, (8, 16, 16): ~210. The MLP on the whole 18x18 picture: 0.59 CPU-s per update (0.42 s wall
+#: on 2 threads). The MLP on the frog's window: ~0.3 s per update pinned to one core with the other core busy
+#: (1000 updates in ~5.5 min).
 #:
-#: Whether it learns (DR and PATH, seeds 0 and 1, 300-400 updates, no evaluation; ``solved_rate`` = training
-#: slots that reached the goal): on the 3 source-bucket levels alone (uniform random play solves 2-5% of
-#: episodes there, 0.4% on all 300 training levels) the 9x9-pooled MLP reached 0.9 within 100 updates on one
-#: seed and never left 0 on another; at 18x18 unpooled, DR seed 0 began solving at update ~280 (0.18 at 320), DR
-#: seed 1 reached 0.21 at update 120 and fell back to 0 by 200, PATH seed 1 solved 0.77 of its source levels by
-#: update 40 and 0.74 of its frontier levels at 320, PATH seed 0 stayed at 0. The failure mode is the same every
-#: time: the student learns to stay on the safe rows (completed episodes per slot fall from ~1.5 to ~0.01 per
-#: 256-step rollout) before it has seen enough successes; dying is the only thing that ends an episode early,
-#: and once the critic's values are positive a death has a negative advantage. Expect seed-to-seed variance at
-#: least as large as the paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
+#: Whether it learns (DR, seeds 0 and 1, 1000 updates; ``solved_rate`` = training slots that reached the goal):
+#: the MLP on the whole picture does not - in the 2026-12-16 cpu sweep (``results/leaper-cpu/main`` before this
+#: preset) 7 of 12 runs learned to stay on the safe rows (completed episodes per slot fell from ~1.5 to ~0.01 per
+#: 256-step rollout; dying is the only early end of an episode, and once the critic's values are positive a death
+#: has a negative advantage), e.g. DR seed 0 rose to 0.25 at update 250 and was at 0 from update 550 on; the
+#: others only learned to hop straight up (0.09-0.10 test solved rate, the always-up policy's). With the frog's
+#: window both DR seeds climbed steadily and did not collapse: training solved rate 0.38 / 0.34 at update 50,
+#: 0.40 / 0.56 at 500, 0.54 / 0.56 at 1000; test solved rate 0.40 / 0.435 (sampled, 10 episodes per level;
+#: argmax 0.17 / 0.18), training levels 0.42 / 0.46 (paper, DR with the IMPALA CNN: 0.57 +- 0.13). A full
+#: evaluation of such a student takes 31 s of one core. Expect seed-to-seed variance at least as large as the
+#: paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
 #: ``pathcl.train.leaper.benchmark("cpu")`` measures the cost again (wall and CPU seconds) on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),

@@ -78,6 +78,20 @@ CAR_NOSE = np.float32(0.2)  # nose length in cells, on the leading side
 _F = np.float32
 
 
+def _packed(rgb) -> np.ndarray:
+    """uint32 ``r | g << 8 | b << 16`` of uint8 colours ``[..., 3]``: the picture is drawn one 32-bit word per pixel
+    (3x fewer selects than per byte, ~1.6x faster on a CPU) and bitcast to bytes at the end. The byte order of
+    that bitcast is the device's; every JAX backend (x86, ARM, GPUs, TPUs) is little-endian, and
+    ``tests/test_leaper_env.py`` checks the picture against a per-byte reference pixel for pixel."""
+    c = np.asarray(rgb, np.uint32)
+    return c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
+
+
+_P_BACKGROUND, _P_CAR, _P_CAR_NOSE = _packed(BACKGROUND_COLORS), _packed(CAR_COLORS), _packed(CAR_NOSE_COLORS)
+_P_ROAD, _P_STRIPE, _P_WATER = _packed(ROAD_COLOR), _packed(STRIPE_COLOR), _packed(WATER_COLOR)
+_P_LOG, _P_FROG, _P_FINISH = _packed(LOG_COLOR), _packed(FROG_COLOR), _packed(FINISH_COLOR)
+
+
 class _Grid(NamedTuple):
     """The pixel geometry of one image size, blocked by world row (numpy; nothing depends on the state).
 
@@ -123,8 +137,8 @@ def _grid(size: int) -> _Grid:
 
 
 def _car_lines(traffic, road_speed, cx):
-    """Per road lane and pixel column: ``(covered: bool[3, S], rgb: uint8[3, S, 3])``, the first covering
-    car's colour, its lighter nose where some covering car's leading 0.2 cells contain the pixel centre."""
+    """Per road lane and pixel column: ``(covered: bool[3, S], rgb: uint32[3, S])``, the first covering car's
+    packed colour, its lighter nose where some covering car's leading 0.2 cells contain the pixel centre."""
     d = cx[None, :, None] - traffic.car_x[:, None, :]  # [3, S, CAR_SLOTS]: one line per lane, not per pixel
     cover = traffic.car_alive[:, None, :] & (jnp.abs(d) < CAR_RX)
     car_idx = jnp.argmax(cover, axis=2)  # first covering car
@@ -136,7 +150,7 @@ def _car_lines(traffic, road_speed, cx):
         cx[None, :, None] < traffic.car_x[:, None, :] - (CAR_RX - CAR_NOSE),
     )
     nose = jnp.any(cover & lead, axis=2)
-    rgb = jnp.where(nose[..., None], jnp.asarray(CAR_NOSE_COLORS)[color], jnp.asarray(CAR_COLORS)[color])
+    rgb = jnp.where(nose, jnp.asarray(_P_CAR_NOSE)[color], jnp.asarray(_P_CAR)[color])
     return jnp.any(cover, axis=2), rgb
 
 
@@ -160,7 +174,8 @@ def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndar
     pixels for its cars or logs, the frog's rows and columns - which are materialised (an
     ``optimization_barrier``, so XLA does not recompute them per pixel); the picture is then one
     elementwise pass of broadcasts and selects over world-row blocks (:class:`_Grid`, static per
-    ``size``), stacked top-down by static slices.
+    ``size``), one packed 32-bit colour per pixel (:func:`_packed`), stacked top-down by static slices and
+    bitcast to RGB bytes.
     """
     g = _grid(size)
     cx = jnp.asarray(g.cx)
@@ -174,27 +189,23 @@ def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndar
     log_cov = jnp.any(log_alive[:, None, :] & (jnp.abs(cx[None, :, None] - log_x[:, None, :]) < LOG_R), axis=2)
     car_cov, car_rgb = _by_world_row(car_cov), _by_world_row(car_rgb)
     obj_cov = (road[:, None] & car_cov) | (water[:, None] & log_cov)  # [W, S]
-    obj_rgb = jnp.where(road[:, None, None], car_rgb, jnp.asarray(LOG_COLOR))  # [W, S, 3]
-    bg = jnp.asarray(BACKGROUND_COLORS)[level.background]
+    obj_rgb = jnp.where(road[:, None], car_rgb, _P_LOG)  # [W, S]
+    bg = jnp.asarray(_P_BACKGROUND)[level.background]
     obj_cov, obj_rgb, bg = jax.lax.optimization_barrier((obj_cov, obj_rgb, bg))
 
     # per block row (k, j): flat colour, in its lane's band, frog rows; per column: frog columns
     road_kj, water_kj = road[:, None], water[:, None]  # [W, 1]
-    flat = jnp.where(
-        road_kj[..., None],
-        np.where(g.stripe[..., None], STRIPE_COLOR, ROAD_COLOR),
-        jnp.where(water_kj[..., None], jnp.asarray(WATER_COLOR), bg),
-    )  # [W, R, 3]
+    flat = jnp.where(road_kj, np.where(g.stripe, _P_STRIPE, _P_ROAD), jnp.where(water_kj, _P_WATER, bg))  # [W, R]
     band = (road_kj & g.car_band) | (water_kj & g.log_band)  # [W, R]
     frog_r = jnp.abs(jnp.asarray(g.cy) - frog_y) < FROG_R  # [W, R]
     frog_c = jnp.abs(cx - frog_x) < FROG_R  # [S]
 
-    img = jnp.where((finish[:, None, None] & g.checker)[..., None], jnp.asarray(FINISH_COLOR), flat[:, :, None])
-    img = jnp.where((band[..., None] & obj_cov[:, None, :])[..., None], obj_rgb[:, None], img)
-    img = jnp.where((frog_r[..., None] & frog_c)[..., None], jnp.asarray(FROG_COLOR), img)  # [W, R, S, 3]
+    img = jnp.where(finish[:, None, None] & g.checker, _P_FINISH, flat[:, :, None])
+    img = jnp.where(band[..., None] & obj_cov[:, None, :], obj_rgb[:, None], img)
+    img = jnp.where(frog_r[..., None] & frog_c, _P_FROG, img)  # [W, R, S]
     # world row W - 1 is at the top; static slices keep the batch axis first under vmap (a gather would not)
-    return jnp.concatenate([img[k, :n] for k, n in reversed(list(enumerate(g.rows)))], axis=0).astype(jnp.uint8)
-
+    img = jnp.concatenate([img[k, :n] for k, n in reversed(list(enumerate(g.rows)))], axis=0)
+    return jax.lax.bitcast_convert_type(img, jnp.uint8)[..., :3]  # little-endian: r, g, b, 0
 
 #: The frog's window in cells: ``(columns, rows below the frog's row, rows above it)``. 9 columns = the world's
 #: width, so a frog at the centre sees the whole lane; at speed <= 0.2 cells per step a car covers at most 1.2
