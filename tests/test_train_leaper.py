@@ -27,7 +27,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetW
 
 
 def tiny(curriculum="path", updates=4, **overrides):
-    """4 workers x 16 steps, a one-stage 4-channel net on 16-pixel observations: compiles in seconds."""
+    """4 workers x 16 steps, a one-stage 4-channel net on the frog window of an 18-pixel picture: compiles in seconds."""
     hparams = {"buffer_size": 8} if curriculum != "dr" else {}
     return TrainConfig.from_preset(
         "cpu",
@@ -39,7 +39,7 @@ def tiny(curriculum="path", updates=4, **overrides):
         checkpoint_interval=2,
         ppo={"num_workers": 4, "rollout_len": 16, "epochs": 2, "minibatches": 2},
         network={"channels": (4,), "hidden": 16, "blocks": 1, "downsample": 1},
-        leaper={"obs_size": 16},
+        leaper={"obs_size": 18},
         **overrides,
     )
 
