@@ -42,19 +42,30 @@ up         success rate    0.337 +- 0.011   0.325 +- 0.010    0.8
 =========  ==============  ===============  ===============  =====
 
 The always-up median of 12 steps on both sides is the 6-step hop (12 = 6F for the lane-less levels,
-F = 2). Raw steps/s, 32 envs, observations included, measured 2026-12-16 at load average ~2-3 (other jobs
-running, everything here at nice 19), three runs alternating with the rasteriser before its rewrite (same
-pixels; the per-step picture is now small per-world-row tables and one gather-free elementwise pass):
+F = 2). The same statistics again on 2026-12-16 (commit da16af7, quiet machine, load average 1.2-1.5): random
+mean length 115.7 +- 2.2 vs 110.8 +- 2.2 (z 1.6), median 87 vs 84 (1.0), success 0.248 vs 0.245 (0.2);
+up: 14.64 vs 14.51 (0.4), 12 vs 12, 0.337 vs 0.325 (0.8) - every one within 3 s.e. The JAX column is the
+same as above to the digit (same levels from the same key); the C++ random-policy column moved by about 1 s.e.
+from the 2026-12-15 run with the same seed (112.9 -> 110.8 mean length), which this script does not explain.
 
-================  ===============  ===============  ===========  ===============  ===============
-rasteriser        JAX steps/s      C++ (2 threads)  JAX / C++    JAX per CPU s    C++ per CPU s
-================  ===============  ===============  ===========  ===============  ===============
-before (05999bf)  14,368 - 26,215  28,967 - 34,965  0.50 - 0.79  14,656 - 18,504  18,920 - 24,793
-after              7,729 - 35,037   8,469 - 35,076  0.91 - 1.04  20,016 - 29,461  18,778 - 25,338
-================  ===============  ===============  ===========  ===============  ===============
+Raw steps/s, 32 envs, observations included, median of 5 timed runs of 500 vector steps per side, quiet
+2-core machine (nothing else running; load average 1.2-1.5), 2026-12-16, commit da16af7 (the picture drawn
+one packed 32-bit colour per pixel, pixel-identical to the reference):
 
-(the 7,729 / 8,469 pair and the 0.50 ran during a burst of load). The JAX Leaper now matches C++ but is
-still short of the 2x target. Earlier, at load ~3-6: JAX 12,994 vs 26,600 (0.49x).
+=============================  ===========  ===============  ===========  ===============  ===============
+JAX side                       JAX steps/s  C++ (2 threads)  JAX / C++    JAX per CPU s    C++ per CPU s
+=============================  ===========  ===============  ===========  ===============  ===============
+``--devices 1`` (one device)        74,666           37,206        2.01x           37,974           20,041
+``--devices 2`` (16 envs each)     175,538           36,433        4.82x           91,844           19,787
+``--devices 2``, again             179,846           37,895        4.75x           92,259           20,273
+=============================  ===========  ===============  ===========  ===============  ===============
+
+``--devices 2`` is the default: the C++ vector env spreads its 32 environments over a 2-thread pool, and
+XLA runs one scan of small fused loops mostly on one thread, so the JAX side gets the same two cores as two
+host devices with 16 environments each. Both settings meet the 2x target on these 2 cores. History, same
+machine: before the per-world-row rasteriser (05999bf) JAX / C++ was 0.50-0.79x, after it 0.91-1.04x
+(single timings at load ~2-3); the packed colours took one device from ~38k to ~60k steps per CPU second
+in an alternating check under load, the same pixels.
 """
 
 from __future__ import annotations

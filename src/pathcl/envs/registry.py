@@ -330,8 +330,8 @@ register(EnvSpec(
     sweep=SweepKnobs(
         # the paper's own budget, 1000 PPO updates of 32 workers x 256 steps, also at the cpu scale (the cpu
         # trainer preset changes the student only); 5 evaluations per run on the full suites: 4400 episodes
-        # (100 test + 300 training levels x 11): 37 s of one core for a trained student, start-up included, and
-        # ~60 s inside the 2026-12-16 cpu main sweep (results/leaper-cpu/main: ~13 min per run, 7.5 of training)
+        # (100 test + 300 training levels x 11), ~25 s of one core for a student that solves ~30% (60 s for one
+        # that idles to the time limit); the 2026-12-16 cpu main sweep took ~7.3 min per run, ~4.7 of training
         cpu_updates=1000, cpu_evals=5,
         # around the paper's eps_es 10 / eps_p 20 (Appendix "Leaper"). Returns are 0 or 10 per episode, so a mean
         # return above 10 never happens: the thresholds go down (7.5, 5), not up; eps_p x1.5

@@ -285,13 +285,13 @@ PRESETS: dict[str, TrainConfig] = {
 
 
 #: Measured wall-clock seconds per PPO update of one run, by preset, one run pinned to each of the 2 cores of the
-#: shared CPU machine (the cpu-scale ``main`` sweep, 2026-12-16: 1000 updates in ~7.5 min, ~0.45 s per update).
-#: Read by ``pathcl sweep --dry-run`` for its estimated wall time.
-SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.45}
-#: Wall seconds of one evaluation (100 test + 300 training levels x 11 episodes, one core): 37 s alone (start-up
-#: included), ~60 s inside the 2026-12-16 sweep (a 1000-update run with 5 evaluations took ~13 min, ~7.5 of them
-#: training).
-SECONDS_PER_EVALUATION = 60.0
+#: shared CPU machine (the cpu-scale ``main`` sweep of 2026-12-16 with the frog-window student: 3.2-3.6 updates/s,
+#: 1000 updates in ~4.7-5.5 min; Robust PLR's exploratory batches add ~20%). Read by ``pathcl sweep --dry-run``.
+SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
+#: Wall seconds of one evaluation (100 test + 300 training levels x 11 episodes, one core) of a student that
+#: solves ~30% of its episodes: ~25 s inside that sweep (a run's 440 s = ~45 s start-up, ~280 s training, five
+#: evaluations); a student that idles plays every episode to the 1000-step limit and takes ~60 s.
+SECONDS_PER_EVALUATION = 25.0
 
 
 # --- building blocks -------------------------------------------------------------------------------------
