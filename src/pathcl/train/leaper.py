@@ -270,8 +270,10 @@ class TrainConfig(RunConfig):
 #: window both DR seeds climbed steadily and did not collapse: training solved rate 0.38 / 0.34 at update 50,
 #: 0.40 / 0.56 at 500, 0.54 / 0.56 at 1000; test solved rate 0.40 / 0.435 (sampled, 10 episodes per level;
 #: argmax 0.17 / 0.18), training levels 0.42 / 0.46 (paper, DR with the IMPALA CNN: 0.57 +- 0.13). A full
-#: evaluation of such a student takes 31 s of one core. Expect seed-to-seed variance at least as large as the
-#: paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
+#: evaluation of such a student takes 31 s of one core. In the 5-seed cpu ``main`` (``results/leaper-cpu/main``)
+#: 16 of 20 runs learned (test solved rate 0.10-0.44 at update 1000) and 4 still learned to stay put (2 DR, 2
+#: Robust PLR; none of PATH's or ACCEL's): the idle collapse is rarer, not gone. Expect seed-to-seed variance at
+#: least as large as the paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
 #: ``pathcl.train.leaper.benchmark("cpu")`` measures the cost again (wall and CPU seconds) on a quiet machine.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
