@@ -27,7 +27,8 @@ pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetW
 
 
 def tiny(curriculum="path", updates=4, **overrides):
-    """4 workers x 16 steps, a one-stage 4-channel net on the frog window of an 18-pixel picture: compiles in seconds."""
+    """4 workers x 16 steps, a one-stage 4-channel net on the frog window of an 18-pixel picture: compiles in
+    seconds."""
     hparams = {"buffer_size": 8} if curriculum != "dr" else {}
     return TrainConfig.from_preset(
         "cpu",

@@ -247,10 +247,10 @@ class TrainConfig(RunConfig):
 #: 220x fewer than the paper's 30.6M). The trade: the paper's CNN sees the whole world through a fixed camera
 #: and gets translation equivariance from its convolutions; this MLP has none, so the window supplies it in the
 #: one place that matters - the cells around the frog are always the same inputs. It drops what is more than
-#: 3 rows above or 4.5 columns beside the frog (at most 0.2 cells per step, a car needs 6+ steps per cell, so
-#: nothing outside can reach the frog within a hop), and at 2 pixels per cell a car's 0.2-cell lighter nose
-#: (its heading) shows only as a shade at its leading edge. The environment and its 64x64 observation are
-#: unchanged (``paper`` keeps ``view="world"``).
+#: 3 rows above or 4.5 columns beside the frog (at most 0.2 cells per step, a car needs at least 5 steps per
+#: cell, so nothing outside the window can reach the frog within three hops), and at 2 pixels per cell a car's
+#: 0.2-cell lighter nose (its heading) shows only as a shade at its leading edge. The environment and its 64x64
+#: observation are unchanged (``paper`` keeps ``view="world"``).
 #:
 #: Why this one (2-core x86_64 machine, 2026-12-16, process CPU seconds per update, all threads, measured with
 #: ``benchmark("cpu")`` while other jobs loaded the machine): XLA's CPU convolution gradients at these small

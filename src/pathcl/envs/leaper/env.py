@@ -111,7 +111,8 @@ class LeaperParams:
             the ``obs_size`` x ``obs_size`` picture. ``"frog"`` is a window of that picture that moves with the
             frog (:func:`~pathcl.envs.leaper.raster.frog_window`: 9 cells wide, the frog's row, one below and
             three above); cells outside the world are black. It adds no information C++'s picture lacks
-            (it only drops distant rows); it is a student-side choice for the ``cpu`` preset, not Procgen's view.
+            (it only drops cells far from the frog); it is a student-side choice for the ``cpu`` preset, not
+            Procgen's view.
     """
 
     max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS

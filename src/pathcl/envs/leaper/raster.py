@@ -207,6 +207,7 @@ def draw_world(level, traffic, frog_x, frog_y, size: int = OBS_SIZE) -> jnp.ndar
     img = jnp.concatenate([img[k, :n] for k, n in reversed(list(enumerate(g.rows)))], axis=0)
     return jax.lax.bitcast_convert_type(img, jnp.uint8)[..., :3]  # little-endian: r, g, b, 0
 
+
 #: The frog's window in cells: ``(columns, rows below the frog's row, rows above it)``. 9 columns = the world's
 #: width, so a frog at the centre sees the whole lane; at speed <= 0.2 cells per step a car covers at most 1.2
 #: cells during a 6-step hop, so the cells that can matter for the next hops are all inside it.
