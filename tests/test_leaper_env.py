@@ -59,6 +59,7 @@ PARAMS = LeaperParams()
 TRANSITION = jax.jit(transition, static_argnums=0)
 STEP = jax.jit(step, static_argnums=0)
 RESET = jax.jit(reset, static_argnums=0)
+OBSERVE = jax.jit(observe, static_argnums=0)
 F32 = np.float32
 
 
@@ -515,7 +516,7 @@ def test_frog_view_is_the_world_picture_around_the_frog(ppc):
     assert frog.obs_shape == frog_window_shape(ppc) == (5 * ppc, 9 * ppc, 3) and world.obs_shape == (size, size, 3)
     for fx, fy in [(4.5, 0.4), (0.4, 0.4), (8.6, 3.4), (2.0, 6.4), (5.25, 1.9)]:
         state = make_state(frog=(fx, fy), cars=((0, 1.0), (1, 7.5)), logs=((0, 3.0),))
-        img, win = np.asarray(observe(world, state)), np.asarray(observe(frog, state))
+        img, win = np.asarray(OBSERVE(world, state)), np.asarray(OBSERVE(frog, state))
         assert win.shape == frog.obs_shape and win.dtype == np.uint8
         # the window's pixel (r, c) is the world picture's (r + r0, c + c0), or black outside it
         r0 = int(np.round((WORLD_DIM - (fy - 0.4 + 4)) * ppc))
@@ -535,9 +536,9 @@ def test_frog_view_is_the_world_picture_around_the_frog(ppc):
         LeaperParams(obs_size=64, view="frog")
     # reset and step give the frog view's shape, also batched
     levels = sample_levels(jax.random.PRNGKey(0), 3, "paper-train")
-    obs, state = jax.vmap(reset, in_axes=(None, 0))(frog, levels)
+    obs, state = jax.jit(jax.vmap(reset, in_axes=(None, 0)), static_argnums=0)(frog, levels)
     assert obs.shape == (3, *frog.obs_shape)
-    obs, *_ = jax.vmap(step, in_axes=(None, 0, None))(frog, state, jnp.int32(UP))
+    obs, *_ = jax.jit(jax.vmap(step, in_axes=(None, 0, None)), static_argnums=0)(frog, state, jnp.int32(UP))
     assert obs.shape == (3, *frog.obs_shape)
 
 
