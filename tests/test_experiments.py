@@ -508,6 +508,21 @@ def test_presets_parse_and_have_the_paper_structure(scale):
     short = n["short-horizon"]
     assert len(short) == 30 and {s.updates for s in short} == {full // 2}
     assert all(s.eval_interval <= full // 4 and (full // 2) % s.eval_interval == 0 for s in short)
+    # the paper's 5k column at the paper's data budget at both scales; PATH = PATH:Random there (not run)
+    five = n["short-horizon-5k"]
+    assert len(five) == 15 and {s.updates for s in five} == {5000} and {s.eval_interval for s in five} == {1000}
+    assert {s.curriculum for s in five} == {"dr", "robust-plr", "accel", "path-active", "path-random"}
+    assert all(s.eval_episodes is None and s.eval_layouts is None and not s.overrides for s in five)
+    assert all(s.trainer == ({"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}) for s in five)
+
+
+def test_short_horizon_5k_resolves_the_budget_rule_from_the_papers_20k_and_is_maze_only():
+    from pathcl.train.maze import TrainConfig
+
+    config = TrainConfig.from_preset("cpu", curriculum="path-random", updates=5000, ppo={"num_workers": 32}).resolved()
+    assert config.curriculum_hparams["buffer_size"] == 1000  # 4000 x (32 x 5000) / (32 x 20000)
+    with pytest.raises(ValueError, match="MiniGrid"):
+        presets.sweep_preset("short-horizon-5k", "cpu", "leaper")
 
 
 def test_local_backend_pins_workers_to_disjoint_cores(monkeypatch):

@@ -17,6 +17,17 @@ the same), built by :func:`sweep_preset` ``(name, scale, env)``:
   switching at a quarter (the paper: switch at 5k, total 10k; Appendix "Robustness to DAG Misspecification").
 - ``short-horizon``: DR, PLR, ACCEL, PATH:Active, PATH:Random, PATH at half the budget, PATH switching at a
   quarter (Appendix "Two-Phase Validation"), evaluated at least at both.
+- ``short-horizon-5k`` (maze only): the 5k column of the paper's shortened-horizon table
+  (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256 steps x 5000 PPO
+  updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds, both suites at
+  the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its random phase
+  and equals PATH:Random (the table says so), which our PATH does draw for draw before its switch. The
+  curricula follow the budget rule from the paper's 20k x 32 budget (f = 1/4: N 1000, T_switch and the
+  switch-check interval scaled, :mod:`pathcl.curricula.budget`). At the ``cpu`` scale the student is the cpu
+  preset's network (LSTM 64: the paper's LSTM 256 costs ~4x the CPU time per update, which puts 15 runs of
+  5000 updates out of reach of a 2-core machine) with every other PPO setting the paper's (Table
+  ``tab:hyperparams``: 32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's width
+  is the one difference from the paper's runs.
 
 Scales (maze; the walker uses the same structure):
 
@@ -164,5 +175,23 @@ def _short_horizon(scale: str, env: str, full: int, run_fn: str) -> dict[str, An
     return cfg
 
 
+SHORT_HORIZON_5K = PAPER_UPDATES // 4  # the paper's shortened-horizon table: the 5k column (of 10k)
+
+
+def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    if env != "maze":
+        raise ValueError(f"short-horizon-5k is the paper's MiniGrid table (tab:mg_shortened); env must be 'maze', "
+                         f"got {env!r}")
+    cfg = _base("short-horizon-5k", scale, env, ["dr", "robust-plr", "accel", "path-active", "path-random"],
+                SHORT_HORIZON_5K)
+    cfg["sweep"].update(seeds=3, eval_interval=PAPER_EVAL_INTERVAL)
+    for key in ("eval_episodes", "eval_layouts"):  # the paper's suite sizes (Appendix C.1), at every scale
+        cfg["sweep"].pop(key, None)
+    if scale == "cpu":  # the cpu student (LSTM 64) at the paper's PPO settings (Table tab:hyperparams)
+        cfg["trainer"] = {"ppo": {"num_workers": 32, "lr": 1e-4}}
+    return cfg
+
+
 SWEEP_PRESETS = {"main": _main, "components": _components, "early-stop": _early_stop,
-                 "perturbation": _perturbation, "short-horizon": _short_horizon}
+                 "perturbation": _perturbation, "short-horizon": _short_horizon,
+                 "short-horizon-5k": _short_horizon_5k}

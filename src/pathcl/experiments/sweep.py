@@ -584,6 +584,16 @@ def seconds_per_update(env: str, preset: str) -> float | None:
     return None if value is None else float(value)
 
 
+def _workers_ratio(spec: RunSpec) -> float:
+    """A run's workers over its trainer preset's (a PPO update's cost grows with the workers it rolls out)."""
+    workers = (spec.trainer.get("ppo") or {}).get("num_workers")
+    presets = getattr(get_env(spec.env).trainer_module(), "PRESETS", {})
+    base = presets.get(spec.preset)
+    if not workers or base is None:
+        return 1.0
+    return float(workers) / float(base.ppo.num_workers)
+
+
 def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None, list[str]]:
     """``(seconds, unknown)``: the estimated wall time of the unfinished runs in ``planned`` with ``parallel``
     runs at once (:func:`seconds_per_update`; None when no run has a figure), and the ``env/preset`` pairs
@@ -599,7 +609,7 @@ def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None
         known = True
         evals = (p.spec.updates // p.spec.eval_interval if p.spec.eval_interval else 0) + 1
         eval_s = getattr(get_env(p.spec.env).trainer_module(), "SECONDS_PER_EVALUATION", EVAL_S)
-        total += START_S + (p.spec.updates - p.at) * per + evals * eval_s
+        total += START_S + (p.spec.updates - p.at) * per * _workers_ratio(p.spec) + evals * eval_s
     return (total / max(parallel, 1) if known else None), sorted(set(unknown))
 
 

@@ -286,6 +286,7 @@ class RunDir:
             saved = json.load(f)
         saved["config"] = dict(config)
         saved.setdefault("resumed", []).append(time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        saved.setdefault("resumed_machines", []).append(machine())  # a resume may run on another CPU
         write_json_atomic(self.config_path, saved)
         for d in (self.eval_dir, self.ckpt_dir, self.tb_dir):
             d.mkdir(exist_ok=True)
@@ -355,4 +356,42 @@ def _provenance() -> dict[str, Any]:
         out["jax_version"] = jax.__version__
     except ImportError:  # pragma: no cover - jax is a dependency
         out["jax_version"] = None
+    out["machine"] = machine()
     return out
+
+
+#: CPU feature flags that change which XLA kernels run (and so the low bits of a run's floats)
+_ISA_FLAGS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw", "avx512dq", "avx512vl", "avx512_vnni",
+              "avx512_bf16", "avx512_fp16", "amx_bf16", "amx_int8", "amx_tile", "asimd", "sve")
+
+
+def machine() -> dict[str, Any]:
+    """Where a run ran: the CPU model and its vector-ISA flags, cores, platform, Python, jaxlib and XLA_FLAGS.
+
+    Runs repeat bit for bit on one machine and software; XLA's CPU kernels differ across instruction sets,
+    so these fields say when two runs can be compared line by line."""
+    import platform
+
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("model name", "Model") and value.strip():
+                    model = value.strip()
+                elif key in ("flags", "Features"):
+                    flags = set(value.split())
+                if model and flags:
+                    break
+    except OSError:
+        pass
+    try:
+        import jaxlib
+
+        jaxlib_version = jaxlib.__version__
+    except (ImportError, AttributeError):
+        jaxlib_version = None
+    return {"cpu": model, "isa": [f for f in _ISA_FLAGS if f in flags], "cores": os.cpu_count(),
+            "platform": platform.platform(), "python": platform.python_version(), "jaxlib_version": jaxlib_version,
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
