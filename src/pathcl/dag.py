@@ -1,7 +1,7 @@
 """Curriculum DAGs and the level-family protocol.
 
 A *level family* is everything a curriculum needs to know about an environment's level space Theta
-(DESIGN.md, "The level-family protocol"):
+(``docs/design.md``, "The level-family protocol"):
 
 - ``sample_source(rng)``: a source node of the curriculum DAG (PATH restarts here);
 - ``sample_successor(level, rng)``: follow one uniformly chosen outgoing edge (or K of them where the

@@ -1,6 +1,6 @@
 """The Leaper student: an IMPALA CNN actor-critic and its feed-forward PPO, in JAX.
 
-Settings are the PLR paper's Procgen ones (spec ``leaper.md`` section 8, from the ``level-replay`` code "LR":
+Settings are the PLR paper's Procgen ones (``docs/leaper.md`` section 8, from the ``level-replay`` code "LR":
 ``arguments.py`` L19-126, ``model.py`` L303-376, ``algo/ppo.py`` L45-93, ``envs.py`` L133 and L297).
 
 Network (:class:`ImpalaActorCritic`, LR's "large" ``ResNetBase``)::

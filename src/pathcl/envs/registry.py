@@ -319,7 +319,7 @@ register(EnvSpec(
     trainer="pathcl.train.leaper",
     curriculum_column="leaper",
     suites="pathcl.evaluate.leaper",
-    # spec leaper.md section 9: 10 sampled episodes per level (and 1 argmax), 100 test levels (and 300 training)
+    # docs/leaper.md section 9: 10 sampled episodes per level (and 1 argmax), 100 test levels (and 300 training)
     eval_sizes=(10, 100),
     eval_size_names=("sampled episodes per level", "test levels (x3 training levels, at most 300)"),
     policies={"random": "pathcl.evaluate.leaper:random_policy", "scripted": "pathcl.evaluate.leaper:scripted_policy"},

@@ -1,4 +1,4 @@
-"""The Leaper evaluation (spec ``leaper.md`` section 9; paper Appendix "Leaper") as pure results, plus PNG and
+"""The Leaper evaluation (``docs/leaper.md`` section 9; paper Appendix "Leaper") as pure results, plus PNG and
 markdown views.
 
 Success = the episode ends at the finish line (return 10). On a set of levels the suites report:

@@ -41,7 +41,7 @@ DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL
 _ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "path")
 
 
-# --- reading run directories (DESIGN.md: reports read only these files) --------------------------------
+# --- reading run directories (docs/design.md: reports read only these files) --------------------------------
 CONFIG, METRICS, EVAL_DIR, CKPT_DIR = "config.json", "metrics.jsonl", "eval", "ckpt"
 REQUEST = "run.json"  # written by a sweep: the group label
 _EVAL_NAME = re.compile(r"^update_(\d+)\.json$")

@@ -1,6 +1,6 @@
 """``pathcl reproduce``: one of the paper's experiments (a sweep preset of :mod:`pathcl.experiments.presets`) at the
 cpu or paper scale, then its report beside the paper's numbers, published under ``RESULTS/<env>-<scale>/<preset>/``
-with its provenance.
+(:func:`results_dir`) with its provenance and the small files of every run (:func:`copy_run_files`).
 """
 
 from __future__ import annotations
@@ -20,8 +20,39 @@ __all__ = ["REPRODUCE_PRESETS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments"
 
 #: the presets ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
 #: 5 cost 2 h more on 2 cores; 3 show whether the phases differ, and the report says 3)
-REPRODUCE_PRESETS = ("main", "components", "short-horizon")
-REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3}
+REPRODUCE_PRESETS = ("main", "components", "short-horizon", "short-horizon-5k")
+REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3, "short-horizon-5k": 3}
+
+#: the small files of every published run, copied beside its report (``runs/<name>/``) so that a re-run can be
+#: compared line by line and a sweep root can be rebuilt from them (``done.json`` + ``run.json``: the sweep skips
+#: the run); checkpoints and TensorBoard events stay out (large, and nothing reads them to compare)
+RUN_FILES = ("config.json", "run.json", "done.json", "metrics.jsonl")
+
+
+def results_dir(results: str | Path, env: str, scale: str, preset: str) -> Path:
+    """Where ``pathcl reproduce`` publishes: ``RESULTS/<env>-<scale>/<preset>/``, except the paper-budget 5k
+    column, whose budget is the paper's at every scale: ``RESULTS/<env>-paper-5k/`` for the cpu student."""
+    if preset == "short-horizon-5k" and scale == "cpu":
+        return Path(results) / f"{env}-paper-5k"
+    return Path(results) / f"{env}-{scale}" / preset
+
+
+def copy_run_files(run_dirs: list[Path], out: Path) -> list[str]:
+    """Copy :data:`RUN_FILES` and ``eval/*.json`` of each run to ``out/runs/<run>/``; returns the copied paths."""
+    import shutil
+
+    copied = []
+    for d in run_dirs:
+        dest = out / "runs" / d.name
+        (dest / "eval").mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            if (d / name).is_file():
+                shutil.copy2(d / name, dest / name)
+                copied.append(str(dest / name))
+        for f in sorted((d / "eval").glob("*.json")):
+            shutil.copy2(f, dest / "eval" / f.name)
+            copied.append(str(dest / "eval" / f.name))
+    return copied
 
 
 def add_reproduce_arguments(parser: Any) -> None:
@@ -59,8 +90,9 @@ def reproduce_main(args: Any) -> int:
         if root.is_dir() else []
     if not run_dirs:
         raise FileNotFoundError(f"no runs of preset {name!r} under {root}: run without --report-only first")
-    out = Path(args.results) / f"{args.env}-{args.scale}" / name
+    out = results_dir(args.results, args.env, args.scale, name)
     md = report.write_report(run_dirs, out, paper=True)
+    copy_run_files(run_dirs, out)
     commits = sorted({str(report.read_json(d / "config.json").get("git_commit")) for d in run_dirs})
     provenance = {
         "command": " ".join(shlex.quote(a) for a in [

@@ -35,7 +35,7 @@ Without ``[[variant]]`` tables the override axis has one point, label "" (varian
 their curricula are disjoint). Every run's settings are checked before any run starts (the run function's
 module's ``validate_run``, e.g. :func:`pathcl.commands.validate_run`).
 
-Files. Run directories are ``ROOT/<env>-<curriculum>[-<label>]-s<seed>`` (DESIGN.md's layout, written by
+Files. Run directories are ``ROOT/<env>-<curriculum>[-<label>]-s<seed>`` (``docs/design.md``'s layout, written by
 the trainer) plus the sweep's ``run.json`` (the request: label, overrides; reports read the label from it),
 ``log.txt`` (the run's stdout/stderr and progress bar) and ``done.json`` (finished). Beside them:
 ``ROOT/<run>.lock`` while a sweep holds the run, ``ROOT/<run>.log`` for a run that failed before its

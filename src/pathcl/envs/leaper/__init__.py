@@ -1,6 +1,6 @@
 """Contextual Procgen Leaper in pure JAX (jit and vmap over levels), its level family and reference policies.
 
-Spec: ``leaper.md`` (a reading of C++ Procgen's ``leaper.cpp`` / ``basic-abstract-game.cpp`` and
+Spec: ``docs/leaper.md`` (a reading of C++ Procgen's ``leaper.cpp`` / ``basic-abstract-game.cpp`` and
 C-Procgen's context options) and the paper's Appendix "Leaper".
 
 Quick tour::

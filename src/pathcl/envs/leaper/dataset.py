@@ -2,7 +2,7 @@
 
 Distributions (:data:`DISTRIBUTIONS`):
 
-- ``"paper"``: fresh draws from the paper's context distribution (spec ``leaper.md`` section 2, proposed
+- ``"paper"``: fresh draws from the paper's context distribution (``docs/leaper.md`` section 2, proposed
   and taken): ``n_road, n_water ~ U{1, 2, 3}`` (P1558: "the number of car lanes ranges from 1 to 3"),
   ``max_car_speed ~ U[0.05, 0.20)``, ``max_log_speed ~ U[0.04, 0.10)``, ``min_car_speed = 0.03``,
   ``min_log_speed = 0.025``: from C-Procgen's easy defaults (DC:167-182) up to Procgen's hard maxima

@@ -1,6 +1,6 @@
 """Contextual Leaper as pure JAX functions over explicit state (jit- and vmap-able over levels).
 
-Dynamics follow C++ Procgen's Leaper step by step (spec ``leaper.md`` section 5; ``leaper.cpp`` L,
+Dynamics follow C++ Procgen's Leaper step by step (``docs/leaper.md`` section 5; ``leaper.cpp`` L,
 ``basic-abstract-game.cpp`` B, ``game.cpp`` G), in float32 throughout:
 
 1. action ``a`` in 0..14: ``m = a % 9`` (``a >= 9`` -> 4, no-op), ``ax = m // 3 - 1``, ``ay = m % 3 - 1``

@@ -1,6 +1,6 @@
 """Leaper levels: the hashable Python form curricula keep, and the JAX arrays the environment runs on.
 
-A level is ``(context, seed)`` (spec ``leaper.md`` section 2, a proposed choice taken here): the context
+A level is ``(context, seed)`` (``docs/leaper.md`` section 2, a proposed choice taken here): the context
 fixes the lane counts and the speed ranges, the seed fixes everything else (lane speeds and directions,
 the frog's start column, the background, the whole traffic). C++ Procgen reseeds with the level seed at
 every reset (``game.cpp`` G:111), so a level replays identically; here the traffic is a function of

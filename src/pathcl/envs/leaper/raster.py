@@ -1,6 +1,6 @@
 """The Leaper picture in JAX: the observation (64x64) and larger renders share this rasteriser.
 
-Spec ``leaper.md`` section 6. C++ draws the whole world with a fixed camera (``center_agent`` forced off,
+Spec ``docs/leaper.md`` section 6. C++ draws the whole world with a fixed camera (``center_agent`` forced off,
 L:125), ``size / W`` pixels per cell, y up (row 0 at the image bottom), no antialiasing. This port draws
 flat rectangles at hitbox size with pixel-centre rasterisation (a pixel takes an entity's colour when
 its centre lies strictly inside the entity's box), in C++'s layer order (B:921-1007):

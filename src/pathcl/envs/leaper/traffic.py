@@ -1,6 +1,6 @@
 """Cars and logs: fixed-size slot arrays per lane, spawned, moved and erased as in ``leaper.cpp``.
 
-Spec ``leaper.md`` section 4. Each road lane holds up to ``CAR_SLOTS`` cars, each water lane up to
+Spec ``docs/leaper.md`` section 4. Each road lane holds up to ``CAR_SLOTS`` cars, each water lane up to
 ``LOG_SLOTS`` logs (the most that fit: cars are at least 1.0 apart over a span of W + 0.75 cells, logs 0.9
 apart over W + 0.9 cells). A lane's entities all share the lane's speed, so only x positions are stored.
 
