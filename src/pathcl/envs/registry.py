@@ -3,7 +3,8 @@
 ``pathcl train|eval|bench|sweep|report|reproduce`` look an environment up here (:func:`get_env`) and never
 branch on its name. Everything heavy is named by a dotted path (``"package.module"`` or
 ``"package.module:attribute"``) and imported only when a command uses it, so importing this module (and
-``pathcl``, and the numpy-only core) imports no JAX, Gymnasium or environment code.
+``pathcl``, and the light core) imports no JAX and no environment code (``import pathcl`` itself imports only
+Gymnasium, when installed, to register the walker's id by an entry-point string: see :mod:`pathcl`).
 
 Adding an environment is one new package plus one :func:`register` call at the bottom of this module. An
 entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):

@@ -1,14 +1,14 @@
 """BipedalWalker with parameterized terrain (Section 4.2, Appendix B.2): env, level family, test suites.
 
-- :class:`BipedalWalkerTerrain`, registered on import as Gymnasium id ``pathcl/BipedalWalkerTerrain-v0``
+- :class:`BipedalWalkerTerrain`, registered by ``import pathcl`` as Gymnasium id ``pathcl/BipedalWalkerTerrain-v0``
   (2000-step limit); a level is given as ``env.reset(options={"level": {"params": [...], "seed": s}})``.
 - :class:`WalkerLevel`, :class:`BipedalFamily`: the level space for DR, PLR, ACCEL and PATH.
 - :func:`generate_terrain`: the POET/dcd terrain generator as numpy data (no Box2D needed).
 - :func:`robustness_suite`, :func:`generalization_suite`, :func:`solvable_subspace_suite`, return
   normalization and the solved threshold (Appendix C.2).
 
-Importing this package needs only numpy (and Gymnasium, if installed, for the registration); Box2D and
-pygame load when the environment class is first used.
+Importing this package needs only numpy; Box2D and pygame (the ``walker`` extra) load when the environment class
+is first used.
 """
 
 from __future__ import annotations
@@ -85,24 +85,13 @@ __all__ = [
 
 
 def register() -> bool:
-    """Register ``pathcl/BipedalWalkerTerrain-v0`` with Gymnasium (idempotent).
+    """Register ``pathcl/BipedalWalkerTerrain-v0`` with Gymnasium (idempotent; ``import pathcl`` already did).
 
     Returns False when Gymnasium is not installed (the level family and suites still work).
     """
-    try:
-        import gymnasium
-    except ImportError:
-        return False
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(
-            id=ENV_ID,
-            entry_point="pathcl.envs.bipedal.env:BipedalWalkerTerrain",
-            max_episode_steps=MAX_EPISODE_STEPS,
-        )
-    return True
+    from pathcl import _register_gymnasium_ids
 
-
-register()
+    return _register_gymnasium_ids()
 
 
 def __getattr__(name: str) -> Any:
