@@ -16,8 +16,12 @@ def run(capsys, *argv):
 
 
 def one_line_error(code, err, *needles):
+    """Exit 2 and one error line holding every needle; warnings before it are one clean line each, none repeated."""
     assert code == 2
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    warning_lines = [ln for ln in lines if ln.startswith("pathcl: warning: ")]
+    assert len(warning_lines) == len(set(warning_lines)), err
+    lines = [ln for ln in lines if ln not in warning_lines]
     assert len(lines) == 1, err
     assert "Traceback" not in err
     for needle in needles:
@@ -64,7 +68,8 @@ def test_existing_results_are_not_overwritten(capsys, tmp_path):
     run_dir.mkdir()
     (run_dir / "precious.txt").write_text("keep")
     code, _, err = run(capsys, "train", "maze", "--curriculum", "dr", "--updates", "2", "--out", str(run_dir))
-    one_line_error(code, err, "already exists")
+    one_line_error(code, err, "already exists", "add --resume to continue it", "another --out")
+    assert "resume=True" not in err and "warning" not in err  # CLI words, and refused before any configuration
     assert (run_dir / "precious.txt").read_text() == "keep" and len(list(run_dir.iterdir())) == 1
 
 
@@ -130,7 +135,7 @@ def test_resume_of_a_finished_run_with_other_flags_is_refused(capsys, finished_d
     code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out), "--eval-interval", "3")
     one_line_error(code, err, "eval_interval (saved 0, now 3)")
     code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(out), "--set", "replay_rate=0.5")
-    one_line_error(code, err, "curriculum_hparams.replay_rate")
+    one_line_error(code, err, "--set replay_rate: not a trainer field of maze nor a hyperparameter of curriculum 'dr'")
     assert {n: (out / n).read_bytes() for n in before} == before  # nothing written
 
 
@@ -199,3 +204,79 @@ def test_resume_compares_trainer_fields_given_with_set(capsys, finished_dr_run):
     code, _, err = run(capsys, "train", "maze", "--resume", "--out", str(finished_dr_run), "--set", "ppo.num_workers=4",
                        "--set", "log_interval=1")
     assert code == 0, err
+
+
+# --- friction: warnings once, typos of --set keys, a finished demo ---------------------------------------------
+def test_budget_warning_is_one_clean_line_naming_the_env_as_given(capsys, tmp_path):
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--preset", "cpu", "--out",
+                       str(tmp_path / "r"), "--set", "eps_es=abc")
+    one_line_error(code, err, "eps_es must be a number")
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and lines[0].startswith("pathcl: warning: maze: the budget 16 workers x 2 updates"), err
+    assert "BudgetWarning" not in err and "minigrid" not in err and ".py:" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_unknown_set_key_lists_trainer_fields_and_hyperparameters(capsys, tmp_path):
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--out",
+                       str(tmp_path / "r"), "--set", "log_intervall=5")
+    one_line_error(code, err, "--set log_intervall", "did you mean log_interval?", "allowed trainer fields:",
+                   "checkpoint_interval", "ppo.FIELD", "allowed curriculum hyperparameters:", "eps_es")
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--out",
+                       str(tmp_path / "r"), "--set", "ppo.num_wrkers=4")
+    one_line_error(code, err, "did you mean ppo.num_workers?", "rollout_len")
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--out",
+                       str(tmp_path / "r"), "--set", "eps_ess=0.5")
+    one_line_error(code, err, "did you mean eps_es?")
+    assert not (tmp_path / "r").exists()
+
+
+def _fake_finished_demo(out, updates=2000, seed=0, report=True):
+    out.mkdir()
+    (out / "config.json").write_text(json.dumps({"config": {"env": "maze", "curriculum": "path", "seed": seed,
+                                                            "updates": updates, "preset": "cpu"}}))
+    (out / "done.json").write_text(json.dumps({"updates": updates, "counters": {"update": updates}, "wall_s": 1.0}))
+    if report:
+        (out / "report.md").write_text("# report")
+    return {p.name: p.read_bytes() for p in out.iterdir()}
+
+
+def test_demo_on_a_finished_demo_says_so_and_changes_nothing(capsys, tmp_path, monkeypatch):
+    from pathcl import commands
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a finished demo must not train or evaluate again")
+
+    monkeypatch.setattr(commands, "train_run", no_training)
+    monkeypatch.setattr(commands, "evaluate_policy", no_training)
+    out = tmp_path / "demo"
+    before = _fake_finished_demo(out)
+    for argv in (["demo", "--out", str(out)], ["demo", "--out", str(out), "--updates", "2000"]):
+        code, stdout, err = run(capsys, *argv)
+        assert code == 0, err
+        assert "already a finished demo (2000 PPO updates, seed 0)" in stdout and str(out / "report.md") in stdout
+        assert "training PATH" not in stdout
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_demo_on_a_finished_demo_without_report_writes_the_report_only(capsys, tmp_path, monkeypatch):
+    from pathcl import commands
+    from pathcl.experiments import demo
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a finished demo must not train again")
+
+    calls = []
+
+    def fake_eval(env, policy, run_dir, suite, **kwargs):
+        calls.append(policy)
+        return {"robustness": {"mean_solved_rate": 0.5}, "generalization": {"solved_rate": 0.25}}
+
+    monkeypatch.setattr(commands, "train_run", no_training)
+    monkeypatch.setattr(commands, "evaluate_policy", fake_eval)
+    monkeypatch.setattr(demo, "write_report", lambda run, trained, refs: run / "report.md")
+    out = tmp_path / "demo"
+    _fake_finished_demo(out, updates=3, report=False)
+    code, stdout, err = run(capsys, "demo", "--out", str(out))
+    assert code == 0, err
+    assert "without a report; writing the report only" in stdout and calls == ["trained", "random", "oracle"]

@@ -1,7 +1,9 @@
 """The ``pathcl`` command line: argument parsing and error messages only.
 
 Every subcommand's work lives in the library; this module turns user mistakes (``ValueError``,
-``FileNotFoundError``, ``FileExistsError``) into one line on stderr and exit code 2.
+``FileNotFoundError``, ``FileExistsError``) and a missing optional dependency (the ``train`` extra: JAX, ...) into
+one line on stderr and exit code 2, and prints each warning of a command once, as one line
+(``pathcl: warning: ...``), without its Python source line.
 """
 
 from __future__ import annotations
@@ -9,11 +11,23 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 from pathcl.train import interrupts
 
 EXIT_USAGE = 2
+
+#: Top-level modules of the optional dependencies -> the extra that installs them (``pip install "pathcl[EXTRA]"``).
+#: The light core (``pip install pathcl``) has numpy and Gymnasium only; every command that trains, evaluates or
+#: plots needs ``train``.
+EXTRA_OF_MODULE = {
+    **dict.fromkeys(("jax", "jaxlib", "flax", "optax", "tensorboardX", "scipy", "matplotlib", "tqdm"), "train"),
+    **dict.fromkeys(("Box2D", "pygame"), "train"),  # the walker env alone: the `walker` extra
+    "ray": "ray",
+    **dict.fromkeys(("torch", "stable_baselines3"), "sb3"),
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -188,14 +202,79 @@ def _run(args: argparse.Namespace) -> int:
     return {"train": commands.train, "eval": commands.evaluate}[args.command](args)
 
 
+def missing_extra(err: ImportError) -> tuple[str, str] | None:
+    """``(module, extra)`` when ``err`` (or an import error it was raised from, like Gymnasium's
+    ``DependencyNotInstalled`` for Box2D) is a missing optional dependency of :data:`EXTRA_OF_MODULE`, else None."""
+    seen: set[int] = set()
+    cause: BaseException | None = err
+    while cause is not None and id(cause) not in seen:
+        seen.add(id(cause))
+        if isinstance(cause, ImportError) and cause.name:
+            top = cause.name.split(".")[0]
+            if top in EXTRA_OF_MODULE:
+                return top, EXTRA_OF_MODULE[top]
+        cause = cause.__cause__ or cause.__context__
+    return None
+
+
+def _command_env(args: argparse.Namespace) -> str | None:
+    """The environment as the user named it on the command line (``pathcl train maze``), if the command has one."""
+    if args.command == "demo":
+        from pathcl.envs.registry import DEFAULT_ENV
+
+        return DEFAULT_ENV
+    name = getattr(args, "env", None) or (getattr(args, "bench", None) if args.command == "bench" else None)
+    return name if isinstance(name, str) else None
+
+
+@contextmanager
+def one_line_warnings(env: str | None = None) -> Iterator[None]:
+    """Show each distinct warning of a command once, as ``pathcl: warning: MESSAGE`` on stderr (no category, no
+    source line; a repeat is dropped whatever code raised it).
+
+    ``env``: the environment as the user named it; a message that starts with the name of its curriculum-preset
+    column (``"minigrid: ..."`` for ``maze``) names ``env`` instead. The warning filters still apply
+    (``PYTHONWARNINGS=ignore`` silences them)."""
+    column = None
+    if env is not None:
+        try:
+            from pathcl.envs.registry import get_env
+
+            column = get_env(env).curriculum_column
+        except ValueError:
+            column = None
+    shown: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = " ".join(str(message).split())
+        if column and column != env and text.startswith(f"{column}: "):
+            text = f"{env}: {text[len(column) + 2:]}"
+        if text in shown:
+            return
+        shown.add(text)
+        print(f"pathcl: warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with interrupts.SigtermAsInterrupt():
+        with interrupts.SigtermAsInterrupt(), one_line_warnings(_command_env(args)):
             code = _run(args)
             interrupts.raise_pending()  # a signal whose exception was swallowed (see pathcl.train.interrupts)
         return code
+    except ImportError as err:
+        missing = missing_extra(err)
+        if missing is None:
+            raise
+        module, extra = missing
+        print(f"pathcl: error: `pathcl {args.command}` needs the {extra!r} extra ({module} is not installed): "
+              f'pip install "pathcl[{extra}]"', file=sys.stderr)
+        return EXIT_USAGE
     except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as err:
         msg = str(err) if not isinstance(err, OSError) or not err.filename else f"{err.strerror}: {err.filename}"
         print(f"pathcl: error: {msg}", file=sys.stderr)

@@ -320,11 +320,24 @@ _FLAG_FIELDS = {"preset": "--preset", "env": "the env argument", "curriculum": "
                 "updates": "--updates", "eval_interval": "--eval-interval", "curriculum_hparams": "--set KEY=VALUE"}
 
 
-def split_overrides(env: str, overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+def _did_you_mean(word: str, candidates: list[str]) -> str:
+    """`` (did you mean log_interval?)`` for the closest of ``candidates`` (difflib), or ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(word, candidates, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def split_overrides(env: str, overrides: dict[str, Any],
+                    curriculum: str | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
     """``--set`` values as ``(curriculum hyperparameters, trainer fields)``: ``ppo.num_workers=4`` (a sub-config
     field, dotted) and ``log_interval=5`` (a top-level ``TrainConfig`` field of ``env``'s trainer) are trainer
     fields, in :func:`run_config`'s ``fields`` form (``{"ppo": {"num_workers": 4}, "log_interval": 5}``);
-    every other key is a curriculum hyperparameter."""
+    every other key is a curriculum hyperparameter.
+
+    ``curriculum``: the run's curriculum; given, a key that is neither a trainer field nor one of its
+    hyperparameters raises ``ValueError`` listing both (and the closest name, ``--set log_intervall=5``: "did you
+    mean log_interval?"), as does an unknown field of a sub-configuration."""
     import dataclasses
 
     klass = get_env(env).trainer_module().TrainConfig
@@ -339,6 +352,11 @@ def split_overrides(env: str, overrides: dict[str, Any]) -> tuple[dict[str, Any]
             if head not in klass.SUB_CONFIGS or "." in rest:
                 raise ValueError(f"--set {key}: {head!r} is not a sub-configuration of the {env} trainer; "
                                  f"allowed: {', '.join(f'{n}.FIELD' for n in klass.SUB_CONFIGS)}")
+            sub = [f.name for f in dataclasses.fields(klass.SUB_CONFIGS[head])]
+            if rest not in sub:
+                raise ValueError(f"--set {key}: the {env} trainer's {head!r} has no field {rest!r}"
+                                 f"{_did_you_mean(rest, sub).replace('mean ', f'mean {head}.')}; its fields: "
+                                 f"{', '.join(sub)}")
             fields.setdefault(head, {})[rest] = value
         elif key in top:
             if key in klass.SUB_CONFIGS:
@@ -346,6 +364,21 @@ def split_overrides(env: str, overrides: dict[str, Any]) -> tuple[dict[str, Any]
             fields[key] = value
         else:
             hparams[key] = value
+    if curriculum is not None:
+        from pathcl.curricula import CURRICULA, hyperparameters
+
+        if curriculum in CURRICULA:  # an unknown curriculum is run_config's error, which names the allowed ones
+            allowed = list(hyperparameters(curriculum))
+            unknown = [k for k in hparams if k not in allowed]
+            if unknown:
+                trainer = sorted(top - set(_FLAG_FIELDS) - set(klass.SUB_CONFIGS))
+                dotted = [f"{n}.{f.name}" for n, c in klass.SUB_CONFIGS.items() for f in dataclasses.fields(c)]
+                key = unknown[0]
+                raise ValueError(
+                    f"--set {key}: not a trainer field of {env} nor a hyperparameter of curriculum {curriculum!r}"
+                    f"{_did_you_mean(key, trainer + allowed + dotted)}; allowed trainer fields: {', '.join(trainer)} "
+                    f"(and {', '.join(f'{n}.FIELD' for n in klass.SUB_CONFIGS)}); allowed curriculum hyperparameters: "
+                    f"{', '.join(allowed) or 'none'}")
     return hparams, fields
 
 
@@ -365,7 +398,7 @@ def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str
     klass = spec.trainer_module().TrainConfig
     diffs = [(field, saved.get(field), given[flag]) for flag, field in RESUME_FLAGS.items()
              if given.get(flag) is not None and given[flag] != saved.get(field)]
-    set_hparams, set_fields = split_overrides(spec.name, overrides)
+    set_hparams, set_fields = split_overrides(spec.name, overrides, curriculum=saved.get("curriculum"))
     hparams = dict(saved.get("curriculum_hparams") or {})
     diffs += [(f"curriculum_hparams.{k}", hparams.get(k), v) for k, v in set_hparams.items()
               if k not in hparams or hparams[k] != v]
@@ -386,6 +419,17 @@ def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str
             "overrides": hparams, "config_fields": fields}
 
 
+def _refuse_existing(out: str | Path) -> None:
+    """``pathcl train`` without ``--resume`` into a directory that holds anything: the one-line error, in CLI words,
+    before any configuration is built (so no budget warning precedes it)."""
+    path = Path(out)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        from pathcl.train.rundir import RunDirExistsError
+
+        raise RunDirExistsError(f"run directory {path} already exists and is not empty; add --resume to continue it, "
+                                "or choose another --out")
+
+
 def train(args) -> int:
     get_env(args.env)
     overrides = parse_overrides(args.set)
@@ -401,7 +445,8 @@ def train(args) -> int:
         if missing:
             raise ValueError(f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} required "
                              "(a resume takes them from the run directory)")
-        hparams, fields = split_overrides(get_env(args.env).name, overrides)
+        hparams, fields = split_overrides(get_env(args.env).name, overrides, curriculum=args.curriculum)
+        _refuse_existing(args.out)
         kwargs = {"env": args.env, "curriculum": args.curriculum, "updates": args.updates, "seed": args.seed or 0,
                   "preset": args.preset or "paper", "eval_interval": args.eval_interval, "overrides": hparams,
                   "config_fields": fields}

@@ -1,7 +1,8 @@
 """``pathcl demo``: PATH on the maze (:data:`pathcl.envs.registry.DEFAULT_ENV`) with the cpu preset, both test
 suites, and a short report.
 
-Re-running the demo continues (or keeps) the run already in ``--out``: nothing is overwritten.
+Re-running the demo continues the run already in ``--out`` (nothing is overwritten); on a finished demo it says
+so and where the report is, and trains nothing.
 """
 
 from __future__ import annotations
@@ -123,14 +124,47 @@ def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
     return path
 
 
+def finished_demo(out: Path, updates: int | None, seed: int) -> int | None:
+    """The PPO updates of the finished demo in ``out`` when it is the run that ``pathcl demo`` asks for (same
+    seed, and ``updates`` None or equal to them), else None (nothing there yet, a run to continue or extend, or
+    one that differs, whose resume then says how)."""
+    from pathcl.commands import DONE_FILE
+
+    try:
+        done = json.loads((out / DONE_FILE).read_text())
+        config = json.loads((out / "config.json").read_text())["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    finished = done.get("updates")
+    if not isinstance(finished, int) or config.get("seed") != seed or config.get("curriculum") != "path":
+        return None
+    return finished if updates in (None, finished) else None
+
+
 def run_demo(out: Path, updates: int | None = None, seed: int = 0) -> int:
+    """Train (or continue) the demo run in ``out``, evaluate it and the reference policies, write ``report.md``.
+
+    ``updates``: PPO updates (default :data:`DEMO_UPDATES`; a larger number extends a finished demo). A demo that
+    is already finished with these settings is not trained or evaluated again: with its ``report.md`` this only
+    says where the report is; without one it writes the report (evaluating the final policy again)."""
     from pathcl.commands import evaluate_policy, train_run
 
     env = get_env(DEFAULT_ENV)
-    updates = updates or DEMO_UPDATES
-    resume = out.exists() and any(out.iterdir())
-    print(f"pathcl demo: training PATH on the {env.name}, cpu preset, {updates} PPO updates -> {out}")
-    train_run(env.name, "path", updates, seed, out, preset="cpu", resume=resume)
+    finished = finished_demo(out, updates, seed)
+    report = out / "report.md"
+    if finished is not None and report.exists():
+        print(f"pathcl demo: {out} is already a finished demo ({finished} PPO updates, seed {seed}); nothing to do. "
+              f"report: {report}  (to train again pass another --out or delete {out}; --updates N > {finished} "
+              "extends it)")
+        return 0
+    if finished is not None:
+        print(f"pathcl demo: {out} is already a finished demo ({finished} PPO updates, seed {seed}) without a "
+              "report; writing the report only")
+    else:
+        updates = updates or DEMO_UPDATES
+        resume = out.exists() and any(out.iterdir())
+        print(f"pathcl demo: training PATH on the {env.name}, cpu preset, {updates} PPO updates -> {out}")
+        train_run(env.name, "path", updates, seed, out, preset="cpu", resume=resume)
     print("evaluating the final policy and the reference policies on both suites ...")
     trained = evaluate_policy(env.name, "trained", out, "all")
     references = {name: evaluate_policy(env.name, name, out, "all") for name in ("random", "oracle")}
