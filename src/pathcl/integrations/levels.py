@@ -259,6 +259,27 @@ def _freeze(value: Any) -> Hashable:
     return value
 
 
+def _same_structure(a: gymnasium.Space, b: gymnasium.Space) -> bool:
+    """Equal spaces, or the same structure: Dict / Tuple of the same keys / length, Box of the same shape and dtype,
+    Discrete / MultiDiscrete of the same sizes, any other space of the same type (bounds and MiniGrid's mission
+    text spaces may differ: the levels' envs still stack into one vector env)."""
+    from gymnasium import spaces
+
+    if a == b:
+        return True
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, spaces.Dict):
+        return a.spaces.keys() == b.spaces.keys() and all(_same_structure(a[k], b[k]) for k in a.spaces)
+    if isinstance(a, spaces.Tuple):
+        return len(a) == len(b) and all(_same_structure(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, spaces.Box):
+        return a.shape == b.shape and a.dtype == b.dtype
+    if isinstance(a, spaces.Discrete | spaces.MultiDiscrete | spaces.MultiBinary):
+        return False  # their sizes are all they are, and they differ
+    return True
+
+
 class KwargsLevels(gymnasium.Env):
     """A switching env for levels that are constructor arguments plus a reset seed (MiniGrid and the like).
 
@@ -276,7 +297,8 @@ class KwargsLevels(gymnasium.Env):
     go to the built env. ``info["level"]`` of every reset and step is the level of the episode being played.
 
     The observation and action spaces, ``metadata`` and ``render_mode`` are those of the first level's env; every
-    other level must build an env with the same spaces (a vector env has one).
+    other level must build an env with spaces of the same structure (shapes, dtypes, sizes; Box bounds and MiniGrid's
+    mission spaces may differ), as a vector env stacks them into one.
 
     Args:
         level: the first level (required: it defines the spaces).
@@ -314,11 +336,12 @@ class KwargsLevels(gymnasium.Env):
         env = self._factory(ctor) if isinstance(ctor, str) else self._factory(**ctor)
         if hasattr(self, "observation_space"):
             for what in ("observation_space", "action_space"):
-                if getattr(env, what) != getattr(self, what):
+                if not _same_structure(getattr(env, what), getattr(self, what)):
                     env.close()
                     raise ValueError(f"KwargsLevels: the env of constructor {ctor!r} has {what} {getattr(env, what)}, "
                                      f"but the first level's is {getattr(self, what)}; every level must build an env "
-                                     "with the same spaces (make them equal in the factory, e.g. with a wrapper)")
+                                     "with the same shapes and dtypes (make them equal in the factory, e.g. with a "
+                                     "wrapper)")
         self._cache[key] = env
         while len(self._cache) > self._cache_size:
             _, old = self._cache.popitem(last=False)  # never the one just built (the newest)
