@@ -205,7 +205,9 @@ def test_the_walker_is_trusted_without_a_check():
     from pathcl.envs.bipedal import DEFAULT_LEVEL
 
     env = StickyLevel(gymnasium.make("pathcl/BipedalWalkerTerrain-v0"), level=DEFAULT_LEVEL)
-    assert env._checked
+    env.reset(seed=0)
+    env.reset()  # the level sticks through the wrapper
+    assert env.unwrapped.level == DEFAULT_LEVEL
     env.close()
 
 

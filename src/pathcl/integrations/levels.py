@@ -206,7 +206,9 @@ def check_level_attribute(envs: Any) -> None:
         raise ValueError(
             f"the sub-environments have no {LEVEL_ATTR!r} attribute ({type(err).__name__}: {err}); wrap each one "
             "in pathcl.integrations.StickyLevel in the vector env's factories (its reset must take "
-            'options={"level": ...}), or give the env a settable, sticky `level` like pathcl/BipedalWalkerTerrain-v0'
+            'options={"level": ...}), give the env a settable, sticky `level` like pathcl/BipedalWalkerTerrain-v0, '
+            "or, for an env whose level is a Gymnasium id or constructor kwargs plus a reset seed (MiniGrid), build "
+            "each sub-env as pathcl.integrations.KwargsLevels(first_level)"
         ) from None
 
 
@@ -302,7 +304,9 @@ class KwargsLevels(gymnasium.Env):
 
     Args:
         level: the first level (required: it defines the spaces).
-        factory: ``factory(id)`` / ``factory(**kwargs) -> gymnasium.Env``; default ``gymnasium.make``.
+        factory: ``factory(id)`` / ``factory(**kwargs) -> gymnasium.Env``; default ``gymnasium.make``. Fixed
+            arguments for every level go in a partial, e.g. ``functools.partial(gymnasium.make,
+            render_mode="rgb_array")``, or a factory that adds wrappers (``ImgObsWrapper``).
         cache_size: built envs kept, at least 1; default 8.
 
     Attributes:
