@@ -521,7 +521,7 @@ def test_short_horizon_5k_resolves_the_budget_rule_from_the_papers_20k_and_is_ma
 
     config = TrainConfig.from_preset("cpu", curriculum="path-random", updates=5000, ppo={"num_workers": 32}).resolved()
     assert config.curriculum_hparams["buffer_size"] == 1000  # 4000 x (32 x 5000) / (32 x 20000)
-    with pytest.raises(ValueError, match="MiniGrid"):
+    with pytest.raises(ValueError, match="MiniGrid table tab:mg_shortened"):
         presets.sweep_preset("short-horizon-5k", "cpu", "leaper")
 
 

@@ -17,7 +17,7 @@ the same), built by :func:`sweep_preset` ``(name, scale, env)``:
   switching at a quarter (the paper: switch at 5k, total 10k; Appendix "Robustness to DAG Misspecification").
 - ``short-horizon``: DR, PLR, ACCEL, PATH:Active, PATH:Random, PATH at half the budget, PATH switching at a
   quarter (Appendix "Two-Phase Validation"), evaluated at least at both.
-- ``short-horizon-5k`` (maze only): the 5k column of the paper's shortened-horizon table
+- ``short-horizon-5k`` (the MiniGrid maze: the environments whose report carries ``tab:mg_shortened``): the 5k column of the paper's shortened-horizon table
   (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256 steps x 5000 PPO
   updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds, both suites at
   the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its random phase
@@ -179,9 +179,13 @@ SHORT_HORIZON_5K = PAPER_UPDATES // 4  # the paper's shortened-horizon table: th
 
 
 def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
-    if env != "maze":
-        raise ValueError(f"short-horizon-5k is the paper's MiniGrid table (tab:mg_shortened); env must be 'maze', "
-                         f"got {env!r}")
+    from pathcl.envs.registry import env_names
+
+    table = "tab:mg_shortened"  # the paper's shortened-horizon table: the environments whose reports carry it
+    having = [n for n in env_names() if table in get_env(n).report.paper_tables]
+    if env not in having:
+        raise ValueError(f"short-horizon-5k is the 5k column of the paper's MiniGrid table {table}; {env!r} has no "
+                         f"such table (environments with it: {', '.join(having)})")
     cfg = _base("short-horizon-5k", scale, env, ["dr", "robust-plr", "accel", "path-active", "path-random"],
                 SHORT_HORIZON_5K)
     cfg["sweep"].update(seeds=3, eval_interval=PAPER_EVAL_INTERVAL)
