@@ -1,9 +1,9 @@
 """Terrain of the parameterized BipedalWalker (POET / ACCEL), as plain numpy data.
 
 A terrain is fixed by ``theta`` - eight numbers (Table ``tab:env_parameters``, Appendix B.2) - and an integer
-seed. The generator follows POET's ``BipedalWalkerCustom`` as used by ACCEL (dcd's
-``facebookresearch/dcd:envs/bipedalwalker``), reimplemented here without Box2D so that terrains can be generated, compared and
-drawn cheaply; :mod:`pathcl.envs.bipedal.env` turns the result into Box2D bodies.
+seed. The generator follows POET's ``BipedalWalkerCustom`` as used by ACCEL
+(``facebookresearch/dcd:envs/bipedalwalker``), reimplemented here without Box2D so that terrains can be generated,
+compared and drawn cheaply; :mod:`pathcl.envs.bipedal.env` turns the result into Box2D bodies.
 
 Parameter vector (index: name, full range; pairs are ``[low, high]`` intervals sampled per obstacle):
 
