@@ -17,8 +17,8 @@ the same), built by :func:`sweep_preset` ``(name, scale, env)``:
   switching at a quarter (the paper: switch at 5k, total 10k; Appendix "Robustness to DAG Misspecification").
 - ``short-horizon``: DR, PLR, ACCEL, PATH:Active, PATH:Random, PATH at half the budget, PATH switching at a
   quarter (Appendix "Two-Phase Validation"), evaluated at least at both.
-- ``short-horizon-5k`` (the MiniGrid maze: the environments whose report carries ``tab:mg_shortened``): the 5k column of the paper's shortened-horizon table
-  (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256 steps x 5000 PPO
+- ``short-horizon-5k`` (the maze: environments whose report carries the table): the 5k column of the paper's
+  shortened-horizon table (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256 steps x 5000 PPO
   updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds, both suites at
   the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its random phase
   and equals PATH:Random (the table says so), which our PATH does draw for draw before its switch. The
