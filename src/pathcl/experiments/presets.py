@@ -18,8 +18,8 @@ the same), built by :func:`sweep_preset` ``(name, scale, env)``:
 - ``short-horizon``: DR, PLR, ACCEL, PATH:Active, PATH:Random, PATH at half the budget, PATH switching at a
   quarter (Appendix "Two-Phase Validation"), evaluated at least at both.
 - ``short-horizon-5k`` (the maze: environments whose report carries the table): the 5k column of the paper's
-  shortened-horizon table (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256 steps x 5000 PPO
-  updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds, both suites at
+  shortened-horizon table (``tab:mg_shortened``) at the paper's own data budget at every scale: 32 workers x 256
+  steps x 5000 PPO updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds, both suites at
   the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its random phase
   and equals PATH:Random (the table says so), which our PATH does draw for draw before its switch. The
   curricula follow the budget rule from the paper's 20k x 32 budget (f = 1/4: N 1000, T_switch and the
