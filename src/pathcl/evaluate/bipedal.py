@@ -33,7 +33,6 @@ the observation for exactly this reason).
 
 from __future__ import annotations
 
-import importlib
 import math
 import os
 import pickle
@@ -145,10 +144,9 @@ def policy_from_spec(spec: PolicySpec) -> WalkerPolicy:
     """``factory(params)`` of a ``(factory, params)`` spec; the factory may be a ``"module:attribute"`` path."""
     factory, params = spec
     if isinstance(factory, str):
-        module, _, attr = factory.partition(":")
-        if not attr:
-            raise ValueError(f'a policy factory path is "module:attribute", got {factory!r}')
-        factory = getattr(importlib.import_module(module), attr)
+        from pathcl.envs.registry import resolve
+
+        factory = resolve(factory, attribute=True)
     return as_policy(factory(params))
 
 

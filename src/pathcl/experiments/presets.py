@@ -80,12 +80,11 @@ def _switch(at: int) -> dict[str, Any]:
 
 
 def _run_fn_supports_init_from(run_fn: str) -> bool:
-    import importlib
+    from pathcl.envs.registry import resolve
 
-    module, _, func = run_fn.partition(":")
     try:
-        fn = getattr(importlib.import_module(module), func)
-    except (ImportError, AttributeError):
+        fn = resolve(run_fn, attribute=True)
+    except (ImportError, AttributeError, ValueError):
         return False
     return "init_from" in inspect.signature(fn).parameters
 

@@ -56,7 +56,6 @@ started for the sweep. With Ray on several hosts ``ROOT`` must be a shared files
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import json
 import math
@@ -478,12 +477,13 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
 
 
 def resolve_run_fn(path: str) -> Callable[..., Any]:
-    module, _, func = path.partition(":")
+    """The run function ``"module:function"``; ValueError saying why it cannot be had."""
+    from pathcl.envs.registry import resolve
+
     try:
-        fn = getattr(importlib.import_module(module), func)
-    except (ImportError, AttributeError) as err:
+        return resolve(path, attribute=True)
+    except (ImportError, AttributeError, ValueError) as err:
         raise ValueError(f"run function {path!r} cannot be imported: {err}") from None
-    return fn
 
 
 def check_run_fn(cfg: SweepConfig, specs: list[RunSpec]) -> None:
@@ -515,8 +515,9 @@ def _validator(run_fn: str) -> Callable[[RunSpec], Any]:
     ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``
     (:func:`pathcl.commands.validate_run` builds the run's resolved configuration); a module without one
     is not checked."""
-    module = importlib.import_module(run_fn.partition(":")[0])
-    fn = getattr(module, "validate_run", None)
+    from pathcl.envs.registry import resolve
+
+    fn = getattr(resolve(run_fn.partition(":")[0]), "validate_run", None)
     if fn is None:
         return lambda s: None
     return lambda s: fn(s.env, s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
