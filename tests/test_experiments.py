@@ -526,7 +526,7 @@ def test_short_horizon_5k_resolves_the_budget_rule_from_the_papers_20k_and_is_ma
 
 
 def test_local_backend_pins_workers_to_disjoint_cores(monkeypatch):
-    monkeypatch.setattr(sweep.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
     be = sweep.LocalBackend(2)
     assert be._cpus_for("a") == [0, 1] and be._cpus_for("b") == [2, 3]
     be.cpus.pop("a")
