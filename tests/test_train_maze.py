@@ -229,7 +229,7 @@ class _Scalars:
 def test_progress_off_a_terminal_is_plain_lines_with_one_rate():
     import io
 
-    from pathcl.train.maze import Progress, _postfix
+    from pathcl.train.progress import Progress, postfix
 
     stream = io.StringIO()
     bar = Progress(10, 0, stream=stream, tty=False)
@@ -237,8 +237,8 @@ def test_progress_off_a_terminal_is_plain_lines_with_one_rate():
     for n in range(1, 11):
         bar.update(1)
         if n % 5 == 0:
-            bar.set_postfix(_postfix({"env_steps": 64 * n, "mean_return": 0.5, "phase": 1, "terminated_paths": 2,
-                                      "updates_per_s": 3.0, "env_steps_per_s": 192.0}))
+            bar.set_postfix(postfix({"env_steps": 64 * n, "mean_return": 0.5, "phase": 1, "terminated_paths": 2,
+                                     "updates_per_s": 3.0, "env_steps_per_s": 192.0}))
     bar.close()
     text = stream.getvalue()
     assert "\r" not in text
@@ -256,10 +256,10 @@ def test_progress_off_a_terminal_is_plain_lines_with_one_rate():
 
 
 def test_tensorboard_gets_evaluations_and_an_env_steps_axis():
-    from pathcl.train.maze import _write_tb, write_eval_tb
+    from pathcl.train.metrics import write_eval_tb, write_tb
 
     writer = _Scalars()
-    _write_tb(writer, {"update": 3, "env_steps": 192, "mean_return": 0.5, "loss": 1.0, "curriculum": {}})
+    write_tb(writer, {"update": 3, "env_steps": 192, "mean_return": 0.5, "loss": 1.0, "curriculum": {}})
     write_eval_tb(writer, {"robustness": {"mean_solved_rate": 0.25}}, 3, 192)
     assert ("train/mean_return", 0.5, 3) in writer.calls
     assert ("train_by_env_steps/mean_return", 0.5, 192) in writer.calls

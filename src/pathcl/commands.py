@@ -150,7 +150,7 @@ def _final_eval_tb(out: Path, results: dict[str, Any], counters: dict[str, Any])
     """The final evaluation (made after the trainer closed its TensorBoard writer) in ``tb/`` too."""
     from tensorboardX import SummaryWriter
 
-    from pathcl.train.maze import write_eval_tb
+    from pathcl.train.metrics import write_eval_tb
 
     writer = SummaryWriter(str(out / "tb"))
     try:

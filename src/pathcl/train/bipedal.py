@@ -1,6 +1,7 @@
 """Train a PPO student on the parametric BipedalWalker with a curriculum (paper Section 4.2, Appendix B.2).
 
-The loop mirrors :mod:`pathcl.train.maze`, one trip per batch::
+The loop is :func:`pathcl.train.loop.train_loop` (docs/design.md, "The training loop"); this module gives it the
+walker's rollout and PPO update, one trip per batch::
 
     batch   = curriculum.sample()                      # B levels, their slots, batch.train
     rollout = collect(envs, params, levels, key)       # B Gymnasium workers x T steps (JAX samples actions)
@@ -40,7 +41,8 @@ episodic returns (Gymnasium's rewards summed), so thresholds such as PATH's ``ep
 threshold 230 are in raw return units. A time-limit truncation bootstraps: the normalized reward of the last
 step gets ``+ gamma V(final observation)``; a termination (fall, or reaching the end) does not.
 
-Counting, randomness, resume and metrics are exactly the maze's (:mod:`pathcl.train.maze`): ``update``
+Counting, randomness, resume and metrics are the shared loop's (:mod:`pathcl.train.loop`,
+:mod:`pathcl.train.metrics`; described with the maze, :mod:`pathcl.train.maze`): ``update``
 counts PPO updates; one ``seed`` seeds the curriculum and the JAX key; every batch splits the loop key into
 ``(loop, rollout, update)``; the rollout key gives the reset seeds and, folded with the step index, the
 action noise. The checkpoint stores the loop key, the train state, the curriculum state, the counters, the
@@ -75,22 +77,10 @@ import numpy as np
 from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
-from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
-from pathcl.train.interrupts import DeferredInterrupt, raise_pending
-from pathcl.train.maze import (
-    COMPILE_NOTICE,
-    TIMING_KEYS,
-    Progress,
-    TrainResult,
-    _ComplexityCache,
-    _Counters,
-    _evaluate,
-    _Interval,
-    _log_row,
-    _postfix,
-    _write_tb,
-)
+from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.metrics import TIMING_KEYS
 from pathcl.train.rundir import RunDir
 
 __all__ = [
@@ -401,14 +391,15 @@ def collect_rollout(envs, network, params, levels: list[dict[str, Any]], key: ja
     return batch, stats, {"steps": num_b * num_t}
 
 
-# --- the loop --------------------------------------------------------------------------------------------
-class _WalkerInterval(_Interval):
-    """The maze's log interval, with the walker's solved rule (mean raw return >= 230)."""
+# --- training --------------------------------------------------------------------------------------------
+def _solved(mean_return: np.ndarray) -> np.ndarray:
+    """Appendix B.2's solved rule for ``solved_rate``: a mean raw return of at least 230."""
+    return mean_return >= SOLVED_THRESHOLD
 
-    def add(self, train: bool, stats: SlotStats, complexity: list[dict[str, float]], steps: int) -> None:
-        super().add(train, stats, complexity, steps)
-        if train:
-            self.solved[-1] = stats.mean_return[stats.episodes > 0] >= SOLVED_THRESHOLD
+
+def _load_normalizer(normalizer: ReturnNormalizer, saved: dict[str, Any]) -> ReturnNormalizer:
+    normalizer.load_state_dict(saved)
+    return normalizer
 
 
 def _resolve_init(init_from: Any) -> tuple[Path, int | None]:
@@ -452,29 +443,6 @@ def _checkpoint_update(ckpt_dir: Path) -> int | None:
         return None
 
 
-def _transplant_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] | None:
-    """The parent's curriculum state made loadable into ``curriculum``, or None if it cannot be.
-
-    Same curriculum: as is. PATH family (``path``, ``path-random``, ``path-active``, one state format): renamed;
-    a PATH:Random child continues in the random phase (the paper's PATH 8k checkpoint continued with
-    PATH:Random), a PATH:Active child in the active phase.
-    """
-    family = {"path", "path-random", "path-active"}
-    name = state.get("curriculum")
-    if name == curriculum.name:
-        return state
-    if name in family and curriculum.name in family:
-        state = dict(state, curriculum=curriculum.name)
-        inner = dict(state["state"])
-        if curriculum.name == "path-random":
-            inner["phase"] = "random"
-        elif curriculum.name == "path-active":
-            inner["phase"] = "active"
-        state["state"] = inner
-        return state
-    return None
-
-
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -497,7 +465,7 @@ def train(
         init_from: start a *new* run from another run's checkpoint: a run directory (its latest checkpoint) or
             ``{"run_dir": ..., "update": N}`` (its checkpoint kept at update N). Taken over: parameters,
             optimizer state, return normalizer, counters (the run continues from update N), the loop key,
-            and the curriculum state when compatible (:func:`_transplant_curriculum`; else a fresh
+            and the curriculum state when compatible (:func:`pathcl.train.loop.adopt_curriculum`; else a fresh
             curriculum). Ignored when resuming (the run's own checkpoint already contains it).
 
     Raises:
@@ -520,140 +488,30 @@ def train(
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)
-    normalizer = ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns)
-    counters = _Counters()
-    interval_state: dict[str, Any] = {}
-
-    def restore(ckpt_dir: Path, own: bool) -> None:
-        nonlocal train_state, loop_key, counters, interval_state
-        ckpt = load_checkpoint(ckpt_dir, train_state_template=train_state)
-        train_state, loop_key = ckpt.train_state, ckpt.rng
-        try:
-            counters = _Counters(**ckpt.meta["counters"])
-            normalizer.load_state_dict(ckpt.meta["return_normalizer"])
-            cur_state = ckpt.meta["curriculum"]
-            if own:
-                curriculum.load_state_dict(cur_state)
-                interval_state = ckpt.meta["interval"]
-            else:
-                cur_state = _transplant_curriculum(cur_state, curriculum)
-                if cur_state is not None:
-                    curriculum.load_state_dict(cur_state)
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
-        if own:
-            run.truncate_metrics(int(ckpt.meta["metrics_size"]))
-            run.remove_evals_after(counters.update)
-            run.mark_resumed(config.to_dict())
-
-    if resume:
-        restore(run.ckpt_dir, own=True)
-    elif init_dir is not None:
-        restore(init_dir, own=False)
-
-    steps_per_batch = ppo.num_workers * ppo.rollout_len
-    complexity = _ComplexityCache(family)
-
-    def checkpoint(where: Path | None = None) -> None:
-        save_checkpoint(
-            run.ckpt_dir if where is None else where,
-            train_state=train_state,
-            rng=loop_key,
-            meta={
-                "counters": counters.as_dict(),
-                "curriculum": curriculum.state_dict(),
-                "return_normalizer": normalizer.state_dict(),
-                "metrics_size": run.metrics_size(),
-                "interval": interval.state(),
-                "config": config.to_dict(),
-            },
-        )
-
-    def log(interval: _Interval) -> None:
-        row = _log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start)
-        timing = {k: row.pop(k) for k in TIMING_KEYS}
-        row["return_norm_std"] = normalizer.std
-        row.update(timing)
-        run.append_metrics(row)
-        _write_tb(writer, row)
-        bar.set_postfix(_postfix(row), refresh=False)
-
-    from tensorboardX import SummaryWriter
-
     envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
-    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
-    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = Progress(config.updates, counters.update, enabled=progress)
-    if progress and counters.update < config.updates:
-        bar.write(COMPILE_NOTICE)
-    interval = _WalkerInterval.from_state(interval_state) if resume else _WalkerInterval()
-    run_start = time.perf_counter()
-    consistent = True
+
+    def rollout(params, normalizer, levels, key):
+        # the environments live on the host; the normalizer's statistics are updated in place
+        traj, stats, _ = collect_rollout(envs, network, params, levels, key, ppo, normalizer)
+        return traj, stats, normalizer
+
+    hooks = Hooks(
+        rollout=rollout,
+        update=update_mlp,
+        rollout_state=ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns),
+        state_key="return_normalizer",
+        state_to_meta=ReturnNormalizer.state_dict,
+        state_from_meta=_load_normalizer,
+        metrics=lambda normalizer: {"return_norm_std": normalizer.std},
+        is_solved=_solved,
+        keep_checkpoints=True,  # for init_from
+    )
     try:
-        with DeferredInterrupt() as interrupt:
-            while counters.update < config.updates:
-                # 1. the curriculum proposes B levels
-                consistent = False  # from here until curriculum.update the state is mid-batch
-                batch = curriculum.sample()
-                phase = curriculum.stats().get("phase")
-                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
-
-                # 2. roll out B workers for T steps (environments on the host, actions sampled by JAX)
-                traj, stats, _ = collect_rollout(envs, network, train_state.params, family.stack(batch.levels),
-                                                 rollout_key, ppo, normalizer)
-
-                # 3. one PPO update, only for training batches
-                losses = None
-                if batch.train:
-                    train_state, losses = update_mlp(train_state, traj, update_key)
-                    counters.update += 1
-                else:
-                    counters.exploratory_batches += 1
-                counters.env_steps += steps_per_batch
-                del traj
-
-                # 4. feed the per-slot numbers (raw returns) back to the curriculum
-                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
-                consistent = True
-                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch)
-                if losses is not None:
-                    interval.losses.append(losses)
-
-                # 5. log / evaluate / checkpoint at PPO-update boundaries
-                if batch.train:
-                    bar.update(1)
-                    if counters.update % config.log_interval == 0:
-                        log(interval)
-                        interval = _WalkerInterval()
-                    evaluated = evaluate_fn is not None and config.eval_interval and (
-                        counters.update % config.eval_interval == 0
-                    )
-                    if evaluated:
-                        _evaluate(evaluate_fn, train_state, counters, run, writer)
-                    if evaluated or curriculum.stats().get("phase") != phase:  # kept for init_from
-                        checkpoint(run.ckpt_dir / f"update_{counters.update}")
-                    if counters.update % config.checkpoint_interval == 0:
-                        checkpoint()
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        if consistent:
-            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
-            checkpoint()
-        else:
-            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
-        raise
+        return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
+                          loop_key=loop_key, hooks=hooks, resume=resume, init_dir=init_dir,
+                          evaluate_fn=evaluate_fn, progress=progress)
     finally:
-        bar.close()
-        writer.close()
         envs.close()
-
-    # As in the maze trainer: the final checkpoint comes before the line of a last, partial log interval.
-    checkpoint()
-    if interval.updates:
-        log(interval)
-    jax.block_until_ready(train_state)
-    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
 
 
 def load_run(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:

@@ -1,6 +1,7 @@
 """Train a PPO student on the contextual Procgen Leaper with a curriculum (paper Appendix "Leaper").
 
-The loop mirrors :mod:`pathcl.train.maze`, one trip per batch (DESIGN.md, "One PPO update, as data")::
+The loop is :func:`pathcl.train.loop.train_loop` (docs/design.md, "The training loop"); this module gives it the
+Leaper's rollout and PPO update, one trip per batch::
 
     batch   = curriculum.sample()                          # B levels, their slots, batch.train
     levels  = family.stack(batch.levels)                   # LevelArrays with a leading axis of B (warm-up done)
@@ -29,7 +30,8 @@ discounted return is zeroed at each rollout's fresh reset (as the walker's
 loss) live on the normalized scale; the curriculum and the metrics receive *raw* episodic returns (0 or 10 per
 episode), so PATH's ``eps_es = 10.0`` (Appendix "Leaper") means "every finished episode of the slot succeeded".
 
-Counting, randomness, resume and metrics are the maze's (:mod:`pathcl.train.maze`): ``update`` counts PPO
+Counting, randomness, resume and metrics are the shared loop's (:mod:`pathcl.train.loop`,
+:mod:`pathcl.train.metrics`; described with the maze, :mod:`pathcl.train.maze`): ``update`` counts PPO
 updates; one ``seed`` seeds the curriculum and the JAX key (split into a parameter key and the loop key, which
 every batch splits into ``(loop, rollout, update)``); the checkpoint stores the loop key, the train state, the
 curriculum state, the counters, the partial log interval and the reward statistics, so a resumed run equals
@@ -66,23 +68,11 @@ from pathcl.agents.impala import (
     update_impala,
 )
 from pathcl.agents.networks import categorical_log_prob, categorical_sample
-from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
-from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.agents.ppo import TrainState, gae, slot_stats
+from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
-from pathcl.train.interrupts import DeferredInterrupt, raise_pending
-from pathcl.train.maze import (
-    COMPILE_NOTICE,
-    TIMING_KEYS,
-    Progress,
-    TrainResult,
-    _ComplexityCache,
-    _Counters,
-    _evaluate,
-    _Interval,
-    _log_row,
-    _postfix,
-    _write_tb,
-)
+from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.metrics import TIMING_KEYS
 from pathcl.train.rundir import RunDir
 
 __all__ = [
@@ -392,7 +382,12 @@ def _norm_from_meta(data: dict[str, Any]) -> RewardNormState:
     return RewardNormState(*(jnp.asarray(np.asarray(data[k], np.float32)) for k in RewardNormState._fields))
 
 
-# --- the loop --------------------------------------------------------------------------------------------
+def _norm_metrics(norm: RewardNormState) -> dict[str, float]:
+    """``return_norm_std``: the reward scaler's current ``sqrt(var + 1e-8)`` (float64 on the host)."""
+    return {"return_norm_std": float(np.sqrt(np.float64(jax.device_get(norm.var)) + 1e-8))}
+
+
+# --- training --------------------------------------------------------------------------------------------
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -431,127 +426,17 @@ def train(
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)
-    norm = init_reward_norm()
-    counters = _Counters()
-    interval_state: dict[str, Any] = {}
-
-    if resume:
-        ckpt = load_checkpoint(run.ckpt_dir, train_state_template=train_state)
-        train_state, loop_key = ckpt.train_state, ckpt.rng
-        try:
-            counters = _Counters(**ckpt.meta["counters"])
-            curriculum.load_state_dict(ckpt.meta["curriculum"])
-            norm = _norm_from_meta(ckpt.meta["reward_norm"])
-            metrics_size = int(ckpt.meta["metrics_size"])
-            interval_state = ckpt.meta["interval"]
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"corrupt checkpoint in {run.ckpt_dir}: missing field {err}") from None
-        run.truncate_metrics(metrics_size)
-        run.remove_evals_after(counters.update)
-        run.mark_resumed(config.to_dict())
-
-    rollout_fn = make_rollout(network, make_env_params(config), ppo)
-    steps_per_batch = ppo.num_workers * ppo.rollout_len
-    complexity = _ComplexityCache(family)
-
-    def checkpoint() -> None:
-        save_checkpoint(
-            run.ckpt_dir,
-            train_state=train_state,
-            rng=loop_key,
-            meta={
-                "counters": counters.as_dict(),
-                "curriculum": curriculum.state_dict(),
-                "reward_norm": _norm_to_meta(norm),
-                "metrics_size": run.metrics_size(),
-                "interval": interval.state(),
-                "config": config.to_dict(),
-            },
-        )
-
-    def log(interval: _Interval) -> None:
-        row = _log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start)
-        timing = {k: row.pop(k) for k in TIMING_KEYS}
-        row["return_norm_std"] = float(np.sqrt(np.float64(jax.device_get(norm.var)) + 1e-8))
-        row.update(timing)
-        run.append_metrics(row)
-        _write_tb(writer, row)
-        bar.set_postfix(_postfix(row), refresh=False)
-
-    from tensorboardX import SummaryWriter
-
-    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
-    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = Progress(config.updates, counters.update, enabled=progress)
-    if progress and counters.update < config.updates:
-        bar.write(COMPILE_NOTICE)
-    interval = _Interval.from_state(interval_state) if resume else _Interval()
-    run_start = time.perf_counter()
-    consistent = True
-    try:
-        with DeferredInterrupt() as interrupt:
-            while counters.update < config.updates:
-                # 1. the curriculum proposes B levels
-                consistent = False  # from here until curriculum.update the state is mid-batch
-                batch = curriculum.sample()
-                levels = family.stack(batch.levels)
-                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
-
-                # 2. roll out B workers for T steps (jitted; reward scaling, GAE and per-slot stats on the device)
-                traj, stats, norm = rollout_fn(train_state.params, norm, levels, rollout_key)
-                stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
-
-                # 3. one PPO update, only for training batches (dispatched asynchronously: the host work
-                #    below overlaps with it)
-                losses = None
-                if batch.train:
-                    train_state, losses = update_impala(train_state, traj, update_key)
-                    counters.update += 1
-                else:
-                    counters.exploratory_batches += 1
-                counters.env_steps += steps_per_batch
-                del traj
-
-                # 4. feed the per-slot numbers (raw returns) back to the curriculum
-                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
-                consistent = True
-                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch)
-                if losses is not None:
-                    interval.losses.append(losses)
-
-                # 5. log / evaluate / checkpoint at PPO-update boundaries
-                if batch.train:
-                    bar.update(1)
-                    if counters.update % config.log_interval == 0:
-                        log(interval)
-                        interval = _Interval()
-                    if evaluate_fn is not None and config.eval_interval and (
-                        counters.update % config.eval_interval == 0
-                    ):
-                        _evaluate(evaluate_fn, train_state, counters, run, writer)
-                    if counters.update % config.checkpoint_interval == 0:
-                        checkpoint()
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        # As in the maze trainer: between batches everything is in step and can be saved; a second signal
-        # can land mid-batch, and then the last periodic checkpoint stays.
-        if consistent:
-            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
-            checkpoint()
-        else:
-            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
-        raise
-    finally:
-        bar.close()
-        writer.close()
-
-    # As in the maze trainer: the final checkpoint comes before the line of a last, partial log interval.
-    checkpoint()
-    if interval.updates:
-        log(interval)
-    jax.block_until_ready(train_state)
-    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
+    hooks = Hooks(
+        rollout=make_rollout(network, make_env_params(config), ppo),  # (params, norm, levels, key), as the loop's
+        update=update_impala,
+        rollout_state=init_reward_norm(),  # the reward scaling statistics, carried from rollout to rollout
+        state_key="reward_norm",
+        state_to_meta=_norm_to_meta,
+        state_from_meta=lambda _, saved: _norm_from_meta(saved),
+        metrics=_norm_metrics,
+    )
+    return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
+                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress)
 
 
 def load_run(run_dir: str | Path) -> tuple[TrainConfig, ImpalaActorCritic, Any, dict[str, Any]]:

@@ -1,6 +1,7 @@
 """Train a PPO student on the MiniGrid maze with a curriculum (paper Section 4.1).
 
-The loop, one trip per batch (DESIGN.md, "One PPO update, as data")::
+The loop is :func:`pathcl.train.loop.train_loop` (docs/design.md, "The training loop"); this module gives it the
+maze's rollout and PPO update, one trip per batch::
 
     batch   = curriculum.sample()                     # B levels, their slots, batch.train
     levels  = family.stack(batch.levels)              # LevelArrays with a leading axis of B
@@ -11,7 +12,7 @@ The loop, one trip per batch (DESIGN.md, "One PPO update, as data")::
 
 Each worker plays its slot's level for the whole rollout: the environment auto-resets to the *same*
 level after each episode, and every rollout starts from a fresh reset with a zero LSTM carry (the levels
-change from one batch to the next).
+change from one batch to the next), so nothing is carried from one batch to the next.
 
 Counting. ``update`` in the metrics (and ``TrainConfig.updates``) counts *PPO updates*: batches with
 ``batch.train``, each one policy-gradient update on ``B * T`` environment steps (the paper's x-axis,
@@ -26,15 +27,15 @@ parameter-initialization key and the *loop key*. Every batch splits the loop key
 ``state_dict()`` (its Generator state included), the train state and the counters, so a resumed run
 repeats exactly what the uninterrupted run would have done (bit-exact on the same CPU and software).
 
-Metrics (one ``metrics.jsonl`` line per ``log_interval`` PPO updates, plus one for a last partial interval):
-``update``, ``env_steps``, ``exploratory_batches``; over the interval's training batches ``mean_return``
-(mean over slots with a completed episode of their mean episodic return), ``solved_rate`` (fraction of
-those slots with return > 0), ``score_mean`` (positive value loss), ``episodes_per_slot``;
-``explore_mean_return`` (exploratory batches); the PPO losses averaged over the interval's updates
-(``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``, ``grad_norm``);
-``phase``, ``terminated_paths``, ``buffer_fill`` and the whole ``curriculum.stats()`` under ``curriculum``;
-``level_blocks``, ``level_shortest_path``, ``level_solvable``: means over every level sampled in the interval;
-and the wall-clock figures :data:`TIMING_KEYS` (``time_s`` since this process started training,
+Metrics (one ``metrics.jsonl`` line per ``log_interval`` PPO updates, plus one for a last partial interval;
+:mod:`pathcl.train.metrics`): ``update``, ``env_steps``, ``exploratory_batches``; over the interval's training
+batches ``mean_return`` (mean over slots with a completed episode of their mean episodic return),
+``solved_rate`` (fraction of those slots with return > 0), ``score_mean`` (positive value loss),
+``episodes_per_slot``; ``explore_mean_return`` (exploratory batches); the PPO losses averaged over the
+interval's updates (``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``,
+``grad_norm``); ``phase``, ``terminated_paths``, ``buffer_fill`` and the whole ``curriculum.stats()`` under
+``curriculum``; ``level_blocks``, ``level_shortest_path``, ``level_solvable``: means over every level sampled in
+the interval; and the wall-clock figures :data:`TIMING_KEYS` (``time_s`` since this process started training,
 ``updates_per_s``, ``env_steps_per_s``), the only keys that differ between a resumed and an uninterrupted run.
 The same numbers go to TensorBoard (``tb/``, tags ``train/<key>``, ``curriculum/<key>``, ``eval/<key>``).
 
@@ -44,14 +45,12 @@ interval is checkpointed too, so a run stopped between two log lines resumes to 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -62,11 +61,17 @@ from pathcl.agents.networks import (
     categorical_log_prob,
     categorical_sample,
 )
-from pathcl.agents.ppo import PPOConfig, RolloutBatch, SlotStats, TrainState, create_train_state, gae, slot_stats
+from pathcl.agents.ppo import PPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
-from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
-from pathcl.train.config import RunConfig, json_safe
-from pathcl.train.interrupts import DeferredInterrupt, raise_pending
+from pathcl.train.checkpoint import load_checkpoint
+from pathcl.train.config import RunConfig
+from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.metrics import TIMING_KEYS
+
+# Defined here before the shared loop and imported from here elsewhere: still importable (explicit re-exports).
+from pathcl.train.metrics import write_eval_tb as write_eval_tb
+from pathcl.train.progress import COMPILE_NOTICE as COMPILE_NOTICE
+from pathcl.train.progress import Progress as Progress
 from pathcl.train.rundir import RunDir
 
 __all__ = [
@@ -85,9 +90,6 @@ __all__ = [
     "load_run",
     "benchmark",
 ]
-
-#: metrics keys that measure wall-clock time (they differ between otherwise identical runs)
-TIMING_KEYS = ("time_s", "updates_per_s", "env_steps_per_s")
 
 
 @dataclass(frozen=True)
@@ -289,112 +291,7 @@ def make_rollout(network: MazeActorCritic, env_params: Any, ppo: PPOConfig) -> C
     return jax.jit(rollout)
 
 
-# --- the loop ------------------------------------------------------------------------------------------
-class TrainResult(NamedTuple):
-    """What :func:`train` returns: the final train state, all metrics lines, the run directory, counters."""
-
-    train_state: TrainState
-    metrics: list[dict[str, Any]]
-    run_dir: Path
-    counters: dict[str, int]
-
-
-@dataclass
-class _Counters:
-    update: int = 0  # PPO updates done
-    env_steps: int = 0  # environment steps of all batches
-    exploratory_batches: int = 0  # batches with batch.train == False
-
-    def as_dict(self) -> dict[str, int]:
-        return dataclasses.asdict(self)
-
-
-@dataclass
-class _Interval:
-    """Accumulates one log interval (host numbers only, plus device loss dicts fetched at log time)."""
-
-    returns: list[np.ndarray] = field(default_factory=list)
-    solved: list[np.ndarray] = field(default_factory=list)
-    scores: list[np.ndarray] = field(default_factory=list)
-    episodes: list[np.ndarray] = field(default_factory=list)
-    explore_returns: list[np.ndarray] = field(default_factory=list)
-    losses: list[dict[str, jax.Array]] = field(default_factory=list)
-    complexity: dict[str, list[float]] = field(default_factory=dict)
-    updates: int = 0
-    env_steps: int = 0
-    exploratory: int = 0
-    started: float = field(default_factory=time.perf_counter)
-
-    def add(self, train: bool, stats: SlotStats, complexity: list[dict[str, float]], steps: int) -> None:
-        done = stats.episodes > 0
-        if train:
-            self.returns.append(stats.mean_return[done])
-            self.solved.append(stats.mean_return[done] > 0)
-            self.scores.append(stats.scores)
-            self.episodes.append(stats.episodes)
-            self.updates += 1
-        else:
-            self.explore_returns.append(stats.mean_return[done])
-            self.exploratory += 1
-        self.env_steps += steps
-        for row in complexity:
-            for k, v in row.items():
-                self.complexity.setdefault(k, []).append(float(v))
-
-    # A checkpoint taken inside a log interval stores the partial interval, so that the resumed run writes
-    # the same metrics line as the uninterrupted one.
-    _ARRAYS = ("returns", "solved", "scores", "episodes", "explore_returns")
-
-    def state(self) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            name: np.concatenate(getattr(self, name)) if getattr(self, name) else None for name in self._ARRAYS
-        }
-        out["complexity"] = {k: np.asarray(v, np.float64) for k, v in self.complexity.items()}
-        fetched = jax.device_get(self.losses)
-        out["losses"] = {k: np.stack([np.asarray(d[k]) for d in fetched]) for k in fetched[0]} if fetched else {}
-        out.update(updates=self.updates, env_steps=self.env_steps, exploratory=self.exploratory)
-        return out
-
-    @classmethod
-    def from_state(cls, state: dict[str, Any]) -> _Interval:
-        new = cls()
-        for name in cls._ARRAYS:
-            if state[name] is not None:
-                getattr(new, name).append(np.asarray(state[name]))
-        new.complexity = {k: [float(x) for x in v] for k, v in state["complexity"].items()}
-        losses = state["losses"]
-        n = len(next(iter(losses.values()))) if losses else 0
-        new.losses = [{k: v[i] for k, v in losses.items()} for i in range(n)]
-        new.updates, new.env_steps, new.exploratory = state["updates"], state["env_steps"], state["exploratory"]
-        return new
-
-
-class _ComplexityCache:
-    """``family.complexity`` memoized per level (replayed levels recur; a BFS per level is ~0.5 ms)."""
-
-    def __init__(self, family: Any, max_size: int = 20_000):
-        self.family, self.max_size, self.cache = family, max_size, {}
-
-    def __call__(self, level: Any) -> dict[str, float]:
-        try:
-            return self.cache[level]
-        except KeyError:
-            pass
-        except TypeError:  # unhashable levels: no memo
-            return self.family.complexity(level)
-        if len(self.cache) >= self.max_size:
-            self.cache.clear()
-        out = self.cache[level] = self.family.complexity(level)
-        return out
-
-
-def _mean(parts: list[np.ndarray]) -> float | None:
-    if not parts:
-        return None
-    x = np.concatenate(parts).astype(np.float64)
-    return float(x.mean()) if x.size else None
-
-
+# --- training -----------------------------------------------------------------------------------------
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -433,293 +330,16 @@ def train(
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)
-    counters = _Counters()
-    interval_state: dict[str, Any] = {}
-
-    if resume:
-        ckpt = load_checkpoint(run.ckpt_dir, train_state_template=train_state)
-        train_state, loop_key = ckpt.train_state, ckpt.rng
-        try:
-            counters = _Counters(**ckpt.meta["counters"])
-            curriculum.load_state_dict(ckpt.meta["curriculum"])
-            metrics_size = int(ckpt.meta["metrics_size"])
-            interval_state = ckpt.meta["interval"]
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"corrupt checkpoint in {run.ckpt_dir}: missing field {err}") from None
-        run.truncate_metrics(metrics_size)
-        run.remove_evals_after(counters.update)
-        run.mark_resumed(config.to_dict())
-
     rollout_fn = make_rollout(network, make_env_params(config), ppo)
-    steps_per_batch = ppo.num_workers * ppo.rollout_len
-    complexity = _ComplexityCache(family)
 
-    def checkpoint() -> None:
-        save_checkpoint(
-            run.ckpt_dir,
-            train_state=train_state,
-            rng=loop_key,
-            meta={
-                "counters": counters.as_dict(),
-                "curriculum": curriculum.state_dict(),
-                "metrics_size": run.metrics_size(),
-                "interval": interval.state(),
-                "config": config.to_dict(),
-            },
-        )
+    def rollout(params, rollout_state, levels, key):
+        # the maze carries nothing from one batch to the next: every rollout starts from a reset, zero carry
+        traj, stats = rollout_fn(params, levels, key)
+        return traj, stats, rollout_state
 
-    def log(interval: _Interval) -> None:
-        row = _log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start)
-        run.append_metrics(row)
-        _write_tb(writer, row)
-        bar.set_postfix(_postfix(row), refresh=False)
-
-    from tensorboardX import SummaryWriter
-
-    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
-    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
-    bar = Progress(config.updates, counters.update, enabled=progress)
-    if progress and counters.update < config.updates:
-        bar.write(COMPILE_NOTICE)
-    interval = _Interval.from_state(interval_state) if resume else _Interval()
-    run_start = time.perf_counter()
-    consistent = True
-    try:
-        with DeferredInterrupt() as interrupt:
-            while counters.update < config.updates:
-                # 1. the curriculum proposes B levels
-                consistent = False  # from here until curriculum.update the state is mid-batch
-                batch = curriculum.sample()
-                levels = family.stack(batch.levels)
-                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
-
-                # 2. roll out B workers for T steps (jitted; GAE and per-slot stats on the device)
-                traj, stats = rollout_fn(train_state.params, levels, rollout_key)
-                stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
-
-                # 3. one PPO update, only for training batches (dispatched asynchronously: the host
-                #    work below overlaps with it)
-                losses = None
-                if batch.train:
-                    train_state, losses = ppo_update(train_state, traj, update_key)
-                    counters.update += 1
-                else:
-                    counters.exploratory_batches += 1
-                counters.env_steps += steps_per_batch
-                del traj
-
-                # 4. feed the per-slot numbers back to the curriculum
-                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
-                consistent = True
-                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch)
-                if losses is not None:
-                    interval.losses.append(losses)
-
-                # 5. log / evaluate / checkpoint at PPO-update boundaries
-                if batch.train:
-                    bar.update(1)
-                    if counters.update % config.log_interval == 0:
-                        log(interval)
-                        interval = _Interval()
-                    if evaluate_fn is not None and config.eval_interval and (
-                        counters.update % config.eval_interval == 0
-                    ):
-                        _evaluate(evaluate_fn, train_state, counters, run, writer)
-                    if counters.update % config.checkpoint_interval == 0:
-                        checkpoint()
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        # Between batches every counter, the keys and the curriculum are in step and can be saved. A second
-        # Ctrl-C (or one outside the main thread) can land mid-batch: then the last periodic checkpoint stays.
-        if consistent:
-            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
-            checkpoint()
-        else:
-            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
-        raise
-    finally:
-        bar.close()
-        writer.close()
-
-    # The final checkpoint comes before the line of a last, partial log interval: a run resumed from it
-    # cuts that line off (metrics size) and continues the interval (its saved state), exactly as if the
-    # run had never stopped.
-    checkpoint()
-    if interval.updates:
-        log(interval)
-    jax.block_until_ready(train_state)
-    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
-
-
-#: What a trainer prints before its first batch, so that the first ETA (compilation included) is not read as the
-#: run's.
-COMPILE_NOTICE = "compiling the rollout and PPO update (about 15 s on first use; the first ETA includes it) ..."
-
-
-class Progress:
-    """A training loop's progress: a tqdm bar on a terminal; elsewhere (a sweep's ``log.txt``, CI, a pipe) one
-    plain line per log interval instead of a redrawn bar. The interface is the part of tqdm the trainers use:
-    ``update``, ``set_postfix``, ``write``, ``close``.
-
-    The bar shows one rate, tqdm's PPO updates per second (and its ETA); the postfix (:func:`_postfix`) adds the
-    env steps so far, the latest mean training return, the curriculum phase and ``paths``, the number of PATH's
-    paths terminated so far (``terminated_paths`` of ``metrics.jsonl``; ``None`` for other curricula).
-    """
-
-    def __init__(self, total: int, initial: int = 0, *, enabled: bool = True, stream: Any = None,
-                 tty: bool | None = None):
-        import sys
-
-        self.total, self.n = total, initial
-        self.enabled = enabled
-        self.stream = sys.stderr if stream is None else stream
-        if tty is None:
-            tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.tty = tty
-        self._bar = None
-        self._last = (time.perf_counter(), initial)
-        self._postfix: dict[str, str] = {}
-        if enabled and tty:
-            from tqdm.auto import tqdm
-
-            self._bar = tqdm(total=total, initial=initial, unit="upd", dynamic_ncols=True, file=self.stream)
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-        if self._bar is not None:
-            self._bar.update(n)
-
-    def set_postfix(self, postfix: dict[str, str], refresh: bool = False) -> None:
-        self._postfix = dict(postfix)
-        if self._bar is not None:
-            self._bar.set_postfix(postfix, refresh=refresh)
-        elif self.enabled:
-            self._line()
-
-    def _line(self) -> None:
-        now, n = time.perf_counter(), self.n
-        t0, n0 = self._last
-        self._last = (now, n)
-        rate = (n - n0) / max(now - t0, 1e-9)
-        eta = f", ETA {_duration((self.total - n) / rate)}" if rate > 0 and n < self.total else ""
-        extra = "".join(f", {k} {v}" for k, v in self._postfix.items())
-        self.write(f"update {n}/{self.total} ({100 * n / max(self.total, 1):.0f}%), {rate:.2f} upd/s{eta}{extra}")
-
-    def write(self, message: str) -> None:
-        """Print ``message`` on its own line (above the bar), even when the progress display is off."""
-        if self._bar is not None:
-            self._bar.write(message, file=self.stream)
-        else:
-            print(message, file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-            self._bar = None
-
-
-def _duration(seconds: float) -> str:
-    seconds = int(round(seconds))
-    h, rest = divmod(seconds, 3600)
-    m, s = divmod(rest, 60)
-    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s" if m else f"{s}s"
-
-
-def _log_row(counters: _Counters, interval: _Interval, cur_stats: dict[str, Any], elapsed: float) -> dict:
-    losses: dict[str, float] = {}
-    if interval.losses:
-        fetched = jax.device_get(interval.losses)
-        for k in fetched[0]:
-            losses[k] = float(np.mean([d[k] for d in fetched]))
-    dt = max(time.perf_counter() - interval.started, 1e-9)
-    row: dict[str, Any] = {
-        "update": counters.update,
-        "env_steps": counters.env_steps,
-        "exploratory_batches": counters.exploratory_batches,
-        "mean_return": _mean(interval.returns),
-        "solved_rate": _mean(interval.solved),
-        "score_mean": _mean(interval.scores),
-        "episodes_per_slot": _mean(interval.episodes),
-        "explore_mean_return": _mean(interval.explore_returns),
-        **losses,
-        "phase": cur_stats.get("phase"),
-        "terminated_paths": cur_stats.get("terminated_paths"),
-        "buffer_fill": cur_stats.get("buffer_fill"),
-        **{f"level_{k}": float(np.mean(v)) for k, v in interval.complexity.items()},
-        "curriculum": {k: _json_scalar(v) for k, v in cur_stats.items()},
-        "time_s": elapsed,
-        "updates_per_s": interval.updates / dt,
-        "env_steps_per_s": interval.env_steps / dt,
-    }
-    return row
-
-
-def _json_scalar(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v if isinstance(v, int | float | str | bool) or v is None else str(v)
-
-
-#: ``metrics.jsonl`` keys that TensorBoard also gets against environment steps (``train_by_env_steps/``).
-BY_ENV_STEPS = ("mean_return", "solved_rate", "score_mean", "episodes_per_slot")
-
-
-def _write_tb(writer: Any, row: dict[str, Any]) -> None:
-    step = row["update"]
-    for k, v in row.items():
-        if k == "curriculum":
-            for ck, cv in v.items():
-                if isinstance(cv, int | float) and not isinstance(cv, bool):
-                    writer.add_scalar(f"curriculum/{ck}", cv, step)
-        elif isinstance(v, int | float) and not isinstance(v, bool) and k != "update":
-            writer.add_scalar(f"train/{k}", v, step)
-            if k in BY_ENV_STEPS:  # the same numbers against environment steps (TensorBoard: one axis per tag)
-                writer.add_scalar(f"train_by_env_steps/{k}", v, row["env_steps"])
-    writer.flush()
-
-
-def _postfix(row: dict[str, Any]) -> dict[str, str]:
-    """The bar's postfix: no rate (the bar has its own, one is enough); ``paths``: PATH's terminated paths."""
-    ret = row["mean_return"]
-    steps = row["env_steps"]
-    return {
-        "steps": f"{steps / 1e6:.2f}M" if steps >= 1e5 else str(steps),
-        "return": "-" if ret is None else f"{ret:.3f}",
-        "phase": str(row["phase"]),
-        "paths": str(row["terminated_paths"]),
-    }
-
-
-def _evaluate(evaluate_fn, train_state: TrainState, counters: _Counters, run: RunDir, writer: Any) -> None:
-    results = evaluate_fn(train_state.params)
-    if not isinstance(results, dict):
-        raise ValueError(f"evaluate_fn must return a dict, got {type(results).__name__}")
-    record = {"update": counters.update, "env_steps": counters.env_steps, **results}
-    run.write_eval(counters.update, json_safe(record))
-    write_eval_tb(writer, results, counters.update, counters.env_steps)
-
-
-def write_eval_tb(writer: Any, results: dict[str, Any], update: int, env_steps: int | None) -> None:
-    """An evaluation's numbers in TensorBoard: ``eval/...`` against PPO updates and ``eval_by_env_steps/...``
-    against environment steps."""
-    for k, v in _flat_numbers(results).items():
-        writer.add_scalar(f"eval/{k}", v, update)
-        if env_steps is not None:
-            writer.add_scalar(f"eval_by_env_steps/{k}", v, env_steps)
-    writer.flush()
-
-
-def _flat_numbers(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
-    out: dict[str, float] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat_numbers(v, f"{prefix}{k}/"))
-        elif isinstance(v, int | float | np.number) and not isinstance(v, bool):
-            out[f"{prefix}{k}"] = float(v)
-    return out
+    return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
+                      loop_key=loop_key, hooks=Hooks(rollout=rollout, update=ppo_update), resume=resume,
+                      evaluate_fn=evaluate_fn, progress=progress)
 
 
 def load_run(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:

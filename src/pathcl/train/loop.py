@@ -1,0 +1,307 @@
+"""The training loop of every trainer (maze, walker, Leaper), one trip per batch (docs/design.md, "The training
+loop").
+
+An environment's ``train()`` builds the run - the resolved config, the level family, the curriculum, the run
+directory, the network's train state and the loop key - and hands it to :func:`train_loop` with its
+:class:`Hooks`: how to roll out a batch of levels and how to take one PPO update, plus what else the
+environment keeps between batches. The loop reads::
+
+    restore the checkpoint (resume: the run's own; init_dir: another run's, a new run continuing it)
+    while update < config.updates:
+        batch = curriculum.sample()                                  # B levels, their slots, batch.train
+        levels = family.stack(batch.levels)
+        loop_key, rollout_key, update_key = split(loop_key, 3)
+        traj, stats, rollout_state = hooks.rollout(params, rollout_state, levels, rollout_key)
+        if batch.train: train_state, losses = hooks.update(train_state, traj, update_key)    # update += 1
+        else: exploratory_batches += 1                               # rolled out and scored, no gradient step
+        env_steps += B * T
+        curriculum.update(batch, returns=, scores=, episodes=)       # numpy arrays (B,), from stats
+        after a PPO update: a metrics line every log_interval, an evaluation every eval_interval,
+            a checkpoint every checkpoint_interval
+    checkpoint, then the line of a last, partial log interval
+
+Contract. ``hooks.rollout(params, rollout_state, levels, key) -> (traj, stats, rollout_state)`` plays the B
+levels for T steps (``config.ppo.num_workers`` x ``config.ppo.rollout_len``) and returns what ``hooks.update``
+trains on, the per-slot :class:`~pathcl.agents.ppo.SlotStats` (device or host arrays; the loop fetches them)
+and the state it carries to the next batch (reward normalization statistics; ``None`` where there is none).
+``hooks.update(train_state, traj, key) -> (train_state, losses)`` is one PPO update (``losses``: a dict of
+device scalars). Both must be functions of their arguments and of nothing the loop does not checkpoint:
+that is what makes a resumed run repeat the uninterrupted one bit for bit.
+
+Counting: ``update`` counts PPO updates (batches with ``batch.train``), the paper's x-axis;
+``exploratory_batches`` counts the others; ``env_steps`` counts the steps of both. Randomness: the loop key
+is the only JAX randomness after initialization, split once per batch. The checkpoint holds the train state,
+the loop key and, in its meta, the counters, ``curriculum.state_dict()``, the rollout state (under
+``hooks.state_key``), the ``metrics.jsonl`` size and the partial log interval, so a resumed run writes the
+same lines, evaluations and checkpoints as an uninterrupted one (the wall-clock :data:`TIMING_KEYS` aside).
+Ctrl-C or SIGTERM (:class:`~pathcl.train.interrupts.DeferredInterrupt`) ends the run between two batches with
+a checkpoint; a second one that lands mid-batch keeps the last periodic checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+
+from pathcl.agents.ppo import SlotStats, TrainState
+from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
+from pathcl.train.interrupts import DeferredInterrupt, raise_pending
+from pathcl.train.metrics import (
+    TIMING_KEYS,
+    ComplexityCache,
+    Interval,
+    log_row,
+    positive_return,
+    record_evaluation,
+    write_tb,
+)
+from pathcl.train.progress import COMPILE_NOTICE, Progress, postfix
+from pathcl.train.rundir import RunDir
+
+__all__ = ["TIMING_KEYS", "Counters", "TrainResult", "Hooks", "adopt_curriculum", "train_loop"]
+
+
+@dataclass
+class Counters:
+    """What a run has done so far; checkpointed, and returned as ``TrainResult.counters``."""
+
+    update: int = 0  # PPO updates done
+    env_steps: int = 0  # environment steps of all batches
+    exploratory_batches: int = 0  # batches with batch.train == False
+
+    def as_dict(self) -> dict[str, int]:
+        return dataclasses.asdict(self)
+
+
+class TrainResult(NamedTuple):
+    """What a trainer's ``train`` returns: the final train state, all metrics lines, the run directory, counters."""
+
+    train_state: TrainState
+    metrics: list[dict[str, Any]]
+    run_dir: Path
+    counters: dict[str, int]
+
+
+def _no_metrics(rollout_state: Any) -> dict[str, Any]:
+    return {}
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """What one environment gives :func:`train_loop` (see the module docstring for the contract).
+
+    Attributes:
+        rollout: ``(params, rollout_state, levels, key) -> (traj, stats, rollout_state)``.
+        update: ``(train_state, traj, key) -> (train_state, losses)``, one PPO update.
+        rollout_state: the rollout state of a fresh run, ``None`` (nothing carried from batch to batch).
+        state_key: the checkpoint meta key of the rollout state (e.g. ``"reward_norm"``); ``None``: not saved.
+        state_to_meta: ``rollout_state -> dict`` of numpy arrays/numbers for the checkpoint (with ``state_key``).
+        state_from_meta: ``(rollout_state, saved dict) -> rollout_state``, the inverse.
+        metrics: ``rollout_state -> dict`` of extra ``metrics.jsonl`` keys (e.g. ``return_norm_std``), placed
+            before the timing keys; none by default.
+        is_solved: a slot's mean episodic return (raw units) -> solved, for ``solved_rate``; default > 0.
+        keep_checkpoints: also keep a copy of the checkpoint in ``ckpt/update_<N>/`` at every evaluation and
+            whenever the curriculum's ``phase`` changes (for another run's ``init_dir``), False.
+    """
+
+    rollout: Callable[[Any, Any, Any, jax.Array], tuple[Any, SlotStats, Any]]
+    update: Callable[[TrainState, Any, jax.Array], tuple[TrainState, dict[str, jax.Array]]]
+    rollout_state: Any = None
+    state_key: str | None = None
+    state_to_meta: Callable[[Any], dict[str, Any]] | None = None
+    state_from_meta: Callable[[Any, dict[str, Any]], Any] | None = None
+    metrics: Callable[[Any], dict[str, Any]] = _no_metrics
+    is_solved: Callable[[np.ndarray], np.ndarray] = positive_return
+    keep_checkpoints: bool = False
+
+
+def adopt_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] | None:
+    """Another run's curriculum state made loadable into ``curriculum``, or None if it cannot be.
+
+    Same curriculum: as is. PATH family (``path``, ``path-random``, ``path-active``, one state format): renamed;
+    a PATH:Random child continues in the random phase (the paper's PATH 8k checkpoint continued with
+    PATH:Random), a PATH:Active child in the active phase.
+    """
+    family = {"path", "path-random", "path-active"}
+    name = state.get("curriculum")
+    if name == curriculum.name:
+        return state
+    if name in family and curriculum.name in family:
+        state = dict(state, curriculum=curriculum.name)
+        inner = dict(state["state"])
+        if curriculum.name == "path-random":
+            inner["phase"] = "random"
+        elif curriculum.name == "path-active":
+            inner["phase"] = "active"
+        state["state"] = inner
+        return state
+    return None
+
+
+def _due(update: int, every: int) -> bool:
+    return bool(every) and update % every == 0
+
+
+def train_loop(
+    config: Any,
+    run: RunDir,
+    *,
+    family: Any,
+    curriculum: Any,
+    train_state: TrainState,
+    loop_key: jax.Array,
+    hooks: Hooks,
+    resume: bool = False,
+    init_dir: Path | None = None,
+    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train from ``train_state`` and ``loop_key`` up to ``config.updates`` PPO updates, writing ``run``.
+
+    Args:
+        config: the resolved run config (:class:`~pathcl.train.config.RunConfig`: ``updates``, ``log_interval``,
+            ``eval_interval``, ``checkpoint_interval``, ``ppo.num_workers``, ``ppo.rollout_len``, ``to_dict()``).
+        run: the opened run directory.
+        family: the level family (``stack``, ``complexity``); curriculum: built on it with ``batch_size`` B.
+        train_state, loop_key: a fresh run's; replaced by the checkpoint's when resuming or starting from one.
+        hooks: the environment's :class:`Hooks`.
+        resume: continue from the checkpoint in ``run`` (cutting off metrics lines and evaluations written after
+            it; the run continues its partial log interval).
+        init_dir: (a new run, not ``resume``) a checkpoint directory of another run to start from: its train
+            state, loop key, counters and rollout state, and its curriculum state where
+            :func:`adopt_curriculum` can (else the fresh curriculum).
+        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
+            updates (0 = never); results go to ``eval/update_<N>.json`` and TensorBoard.
+        progress: show progress (:class:`~pathcl.train.progress.Progress`).
+
+    Raises:
+        FileNotFoundError: no checkpoint to resume from. ValueError: a corrupt checkpoint; ``evaluate_fn``
+        returned no dict. KeyboardInterrupt: after Ctrl-C or SIGTERM, once a checkpoint of the last finished
+        batch is written.
+    """
+    counters, rollout_state, interval_state = Counters(), hooks.rollout_state, None
+    ckpt_dir = run.ckpt_dir if resume else init_dir
+    if ckpt_dir is not None:
+        ckpt = load_checkpoint(ckpt_dir, train_state_template=train_state)
+        train_state, loop_key = ckpt.train_state, ckpt.rng
+        try:
+            counters = Counters(**ckpt.meta["counters"])
+            cur_state = ckpt.meta["curriculum"] if resume else adopt_curriculum(ckpt.meta["curriculum"], curriculum)
+            if cur_state is not None:
+                curriculum.load_state_dict(cur_state)
+            if hooks.state_key is not None:
+                rollout_state = hooks.state_from_meta(rollout_state, ckpt.meta[hooks.state_key])
+            if resume:
+                metrics_size = int(ckpt.meta["metrics_size"])
+                interval_state = ckpt.meta["interval"]
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
+        if resume:
+            run.truncate_metrics(metrics_size)
+            run.remove_evals_after(counters.update)
+            run.mark_resumed(config.to_dict())
+
+    steps_per_batch = config.ppo.num_workers * config.ppo.rollout_len
+    complexity = ComplexityCache(family)
+
+    def checkpoint(where: Path | None = None) -> None:
+        meta: dict[str, Any] = {"counters": counters.as_dict(), "curriculum": curriculum.state_dict()}
+        if hooks.state_key is not None:
+            meta[hooks.state_key] = hooks.state_to_meta(rollout_state)
+        meta.update(metrics_size=run.metrics_size(), interval=interval.state(), config=config.to_dict())
+        save_checkpoint(run.ckpt_dir if where is None else where, train_state=train_state, rng=loop_key, meta=meta)
+
+    def log(interval: Interval) -> None:
+        row = log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start,
+                      extra=hooks.metrics(rollout_state))
+        run.append_metrics(row)
+        write_tb(writer, row)
+        bar.set_postfix(postfix(row), refresh=False)
+
+    from tensorboardX import SummaryWriter
+
+    raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
+    writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
+    bar = Progress(config.updates, counters.update, enabled=progress)
+    if progress and counters.update < config.updates:
+        bar.write(COMPILE_NOTICE)
+    interval = Interval.from_state(interval_state) if interval_state is not None else Interval()
+    run_start = time.perf_counter()
+    consistent = True
+    try:
+        with DeferredInterrupt() as interrupt:
+            while counters.update < config.updates:
+                # 1. the curriculum proposes B levels
+                consistent = False  # from here until curriculum.update the state is mid-batch
+                batch = curriculum.sample()
+                phase = curriculum.stats().get("phase") if hooks.keep_checkpoints else None
+                levels = family.stack(batch.levels)
+                loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
+
+                # 2. roll out B workers for T steps; the curriculum needs the per-slot numbers on the host
+                traj, stats, rollout_state = hooks.rollout(train_state.params, rollout_state, levels, rollout_key)
+                stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
+
+                # 3. one PPO update, only for training batches (JAX dispatches it asynchronously: the host
+                #    work below overlaps with it)
+                losses = None
+                if batch.train:
+                    train_state, losses = hooks.update(train_state, traj, update_key)
+                    counters.update += 1
+                else:
+                    counters.exploratory_batches += 1
+                counters.env_steps += steps_per_batch
+                del traj
+
+                # 4. feed the per-slot numbers (raw returns) back to the curriculum
+                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
+                consistent = True
+                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch,
+                             is_solved=hooks.is_solved)
+                if losses is not None:
+                    interval.losses.append(losses)
+
+                # 5. log / evaluate / checkpoint at PPO-update boundaries
+                if batch.train:
+                    bar.update(1)
+                    if _due(counters.update, config.log_interval):
+                        log(interval)
+                        interval = Interval()
+                    evaluated = evaluate_fn is not None and _due(counters.update, config.eval_interval)
+                    if evaluated:
+                        record_evaluation(evaluate_fn, train_state.params, counters.update, counters.env_steps,
+                                          run, writer)
+                    if hooks.keep_checkpoints and (evaluated or curriculum.stats().get("phase") != phase):
+                        checkpoint(run.ckpt_dir / f"update_{counters.update}")
+                    if _due(counters.update, config.checkpoint_interval):
+                        checkpoint()
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        # Between batches every counter, the keys and the curriculum are in step and can be saved. A second
+        # Ctrl-C (or one outside the main thread) can land mid-batch: then the last periodic checkpoint stays.
+        if consistent:
+            bar.write(f"interrupted at PPO update {counters.update}: writing a checkpoint to {run.ckpt_dir}")
+            checkpoint()
+        else:
+            bar.write(f"interrupted mid-batch: keeping the last checkpoint in {run.ckpt_dir}")
+        raise
+    finally:
+        bar.close()
+        writer.close()
+
+    # The final checkpoint comes before the line of a last, partial log interval: a run resumed from it
+    # cuts that line off (metrics size) and continues the interval (its saved state), exactly as if the
+    # run had never stopped.
+    checkpoint()
+    if interval.updates:
+        log(interval)
+    jax.block_until_ready(train_state)
+    return TrainResult(train_state, run.read_metrics(), run.path, counters.as_dict())
