@@ -1,10 +1,11 @@
-"""What the maze and walker run configurations share: validation, presets, resolution, (de)serialization.
+"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, presets,
+resolution, (de)serialization.
 
 :class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
 ``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
 ``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
-(``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"`` or
-``"bipedal"``) and its sub-configs (``SUB_CONFIGS``); its module defines ``PRESETS``, name -> config.
+(``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"``,
+``"bipedal"`` or ``"leaper"``) and its sub-configs (``SUB_CONFIGS``); its module defines ``PRESETS``, name -> config.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def check_fields(klass: type, values: dict[str, Any]) -> None:
 
 
 class RunConfig:
-    """Shared behaviour of ``pathcl.train.maze.TrainConfig`` and ``pathcl.train.bipedal.TrainConfig``."""
+    """Shared behaviour of ``pathcl.train.maze.TrainConfig``, ``pathcl.train.bipedal.TrainConfig`` and
+    ``pathcl.train.leaper.TrainConfig``."""
 
     ENV: ClassVar[str]
     CURRICULUM_PRESET: ClassVar[str]

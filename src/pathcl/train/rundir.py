@@ -1,4 +1,4 @@
-"""The run directory of one training run (DESIGN.md, "Run directory").
+"""The run directory of one training run (docs/design.md, "Run directory").
 
 ::
 
