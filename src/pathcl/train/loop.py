@@ -17,7 +17,8 @@ environment keeps between batches. The loop reads::
         env_steps += B * T
         curriculum.update(batch, returns=, scores=, episodes=)       # numpy arrays (B,), from stats
         after a PPO update: a metrics line every log_interval, an evaluation every eval_interval,
-            a checkpoint every checkpoint_interval
+            a checkpoint every checkpoint_interval (hooks.keep_checkpoints: also a kept copy in
+            ckpt/update_<N>/ at every evaluation and curriculum phase change)
     checkpoint, then the line of a last, partial log interval
 
 Contract. ``hooks.rollout(params, rollout_state, levels, key) -> (traj, stats, rollout_state)`` plays the B
@@ -25,7 +26,8 @@ levels for T steps (``config.ppo.num_workers`` x ``config.ppo.rollout_len``) and
 trains on, the per-slot :class:`~pathcl.agents.ppo.SlotStats` (device or host arrays; the loop fetches them)
 and the state it carries to the next batch (reward normalization statistics; ``None`` where there is none).
 ``hooks.update(train_state, traj, key) -> (train_state, losses)`` is one PPO update (``losses``: a dict of
-device scalars). Both must be functions of their arguments and of nothing the loop does not checkpoint:
+device scalars). Both must be functions of their arguments and of nothing the loop does not checkpoint (the
+walker resets its host environments with seeds from the key at every rollout):
 that is what makes a resumed run repeat the uninterrupted one bit for bit.
 
 Counting: ``update`` counts PPO updates (batches with ``batch.train``), the paper's x-axis;
@@ -149,6 +151,35 @@ def _due(update: int, every: int) -> bool:
     return bool(every) and update % every == 0
 
 
+def _restore(ckpt_dir: Path, *, own: bool, run: RunDir, config: Any, curriculum: Any, train_state: TrainState,
+             hooks: Hooks) -> tuple[TrainState, jax.Array, Counters, Any, dict[str, Any] | None]:
+    """``(train_state, loop_key, counters, rollout_state, interval_state)`` of the checkpoint in ``ckpt_dir``;
+    loads the curriculum state into ``curriculum``. ``own``: the run's own checkpoint (resume): the curriculum
+    state as saved, the partial log interval, and ``run`` cut back to the checkpoint (metrics lines and
+    evaluations written after it) and marked resumed. Otherwise another run's: :func:`adopt_curriculum`, no
+    interval (``None``), ``run`` untouched."""
+    ckpt = load_checkpoint(ckpt_dir, train_state_template=train_state)
+    interval_state = None
+    try:
+        counters = Counters(**ckpt.meta["counters"])
+        cur_state = ckpt.meta["curriculum"] if own else adopt_curriculum(ckpt.meta["curriculum"], curriculum)
+        if cur_state is not None:
+            curriculum.load_state_dict(cur_state)
+        rollout_state = hooks.rollout_state
+        if hooks.state_key is not None:
+            rollout_state = hooks.state_from_meta(rollout_state, ckpt.meta[hooks.state_key])
+        if own:
+            metrics_size = int(ckpt.meta["metrics_size"])
+            interval_state = ckpt.meta["interval"]
+    except (KeyError, TypeError) as err:
+        raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
+    if own:
+        run.truncate_metrics(metrics_size)
+        run.remove_evals_after(counters.update)
+        run.mark_resumed(config.to_dict())
+    return ckpt.train_state, ckpt.rng, counters, rollout_state, interval_state
+
+
 def train_loop(
     config: Any,
     run: RunDir,
@@ -187,26 +218,10 @@ def train_loop(
         batch is written.
     """
     counters, rollout_state, interval_state = Counters(), hooks.rollout_state, None
-    ckpt_dir = run.ckpt_dir if resume else init_dir
-    if ckpt_dir is not None:
-        ckpt = load_checkpoint(ckpt_dir, train_state_template=train_state)
-        train_state, loop_key = ckpt.train_state, ckpt.rng
-        try:
-            counters = Counters(**ckpt.meta["counters"])
-            cur_state = ckpt.meta["curriculum"] if resume else adopt_curriculum(ckpt.meta["curriculum"], curriculum)
-            if cur_state is not None:
-                curriculum.load_state_dict(cur_state)
-            if hooks.state_key is not None:
-                rollout_state = hooks.state_from_meta(rollout_state, ckpt.meta[hooks.state_key])
-            if resume:
-                metrics_size = int(ckpt.meta["metrics_size"])
-                interval_state = ckpt.meta["interval"]
-        except (KeyError, TypeError) as err:
-            raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
-        if resume:
-            run.truncate_metrics(metrics_size)
-            run.remove_evals_after(counters.update)
-            run.mark_resumed(config.to_dict())
+    if resume or init_dir is not None:
+        train_state, loop_key, counters, rollout_state, interval_state = _restore(
+            run.ckpt_dir if resume else init_dir, own=resume, run=run, config=config, curriculum=curriculum,
+            train_state=train_state, hooks=hooks)
 
     steps_per_batch = config.ppo.num_workers * config.ppo.rollout_len
     complexity = ComplexityCache(family)
