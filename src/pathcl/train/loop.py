@@ -35,9 +35,10 @@ Counting: ``update`` counts PPO updates (batches with ``batch.train``), the pape
 is the only JAX randomness after initialization, split once per batch. The checkpoint holds the train state,
 the loop key and, in its meta, the counters, ``curriculum.state_dict()``, the rollout state (under
 ``hooks.state_key``), the ``metrics.jsonl`` size and the partial log interval, so a resumed run writes the
-same lines, evaluations and checkpoints as an uninterrupted one (the wall-clock :data:`TIMING_KEYS` aside).
-Ctrl-C or SIGTERM (:class:`~pathcl.train.interrupts.DeferredInterrupt`) ends the run between two batches with
-a checkpoint; a second one that lands mid-batch keeps the last periodic checkpoint.
+same lines, evaluations and checkpoints as an uninterrupted one (but for the wall-clock
+:data:`pathcl.train.metrics.TIMING_KEYS`). Ctrl-C or SIGTERM (:class:`~pathcl.train.interrupts.DeferredInterrupt`)
+ends the run between two batches with a checkpoint; a second one that lands mid-batch keeps the last periodic
+checkpoint.
 """
 
 from __future__ import annotations
@@ -56,7 +57,6 @@ from pathcl.agents.ppo import SlotStats, TrainState
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.metrics import (
-    TIMING_KEYS,
     ComplexityCache,
     Interval,
     log_row,
@@ -67,7 +67,7 @@ from pathcl.train.metrics import (
 from pathcl.train.progress import COMPILE_NOTICE, Progress, postfix
 from pathcl.train.rundir import RunDir
 
-__all__ = ["TIMING_KEYS", "Counters", "TrainResult", "Hooks", "adopt_curriculum", "train_loop"]
+__all__ = ["Counters", "TrainResult", "Hooks", "adopt_curriculum", "train_loop"]
 
 
 @dataclass
