@@ -12,7 +12,7 @@ Leaper's rollout and PPO update, one trip per batch::
 
 Student and PPO: :class:`~pathcl.agents.impala.ImpalaActorCritic` (IMPALA CNN 16-32-32, 256 hidden units) trained
 by :func:`pathcl.agents.impala.update_impala` with the PLR paper's Procgen settings
-(:class:`~pathcl.agents.impala.ImpalaPPOConfig`, spec ``leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
+(:class:`~pathcl.agents.impala.ImpalaPPOConfig`, spec ``docs/leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
 32 workers x 256 steps, 3 epochs x 8 minibatches over the flattened samples, clip 0.2 for the policy and the
 value, Adam 5e-4 (eps 1e-5), gradient norm 0.5, entropy 0.01, batch advantage standardization, reward scaling.
 
@@ -129,7 +129,7 @@ class LeaperNetworkConfig:
 
 @dataclass(frozen=True)
 class LeaperEnvConfig:
-    """Environment and level family (spec ``leaper.md`` sections 2 and 6; paper Appendix "Leaper").
+    """Environment and level family (spec ``docs/leaper.md`` sections 2 and 6; paper Appendix "Leaper").
 
     Attributes:
         max_episode_steps: the episode time limit, 1000 (C-Procgen ``max_episode_steps``, CL:131).
