@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from pathcl.envs.registry import get_env
 from pathcl.experiments import presets, report, reproduce, sweep
+from pathcl.registry import get_env
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUTS = ("NineRooms", "Maze", "Labyrinth")

@@ -1,4 +1,4 @@
-"""The environment registry (pathcl.envs.registry): every entry is complete, unknown names are one clear error, a new
+"""The environment registry (pathcl.registry): every entry is complete, unknown names are one clear error, a new
 entry reaches the commands without touching them, and nothing above the registry names an environment."""
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from pathcl import registry
 from pathcl.cli import main
-from pathcl.envs import registry
-from pathcl.envs.registry import BenchSpec, EnvSpec, ReportSpec, SweepKnobs, env_names, get_env
+from pathcl.registry import BenchSpec, EnvSpec, ReportSpec, SweepKnobs, env_names, get_env
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "pathcl"
 
@@ -257,7 +257,7 @@ def test_fake_env_bench_and_eval(toy, capsys):
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------
 def _above_registry() -> list[Path]:
-    return [SRC / "commands.py", SRC / "cli.py", *sorted((SRC / "experiments").glob("*.py"))]
+    return [SRC / "commands.py", SRC / "cli.py", *sorted((SRC / "experiments").rglob("*.py"))]
 
 
 def _docstrings(tree: ast.AST) -> set[int]:
@@ -343,4 +343,11 @@ def test_imports_point_one_way():
             assert not any(d.startswith("pathcl.experiments") for d in deps), (m, deps)
         if m.startswith(("pathcl.envs", "pathcl.curricula", "pathcl.dag")):
             assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
-    assert graph["pathcl.envs.registry"] == set()  # only dotted paths, imported when used
+    assert graph["pathcl.registry"] == {"pathcl.entrypoints"}  # only dotted paths, imported when used
+    assert graph["pathcl.entrypoints"] == set()
+    # the registry is the composition root: only the commands above it look environments up
+    below = ("pathcl.train", "pathcl.evaluate", "pathcl.agents", "pathcl.envs", "pathcl.curricula", "pathcl.dag",
+             "pathcl.scores", "pathcl.sim", "pathcl.integrations", "pathcl.entrypoints")
+    for m, deps in graph.items():
+        if m.startswith(below):
+            assert "pathcl.registry" not in deps, f"{m} imports the registry, which sits above it"

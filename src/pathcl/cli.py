@@ -63,7 +63,7 @@ def _one_of(names: Sequence[str]) -> str:
 
 
 def _add_bench(sub) -> None:
-    from pathcl.envs.registry import env_names, get_env
+    from pathcl.registry import env_names, get_env
 
     bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, "
                                          f"{', '.join(env_names())} throughput")
@@ -87,13 +87,13 @@ def _add_bench(sub) -> None:
 
 def _sizes_help(index: int) -> str:
     """``--episodes`` / ``--layouts`` help: what the number counts in each environment, and its default."""
-    from pathcl.envs.registry import env_names, get_env
+    from pathcl.registry import env_names, get_env
 
     return "; ".join(f"{n} {get_env(n).eval_size_names[index]} ({get_env(n).eval_sizes[index]})" for n in env_names())
 
 
 def _add_train(sub) -> None:
-    from pathcl.envs.registry import env_names, get_env
+    from pathcl.registry import env_names, get_env
 
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
     train.add_argument("env", help=f"environment: {_one_of(env_names())}")
@@ -119,7 +119,7 @@ def _add_train(sub) -> None:
 
 
 def _add_eval(sub) -> None:
-    from pathcl.envs.registry import env_names, get_env
+    from pathcl.registry import env_names, get_env
 
     policies = ["trained"] + list(dict.fromkeys(p for n in env_names() for p in get_env(n).policies))
     ev = sub.add_parser("eval", help="evaluate a run (or a reference policy) on the test suites; each result is kept "
@@ -141,7 +141,7 @@ def _add_eval(sub) -> None:
 
 
 def _add_demo(sub) -> None:
-    from pathcl.envs.registry import DEFAULT_ENV, get_env
+    from pathcl.registry import DEFAULT_ENV, get_env
 
     demo = sub.add_parser("demo", help=f"train PATH on {get_env(DEFAULT_ENV).title} (cpu preset), evaluate, "
                                        "write a report")
@@ -220,7 +220,7 @@ def missing_extra(err: ImportError) -> tuple[str, str] | None:
 def _command_env(args: argparse.Namespace) -> str | None:
     """The environment as the user named it on the command line (``pathcl train maze``), if the command has one."""
     if args.command == "demo":
-        from pathcl.envs.registry import DEFAULT_ENV
+        from pathcl.registry import DEFAULT_ENV
 
         return DEFAULT_ENV
     name = getattr(args, "env", None) or (getattr(args, "bench", None) if args.command == "bench" else None)
@@ -238,7 +238,7 @@ def one_line_warnings(env: str | None = None) -> Iterator[None]:
     column = None
     if env is not None:
         try:
-            from pathcl.envs.registry import get_env
+            from pathcl.registry import get_env
 
             column = get_env(env).curriculum_column
         except ValueError:

@@ -1,5 +1,5 @@
 """What the ``train``, ``eval`` and ``bench <env>`` commands do, as library functions, for every environment of
-:mod:`pathcl.envs.registry`.
+:mod:`pathcl.registry`.
 
 ``train_run`` is the one run function used by the CLI, the demo and the sweeps (local processes or Ray
 tasks): it builds the configuration (the environment's trainer module, ``EnvSpec.trainer``), trains with
@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pathcl.envs.registry import DEFAULT_ENV, get_env, resolve
+from pathcl.registry import DEFAULT_ENV, get_env, resolve
 
 DONE_FILE = "done.json"
 
@@ -301,7 +301,7 @@ def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suit
 
 
 def run_env(run_dir: str | Path) -> str:
-    """The ``env`` of a run directory's config (:data:`pathcl.envs.registry.DEFAULT_ENV` when unreadable: that
+    """The ``env`` of a run directory's config (:data:`pathcl.registry.DEFAULT_ENV` when unreadable: that
     env's loader then reports why)."""
     try:
         return str(json.loads((Path(run_dir) / "config.json").read_text())["config"].get("env", DEFAULT_ENV))

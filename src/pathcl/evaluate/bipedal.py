@@ -144,7 +144,7 @@ def policy_from_spec(spec: PolicySpec) -> WalkerPolicy:
     """``factory(params)`` of a ``(factory, params)`` spec; the factory may be a ``"module:attribute"`` path."""
     factory, params = spec
     if isinstance(factory, str):
-        from pathcl.envs.registry import resolve
+        from pathcl.entrypoints import resolve
 
         factory = resolve(factory, attribute=True)
     return as_policy(factory(params))
@@ -617,7 +617,7 @@ def markdown_table(results: Mapping[str, Mapping[str, Any]] | Iterable[Mapping[s
     return "\n".join(lines)
 
 
-# --- what the commands call (pathcl.envs.registry: this module is the walker's ``suites``) ------------------
+# --- what the commands call (pathcl.registry: this module is the walker's ``suites``) ------------------
 def policy_of_run(config: Any, network: Any, params: Any) -> WalkerPolicy:
     """The trained policy of a run: the MLP's deterministic mean action (:func:`mlp_mean_policy`) with the hidden
     sizes of ``config.network.hidden``; ``network`` is unused (the policy rebuilds it in each worker)."""

@@ -13,7 +13,7 @@ Success = the episode ends at the finish line (return 10). On a set of levels th
 - ``mean_return``, ``mean_length`` (sampled episodes), and per level its bucket, sampled solved fraction and
   argmax success.
 
-The two parts of the registry protocol (:mod:`pathcl.envs.registry`): ``"generalization"`` is the 100 test levels
+The two parts of the registry protocol (:mod:`pathcl.registry`): ``"generalization"`` is the 100 test levels
 (``layouts`` of them, in shipped order: the paper's headline), ``"robustness"`` the 300 training levels (``3 x
 layouts`` of them, at most 300: how well the student plays the levels its curriculum drew from). Leaper has no
 hand-made robustness suite; the name only says which part of the protocol the training levels fill.
@@ -228,7 +228,7 @@ def _draw_starts(levels: Any, size: int) -> jax.Array:
     return jax.vmap(lambda s: draw_world(s.level, s.traffic, s.x, s.y, size))(states)
 
 
-# --- what the commands call (pathcl.envs.registry: this module is Leaper's ``suites``) -----------------------
+# --- what the commands call (pathcl.registry: this module is Leaper's ``suites``) -----------------------
 def policy_of_run(config: Any, network: Any, params: Any) -> LeaperPolicy:
     """The trained policy of a run (``pathcl.train.leaper`` config, network and parameters): observations of
     the run's size, the run's time limit."""

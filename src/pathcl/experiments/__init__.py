@@ -5,7 +5,7 @@
 - :mod:`pathcl.experiments.tasks`: the per-task numbers of one evaluation record (tables and figures read them).
 - :mod:`pathcl.experiments.plots`: the report's figures.
 - :mod:`pathcl.experiments.presets`: ``main``, ``components``, ``early-stop``, ``perturbation``,
-  ``short-horizon`` at ``paper`` or ``cpu`` scale, for any registered environment (:mod:`pathcl.envs.registry`).
+  ``short-horizon`` at ``paper`` or ``cpu`` scale, for any registered environment (:mod:`pathcl.registry`).
 - :mod:`pathcl.experiments.reproduce`: ``pathcl reproduce``, a preset's sweep and its report beside the paper's.
 - :mod:`pathcl.experiments.demo`: ``pathcl demo``.
 - :mod:`pathcl.experiments.paper_numbers`: the paper's published numbers, as labelled reference values.

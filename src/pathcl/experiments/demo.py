@@ -1,4 +1,4 @@
-"""``pathcl demo``: PATH on the maze (:data:`pathcl.envs.registry.DEFAULT_ENV`) with the cpu preset, both test
+"""``pathcl demo``: PATH on the maze (:data:`pathcl.registry.DEFAULT_ENV`) with the cpu preset, both test
 suites, and a short report.
 
 Re-running the demo continues the run already in ``--out`` (nothing is overwritten); on a finished demo it says
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from pathcl.envs.registry import DEFAULT_ENV, get_env
+from pathcl.registry import DEFAULT_ENV, get_env
 
 #: PPO updates of the demo: the cpu preset's budget; 5.1 min of training + ~15 s of evaluation on a 2-core CPU
 DEMO_UPDATES = 2000

@@ -2,7 +2,7 @@
 
 Each entry is keyed by the LaTeX label of the table it is copied from in
 ``PATH-active-curriculum-refinement.tex`` (an environment's registry entry lists its tables,
-:attr:`pathcl.envs.registry.ReportSpec.paper_tables`); values are ``(mean, standard error)`` pairs exactly as printed
+:attr:`pathcl.registry.ReportSpec.paper_tables`); values are ``(mean, standard error)`` pairs exactly as printed
 (5 seeds, 20k PPO updates unless the table says otherwise; Leaper: 1000). Reports show them in a column or section
 marked "paper (reference)", next to -- never instead of -- what the run directories hold.
 
@@ -107,7 +107,7 @@ MAZE_LAYOUTS = _MG_LAYOUTS
 
 def reference(label: str) -> dict:
     """The paper's table ``label`` (e.g. ``"tab:mg_envwise_solved"``): suite, metric, updates, values
-    (which environment's table it is: :attr:`pathcl.envs.registry.ReportSpec.paper_tables`).
+    (which environment's table it is: :attr:`pathcl.registry.ReportSpec.paper_tables`).
 
     ``values`` maps a group key (``curriculum`` or ``curriculum[label]``) to ``{task: (mean, se)}``.
     """

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from pathcl.envs.registry import report_spec
 from pathcl.experiments.tasks import task_values
+from pathcl.registry import report_spec
 
 __all__ = ["robustness_curves", "training_curves", "radar", "aggregate_intervals", "all_plots"]
 

@@ -59,7 +59,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-from pathcl.envs.registry import DEFAULT_ENV, get_env
+from pathcl.registry import DEFAULT_ENV, get_env
 
 __all__ = ["SWEEP_PRESETS", "SCALES", "NOTES", "sweep_preset"]
 
@@ -70,7 +70,7 @@ PAPER_EVAL_INTERVAL = 1_000  # Figure fig:bw_robust_train_curve: "evaluated ever
 
 CPU_SEEDS = 5
 # the cpu scale's budget, evaluation points and suite sizes per environment: EnvSpec.sweep
-# (pathcl.envs.registry.SweepKnobs); the early-stop variants too
+# (pathcl.registry.SweepKnobs); the early-stop variants too
 
 NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
 
@@ -80,7 +80,7 @@ def _switch(at: int) -> dict[str, Any]:
 
 
 def _run_fn_supports_init_from(run_fn: str) -> bool:
-    from pathcl.envs.registry import resolve
+    from pathcl.entrypoints import resolve
 
     try:
         fn = resolve(run_fn, attribute=True)
@@ -104,7 +104,7 @@ def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -
 def sweep_preset(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
                  run_fn: str = "pathcl.commands:train_run") -> dict[str, Any]:
     """The sweep config (TOML schema, as a dict) of preset ``name`` at ``scale`` for ``env`` (a registered
-    environment, :mod:`pathcl.envs.registry`; its ``EnvSpec.sweep`` gives the cpu-scale budget)."""
+    environment, :mod:`pathcl.registry`; its ``EnvSpec.sweep`` gives the cpu-scale budget)."""
     if name not in SWEEP_PRESETS:
         raise ValueError(f"unknown sweep preset {name!r}; allowed: {', '.join(SWEEP_PRESETS)}")
     if scale not in SCALES:
@@ -178,7 +178,7 @@ SHORT_HORIZON_5K = PAPER_UPDATES // 4  # the paper's shortened-horizon table: th
 
 
 def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
-    from pathcl.envs.registry import env_names
+    from pathcl.registry import env_names
 
     table = "tab:mg_shortened"  # the paper's shortened-horizon table: the environments whose reports carry it
     having = [n for n in env_names() if table in get_env(n).report.paper_tables]

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from pathcl import __version__
-from pathcl.envs.registry import report_spec
 from pathcl.experiments.tasks import score_values, task_values
+from pathcl.registry import report_spec
 
 __all__ = ["RunData", "Group", "Table", "load_runs", "group_runs", "robustness_table", "generalization_table",
            "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",

@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pathcl.envs.registry import DEFAULT_ENV, env_names
 from pathcl.experiments import report, sweep
 from pathcl.experiments.presets import SCALES, sweep_preset
 from pathcl.experiments.sweep import add_backend_arguments
+from pathcl.registry import DEFAULT_ENV, env_names
 
 __all__ = ["REPRODUCE_PRESETS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
 

@@ -1,13 +1,13 @@
 """Per-task numbers of one evaluation record (``eval/update_<N>.json``), as the report's tables and figures read them.
 
 A record holds a dict of per-task numbers under ``robustness`` (which key: the environment's
-:attr:`pathcl.envs.registry.ReportSpec.task_key`, e.g. a solved rate per layout or a mean return per class);
+:attr:`pathcl.registry.ReportSpec.task_key`, e.g. a solved rate per layout or a mean return per class);
 aggregate statistics use scores in [0, 1] (:func:`score_values`).
 """
 
 from __future__ import annotations
 
-from pathcl.envs.registry import report_spec
+from pathcl.registry import report_spec
 
 __all__ = ["task_values", "score_values"]
 

@@ -203,7 +203,7 @@ class TrainConfig(RunConfig):
 #:
 #: The budget rule (:mod:`pathcl.curricula.budget`) scales the walker's buffer of 1000 to 1000 x (8 x 2000) /
 #: (16 x 20k) = 50 for this preset's 2000 updates (draws per slot: the paper's 320). The cpu *sweeps* run 200
-#: updates (the walker's ``SweepKnobs.cpu_updates`` in ``pathcl.envs.registry``): there the scaled buffer (5) is
+#: updates (the walker's ``SweepKnobs.cpu_updates`` in ``pathcl.registry``): there the scaled buffer (5) is
 #: below the floor of 4 batches (32), so it is clamped, a ``BudgetWarning`` says so, each slot is drawn 50 times
 #: instead of 320, and those sweeps are a *smoke test* of the walker pipeline, not a reproduction.
 PRESETS: dict[str, TrainConfig] = {

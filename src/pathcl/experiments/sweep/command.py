@@ -6,10 +6,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pathcl.envs.registry import DEFAULT_ENV, env_names
 from pathcl.experiments.sweep.config import SweepConfig, load_config, parse_config
 from pathcl.experiments.sweep.driver import run_sweep
 from pathcl.experiments.sweep.live import summarize
+from pathcl.registry import DEFAULT_ENV, env_names
 
 
 # --- command line (wired into pathcl.cli by the lead) -------------------------------------------------------

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pathcl import __version__
-from pathcl.envs.registry import env_names
+from pathcl.registry import env_names
 
 DEFAULT_RUN_FN = "pathcl.commands:train_run"
 TRAINER_PRESETS = ("paper", "cpu")
@@ -287,7 +287,7 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
 
 def resolve_run_fn(path: str) -> Callable[..., Any]:
     """The run function ``"module:function"``; ValueError saying why it cannot be had."""
-    from pathcl.envs.registry import resolve
+    from pathcl.entrypoints import resolve
 
     try:
         return resolve(path, attribute=True)
@@ -324,7 +324,7 @@ def _validator(run_fn: str) -> Callable[[RunSpec], Any]:
     ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``
     (:func:`pathcl.commands.validate_run` builds the run's resolved configuration); a module without one
     is not checked."""
-    from pathcl.envs.registry import resolve
+    from pathcl.entrypoints import resolve
 
     fn = getattr(resolve(run_fn.partition(":")[0]), "validate_run", None)
     if fn is None:

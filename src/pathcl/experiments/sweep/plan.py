@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from pathcl.envs.registry import get_env
 from pathcl.experiments.report import CONFIG, last_update, read_config, read_json
 from pathcl.experiments.sweep.config import RunSpec, SweepConfig, expand
 from pathcl.experiments.sweep.locks import DONE, REQUEST, has_checkpoint
+from pathcl.registry import get_env
 
 
 # --- state of each run directory --------------------------------------------------------------------------

@@ -44,28 +44,13 @@ sets in the generalization table (``ReportSpec.generalization_sets``); the maze 
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
+from pathcl.entrypoints import resolve
+
 __all__ = ["EnvSpec", "BenchSpec", "BenchOption", "SweepKnobs", "ReportSpec", "register", "unregister",
            "get_env", "env_names", "report_spec", "resolve", "DEFAULT_ENV"]
-
-
-def resolve(path: str, *, attribute: bool = False) -> Any:
-    """``"package.module"`` -> the module; ``"package.module:attr"`` -> the attribute (imported now).
-
-    The one reader of pathcl's dotted entry points (the registry's fields, sweep run functions, policy factories).
-    ``attribute=True``: the path must name an attribute (ValueError otherwise). Import failures propagate as
-    ``ImportError`` (``ModuleNotFoundError`` names the missing package) and a missing attribute as
-    ``AttributeError``: callers add their own context."""
-    if not isinstance(path, str) or not path.partition(":")[0]:
-        raise ValueError(f'an entry point is "package.module" or "package.module:attribute", got {path!r}')
-    module, _, attr = path.partition(":")
-    if attribute and not attr:
-        raise ValueError(f'expected "package.module:attribute", got {path!r}')
-    mod = importlib.import_module(module)
-    return getattr(mod, attr) if attr else mod
 
 
 @dataclass(frozen=True)
