@@ -76,6 +76,8 @@ __all__ = [
     "episode_returns",
     "aggregate_per_slot",
     "slot_scores",
+    "masked_slot_scores",
+    "episode_segments",
     "PositiveValueLoss",
     "MaxMC",
     "AGGREGATES",
@@ -98,6 +100,15 @@ class SlotScores(NamedTuple):
     mean_return: np.ndarray
     episodes: np.ndarray
     max_return: np.ndarray
+
+    @property
+    def returns(self) -> np.ndarray:
+        """``mean_return`` under the name ``curriculum.update`` takes it (``returns=``)."""
+        return self.mean_return
+
+    def update_kwargs(self) -> dict[str, np.ndarray]:
+        """``{"returns", "scores", "episodes"}``: ``curriculum.update(batch, **slot_scores.update_kwargs())``."""
+        return {"returns": self.mean_return, "scores": self.scores, "episodes": self.episodes}
 
 
 def _as_2d(rewards, values, dones, last_value):
@@ -290,3 +301,96 @@ class MaxMC:
             rewards, values, dones, last_value, gamma=1.0, gae_lambda=1.0, score="maxmc",
             aggregate=self.aggregate, max_return=max_return,
         )
+
+
+def episode_segments(x, dones) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-episode sums of ``x`` along time, without a Python loop (cumulative sums over ``(T, B)``).
+
+    Args:
+        x: ``(T, B)`` per-step numbers (e.g. rewards, with skipped steps already zeroed).
+        dones: ``(T, B)`` bool, the step ended an episode.
+
+    Returns:
+        ``(at_done, first, tail)``: ``at_done[t, b]`` is the sum of ``x[:, b]`` over the episode that ends at
+        step ``t`` (from the step after the previous done, or from step 0) and 0 where ``dones[t, b]`` is False;
+        ``first[t, b]`` marks each column's first done (the episode that began before the rollout, if any);
+        ``tail[b]`` is the sum after the column's last done (the whole column where it has none).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    d = np.asarray(dones, dtype=bool)
+    num_t, num_b = x.shape
+    c = np.cumsum(x, axis=0)
+    t_idx = np.arange(num_t)[:, None]
+    last_done = np.maximum.accumulate(np.where(d, t_idx, -1), axis=0)  # latest done at or before t
+    prev = np.empty_like(last_done)
+    prev[0] = -1
+    prev[1:] = last_done[:-1]  # latest done strictly before t
+    base = np.where(prev >= 0, np.take_along_axis(c, np.maximum(prev, 0), axis=0), 0.0)
+    at_done = np.where(d, c - base, 0.0)
+    first = d & (prev < 0)
+    end = last_done[-1]
+    tail = c[-1] - np.where(end >= 0, c[np.maximum(end, 0), np.arange(num_b)], 0.0)
+    return at_done, first, tail
+
+
+def masked_slot_scores(
+    rewards,
+    values,
+    dones,
+    last_value,
+    *,
+    gamma: float,
+    gae_lambda: float,
+    score: str = "pvl",
+    aggregate: str = "steps",
+    max_return=None,
+    skip=None,
+) -> SlotScores:
+    """:func:`slot_scores` of every worker's trajectory with its ``skip`` steps removed, vectorised over ``(T, B)``.
+
+    Equal to calling :func:`slot_scores` once per worker ``b`` on ``rewards[~skip[:, b], b]`` (and the same rows
+    of ``values`` and ``dones``), which is what it is tested against. A skipped step is Gymnasium's ``NEXT_STEP``
+    reset step: it follows a done, so neither the TD error nor the GAE recursion of any kept step reaches it
+    (the done before it cuts both) and dropping it is a mask on the per-step score; a skip not right after a done
+    would be a trajectory with a hole, which this function does not check. ``skip=None``: :func:`slot_scores`.
+
+    Cost: one backward pass over T of ``(B,)`` vectors (GAE), the rest cumulative sums; the per-worker loop of
+    calling :func:`slot_scores` ``B`` times costs ``B`` such passes plus ``B`` times the per-call overhead.
+    """
+    if aggregate not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+    r, v, d, last, squeeze = _as_2d(rewards, values, dones, last_value)
+    if squeeze:
+        raise ValueError("masked_slot_scores takes (T, B) arrays; use slot_scores for one trajectory")
+    keep = np.ones(r.shape, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
+    if keep.shape != r.shape:
+        raise ValueError(f"skip must have shape {r.shape}, got {keep.shape}")
+    k = keep.astype(np.float64)
+    ret_at, _, _ = episode_segments(r * k, d)
+    count = d.sum(axis=0).astype(np.int64)
+    mean_return = ret_at.sum(axis=0) / np.maximum(count, 1)
+    best = np.where(d, ret_at, -np.inf).max(axis=0)
+    if score == "pvl":
+        if last is None:
+            raise ValueError('last_value is required for score="pvl"')
+        per_step = positive_value_loss(r, v, d, last, gamma, gae_lambda)
+    elif score == "maxmc":
+        r_max = best
+        if max_return is not None:
+            prior = np.asarray(max_return, dtype=np.float64).reshape(-1)
+            if prior.shape != best.shape:
+                raise ValueError(f"max_return must have shape {best.shape}, got {np.shape(max_return)}")
+            r_max = np.fmax(best, np.where(np.isnan(prior), -np.inf, prior))
+        per_step = np.where(np.isfinite(r_max), r_max, 0.0)[None, :] - v
+    else:
+        raise ValueError(f"score must be 'pvl' or 'maxmc', got {score!r}")
+    per_step = per_step * k
+    over_steps = per_step.sum(axis=0) / np.maximum(k.sum(axis=0), 1.0)
+    if aggregate == "steps":
+        scores = over_steps
+    else:
+        sum_at, _, _ = episode_segments(per_step, d)
+        len_at, _, _ = episode_segments(k, d)
+        per_episode = np.where(d, sum_at / np.maximum(len_at, 1.0), 0.0).sum(axis=0)
+        scores = np.where(count > 0, per_episode / np.maximum(count, 1), over_steps)
+    return SlotScores(scores, mean_return, count, best)
