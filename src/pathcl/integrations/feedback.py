@@ -139,6 +139,7 @@ class RolloutFeedback:
         self._skips: list[np.ndarray] = []
         self._truncs: list[np.ndarray] = []
         self._uses_values: bool | None = None
+        self._keep_batch = False  # discard(): the next begin() re-uses the (still pending) batch
         b = self.num_envs
         # switch="episode": the episode in flight on each sub-env (raw return, score sum, kept steps) ...
         self._c_ret, self._c_q, self._c_len = np.zeros(b), np.zeros(b), np.zeros(b)
@@ -190,8 +191,9 @@ class RolloutFeedback:
             raise RuntimeError("begin() called during a rollout; call finish() first (the curriculum needs the "
                                "feedback of every batch it samples)")
         if self.switch == "rollout" or self._batch is None or self.reset_required:
-            if self._batch is None or self.switch == "rollout":
+            if self._batch is None or (self.switch == "rollout" and not self._keep_batch):
                 self._batch = self.curriculum.sample()
+            self._keep_batch = False
             self.reset_required = True
             self._c_ret[:], self._c_q[:], self._c_len[:] = 0.0, 0.0, 0.0
             self._c_credit[:] = True
@@ -200,6 +202,16 @@ class RolloutFeedback:
         self._active = True
         self._rewards, self._dones, self._skips, self._truncs = [], [], [], []
         return self._batch
+
+    def discard(self) -> None:
+        """Drop the rollout under way without scoring it (e.g. the trainer stopped mid-rollout, or reset the
+        sub-envs itself); the episodes in flight are dropped and the next :meth:`begin` requires a reset.
+        With ``switch="rollout"`` its batch is still pending in the curriculum, so the next :meth:`begin`
+        re-uses it; with ``switch="episode"`` the pending batch keeps the episodes its slots have completed."""
+        self._active = False
+        self._rewards, self._dones, self._skips, self._truncs = [], [], [], []
+        self.reset_required = True
+        self._keep_batch = True
 
     def record(self, rewards: Any, dones: Any, skip: Any = None, truncated: Any = None) -> None:
         """Record one vector step.

@@ -1,32 +1,63 @@
 """A Stable-Baselines3 callback that runs a pathcl curriculum in an on-policy algorithm (PPO, A2C).
 
-Install the extra: ``pip install "pathcl[sb3]"``. Then::
+Install the extra: ``pip install "pathcl[sb3]"``. Then (``tests/test_integrations_sb3.py`` runs this very code
+with a small level env and family)::
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from pathcl.curricula import make_curriculum, preset
     from pathcl.integrations import StickyLevel
     from pathcl.integrations.sb3 import CurriculumCallback
 
-    vec_env = make_vec_env(lambda: StickyLevel(MyLevelEnv()), n_envs=8)    # or the walker, sticky by itself
-    curriculum = make_curriculum("path", family, batch_size=8, seed=0, **preset("minigrid", "path"))
-    PPO("MlpPolicy", vec_env).learn(100_000, callback=CurriculumCallback(curriculum))
+    n_envs, n_steps = 8, 128
+    updates = total_timesteps // (n_envs * n_steps)                        # PPO updates of the run
+    vec_env = make_vec_env(lambda: StickyLevel(MyLevelEnv()), n_envs=n_envs)  # or the walker, sticky by itself
+    hparams = preset("minigrid", "path", batch_size=n_envs, updates=updates)  # the paper's, scaled to this budget
+    curriculum = make_curriculum("path", family, batch_size=n_envs, seed=0, **hparams)
+    callback = CurriculumCallback(curriculum)                                 # switch="episode": see below
+    PPO("MlpPolicy", vec_env, n_steps=n_steps).learn(total_timesteps, callback=callback)
+
+``preset("minigrid", "path")`` without ``batch_size`` / ``updates`` is the paper's budget (32 workers x 20k
+updates: a 4000-level buffer); below it, pass the run's budget so the buffer and the switch scale with it.
 
 At each rollout start the callback takes ``curriculum.sample()``, gives sub-env ``b`` the level ``batch.levels[b]``
 through SB3's per-env reset options (``VecEnv.set_options``; the sub-envs keep it across SB3's autoresets, see
-:mod:`pathcl.integrations.levels`), resets the vector env and hands the new observations to the algorithm. Each
-step it records the rewards, dones and the critic's values that SB3 computed; at rollout end it calls
-``curriculum.update`` with per-slot mean returns, episode counts and the positive value loss (or MaxMC) of those
-values, with the algorithm's own ``gamma`` and ``gae_lambda`` (:class:`~pathcl.integrations.RolloutFeedback`).
-Under ``VecNormalize`` the returns are the original rewards' and the score uses the normalized ones the critic
-learns.
+:mod:`pathcl.integrations.levels`: the callback checks at start that they have a ``level`` and after every rollout
+that it is still the one given), resets the vector env and hands the new observations to the algorithm. Each
+step it records the raw rewards and dones; at rollout end it calls ``curriculum.update`` with per-slot mean
+returns, episode counts and the positive value loss (or MaxMC) of the rollout buffer's values and rewards, with
+the algorithm's own ``gamma`` and ``gae_lambda`` (:class:`~pathcl.integrations.RolloutFeedback`). The buffer's
+rewards carry SB3's time-limit bootstrap (``gamma * V(terminal_observation)`` on truncated steps), so a
+truncation is scored as SB3 trains on it. Under ``VecNormalize`` the returns are the original rewards' and the
+score uses the normalized ones the critic learns.
+
+``switch="episode"`` (per-episode levels, for episodes longer than ``n_steps``: BipedalWalker, MiniGrid
+DoorKey-8x8's 640-step limit against ``n_steps=128``): no reset between rollouts; a sub-env takes its slot's
+next level when its episode ends (``set_wrapper_attr("level", ...)``), and the curriculum is updated at the first
+rollout end at which every slot has completed an episode (rule and scoring of episodes that span rollouts:
+:mod:`pathcl.integrations.feedback`). Each ``learn()`` call starts with a reset onto the pending batch.
 
 Exploratory batches (``batch.train`` False: Robust PLR's new levels, ACCEL's edits) are scored but not trained on:
 the callback skips the algorithm's next ``train()`` call (SB3 has no hook for it, so it shadows ``model.train``
 for the duration of ``learn``). Their steps still count towards ``total_timesteps``.
+
+Logged to SB3's logger after every curriculum update: ``curriculum/phase`` (0 random phase, 1 active phase:
+PATH's switch, PLR's first replay), ``curriculum/mean_return`` (episode-weighted over the batch's completed
+episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``, ``curriculum/dropped_episodes``;
+``verbose=1`` adds every numeric entry of ``curriculum.stats()``.
+
+Checkpoints: ``CurriculumCallback(..., save_freq=F, save_path=DIR, name_prefix=P)`` writes
+``DIR/P_curriculum_<num_timesteps>_steps.json`` at the calls where SB3's ``CheckpointCallback`` with the same
+three arguments writes ``DIR/P_<num_timesteps>_steps.zip``; each file holds the state as of the last rollout end
+before it (SB3 starts a new rollout after ``PPO.load``). Resume: ``PPO.load(zip, env)`` and
+``CurriculumCallback(curriculum, ...).load(json)`` before ``learn(..., reset_num_timesteps=False)``; the next
+batches are the ones the saved run would have sampled. ``callback.save(path)`` writes the current state.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -37,11 +68,15 @@ try:
 except ImportError as err:  # pragma: no cover - the test skips without SB3
     raise ImportError('pathcl.integrations.sb3 needs Stable-Baselines3: pip install "pathcl[sb3]"') from err
 
-from pathcl.curricula.base import Curriculum
+from pathcl.curricula.base import Curriculum, check_number
 from pathcl.integrations.feedback import RolloutFeedback
-from pathcl.integrations.levels import LEVEL_ATTR
+from pathcl.integrations.levels import LEVEL_ATTR, check_level_attribute
+from pathcl.integrations.vector import same_level
 
-__all__ = ["CurriculumCallback"]
+__all__ = ["CurriculumCallback", "PHASES"]
+
+#: ``curriculum/phase`` in SB3's logger: the number of each phase name of ``curriculum.stats()["phase"]``.
+PHASES = {"random": 0, "active": 1}
 
 
 class CurriculumCallback(BaseCallback):
@@ -49,12 +84,20 @@ class CurriculumCallback(BaseCallback):
 
     Args:
         curriculum: a :class:`pathcl.curricula.Curriculum` with ``batch_size`` equal to the VecEnv's ``num_envs``.
-        to_env: ``to_env(level) -> the reset option value``; default: the level itself.
+        to_env: ``to_env(level) -> the value the sub-env's level takes``; default: the level itself.
+        switch: ``"rollout"`` (default: a new batch and a reset every rollout) or ``"episode"`` (module
+            docstring).
         score: ``"pvl"`` (default) or ``"maxmc"``.
         gamma, gae_lambda: the score's GAE; default None: the algorithm's (``model.gamma``, ``model.gae_lambda``).
         aggregate: ``"steps"`` (default) or ``"episodes"`` (:func:`pathcl.scores.aggregate_per_slot`).
         train_exploratory: also take gradient steps on exploratory batches; default False (the paper's rule).
-        verbose: SB3's verbosity; 1 logs the curriculum's numeric stats under ``curriculum/``.
+        check_levels: read the sub-envs' ``level`` back after every rollout (default True) and raise
+            ``RuntimeError`` if one is not the level given.
+        save_freq: write the state every ``save_freq`` calls (vector steps), as ``CheckpointCallback``; default 0:
+            never.
+        save_path: the folder of those files (created); required with ``save_freq``.
+        name_prefix: file name prefix, default ``"rl_model"`` (``CheckpointCallback``'s).
+        verbose: SB3's verbosity; 1 also logs the curriculum's numeric stats under ``curriculum/``.
 
     Attributes:
         feedback: the :class:`RolloutFeedback`, created when training starts (``feedback.last``: what the
@@ -62,21 +105,65 @@ class CurriculumCallback(BaseCallback):
         skipped_updates: rollouts not trained on (exploratory batches).
     """
 
-    def __init__(self, curriculum: Curriculum, *, to_env: Callable[[Any], Any] | None = None, score: str = "pvl",
-                 gamma: float | None = None, gae_lambda: float | None = None, aggregate: str = "steps",
-                 train_exploratory: bool = False, verbose: int = 0):
+    def __init__(self, curriculum: Curriculum, *, to_env: Callable[[Any], Any] | None = None, switch: str = "rollout",
+                 score: str = "pvl", gamma: float | None = None, gae_lambda: float | None = None,
+                 aggregate: str = "steps", train_exploratory: bool = False, check_levels: bool = True,
+                 save_freq: int = 0, save_path: str | os.PathLike | None = None, name_prefix: str = "rl_model",
+                 verbose: int = 0):
         super().__init__(verbose)
         if not isinstance(curriculum, Curriculum):
             raise ValueError(f"curriculum must be a pathcl.curricula.Curriculum, got {type(curriculum).__name__}")
         self.curriculum = curriculum
         self.to_env = to_env if to_env is not None else (lambda level: level)
-        self._score, self._gamma, self._gae_lambda, self._aggregate = score, gamma, gae_lambda, aggregate
+        self._kwargs = {"score": score, "aggregate": aggregate, "switch": switch}
+        self._gamma, self._gae_lambda = gamma, gae_lambda
+        # fail at construction, not when learn() starts: the same checks as the feedback's
+        RolloutFeedback(curriculum, **self._kwargs)
         self.train_exploratory = bool(train_exploratory)
+        self.check_levels = bool(check_levels)
+        self.save_freq = check_number("save_freq", save_freq, low=0, integer=True)
+        if self.save_freq and save_path is None:
+            raise ValueError("save_freq needs save_path (the folder of the curriculum state files)")
+        self.save_path, self.name_prefix = save_path, name_prefix
         self.feedback: RolloutFeedback | None = None
         self.skipped_updates = 0
-        self._values: list[np.ndarray] = []
-        self._scaled: list[np.ndarray] = []
         self._skip_train = False
+        self._assigned: list[Any] = []
+        self._to_load: dict | None = None
+        self._snapshot: dict | None = None
+
+    # --- checkpoints -------------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The feedback's :meth:`~RolloutFeedback.state_dict` (JSON-safe): after ``learn()``, or during it with
+        ``save_freq`` (then the state as of the last rollout end)."""
+        if self.feedback is None:
+            if self._to_load is not None:
+                return self._to_load
+            raise RuntimeError("state_dict() before training started: nothing to save yet")
+        if self.feedback.active:  # inside learn(): the state of the last rollout end, kept with save_freq
+            if self._snapshot is None:
+                raise RuntimeError("state_dict() during a rollout needs save_freq > 0 (the callback then keeps the "
+                                   "state of every rollout end); or call it after learn() returns")
+            return self._snapshot
+        return self.feedback.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` (when training starts, if it has not yet)."""
+        if self.feedback is None:
+            self._to_load = state
+        else:
+            self.feedback.load_state_dict(state)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write :meth:`state_dict` to ``path`` as JSON."""
+        with open(path, "w") as f:
+            json.dump(self.state_dict(), f)
+
+    def load(self, path: str | os.PathLike) -> CurriculumCallback:
+        """Read a file of :meth:`save` (or of ``save_freq``) into :meth:`load_state_dict`; returns self."""
+        with open(path) as f:
+            self.load_state_dict(json.load(f))
+        return self
 
     # --- SB3 hooks ---------------------------------------------------------------------------------------
     def _init_callback(self) -> None:
@@ -87,10 +174,16 @@ class CurriculumCallback(BaseCallback):
         if not hasattr(self.model, "rollout_buffer"):
             raise ValueError("CurriculumCallback needs an on-policy algorithm (PPO, A2C), got "
                              f"{type(self.model).__name__}")
+        check_level_attribute(env)
         gamma = self.model.gamma if self._gamma is None else self._gamma
         gae_lambda = getattr(self.model, "gae_lambda", 1.0) if self._gae_lambda is None else self._gae_lambda
-        self.feedback = RolloutFeedback(self.curriculum, score=self._score, gamma=float(gamma),
-                                        gae_lambda=float(gae_lambda), aggregate=self._aggregate)
+        self.feedback = RolloutFeedback(self.curriculum, gamma=float(gamma), gae_lambda=float(gae_lambda),
+                                        autoreset="same-step", **self._kwargs)
+        if self._to_load is not None:
+            self.feedback.load_state_dict(self._to_load)
+            self._to_load = None
+        if self.save_freq:
+            os.makedirs(self.save_path, exist_ok=True)
 
     def _on_training_start(self) -> None:
         # SB3 calls train() after each rollout; an exploratory batch must not move the policy
@@ -104,49 +197,90 @@ class CurriculumCallback(BaseCallback):
             original()
 
         self.model.train = train
+        if self.feedback.switch == "episode" and not self.feedback.active:
+            self.feedback.discard()  # learn() may have reset the envs: restart the episodes on the pending batch
+        if self.save_freq and not self.feedback.active:
+            self._snapshot = self.feedback.state_dict()
 
     def _on_training_end(self) -> None:
         self.model.__dict__.pop("train", None)  # back to the class's method (and picklable again)
 
     def _on_rollout_start(self) -> None:
-        if self.feedback.active and self.feedback.num_steps:
-            # the last rollout was cut short (a callback stopped learn()): its steps are still this batch's
-            # feedback; without the last value, score it from returns (RolloutFeedback's fallback)
-            self.feedback.finish()
+        if self.feedback.active:
+            if self.feedback.switch == "rollout" and self.feedback.num_steps:
+                # the last rollout was cut short (a callback stopped learn()): its steps are still this batch's
+                # feedback; without the last value, score it from returns (RolloutFeedback's fallback)
+                self.feedback.finish()
+            else:
+                self.feedback.discard()
         batch = self.feedback.begin()
-        env = self.training_env
-        env.set_options([{LEVEL_ATTR: self.to_env(level)} for level in batch.levels])
-        self.model._last_obs = env.reset()  # every env starts the rollout on its level
-        self.model._last_episode_starts = np.ones(env.num_envs, dtype=bool)
-        self._values, self._scaled = [], []
+        if self.feedback.reset_required:
+            env = self.training_env
+            self._assigned = [self.to_env(level) for level in batch.levels]
+            env.set_options([{LEVEL_ATTR: value} for value in self._assigned])
+            self.model._last_obs = env.reset()  # every env starts on its level
+            self.model._last_episode_starts = np.ones(env.num_envs, dtype=bool)
 
     def _on_step(self) -> bool:
-        rewards = np.array(self.locals["rewards"], dtype=np.float64)  # a copy: SB3 adds bootstraps afterwards
-        original = self._original_reward()
-        self.feedback.record(rewards if original is None else original, self.locals["dones"])
-        self._scaled.append(rewards)
-        self._values.append(_numpy(self.locals["values"]).reshape(-1))
+        rewards = self._original_reward()
+        if rewards is None:
+            rewards = self.locals["rewards"]  # copied by record(): SB3 adds time-limit bootstraps afterwards
+        self.feedback.record(rewards, self.locals["dones"])
+        if self.save_freq and self.n_calls % self.save_freq == 0 and self._snapshot is not None:
+            path = os.path.join(self.save_path, f"{self.name_prefix}_curriculum_{self.num_timesteps}_steps.json")
+            with open(path, "w") as f:
+                json.dump(self._snapshot, f)
         return True
 
     def _on_rollout_end(self) -> None:
         batch = self.feedback.batch
-        values = np.stack(self._values)
+        buf = self.model.rollout_buffer
         last_value = _numpy(self.locals["values"]).reshape(-1)  # SB3's V(s_T), computed before this hook
-        scaled = np.stack(self._scaled) if self._original_reward() is not None else None
-        self.feedback.finish(values=values, last_value=last_value, rewards=scaled)
-        self._skip_train = not batch.train and not self.train_exploratory
+        # the buffer's rewards: the critic's units (VecNormalize) with SB3's time-limit bootstraps added
+        got = self.feedback.finish(values=np.asarray(buf.values, np.float64),
+                                   last_value=last_value, rewards=np.asarray(buf.rewards, np.float64))
+        env = self.training_env
+        if self.check_levels:
+            for i, (held, want) in enumerate(zip(env.get_attr(LEVEL_ATTR), self._assigned, strict=True)):
+                if not same_level(held, want):
+                    raise RuntimeError(
+                        f"environment {i} holds level {held!r} but was given {want!r}: something reassigned its "
+                        f"{LEVEL_ATTR!r} (a set_attr, a wrapper, a reset with other options); levels must come "
+                        "from the CurriculumCallback only")
+        if self.feedback.new_levels is not None:  # switch="episode": from each env's next episode on
+            self._assigned = [self.to_env(level) for level in self.feedback.new_levels]
+            for i, value in enumerate(self._assigned):
+                env.env_method("set_wrapper_attr", LEVEL_ATTR, value, indices=[i])
+            self.feedback.new_levels = None
+        if self.feedback.switch == "rollout":
+            self._skip_train = not batch.train and not self.train_exploratory
+        if got is not None:
+            self._log(got)
+        if self.save_freq:
+            self._snapshot = self.feedback.state_dict()
+
+    # --- helpers -----------------------------------------------------------------------------------------
+    def _log(self, got) -> None:
+        stats = self.curriculum.stats()
+        eps = got.episodes
+        n = int(eps.sum())
+        self.logger.record("curriculum/phase", float(PHASES.get(stats.get("phase"), -1)))
+        self.logger.record("curriculum/mean_return", float((got.returns * eps).sum() / n) if n else float("nan"))
+        self.logger.record("curriculum/mean_score", float(np.mean(got.scores)))
+        self.logger.record("curriculum/episodes", n)
+        self.logger.record("curriculum/updates", self.curriculum.num_updates)
+        self.logger.record("curriculum/dropped_episodes", self.feedback.dropped_episodes)
         if self.verbose >= 1:
-            for k, v in self.curriculum.stats().items():
+            for k, v in stats.items():
                 if isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool):
                     self.logger.record(f"curriculum/{k}", float(v))
 
-    # --- helpers -----------------------------------------------------------------------------------------
     def _original_reward(self) -> np.ndarray | None:
         """The VecNormalize's unnormalized rewards of the last step, or None without VecNormalize."""
         env = self.training_env
         while env is not None:
             if hasattr(env, "get_original_reward") and getattr(env, "norm_reward", False):
-                return np.asarray(env.get_original_reward(), dtype=np.float64)
+                return env.get_original_reward()
             env = getattr(env, "venv", None)
         return None
 
