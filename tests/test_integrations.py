@@ -1,5 +1,6 @@
-"""pathcl inside other people's loops (issue 10, item 1): Gymnasium ids, the level convention, the vector-env
-wrapper and the CleanRL-style example (``examples/cleanrl_path.py``, a few hundred steps).
+"""pathcl inside other people's loops (issue 10, item 1; issue 14): Gymnasium ids, the level convention, the
+vector-env wrapper (the documented loop run as written, per-rollout and per-episode switching, vectorised scores,
+truncation, checkpoints) and the CleanRL-style example (``examples/cleanrl_path.py``, a few hundred steps).
 
 The SB3 callback has its own file, ``tests/test_integrations_sb3.py``, skipped where SB3 is not installed.
 """
@@ -7,8 +8,10 @@ The SB3 callback has its own file, ``tests/test_integrations_sb3.py``, skipped w
 from __future__ import annotations
 
 import importlib.util
+import json
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import gymnasium
@@ -20,9 +23,11 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from pathcl.curricula import make_curriculum, preset
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, RolloutFeedback, StickyLevel, set_levels
-from pathcl.scores import slot_scores
+from pathcl.integrations.feedback import SCORES
+from pathcl.scores import masked_slot_scores, positive_value_loss, slot_scores
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cleanrl_path.py"
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 class Steps(gymnasium.Env):
@@ -315,3 +320,314 @@ def test_cleanrl_example_command_line():
     args = example.parse_args(["--total-timesteps", "512", "--num-envs", "4", "--curriculum", "dr"])
     assert args == example.Args(total_timesteps=512, num_envs=4, curriculum="dr")
     assert example.parse_args([]) == example.Args()
+
+
+# --- issue 14: the documented loops, per-episode switching, vectorised scores, truncation, state ----------------
+
+
+def _doc_block(text: str, after: str) -> str:
+    """The first ``::`` literal block of a docstring after the line containing ``after``."""
+    lines = text[text.index(after):].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.rstrip().endswith("::")) + 1
+    block = []
+    for line in lines[start:]:
+        if line.strip() and not line.startswith("    "):
+            break
+        block.append(line)
+    return textwrap.dedent("\n".join(block)).strip()
+
+
+def _readme_block() -> str:
+    text = README.read_text()
+    section = text[text.index("## Using pathcl in a Gymnasium"):]
+    body = section[section.index("```python") + len("```python"):]
+    return body[:body.index("```")].strip()
+
+
+def _loop_namespace(b, curriculum, seed=0):
+    rng = np.random.default_rng(seed)
+    trained = []
+
+    def policy(obs):
+        return rng.integers(0, 2, size=b), np.full(b, 0.5)
+
+    return {"gymnasium": gymnasium, "np": np, "CurriculumVectorEnv": CurriculumVectorEnv, "B": b, "T": 7,
+            "num_iterations": 3, "curriculum": curriculum, "make_env": lambda: StickyLevel(Steps()),
+            "policy": policy, "ppo_update": lambda: trained.append(True)}, trained
+
+
+@pytest.mark.parametrize("where", ["vector.py docstring", "README"])
+def test_the_documented_loop_runs_as_written(where):
+    import pathcl.integrations.vector as vector
+
+    code = _doc_block(vector.__doc__, "The loop") if where != "README" else _readme_block()
+    for name in ("robust-plr", "path"):
+        cur = make_curriculum(name, chain(), batch_size=3, seed=0, **{**preset("minigrid", name), "buffer_size": 4})
+        calls = spy(cur)
+        namespace, trained = _loop_namespace(3, cur)
+        exec(compile(code, where, "exec"), namespace)
+        assert len(calls) == 3 and len(trained) == sum(c["train"] for c in calls)
+        assert namespace["envs"].batch.levels == calls[-1]["levels"]  # the batch is readable after end_rollout
+
+
+def test_the_readme_loop_is_the_docstring_loop():
+    import pathcl.integrations.vector as vector
+
+    doc = [line.split("#")[0].rstrip() for line in _doc_block(vector.__doc__, "The loop").splitlines()]
+    readme = [line.split("#")[0].rstrip() for line in _readme_block().splitlines()]
+    assert [x for x in readme if x] == [x for x in doc if x]
+
+
+def test_vectorised_scores_equal_the_per_slot_reference():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        t, b = int(rng.integers(1, 40)), int(rng.integers(1, 7))
+        dones = rng.random((t, b)) < 0.2
+        skip = np.zeros((t, b), dtype=bool)
+        skip[1:] = dones[:-1] & (rng.random((t - 1, b)) < 0.7)  # NEXT_STEP reset steps follow dones
+        dones &= ~skip
+        r, v, last = rng.normal(size=(t, b)), rng.normal(size=(t, b)), rng.normal(size=b)
+        prior = np.where(rng.random(b) < 0.5, 5 * rng.normal(size=b), -np.inf)
+        for score in SCORES:
+            for aggregate in ("steps", "episodes"):
+                got = masked_slot_scores(r, v, dones, last, gamma=0.9, gae_lambda=0.8, score=score,
+                                         aggregate=aggregate, max_return=prior, skip=skip)
+                for i in range(b):
+                    k = ~skip[:, i]
+                    ref = slot_scores(r[k, i], v[k, i], dones[k, i], last[i], gamma=0.9, gae_lambda=0.8, score=score,
+                                      aggregate=aggregate, max_return=prior[i:i + 1] if score == "maxmc" else None)
+                    for field in range(4):
+                        np.testing.assert_allclose(got[field][i], ref[field][0], rtol=1e-9, atol=1e-9)
+
+
+def test_slot_scores_name_returns_as_update_does():
+    cur = make_curriculum("dr", chain(), batch_size=2, seed=0)
+    envs = CurriculumVectorEnv(steps_envs(2), cur)
+    envs.start_rollout()
+    for _ in range(4):
+        envs.step(np.ones(2, dtype=int))
+    got = envs.end_rollout(values=np.zeros((4, 2)), last_value=np.zeros(2))
+    assert got.returns is got.mean_return
+    assert set(got.update_kwargs()) == {"returns", "scores", "episodes"}
+    batch = cur.sample()
+    cur.update(batch, **got.update_kwargs())  # what the names are for
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
+def test_info_names_each_sub_envs_level(mode):
+    cur = make_curriculum("dr", chain(), batch_size=3, seed=0)
+    envs = CurriculumVectorEnv(steps_envs(3, mode), cur)
+    for _ in range(2):
+        envs.start_rollout()
+        for _ in range(5):
+            _, _, _, _, info = envs.step(np.zeros(3, dtype=int))
+            assert list(info["level"]) == list(envs.batch.levels) and info["_level"].all()
+        envs.end_rollout()
+
+
+def test_a_level_reassigned_behind_the_wrappers_back_is_an_error():
+    cur = make_curriculum("dr", chain(), batch_size=2, seed=0)
+    envs = CurriculumVectorEnv(steps_envs(2), cur)
+    envs.start_rollout()
+    envs.step(np.zeros(2, dtype=int))
+    envs.unwrapped.set_attr("level", [6, 6])
+    with pytest.raises(RuntimeError, match="holds level 6 but was given"):
+        envs.end_rollout()
+
+
+# --- truncation ---------------------------------------------------------------------------------------------
+
+
+class Truncating(Steps):
+    """Steps whose episodes end by truncation (a time limit) instead of termination."""
+
+    def step(self, action):
+        obs, reward, done, _, info = super().step(action)
+        return obs, reward, False, done, info
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
+def test_truncation_is_bootstrapped_from_the_final_observations_value(mode):
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=[2]), batch_size=1, seed=0)
+    calls = spy(cur)
+    envs = CurriculumVectorEnv(SyncVectorEnv([lambda: StickyLevel(Truncating())], autoreset_mode=mode), cur,
+                               gamma=0.9, gae_lambda=0.8)
+    gamma, lam = 0.9, 0.8
+    # SAME_STEP: steps 0, 1 (truncated); NEXT_STEP: 0, 1 (truncated), 2 (reset only)
+    n = 3 if mode == AutoresetMode.NEXT_STEP else 2
+    values = np.array([[1.0], [2.0], [5.0]])[:n]
+    final = np.array([[0.0], [3.0], [0.0]])[:n]
+    kept_r, kept_v = np.array([2.0, 2.0]), np.array([1.0, 2.0])
+
+    def pvl(bootstrap):  # the two kept steps, the second truncated with V(s_final) = bootstrap
+        r = kept_r + np.array([0.0, gamma * bootstrap])
+        return slot_scores(r, kept_v, np.array([0, 1]), 0.0, gamma=gamma, gae_lambda=lam).scores[0]
+
+    for kwargs, bootstrap in (({}, 5.0 if mode == AutoresetMode.NEXT_STEP else 0.0), ({"final_values": final}, 3.0)):
+        envs.start_rollout()
+        for _ in range(n):
+            envs.step(np.array([0]))
+        envs.end_rollout(values=values, last_value=np.array([9.0]), **kwargs)
+        assert calls[-1]["episodes"][0] == 1 and calls[-1]["returns"][0] == pytest.approx(4.0)
+        assert calls[-1]["scores"][0] == pytest.approx(pvl(bootstrap))
+
+
+# --- per-episode switching ----------------------------------------------------------------------------------
+
+
+class Logged(Steps):
+    """Steps that also records, per finished episode, the index of the reset that began it."""
+
+    def step(self, action):
+        out = super().step(action)
+        if out[2]:
+            self.finished[-1] = (*self.finished[-1], len(self.reset_levels) - 1)
+        return out
+
+
+def long_dag():
+    return ExplicitDAG([(5, 6), (6, 7), (7, 8), (8, 9)])  # episodes of 5-9 steps
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
+@pytest.mark.parametrize("name", ["dr", "path", "plr"])
+def test_per_episode_switching_with_episodes_longer_than_the_rollout(mode, name):
+    b, horizon = 3, 4  # every episode (5 to 9 steps) spans two or more rollouts
+    hparams = {} if name == "dr" else {**preset("minigrid", name), "buffer_size": 4}
+    cur = make_curriculum(name, long_dag(), batch_size=b, seed=3, **hparams)
+    calls = spy(cur)
+    envs = CurriculumVectorEnv(SyncVectorEnv([lambda: StickyLevel(Logged()) for _ in range(b)], autoreset_mode=mode),
+                               cur, switch="episode", gamma=0.9, gae_lambda=0.8)
+    subs = [e.env for e in envs.unwrapped.envs]
+    rng = np.random.default_rng(0)
+    marks = None  # per sub-env: the index of the first reset on the pending batch's level
+    levels = None
+    updates, resets = [], []
+    for it in range(30):
+        obs, _ = envs.start_rollout()
+        if it == 0:
+            marks, levels = [len(s.reset_levels) - 1 for s in subs], list(envs.batch.levels)
+        else:
+            assert [len(s.reset_levels) for s in subs] == resets[-1]  # no reset between rollouts
+        for _ in range(horizon):
+            _, _, _, _, info = envs.step(rng.integers(0, 2, size=b))
+            for i, s in enumerate(subs):  # info["level"]: the level of the episode the step belongs to
+                assert info["level"][i] == s.reset_levels[-1] or (s.t == 0 and mode == AutoresetMode.SAME_STEP)
+        resets.append([len(s.reset_levels) for s in subs])
+        dropped_before = envs.feedback.dropped_episodes
+        got = envs.end_rollout(values=np.zeros((horizon, b)), last_value=np.zeros(b))
+        if got is None:
+            assert np.any([not any(e[2] >= m for e in s.finished) for s, m in zip(subs, marks, strict=True)])
+            continue
+        call = calls[-1]
+        assert call["levels"] == levels
+        for i, s in enumerate(subs):
+            mine = [(lv, ret) for lv, ret, start in s.finished if start >= marks[i]]
+            assert mine and {lv for lv, _ in mine} == {levels[i]}  # every credited episode was on the slot's level
+            assert set(s.reset_levels[marks[i]:]) == {levels[i]}  # sticky: each reset since the mark replayed it
+            assert call["episodes"][i] == len(mine)
+            assert call["returns"][i] == pytest.approx(np.mean([ret for _, ret in mine]))
+        updates.append(it)
+        # the next batch: each sub-env's next reset (SAME_STEP: the one after a reset already made) is onto it
+        levels = list(envs.batch.levels)
+        assert envs.unwrapped.get_attr("level") == tuple(levels)
+        marks = [len(s.reset_levels) for s in subs]
+        assert envs.feedback.dropped_episodes >= dropped_before
+    assert len(updates) >= 3 and len(calls) == len(updates)
+    finished = sum(len(s.finished) for s in subs)
+    credited = sum(int(c["episodes"].sum()) for c in calls)
+    in_pending = int(envs.feedback._s_eps.sum())
+    assert finished == credited + in_pending + envs.feedback.dropped_episodes
+
+
+def test_per_episode_scores_accumulate_the_clipped_advantages_of_every_rollout_an_episode_spans():
+    gamma, lam = 0.9, 0.8
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=[5]), batch_size=1, seed=0)
+    calls = spy(cur)
+    envs = CurriculumVectorEnv(steps_envs(1), cur, switch="episode", gamma=gamma, gae_lambda=lam)
+    rng = np.random.default_rng(1)
+    pieces = []
+    for t_len in (3, 2):  # one 5-step episode over two rollouts (SAME_STEP)
+        envs.start_rollout()
+        for _ in range(t_len):
+            envs.step(np.array([1]))
+        v, last = rng.normal(size=(t_len, 1)), rng.normal(size=1)
+        dones = np.zeros(t_len, dtype=bool)
+        dones[-1] = t_len == 2
+        pieces.append(positive_value_loss(np.full(t_len, 6.0), v[:, 0], dones, last[0], gamma, lam))
+        got = envs.end_rollout(values=v, last_value=last)
+    assert got is not None and len(calls) == 1
+    assert calls[0]["episodes"][0] == 1 and calls[0]["returns"][0] == pytest.approx(30.0)
+    assert calls[0]["scores"][0] == pytest.approx(np.concatenate(pieces).mean())
+
+
+def test_per_episode_switching_refuses_exploratory_curricula():
+    cur = make_curriculum("robust-plr", chain(), batch_size=2, seed=0)
+    with pytest.raises(ValueError, match='switch="rollout"'):
+        CurriculumVectorEnv(steps_envs(2), cur, switch="episode")
+    with pytest.raises(ValueError, match="switch must be one of"):
+        CurriculumVectorEnv(steps_envs(2), make_curriculum("dr", chain(), batch_size=2, seed=0), switch="step")
+
+
+def test_per_episode_reset_and_mixed_values_are_errors():
+    cur = make_curriculum("dr", long_dag(), batch_size=2, seed=0)
+    envs = CurriculumVectorEnv(steps_envs(2), cur, switch="episode")
+    envs.reset()  # before the first rollout: harmless
+    envs.start_rollout()
+    envs.step(np.zeros(2, dtype=int))
+    envs.end_rollout(values=np.zeros((1, 2)), last_value=np.zeros(2))
+    with pytest.raises(RuntimeError, match="cut the episodes"):
+        envs.reset()
+    envs.start_rollout()
+    envs.step(np.zeros(2, dtype=int))
+    with pytest.raises(ValueError, match="every finish"):
+        envs.end_rollout()
+
+
+# --- checkpoints --------------------------------------------------------------------------------------------
+
+
+def _run(envs, iterations, horizon=6, seed=0):
+    """Deterministic rollouts (actions from a seeded generator); the batches' levels of each."""
+    rng = np.random.default_rng(seed)
+    seen = []
+    for _ in range(iterations):
+        envs.start_rollout(seed=0)
+        seen.append(list(envs.batch.levels))
+        values = []
+        for _ in range(horizon):
+            values.append(rng.normal(size=envs.num_envs))
+            envs.step(rng.integers(0, 2, size=envs.num_envs))
+        envs.end_rollout(values=np.stack(values), last_value=np.zeros(envs.num_envs))
+    return seen
+
+
+@pytest.mark.parametrize("switch", ["rollout", "episode"])
+def test_state_dict_resumes_with_identical_batches(switch):
+    hparams = {**preset("minigrid", "path"), "buffer_size": 6, "switch_after": 2, "switch_check_interval": 3,
+               "eps_p": 2, "eps_es": 8.0}
+
+    def make():
+        cur = make_curriculum("path", chain(), batch_size=3, seed=5, **hparams)
+        return CurriculumVectorEnv(steps_envs(3), cur, switch=switch)
+
+    a = make()
+    _run(a, 8)
+    state = json.loads(json.dumps(a.state_dict()))  # JSON-safe (also pickle / torch.save)
+    b = make()
+    b.load_state_dict(state)
+    assert b.curriculum.state_dict() == a.curriculum.state_dict()
+    if switch == "rollout":
+        assert _run(a, 10, seed=1) == _run(b, 10, seed=1)
+    else:  # the pending batch and its completed episodes come back; the sub-envs restart on it
+        assert a.batch.levels == b.batch.levels and a.batch.token == b.batch.token
+        np.testing.assert_array_equal(a.feedback._s_eps, b.feedback._s_eps)
+        b.start_rollout()
+        assert list(b.unwrapped.get_attr("level")) == list(a.batch.levels)
+    with pytest.raises(ValueError, match="switch"):
+        other = CurriculumVectorEnv(steps_envs(3), make_curriculum("path", chain(), batch_size=3, seed=5, **hparams),
+                                    switch="episode" if switch == "rollout" else "rollout")
+        other.load_state_dict(state)
+    a.start_rollout()
+    with pytest.raises(RuntimeError, match="during a rollout"):
+        a.state_dict()
