@@ -9,6 +9,8 @@ environment that has pathcl's dependencies, e.g. a virtual environment that sees
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -18,6 +20,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 from pathcl.curricula import make_curriculum, preset  # noqa: E402
+from pathcl.dag import ExplicitDAG  # noqa: E402
 from pathcl.integrations import StickyLevel  # noqa: E402
 from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
 from test_integrations import Steps, chain, spy  # noqa: E402
@@ -86,3 +89,147 @@ def test_a_batch_size_mismatch_is_an_error():
     env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
     with pytest.raises(ValueError, match="batch_size"):
         PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, device="cpu").learn(64, callback=CurriculumCallback(cur))
+
+
+# --- issue 14 ---------------------------------------------------------------------------------------------------
+
+
+def test_the_docstring_example_runs_as_written(tmp_path):
+    import pathcl.integrations.sb3 as sb3
+    from test_integrations import _doc_block
+
+    code = _doc_block(sb3.__doc__, "Install the extra")
+    namespace = {"MyLevelEnv": Steps, "family": chain(), "total_timesteps": 2 * 8 * 128}
+    with pytest.warns(Warning):  # the budget is far below the paper's: preset() says what it clamped
+        exec(compile(code, "sb3.py docstring", "exec"), namespace)
+    cur = namespace["curriculum"]
+    assert cur.num_updates == 2 and cur.buffer_size < 4000  # the budget-scaled buffer, not the paper's 4000
+    assert namespace["callback"].feedback.last is not None
+
+
+def test_scores_are_the_positive_part_of_sb3s_own_advantages_with_time_limit_bootstraps():
+    from gymnasium.wrappers import TimeLimit
+
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=[9]), batch_size=N_ENVS, seed=0)
+    calls = spy(cur)
+    vec = DummyVecEnv([lambda: StickyLevel(TimeLimit(Steps(), 3)) for _ in range(N_ENVS)])  # every episode truncated
+    model = PPO("MlpPolicy", vec, n_steps=N_STEPS, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(N_ENVS * N_STEPS * 2, callback=CurriculumCallback(cur))
+    # the last rollout's advantages; train() flattened them env-major: (n_envs * n_steps, 1)
+    advantages = model.rollout_buffer.advantages.reshape(N_ENVS, N_STEPS)
+    np.testing.assert_allclose(calls[-1]["scores"], np.maximum(advantages, 0).mean(axis=1), rtol=1e-5)
+    assert np.all(calls[-1]["episodes"] == N_STEPS // 3) and np.allclose(calls[-1]["returns"], 27.0 + 3 * 0.0, atol=3)
+
+
+def test_an_env_without_the_level_convention_is_an_error():
+    from test_integrations import Steps as Plain
+
+    cur = make_curriculum("dr", chain(), batch_size=N_ENVS, seed=0)
+    env = DummyVecEnv([Plain for _ in range(N_ENVS)])
+    with pytest.raises(ValueError, match="StickyLevel"):
+        PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, device="cpu").learn(64, callback=CurriculumCallback(cur))
+
+
+def test_a_level_changed_behind_the_callbacks_back_is_an_error():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Meddle(BaseCallback):
+        def _on_step(self):
+            self.training_env.env_method("set_wrapper_attr", "level", 6, indices=[0])
+            return True
+
+    cur = make_curriculum("dr", chain(), batch_size=N_ENVS, seed=0)
+    env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    model = PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, device="cpu")
+    cur.sample = lambda _s=cur.sample: _pin(_s(), 2)
+    with pytest.raises(RuntimeError, match="holds level 6 but was given 2"):
+        model.learn(N_ENVS * N_STEPS, callback=[CurriculumCallback(cur), Meddle()])
+
+
+def _pin(batch, level):
+    batch.levels = [level] * len(batch.levels)
+    return batch
+
+
+def test_phase_mean_return_and_score_reach_sb3s_logger(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    hparams = {**preset("minigrid", "path"), "buffer_size": 8, "switch_after": 0, "switch_check_interval": 2}
+    cur = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
+    calls = spy(cur)
+    env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    model = PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(N_ENVS * N_STEPS * 4, callback=CurriculumCallback(cur))
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert len(rows) == 4
+    assert [float(r["curriculum/phase"]) for r in rows] == [0.0, 1.0, 1.0, 1.0]  # PATH's switch after update 2
+    for row, call in zip(rows, calls, strict=True):
+        eps = call["episodes"]
+        assert float(row["curriculum/mean_return"]) == pytest.approx((call["returns"] * eps).sum() / eps.sum())
+        assert float(row["curriculum/mean_score"]) == pytest.approx(call["scores"].mean())
+
+
+def test_checkpoint_files_resume_with_the_batch_the_saved_run_sampled_next(tmp_path):
+    hparams = {**preset("minigrid", "path"), "buffer_size": 8, "eps_p": 2, "eps_es": 8.0}
+
+    def setup():
+        cur = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
+        env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+        return cur, spy(cur), PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, n_epochs=1, seed=0, device="cpu")
+
+    cur, calls, model = setup()
+    callback = CurriculumCallback(cur, save_freq=2 * N_STEPS, save_path=tmp_path, name_prefix="ppo")
+    model.learn(N_ENVS * N_STEPS * 5, callback=callback)
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == [f"ppo_curriculum_{k * N_ENVS * N_STEPS}_steps.json" for k in (2, 4)]  # CheckpointCallback's
+    # the file of step 2 * n_steps: the state after rollout 1, so the next batch is the one rollout 2 played
+    cur_b, calls_b, model_b = setup()
+    resumed = CurriculumCallback(cur_b).load(tmp_path / files[0])
+    model_b.learn(N_ENVS * N_STEPS, callback=resumed)
+    assert calls_b[0]["levels"] == calls[1]["levels"]
+    # after learn(): the live state, also with save()
+    callback.save(tmp_path / "now.json")
+    other = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
+    state = json.loads((tmp_path / "now.json").read_text())
+    assert CurriculumCallback(other).load(tmp_path / "now.json").state_dict() == state  # loaded at learn()
+    assert state["curriculum"] == json.loads(json.dumps(cur.state_dict()))
+
+
+def test_per_episode_switching_in_sb3_with_episodes_longer_than_n_steps():
+    from test_integrations import Logged, long_dag
+
+    n_steps = 4  # episodes of 5 to 9 steps: every one spans rollouts
+    cur = make_curriculum("path", long_dag(), batch_size=N_ENVS, seed=0, **{**preset("minigrid", "path"),
+                                                                             "buffer_size": 8})
+    calls = spy(cur)
+    vec = DummyVecEnv([lambda: StickyLevel(Logged()) for _ in range(N_ENVS)])
+    subs = [e.env for e in vec.envs]
+    callback = CurriculumCallback(cur, switch="episode")
+    # per update: (first reset index on the batch's levels, episodes finished so far) of each sub-env
+    marks = [([1] * N_ENVS, None)]  # reset 0 is SB3's own at learn(), reset 1 the callback's onto the first batch
+    original = callback._on_rollout_end
+
+    def marked_end():
+        n = len(calls)
+        original()
+        if len(calls) > n:
+            marks[-1] = (marks[-1][0], [len(s.finished) for s in subs])
+            marks.append(([len(s.reset_levels) for s in subs], None))
+
+    callback._on_rollout_end = marked_end
+    model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    model.learn(N_ENVS * n_steps * 30, callback=callback)
+    assert len(calls) >= 3
+    assert all(len(s.reset_levels) == 2 + len(s.finished) for s in subs)  # no resets between rollouts
+    for call, (first_reset, finished) in zip(calls, marks, strict=False):
+        for i, s in enumerate(subs):
+            mine = [(lv, ret) for lv, ret, start in s.finished[:finished[i]] if start >= first_reset[i]]
+            assert mine and {lv for lv, _ in mine} == {call["levels"][i]}  # credited episodes: the slot's level
+            assert call["episodes"][i] == len(mine)
+            assert call["returns"][i] == pytest.approx(np.mean([ret for _, ret in mine]))
+    credited = sum(int(c["episodes"].sum()) for c in calls)
+    finished = sum(len(s.finished) for s in subs)
+    assert finished == credited + int(callback.feedback._s_eps.sum()) + callback.feedback.dropped_episodes
