@@ -24,7 +24,7 @@ from pathcl.curricula import make_curriculum, preset
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, RolloutFeedback, StickyLevel, set_levels
 from pathcl.integrations.feedback import SCORES
-from pathcl.scores import masked_slot_scores, positive_value_loss, slot_scores
+from pathcl.scores import gae, gae_vectorised, masked_slot_scores, positive_value_loss, slot_scores
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cleanrl_path.py"
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -398,6 +398,29 @@ def test_vectorised_scores_equal_the_per_slot_reference():
                                       aggregate=aggregate, max_return=prior[i:i + 1] if score == "maxmc" else None)
                     for field in range(4):
                         np.testing.assert_allclose(got[field][i], ref[field][0], rtol=1e-9, atol=1e-9)
+
+
+def test_blocked_gae_equals_the_step_by_step_recursion():
+    rng = np.random.default_rng(1)
+    for t, b, gamma, lam in ((1, 1, 0.99, 0.95), (7, 3, 0.9, 0.8), (600, 4, 0.99, 0.95), (300, 2, 0.5, 0.5),
+                             (50, 3, 1.0, 1.0), (40, 2, 0.9, 0.0), (1000, 2, 0.999, 0.99)):
+        r, v, last = rng.normal(size=(t, b)), rng.normal(size=(t, b)), rng.normal(size=b)
+        d = rng.random((t, b)) < 0.03
+        np.testing.assert_allclose(gae_vectorised(r, v, d, last, gamma, lam), gae(r, v, d, last, gamma, lam),
+                                   rtol=1e-10, atol=1e-10)
+
+
+def test_recorded_arrays_of_the_wrong_shape_are_an_error_at_finish():
+    cur = make_curriculum("dr", chain(), batch_size=2, seed=0)
+    fb = RolloutFeedback(cur)
+    batch = fb.begin()
+    fb.record(np.zeros(2), np.zeros(2, bool))
+    fb.record(np.zeros(3), np.zeros(2, bool))
+    with pytest.raises(ValueError, match=r"rewards given to record\(\) must have shape \(2,\)"):
+        fb.finish()
+    assert fb.begin() is batch  # discarded: the curriculum's pending batch is played again
+    fb.record(np.zeros(2), np.zeros(2, bool))
+    fb.finish()
 
 
 def test_slot_scores_name_returns_as_update_does():

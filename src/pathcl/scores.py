@@ -78,6 +78,7 @@ __all__ = [
     "slot_scores",
     "masked_slot_scores",
     "episode_segments",
+    "gae_vectorised",
     "PositiveValueLoss",
     "MaxMC",
     "AGGREGATES",
@@ -149,6 +150,46 @@ def gae(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> 
         running = delta + gamma * gae_lambda * not_done[t] * running
         adv[t] = running
         next_value = v[t]
+    return _restore(adv, squeeze)
+
+
+def gae_vectorised(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> np.ndarray:
+    """:func:`gae` on ``(T, B)`` arrays in blocks of time instead of one Python step per ``t``.
+
+    Within a block of ``L`` steps, ``A_t = sum_k (gamma lambda)^(k - t) delta_k`` over the rest of ``t``'s
+    episode in the block is a reversed cumulative sum of ``(gamma lambda)^k delta_k`` divided by
+    ``(gamma lambda)^t``, cut at the next done, plus the carried ``A`` of the next block where no done
+    intervenes. ``L`` keeps ``(gamma lambda)^L >= 1e-4`` (one block for T <= 150 at gamma 0.99, lambda 0.95),
+    so the rescaling costs at most 4 of float64's 16 digits; it agrees with :func:`gae` to about 1e-12 of the
+    TD errors' scale (tested). Cost: a dozen array operations per block instead of four per step.
+    """
+    r, v, d, last, squeeze = _as_2d(rewards, values, dones, last_value)
+    num_t, num_b = r.shape
+    not_done = 1.0 - d
+    next_value = np.empty_like(v)
+    next_value[:-1] = v[1:]
+    next_value[-1] = last
+    delta = r + gamma * next_value * not_done - v
+    g = gamma * gae_lambda
+    if g == 0.0:
+        return _restore(delta, squeeze)
+    block = num_t if g >= 1.0 else max(1, min(num_t, int(np.log(1e-4) / np.log(g))))
+    adv = np.empty_like(delta)
+    carry = np.zeros(num_b)
+    for end in range(num_t, 0, -block):
+        start = max(0, end - block)
+        n = end - start
+        k = np.arange(n)[:, None]
+        power = g ** k.astype(np.float64)
+        tail_sum = np.zeros((n + 1, num_b))
+        tail_sum[:n] = np.cumsum((delta[start:end] * power)[::-1], axis=0)[::-1]  # sum over k' >= k
+        idx = np.where(d[start:end], k, n)
+        next_done = np.minimum.accumulate(idx[::-1], axis=0)[::-1]  # first done at or after k; n if none
+        stop = np.minimum(next_done + 1, n)
+        a = (tail_sum[:n] - np.take_along_axis(tail_sum, stop, axis=0)) / power
+        a += np.where(next_done == n, g ** (n - k).astype(np.float64) * carry[None, :], 0.0)
+        adv[start:end] = a
+        carry = a[0]
     return _restore(adv, squeeze)
 
 
@@ -354,8 +395,8 @@ def masked_slot_scores(
     (the done before it cuts both) and dropping it is a mask on the per-step score; a skip not right after a done
     would be a trajectory with a hole, which this function does not check. ``skip=None``: :func:`slot_scores`.
 
-    Cost: one backward pass over T of ``(B,)`` vectors (GAE), the rest cumulative sums; the per-worker loop of
-    calling :func:`slot_scores` ``B`` times costs ``B`` such passes plus ``B`` times the per-call overhead.
+    Cost: a few array operations on ``(T, B)`` (:func:`gae_vectorised`, cumulative sums for the per-episode
+    numbers); calling :func:`slot_scores` once per worker costs ``B`` Python passes over T.
     """
     if aggregate not in AGGREGATES:
         raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
@@ -373,7 +414,7 @@ def masked_slot_scores(
     if score == "pvl":
         if last is None:
             raise ValueError('last_value is required for score="pvl"')
-        per_step = positive_value_loss(r, v, d, last, gamma, gae_lambda)
+        per_step = np.maximum(gae_vectorised(r, v, d, last, gamma, gae_lambda), 0.0)
     elif score == "maxmc":
         r_max = best
         if max_return is not None:

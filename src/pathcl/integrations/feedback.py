@@ -66,8 +66,9 @@ gives 0 until the level has a history) - pass values when you have them.
 Returns and episode counts are always the **raw** rewards' (what PATH's early-stop threshold ``eps_es`` is
 in); a trainer whose critic learns scaled rewards passes those as ``finish(rewards=...)`` for the score.
 
-Scoring is vectorised over slots and time (:func:`pathcl.scores.masked_slot_scores`: one backward pass over T
-of (B,) vectors for GAE, cumulative sums for the per-episode numbers).
+Scoring is vectorised over slots and time (:func:`pathcl.scores.masked_slot_scores`: GAE in blocks of time,
+:func:`pathcl.scores.gae_vectorised`, cumulative sums for the per-episode numbers); :meth:`RolloutFeedback.record`
+only stores each step's arrays (shapes are checked once per rollout, in :meth:`RolloutFeedback.finish`).
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ from typing import Any
 import numpy as np
 
 from pathcl.curricula.base import Batch, Curriculum, check_choice, check_number, level_key
-from pathcl.scores import AGGREGATES, SlotScores, episode_segments, gae, masked_slot_scores
+from pathcl.scores import AGGREGATES, SlotScores, episode_segments, gae_vectorised, masked_slot_scores
 
 __all__ = ["AUTORESETS", "RolloutFeedback", "SCORES", "SWITCHES"]
 
@@ -226,27 +227,14 @@ class RolloutFeedback:
         """
         if not self._active:
             raise RuntimeError("record() outside a rollout; call begin() first")
-        b = self.num_envs
-        r = np.array(rewards, dtype=np.float64).reshape(-1)  # a copy: SB3 edits its rewards array afterwards
-        d = np.array(dones, dtype=bool).reshape(-1)
-        if r.shape != (b,) or d.shape != (b,):
-            raise ValueError(f"rewards and dones must have shape ({b},) (one value per sub-environment), got "
-                             f"{r.shape} and {d.shape}")
-        self._rewards.append(r)
-        self._dones.append(d)
+        # copies (SB3 edits its rewards array afterwards); shapes are checked in finish(), once per rollout
+        self._rewards.append(np.array(rewards, dtype=np.float64))
+        self._dones.append(np.array(dones, dtype=bool))
         self.reset_required = False  # the caller has stepped, so it has reset the sub-envs onto the batch
         if skip is not None:
-            s = np.array(skip, dtype=bool).reshape(-1)
-            if s.shape != (b,):
-                raise ValueError(f"skip must have shape ({b},) (one value per sub-environment), got {s.shape}")
-            if s.any():
-                self._skips.append((len(self._rewards) - 1, s))
+            self._skips.append((len(self._rewards) - 1, np.array(skip, dtype=bool)))
         if truncated is not None:
-            tr = np.array(truncated, dtype=bool).reshape(-1)
-            if tr.shape != (b,):
-                raise ValueError(f"truncated must have shape ({b},) (one value per sub-environment), got {tr.shape}")
-            if tr.any():
-                self._truncs.append((len(self._rewards) - 1, tr & d))
+            self._truncs.append((len(self._rewards) - 1, np.array(truncated, dtype=bool)))
 
     def finish(self, values: Any = None, last_value: Any = None, rewards: Any = None,
                final_values: Any = None) -> SlotScores | None:
@@ -271,14 +259,16 @@ class RolloutFeedback:
         num_t, b = self.num_steps, self.num_envs
         if num_t == 0:
             raise RuntimeError("finish() before any step was recorded; step the environments first")
-        raw = np.stack(self._rewards)
-        dones = np.stack(self._dones)
+        raw = self._stacked("rewards", self._rewards, np.float64)
+        dones = self._stacked("dones", self._dones, bool)
         skip = np.zeros((num_t, b), dtype=bool)
-        for t, s in self._skips:
-            skip[t] = s
+        if self._skips:
+            steps, arrays = zip(*self._skips, strict=True)
+            skip[list(steps)] = self._stacked("skip", arrays, bool)
         trunc = np.zeros((num_t, b), dtype=bool)
-        for t, tr in self._truncs:
-            trunc[t] = tr
+        if self._truncs:
+            steps, arrays = zip(*self._truncs, strict=True)
+            trunc[list(steps)] = self._stacked("truncated", arrays, bool) & dones[list(steps)]
 
         if values is None:
             if last_value is not None or rewards is not None or final_values is not None:
@@ -334,7 +324,7 @@ class RolloutFeedback:
         if values is None:
             q = np.zeros_like(raw)
         elif self.score == "pvl":
-            q = np.maximum(gae(score_rewards, values, dones, last, self.gamma, self.gae_lambda), 0.0)
+            q = np.maximum(gae_vectorised(score_rewards, values, dones, last, self.gamma, self.gae_lambda), 0.0)
         else:
             q = values  # MaxMC: R_max - mean V, R_max known at the update
         any_done = dones.any(axis=0)
@@ -480,6 +470,20 @@ class RolloutFeedback:
         self.new_levels = None
 
     # --- helpers ---------------------------------------------------------------------------------------
+    def _stacked(self, name: str, arrays: Any, dtype: Any) -> np.ndarray:
+        """The recorded (B,) arrays of one kind as (steps, B); a ValueError naming them if a shape was wrong."""
+        b = self.num_envs
+        try:
+            out = np.stack([a.reshape(-1) for a in arrays]).astype(dtype, copy=False)
+        except ValueError:
+            out = None
+        if out is None or out.shape[1:] != (b,):
+            shapes = sorted({np.shape(a) for a in arrays})
+            self.discard()
+            raise ValueError(f"{name} given to record() must have shape ({b},) (one value per sub-environment), got "
+                             f"shapes {shapes}; the rollout is discarded (the next begin() replays its batch)")
+        return out
+
     @staticmethod
     def _check(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)

@@ -120,6 +120,7 @@ class CurriculumVectorEnv(VectorWrapper):
                                         aggregate=aggregate, max_history=max_history, switch=switch,
                                         autoreset="next-step" if self._next_step else "same-step")
         check_level_attribute(env)
+        self._per_episode = switch == "episode"
         self.to_env = to_env if to_env is not None else (lambda level: level)
         self.check_levels = bool(check_levels)
         self._resetting = np.zeros(env.num_envs, dtype=bool)  # NEXT_STEP: the next step of these only resets
@@ -197,9 +198,9 @@ class CurriculumVectorEnv(VectorWrapper):
     def step(self, actions: Any):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         dones = np.logical_or(terminated, truncated)
-        if self.feedback.active:
-            self.feedback.record(rewards, dones, skip=self._resetting if self._next_step else None,
-                                 truncated=truncated)
+        feedback = self.feedback
+        if feedback._active:
+            feedback.record(rewards, dones, self._resetting if self._next_step else None, truncated)
         if self._playing:
             if self._level_info is None:
                 self._level_info = np.empty(self.num_envs, dtype=object)
@@ -207,12 +208,12 @@ class CurriculumVectorEnv(VectorWrapper):
                     self._level_info[i] = lv
             info = dict(info)
             info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask
-            if self.switch == "episode" and dones.any():
+            if self._per_episode and dones.any():
                 for i in np.flatnonzero(dones):  # its next episode plays the level assigned to it now
                     self._playing[i] = self._assigned[i]
                 self._level_info = None
         if self._next_step:
-            self._resetting = dones.astype(bool)
+            self._resetting = dones
         self._last = (obs, info)
         return obs, rewards, terminated, truncated, info
 

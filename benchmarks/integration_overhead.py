@@ -1,0 +1,205 @@
+"""What ``CurriculumVectorEnv`` costs a trainer: steps per CPU-second of the same loop without and with it.
+
+Run::
+
+    python benchmarks/integration_overhead.py            # MiniGrid (if installed) and a trivial env, B=8, T=128
+    python benchmarks/integration_overhead.py --quick    # fewer repeats
+    python benchmarks/integration_overhead.py --json
+
+The raw loop is a trainer's own: ``reset()``, T ``step(actions)`` with a (B,) value per step stacked to (T, B).
+The wrapped loop is the same with ``start_rollout()`` / ``end_rollout(values=, last_value=)`` (positive value
+loss, ``curriculum.update``). Both use the same sub-envs (each already level-aware), a domain-randomization
+curriculum (its sample/update cost is nil: the curricula's own cost is ``pathcl bench overhead``), constant
+actions and values, and ``time.process_time`` (CPU seconds of this process, less sensitive than wall time to
+other jobs on the machine). Raw and wrapped runs alternate, and each figure is the median of the repeats.
+
+Printed: the ratio wrapped / raw of steps per CPU-second (1.0: free) for MiniGrid's ``EmptyEnv`` and for a
+trivial env (a few microseconds a step, so the wrapper's per-step cost shows), with ``switch="rollout"`` and
+``switch="episode"``; how it scales with B and T on the trivial env; and the time of one ``end_rollout``'s
+scoring, vectorised (``pathcl.scores.masked_slot_scores``) against the per-slot loop it replaced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from pathcl.curricula import make_curriculum
+from pathcl.dag import ExplicitDAG
+from pathcl.integrations import CurriculumVectorEnv
+from pathcl.scores import masked_slot_scores, slot_scores
+
+
+class Trivial(gymnasium.Env):
+    """The cheapest level env: episodes of ``level`` steps, reward 1 at the end; sticky ``level`` attribute."""
+
+    observation_space = spaces.Box(0.0, 1.0, (4,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def __init__(self):
+        self.level, self.t = 10, 0
+        self._obs = np.zeros(4, np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        if options and "level" in options:
+            self.level = options["level"]
+        self.t = 0
+        return self._obs, {}
+
+    def step(self, action):
+        self.t += 1
+        done = self.t >= self.level
+        return self._obs, float(done), done, False, {}
+
+
+def make_minigrid():
+    from minigrid.envs import EmptyEnv
+
+    class MiniGridLevel(gymnasium.Env):
+        """EmptyEnv of a fixed size whose level is the layout seed (sticky ``level``)."""
+
+        observation_space = spaces.Box(0, 255, (147,), np.uint8)
+        action_space = spaces.Discrete(7)
+
+        def __init__(self):
+            self.level = 0
+            self.env = EmptyEnv(size=8)
+
+        def reset(self, *, seed=None, options=None):
+            if options and "level" in options:
+                self.level = options["level"]
+            obs, info = self.env.reset(seed=int(self.level))
+            return obs["image"].reshape(-1), info
+
+        def step(self, action):
+            obs, r, term, trunc, info = self.env.step(int(action))
+            return obs["image"].reshape(-1), r, term, trunc, info
+
+    return MiniGridLevel
+
+
+def _vec(factory, b):
+    return SyncVectorEnv([factory for _ in range(b)], autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+def _raw(envs, b, t_len, iterations):
+    actions, value = np.zeros(b, dtype=np.int64), np.zeros(b)
+    start = time.process_time()
+    for it in range(iterations):
+        envs.reset(seed=it)
+        values = []
+        for _ in range(t_len):
+            values.append(value)
+            envs.step(actions)
+        np.stack(values)
+    return b * t_len * iterations / (time.process_time() - start)
+
+
+def _wrapped(envs, b, t_len, iterations):
+    actions, value = np.zeros(b, dtype=np.int64), np.zeros(b)
+    start = time.process_time()
+    for it in range(iterations):
+        envs.start_rollout(seed=it)
+        values = []
+        for _ in range(t_len):
+            values.append(value)
+            envs.step(actions)
+        envs.end_rollout(values=np.stack(values), last_value=value)
+    return b * t_len * iterations / (time.process_time() - start)
+
+
+def compare(factory, levels, b, t_len, iterations, repeats, switch="rollout"):
+    """(raw steps/CPU-s, wrapped steps/CPU-s, ratio), medians over alternating repeats."""
+    raw_env = _vec(factory, b)
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=levels), batch_size=b, seed=0)
+    wrapped = CurriculumVectorEnv(_vec(factory, b), cur, switch=switch)
+    _raw(raw_env, b, t_len, 1), _wrapped(wrapped, b, t_len, 1)  # warm-up
+    raws, wraps = [], []
+    for _ in range(repeats):
+        raws.append(_raw(raw_env, b, t_len, iterations))
+        wraps.append(_wrapped(wrapped, b, t_len, iterations))
+    raw, wrap = statistics.median(raws), statistics.median(wraps)
+    ratio = statistics.median([w / r for r, w in zip(raws, wraps, strict=True)])
+    return raw, wrap, ratio
+
+
+def scoring_time(b, t_len, repeats=20):
+    """Seconds of one rollout's scoring: vectorised vs the per-slot loop of pathcl <= issue 14."""
+    rng = np.random.default_rng(0)
+    r, v, last = rng.random((t_len, b)), rng.random((t_len, b)), rng.random(b)
+    d = rng.random((t_len, b)) < 0.05
+    skip = np.zeros_like(d)
+
+    def per_slot():
+        for i in range(b):
+            k = ~skip[:, i]
+            slot_scores(r[k, i], v[k, i], d[k, i], last[i], gamma=0.99, gae_lambda=0.95)
+
+    def vectorised():
+        masked_slot_scores(r, v, d, last, gamma=0.99, gae_lambda=0.95, skip=skip)
+
+    out = []
+    for fn in (per_slot, vectorised):
+        fn()
+        start = time.process_time()
+        for _ in range(repeats):
+            fn()
+        out.append((time.process_time() - start) / repeats)
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    repeats = 3 if args.quick else 5
+    rows = []
+    try:
+        minigrid = make_minigrid()
+    except ImportError:
+        minigrid = None
+        print("minigrid is not installed: pip install minigrid (the MiniGrid rows are skipped)")
+    cases = [("trivial", Trivial, list(range(5, 15)))]
+    if minigrid is not None:
+        cases.insert(0, ("minigrid", minigrid, list(range(10))))
+    for name, factory, levels in cases:
+        iterations = 2 if name == "minigrid" else 10
+        for switch in ("rollout", "episode"):
+            raw, wrap, ratio = compare(factory, levels, 8, 128, iterations, repeats, switch)
+            rows.append({"env": name, "switch": switch, "B": 8, "T": 128, "raw_sps": raw, "wrapped_sps": wrap,
+                         "ratio": ratio})
+    for b in (1, 8, 32):
+        for t_len in (32, 128, 512):
+            if (b, t_len) == (8, 128):
+                continue
+            iterations = max(2, 10_000 // (b * t_len))
+            raw, wrap, ratio = compare(Trivial, list(range(5, 15)), b, t_len, iterations, repeats)
+            rows.append({"env": "trivial", "switch": "rollout", "B": b, "T": t_len, "raw_sps": raw,
+                         "wrapped_sps": wrap, "ratio": ratio})
+    scoring = []
+    for b, t_len in ((8, 128), (32, 128), (8, 512), (64, 256)):
+        old, new = scoring_time(b, t_len)
+        scoring.append({"B": b, "T": t_len, "per_slot_ms": old * 1e3, "vectorised_ms": new * 1e3})
+    if args.json:
+        print(json.dumps({"rows": rows, "scoring": scoring}, indent=1))
+        return
+    print(f"{'env':9} {'switch':8} {'B':>3} {'T':>4} {'raw steps/CPU-s':>16} {'wrapped':>10} {'wrapped/raw':>12}")
+    for row in rows:
+        print(f"{row['env']:9} {row['switch']:8} {row['B']:3d} {row['T']:4d} {row['raw_sps']:16,.0f} "
+              f"{row['wrapped_sps']:10,.0f} {row['ratio']:12.3f}")
+    print("\nscoring one rollout (end_rollout's score computation), CPU ms:")
+    print(f"{'B':>3} {'T':>4} {'per-slot loop':>14} {'vectorised':>11}")
+    for s in scoring:
+        print(f"{s['B']:3d} {s['T']:4d} {s['per_slot_ms']:14.3f} {s['vectorised_ms']:11.3f}")
+
+
+if __name__ == "__main__":
+    main()
