@@ -410,17 +410,21 @@ def test_blocked_gae_equals_the_step_by_step_recursion():
                                    rtol=1e-10, atol=1e-10)
 
 
-def test_recorded_arrays_of_the_wrong_shape_are_an_error_at_finish():
+def test_recorded_arrays_of_the_wrong_shape_are_an_error_and_discard_replays_the_batch():
     cur = make_curriculum("dr", chain(), batch_size=2, seed=0)
     fb = RolloutFeedback(cur)
     batch = fb.begin()
     fb.record(np.zeros(2), np.zeros(2, bool))
-    fb.record(np.zeros(3), np.zeros(2, bool))
-    with pytest.raises(ValueError, match=r"rewards given to record\(\) must have shape \(2,\)"):
-        fb.finish()
-    assert fb.begin() is batch  # discarded: the curriculum's pending batch is played again
-    fb.record(np.zeros(2), np.zeros(2, bool))
-    fb.finish()
+    for bad in (np.zeros(3), 1.0):
+        with pytest.raises(ValueError, match=r"rewards must have shape \(2,\)"):
+            fb.record(bad, np.zeros(2, bool))
+    assert fb.num_steps == 1  # the bad steps were not recorded
+    fb.discard()
+    assert fb.begin() is batch and fb.num_steps == 0  # the curriculum's pending batch is played again
+    for _ in range(200):  # past the buffers' first capacity
+        fb.record(np.ones(2), np.zeros(2, bool))
+    got = fb.finish()
+    assert fb.num_steps == 200 and np.all(got.episodes == 0)
 
 
 def test_slot_scores_name_returns_as_update_does():

@@ -135,10 +135,13 @@ class RolloutFeedback:
         self._best: OrderedDict[Any, tuple[Any, float]] = OrderedDict()  # key -> (level, best return)
         self._batch: Batch | None = None
         self._active = False
-        self._rewards: list[np.ndarray] = []
-        self._dones: list[np.ndarray] = []
-        self._skips: list[np.ndarray] = []
-        self._truncs: list[np.ndarray] = []
+        # the rollout's steps, rows [0, _t) of buffers that grow by doubling (a row write copies the caller's array)
+        self._t = 0
+        self._row = (self.num_envs,)
+        self._buf_r = np.zeros((0, self.num_envs))
+        self._buf_d = np.zeros((0, self.num_envs), dtype=bool)
+        self._buf_s = np.zeros((0, self.num_envs), dtype=bool)
+        self._buf_tr = np.zeros((0, self.num_envs), dtype=bool)
         self._uses_values: bool | None = None
         self._keep_batch = False  # discard(): the next begin() re-uses the (still pending) batch
         b = self.num_envs
@@ -177,7 +180,7 @@ class RolloutFeedback:
     @property
     def num_steps(self) -> int:
         """Vector steps recorded in the rollout under way."""
-        return len(self._rewards)
+        return self._t
 
     # --- the rollout -----------------------------------------------------------------------------------
     def begin(self) -> Batch:
@@ -201,7 +204,7 @@ class RolloutFeedback:
             self._last_done[:] = False
         self.new_levels = None
         self._active = True
-        self._rewards, self._dones, self._skips, self._truncs = [], [], [], []
+        self._clear_steps()
         return self._batch
 
     def discard(self) -> None:
@@ -210,7 +213,7 @@ class RolloutFeedback:
         With ``switch="rollout"`` its batch is still pending in the curriculum, so the next :meth:`begin`
         re-uses it; with ``switch="episode"`` the pending batch keeps the episodes its slots have completed."""
         self._active = False
-        self._rewards, self._dones, self._skips, self._truncs = [], [], [], []
+        self._clear_steps()
         self.reset_required = True
         self._keep_batch = True
 
@@ -227,14 +230,40 @@ class RolloutFeedback:
         """
         if not self._active:
             raise RuntimeError("record() outside a rollout; call begin() first")
-        # copies (SB3 edits its rewards array afterwards); shapes are checked in finish(), once per rollout
-        self._rewards.append(np.array(rewards, dtype=np.float64))
-        self._dones.append(np.array(dones, dtype=bool))
-        self.reset_required = False  # the caller has stepped, so it has reset the sub-envs onto the batch
+        t = self._t
+        if t == len(self._buf_r):
+            self._grow()
+        row = self._row
+        self._buf_r[t] = rewards if getattr(rewards, "shape", None) == row else self._as_row("rewards", rewards)
+        self._buf_d[t] = dones if getattr(dones, "shape", None) == row else self._as_row("dones", dones)
         if skip is not None:
-            self._skips.append((len(self._rewards) - 1, np.array(skip, dtype=bool)))
+            self._buf_s[t] = skip if getattr(skip, "shape", None) == row else self._as_row("skip", skip)
         if truncated is not None:
-            self._truncs.append((len(self._rewards) - 1, np.array(truncated, dtype=bool)))
+            self._buf_tr[t] = (truncated if getattr(truncated, "shape", None) == row
+                               else self._as_row("truncated", truncated))
+        self._t = t + 1
+        self.reset_required = False  # the caller has stepped, so it has reset the sub-envs onto the batch
+
+    def _as_row(self, name: str, value: Any) -> np.ndarray:
+        arr = np.asarray(value).reshape(-1)
+        if arr.shape != self._row:
+            raise ValueError(f"{name} must have shape {self._row} (one value per sub-environment), got "
+                             f"{np.shape(value)}")
+        return arr
+
+    def _grow(self) -> None:
+        cap = max(64, 2 * len(self._buf_r))
+        for name in ("_buf_r", "_buf_d", "_buf_s", "_buf_tr"):
+            old = getattr(self, name)
+            new = np.zeros((cap, self.num_envs), dtype=old.dtype)
+            new[:len(old)] = old
+            setattr(self, name, new)
+
+    def _clear_steps(self) -> None:
+        t = self._t
+        self._buf_s[:t] = False
+        self._buf_tr[:t] = False
+        self._t = 0
 
     def finish(self, values: Any = None, last_value: Any = None, rewards: Any = None,
                final_values: Any = None) -> SlotScores | None:
@@ -259,16 +288,9 @@ class RolloutFeedback:
         num_t, b = self.num_steps, self.num_envs
         if num_t == 0:
             raise RuntimeError("finish() before any step was recorded; step the environments first")
-        raw = self._stacked("rewards", self._rewards, np.float64)
-        dones = self._stacked("dones", self._dones, bool)
-        skip = np.zeros((num_t, b), dtype=bool)
-        if self._skips:
-            steps, arrays = zip(*self._skips, strict=True)
-            skip[list(steps)] = self._stacked("skip", arrays, bool)
-        trunc = np.zeros((num_t, b), dtype=bool)
-        if self._truncs:
-            steps, arrays = zip(*self._truncs, strict=True)
-            trunc[list(steps)] = self._stacked("truncated", arrays, bool) & dones[list(steps)]
+        raw, dones = self._buf_r[:num_t], self._buf_d[:num_t]  # views: finish() hands out no array of them
+        skip = self._buf_s[:num_t]
+        trunc = self._buf_tr[:num_t] & dones
 
         if values is None:
             if last_value is not None or rewards is not None or final_values is not None:
@@ -470,20 +492,6 @@ class RolloutFeedback:
         self.new_levels = None
 
     # --- helpers ---------------------------------------------------------------------------------------
-    def _stacked(self, name: str, arrays: Any, dtype: Any) -> np.ndarray:
-        """The recorded (B,) arrays of one kind as (steps, B); a ValueError naming them if a shape was wrong."""
-        b = self.num_envs
-        try:
-            out = np.stack([a.reshape(-1) for a in arrays]).astype(dtype, copy=False)
-        except ValueError:
-            out = None
-        if out is None or out.shape[1:] != (b,):
-            shapes = sorted({np.shape(a) for a in arrays})
-            self.discard()
-            raise ValueError(f"{name} given to record() must have shape ({b},) (one value per sub-environment), got "
-                             f"shapes {shapes}; the rollout is discarded (the next begin() replays its batch)")
-        return out
-
     @staticmethod
     def _check(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
         arr = np.asarray(value, dtype=np.float64)
