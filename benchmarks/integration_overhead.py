@@ -11,7 +11,8 @@ The wrapped loop is the same with ``start_rollout()`` / ``end_rollout(values=, l
 loss, ``curriculum.update``). Both use the same sub-envs (each already level-aware), a domain-randomization
 curriculum (its sample/update cost is nil: the curricula's own cost is ``pathcl bench overhead``), constant
 actions and values, and ``time.process_time`` (CPU seconds of this process, less sensitive than wall time to
-other jobs on the machine). Raw and wrapped runs alternate, and each figure is the median of the repeats.
+other jobs on the machine). Raw and wrapped rollouts alternate one by one, and each figure is the median
+of the repeats.
 
 Printed: the ratio wrapped / raw of steps per CPU-second (1.0: free) for MiniGrid's ``EmptyEnv`` and for a
 trivial env (a few microseconds a step, so the wrapper's per-step cost shows), with ``switch="rollout"`` and
@@ -89,42 +90,47 @@ def _vec(factory, b):
     return SyncVectorEnv([factory for _ in range(b)], autoreset_mode=AutoresetMode.SAME_STEP)
 
 
-def _raw(envs, b, t_len, iterations):
+def _raw(envs, b, t_len, it):
+    """One rollout of the trainer's own loop; its CPU seconds."""
     actions, value = np.zeros(b, dtype=np.int64), np.zeros(b)
     start = time.process_time()
-    for it in range(iterations):
-        envs.reset(seed=it)
-        values = []
-        for _ in range(t_len):
-            values.append(value)
-            envs.step(actions)
-        np.stack(values)
-    return b * t_len * iterations / (time.process_time() - start)
+    envs.reset(seed=it)
+    values = []
+    for _ in range(t_len):
+        values.append(value)
+        envs.step(actions)
+    np.stack(values)
+    return time.process_time() - start
 
 
-def _wrapped(envs, b, t_len, iterations):
+def _wrapped(envs, b, t_len, it):
+    """The same rollout through the wrapper; its CPU seconds."""
     actions, value = np.zeros(b, dtype=np.int64), np.zeros(b)
     start = time.process_time()
-    for it in range(iterations):
-        envs.start_rollout(seed=it)
-        values = []
-        for _ in range(t_len):
-            values.append(value)
-            envs.step(actions)
-        envs.end_rollout(values=np.stack(values), last_value=value)
-    return b * t_len * iterations / (time.process_time() - start)
+    envs.start_rollout(seed=it)
+    values = []
+    for _ in range(t_len):
+        values.append(value)
+        envs.step(actions)
+    envs.end_rollout(values=np.stack(values), last_value=value)
+    return time.process_time() - start
 
 
-def compare(factory, levels, b, t_len, iterations, repeats, switch="rollout"):
-    """(raw steps/CPU-s, wrapped steps/CPU-s, ratio), medians over alternating repeats."""
+def compare(factory, levels, b, t_len, rollouts, repeats, switch="rollout"):
+    """(raw steps/CPU-s, wrapped steps/CPU-s, ratio): raw and wrapped rollouts alternate one by one, so that a
+    change of the machine's load hits both; medians over ``repeats`` groups of ``rollouts`` rollouts each."""
     raw_env = _vec(factory, b)
     cur = make_curriculum("dr", ExplicitDAG([], nodes=levels), batch_size=b, seed=0)
     wrapped = CurriculumVectorEnv(_vec(factory, b), cur, switch=switch)
-    _raw(raw_env, b, t_len, 1), _wrapped(wrapped, b, t_len, 1)  # warm-up
+    _raw(raw_env, b, t_len, 0), _wrapped(wrapped, b, t_len, 0)  # warm-up
     raws, wraps = [], []
     for _ in range(repeats):
-        raws.append(_raw(raw_env, b, t_len, iterations))
-        wraps.append(_wrapped(wrapped, b, t_len, iterations))
+        raw_s = wrap_s = 0.0
+        for it in range(rollouts):
+            raw_s += _raw(raw_env, b, t_len, it)
+            wrap_s += _wrapped(wrapped, b, t_len, it)
+        raws.append(b * t_len * rollouts / raw_s)
+        wraps.append(b * t_len * rollouts / wrap_s)
     raw, wrap = statistics.median(raws), statistics.median(wraps)
     ratio = statistics.median([w / r for r, w in zip(raws, wraps, strict=True)])
     return raw, wrap, ratio
@@ -171,17 +177,17 @@ def main(argv=None):
     if minigrid is not None:
         cases.insert(0, ("minigrid", minigrid, list(range(10))))
     for name, factory, levels in cases:
-        iterations = 2 if name == "minigrid" else 10
+        rollouts = 4 if name == "minigrid" else 20
         for switch in ("rollout", "episode"):
-            raw, wrap, ratio = compare(factory, levels, 8, 128, iterations, repeats, switch)
+            raw, wrap, ratio = compare(factory, levels, 8, 128, rollouts, repeats, switch)
             rows.append({"env": name, "switch": switch, "B": 8, "T": 128, "raw_sps": raw, "wrapped_sps": wrap,
                          "ratio": ratio})
     for b in (1, 8, 32):
         for t_len in (32, 128, 512):
             if (b, t_len) == (8, 128):
                 continue
-            iterations = max(2, 10_000 // (b * t_len))
-            raw, wrap, ratio = compare(Trivial, list(range(5, 15)), b, t_len, iterations, repeats)
+            rollouts = max(2, 20_000 // (b * t_len))
+            raw, wrap, ratio = compare(Trivial, list(range(5, 15)), b, t_len, rollouts, repeats)
             rows.append({"env": "trivial", "switch": "rollout", "B": b, "T": t_len, "raw_sps": raw,
                          "wrapped_sps": wrap, "ratio": ratio})
     scoring = []

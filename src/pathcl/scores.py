@@ -63,6 +63,7 @@ inside the rollout (0.0 where none did) and ``episodes[b]`` their count; this is
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -176,21 +177,62 @@ def gae_vectorised(rewards, values, dones, last_value, gamma: float, gae_lambda:
     block = num_t if g >= 1.0 else max(1, min(num_t, int(np.log(1e-4) / np.log(g))))
     adv = np.empty_like(delta)
     carry = np.zeros(num_b)
+    cols = np.arange(num_b)
     for end in range(num_t, 0, -block):
         start = max(0, end - block)
         n = end - start
-        k = np.arange(n)[:, None]
-        power = g ** k.astype(np.float64)
-        tail_sum = np.zeros((n + 1, num_b))
-        tail_sum[:n] = np.cumsum((delta[start:end] * power)[::-1], axis=0)[::-1]  # sum over k' >= k
-        idx = np.where(d[start:end], k, n)
-        next_done = np.minimum.accumulate(idx[::-1], axis=0)[::-1]  # first done at or after k; n if none
-        stop = np.minimum(next_done + 1, n)
-        a = (tail_sum[:n] - np.take_along_axis(tail_sum, stop, axis=0)) / power
-        a += np.where(next_done == n, g ** (n - k).astype(np.float64) * carry[None, :], 0.0)
+        power, rest = _powers(g, n)
+        weighted = delta[start:end] * power
+        prefix = np.cumsum(weighted, axis=0)
+        tail_sum = np.empty((n + 1, num_b))  # tail_sum[j] = sum over j' >= j of power * delta; row n: 0
+        tail_sum[0] = prefix[-1]
+        tail_sum[1:] = prefix[-1] - prefix
+        tail_sum[n] = 0.0
+        idx = np.where(d[start:end], _arange_col(n), n)
+        next_done = np.minimum.accumulate(idx[::-1], axis=0)[::-1]  # first done at or after j; n if none
+        np.minimum(next_done + 1, n, out=idx)
+        a = (tail_sum[:n] - tail_sum.ravel()[idx * num_b + cols]) / power
+        a += (next_done == n) * rest * carry
         adv[start:end] = a
         carry = a[0]
     return _restore(adv, squeeze)
+
+
+@functools.lru_cache(maxsize=64)
+def _powers(g: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(g^k, g^(n - k))`` for k = 0..n-1 as read-only (n, 1) columns (cached: the same per rollout length)."""
+    k = np.arange(n, dtype=np.float64)[:, None]
+    out = (g ** k, g ** (n - k))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _arange_col(n: int) -> np.ndarray:
+    out = np.arange(n)[:, None]
+    out.setflags(write=False)
+    return out
+
+
+def _completed_returns(r: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`episode_returns` of ``(T, B)`` arrays without a loop over T: ``(mean_return, episodes, max_return)``."""
+    num_b = r.shape[1]
+    count = d.sum(axis=0)
+    if not count.any():
+        return np.zeros(num_b), count.astype(np.int64), np.full(num_b, -np.inf)
+    c = np.cumsum(r, axis=0)
+    cols, steps = np.nonzero(d.T)  # the dones, column by column, in time order
+    at = c[steps, cols]  # cumulative return at each done
+    episode = at.copy()
+    same = cols[1:] == cols[:-1]
+    episode[1:] -= np.where(same, at[:-1], 0.0)  # minus the cumulative return at the column's previous done
+    starts = np.flatnonzero(np.concatenate(([True], ~same)))
+    best = np.full(num_b, -np.inf)
+    best[cols[starts]] = np.maximum.reduceat(episode, starts)
+    total = np.zeros(num_b)
+    total[cols[starts]] = np.add.reduceat(episode, starts)
+    return total / np.maximum(count, 1), count.astype(np.int64), best
 
 
 def positive_value_loss(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> np.ndarray:
@@ -403,14 +445,13 @@ def masked_slot_scores(
     r, v, d, last, squeeze = _as_2d(rewards, values, dones, last_value)
     if squeeze:
         raise ValueError("masked_slot_scores takes (T, B) arrays; use slot_scores for one trajectory")
-    keep = np.ones(r.shape, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
-    if keep.shape != r.shape:
-        raise ValueError(f"skip must have shape {r.shape}, got {keep.shape}")
-    k = keep.astype(np.float64)
-    ret_at, _, _ = episode_segments(r * k, d)
-    count = d.sum(axis=0).astype(np.int64)
-    mean_return = ret_at.sum(axis=0) / np.maximum(count, 1)
-    best = np.where(d, ret_at, -np.inf).max(axis=0)
+    skip = None if skip is None else np.asarray(skip, dtype=bool)
+    if skip is not None and skip.shape != r.shape:
+        raise ValueError(f"skip must have shape {r.shape}, got {skip.shape}")
+    if skip is not None and not skip.any():
+        skip = None
+    k = None if skip is None else (~skip).astype(np.float64)
+    mean_return, count, best = _completed_returns(r if k is None else r * k, d)
     if score == "pvl":
         if last is None:
             raise ValueError('last_value is required for score="pvl"')
@@ -425,13 +466,16 @@ def masked_slot_scores(
         per_step = np.where(np.isfinite(r_max), r_max, 0.0)[None, :] - v
     else:
         raise ValueError(f"score must be 'pvl' or 'maxmc', got {score!r}")
-    per_step = per_step * k
-    over_steps = per_step.sum(axis=0) / np.maximum(k.sum(axis=0), 1.0)
+    if k is None:
+        over_steps = per_step.mean(axis=0)
+    else:
+        per_step = per_step * k
+        over_steps = per_step.sum(axis=0) / np.maximum(k.sum(axis=0), 1.0)
     if aggregate == "steps":
         scores = over_steps
     else:
         sum_at, _, _ = episode_segments(per_step, d)
-        len_at, _, _ = episode_segments(k, d)
+        len_at, _, _ = episode_segments(np.ones_like(per_step) if k is None else k, d)
         per_episode = np.where(d, sum_at / np.maximum(len_at, 1.0), 0.0).sum(axis=0)
         scores = np.where(count > 0, per_episode / np.maximum(count, 1), over_steps)
     return SlotScores(scores, mean_return, count, best)

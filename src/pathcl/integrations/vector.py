@@ -197,7 +197,7 @@ class CurriculumVectorEnv(VectorWrapper):
 
     def step(self, actions: Any):
         obs, rewards, terminated, truncated, info = self.env.step(actions)
-        dones = np.logical_or(terminated, truncated)
+        dones = terminated | truncated
         feedback = self.feedback
         if feedback._active:
             feedback.record(rewards, dones, self._resetting if self._next_step else None, truncated)
@@ -206,8 +206,7 @@ class CurriculumVectorEnv(VectorWrapper):
                 self._level_info = np.empty(self.num_envs, dtype=object)
                 for i, lv in enumerate(self._playing):
                     self._level_info[i] = lv
-            info = dict(info)
-            info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask
+            info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask  # a fresh dict per step
             if self._per_episode and dones.any():
                 for i in np.flatnonzero(dones):  # its next episode plays the level assigned to it now
                     self._playing[i] = self._assigned[i]
