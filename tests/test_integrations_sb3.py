@@ -233,3 +233,21 @@ def test_per_episode_switching_in_sb3_with_episodes_longer_than_n_steps():
     credited = sum(int(c["episodes"].sum()) for c in calls)
     finished = sum(len(s.finished) for s in subs)
     assert finished == credited + int(callback.feedback._s_eps.sum()) + callback.feedback.dropped_episodes
+
+
+def test_the_sb3_minigrid_example_runs_and_pairs_its_checkpoints(tmp_path):
+    pytest.importorskip("minigrid")
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "sb3_minigrid.py"
+    spec = importlib.util.spec_from_file_location("sb3_minigrid", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.main(["--total-timesteps", "1024", "--num-envs", "4", "--n-steps", "32", "--batch-size", "64",
+                       "--switch", "episode",
+                       "--save-dir", str(tmp_path)])
+    assert out["env_steps"] == 1024 and out["curriculum_updates"] >= 1
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["ppo_1024_steps.zip", "ppo_512_steps.zip", "ppo_curriculum_1024_steps.json",
+                     "ppo_curriculum_512_steps.json"]

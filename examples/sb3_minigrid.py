@@ -1,0 +1,84 @@
+"""PATH on Farama MiniGrid with Stable-Baselines3's PPO, through ``pathcl.integrations.sb3.CurriculumCallback``.
+
+Run (``pip install "pathcl[sb3]" minigrid``)::
+
+    python examples/sb3_minigrid.py                               # 8 envs x 128 steps, 40,960 steps
+    python examples/sb3_minigrid.py --switch episode              # per-episode level switching
+    python examples/sb3_minigrid.py --total-timesteps 2048 --save-dir /tmp/ckpt   # with checkpoints
+
+The levels, the DAG and the level-aware env are ``examples/cleanrl_minigrid.py``'s (``MiniGridLevels``: a level
+is ``(kind, size, seed)``, the MiniGrid constructor's arguments and a layout seed). What pathcl adds to an
+ordinary SB3 script is the curriculum (``preset(..., batch_size=, updates=)`` scales the paper's hyperparameters
+to this budget) and the callback; the callback logs ``curriculum/phase``, ``curriculum/mean_return`` and
+``curriculum/mean_score`` with SB3's other numbers, and with ``--save-dir`` writes the curriculum's state beside
+each of ``CheckpointCallback``'s model files (``CurriculumCallback(...).load(path)`` resumes it).
+
+Measured (one run each at the defaults, seed 0, torch 2.13 CPU, SB3 2.9; a 2-core machine whose cores were both
+busy with a training sweep, load average ~7):
+
+- ``--switch rollout``: 40,960 steps in 68 CPU-s (38 s wall); 40 curriculum updates, PATH advances 18, mean return
+  of the last update 0.12;
+- ``--switch episode``: 65 CPU-s (36 s wall); 26 curriculum updates, advances 17, 76 episodes dropped (in flight
+  when their batch was updated), mean return of the last update 0.09.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cleanrl_minigrid import MiniGridLevels, minigrid_dag  # noqa: E402
+
+from pathcl.curricula import make_curriculum, preset  # noqa: E402
+from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--total-timesteps", type=int, default=40_960)
+    parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--n-steps", type=int, default=128)
+    parser.add_argument("--batch-size", type=int, default=256, help="PPO minibatch size")
+    parser.add_argument("--switch", default="rollout", choices=("rollout", "episode"))
+    parser.add_argument("--curriculum", default="path")
+    parser.add_argument("--eps-es", type=float, default=0.5, help="PATH's mastery threshold (returns are in [0, 1])")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save-dir", default=None, help="write model and curriculum checkpoints here")
+    args = parser.parse_args(argv)
+
+    updates = max(1, args.total_timesteps // (args.num_envs * args.n_steps))  # PPO updates of this run
+    hparams = preset("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
+    if "eps_es" in hparams:
+        hparams["eps_es"] = args.eps_es
+    curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)
+    env = DummyVecEnv([MiniGridLevels for _ in range(args.num_envs)])  # MiniGridLevels keeps its level: no wrapper
+
+    every = args.n_steps * 4  # checkpoints: the same save_freq / save_path / name_prefix pair the files by step
+    save = {"save_freq": every, "save_path": args.save_dir, "name_prefix": "ppo"} if args.save_dir else {}
+    callback = CurriculumCallback(curriculum, switch=args.switch, **save)
+    callbacks = [callback] + ([CheckpointCallback(every, args.save_dir, name_prefix="ppo")] if args.save_dir else [])
+    model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size, seed=args.seed, device="cpu", verbose=0)
+    start, wall = time.process_time(), time.time()
+    model.learn(args.total_timesteps, callback=callbacks)
+    feedback = callback.feedback
+    stats = curriculum.stats()
+    last = feedback.last
+    out = {"env_steps": model.num_timesteps, "cpu_s": round(time.process_time() - start, 1),
+           "wall_s": round(time.time() - wall, 1), "curriculum_updates": curriculum.num_updates,
+           "advances": stats.get("advances"), "phase": stats.get("phase"),
+           "dropped_episodes": feedback.dropped_episodes,
+           "last_mean_return": None if last is None or not last.episodes.sum()
+           else round(float((last.returns * last.episodes).sum() / last.episodes.sum()), 3)}
+    print(out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
