@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
     save = {"save_freq": every, "save_path": args.save_dir, "name_prefix": "ppo"} if args.save_dir else {}
     callback = CurriculumCallback(curriculum, switch=args.switch, **save)
     callbacks = [callback] + ([CheckpointCallback(every, args.save_dir, name_prefix="ppo")] if args.save_dir else [])
-    model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size, seed=args.seed, device="cpu", verbose=0)
+    model = PPO("MlpPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size, seed=args.seed, device="cpu")
     start, wall = time.process_time(), time.time()
     model.learn(args.total_timesteps, callback=callbacks)
     feedback = callback.feedback
