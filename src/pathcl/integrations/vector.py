@@ -196,6 +196,13 @@ class CurriculumVectorEnv(VectorWrapper):
         return self._reset(seed, options)
 
     def step(self, actions: Any):
+        """The vector env's ``step``, recorded for the curriculum (during a rollout).
+
+        ``info["level"]`` (with Gymnasium's mask ``info["_level"]``, all True): an object array of each sub-env's
+        curriculum level, the level of the episode this step's reward belongs to (so at a done, the level that
+        ended; a ``NEXT_STEP`` reset step already shows the next one). The array is shared between steps until a
+        level changes: copy it to keep it.
+        """
         obs, rewards, terminated, truncated, info = self.env.step(actions)
         dones = terminated | truncated
         feedback = self.feedback
