@@ -29,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -51,7 +52,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--eps-es", type=float, default=0.5, help="PATH's mastery threshold (returns are in [0, 1])")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--save-dir", default=None, help="write model and curriculum checkpoints here")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (1: best for this small MLP)")
     args = parser.parse_args(argv)
+    torch.set_num_threads(args.torch_threads)
 
     updates = max(1, args.total_timesteps // (args.num_envs * args.n_steps))  # PPO updates of this run
     hparams = preset("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)

@@ -16,6 +16,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+import torch  # noqa: E402
+
+torch.set_num_threads(1)  # small MLPs: one thread is as fast, and leaves the other core to whatever else runs
+
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
