@@ -13,13 +13,17 @@ to this budget) and the callback; the callback logs ``curriculum/phase``, ``curr
 ``curriculum/mean_score`` with SB3's other numbers, and with ``--save-dir`` writes the curriculum's state beside
 each of ``CheckpointCallback``'s model files (``CurriculumCallback(...).load(path)`` resumes it).
 
-Measured (one run each at the defaults, seed 0, torch 2.13 CPU, SB3 2.9; a 2-core machine whose cores were both
-busy with a training sweep, load average ~7):
+Measured (one run each at the defaults, 40,960 steps, seed 0, torch 2.13 CPU on one thread, SB3 2.9; a 2-core
+machine whose cores were both busy with a training sweep, load average ~7):
 
-- ``--switch rollout``: 40,960 steps in 68 CPU-s (38 s wall); 40 curriculum updates, PATH advances 18, mean return
-  of the last update 0.12;
-- ``--switch episode``: 65 CPU-s (36 s wall); 26 curriculum updates, advances 17, 76 episodes dropped (in flight
-  when their batch was updated), mean return of the last update 0.09.
+- ``--switch rollout``: 14.3 CPU-s (25 s wall); 40 curriculum updates, PATH advances 138 and its switch to the
+  active phase, mean return of the last update 0.95;
+- ``--switch episode``: 13.2 CPU-s (20 s wall); 13 curriculum updates (a batch waits until each of its slots has
+  completed an episode), advances 55, 102 episodes dropped (in flight on an old level when their batch was
+  updated), mean return of the last update 0.94.
+
+With two torch threads on that loaded machine the same run took 141 CPU-s: keep ``--torch-threads 1`` for an MLP
+this small.
 """
 
 from __future__ import annotations
