@@ -3,7 +3,8 @@
 ``pathcl train|eval|bench|sweep|report|reproduce`` look an environment up here (:func:`get_env`) and never
 branch on its name. Everything heavy is named by a dotted path (``"package.module"`` or
 ``"package.module:attribute"``) and imported only when a command uses it, so importing this module (and
-``pathcl``, and the numpy-only core) imports no JAX, Gymnasium or environment code.
+``pathcl``, and the light core) imports no JAX and no environment code (``import pathcl`` itself imports only
+Gymnasium, when installed, to register the walker's id by an entry-point string: see :mod:`pathcl`).
 
 Adding an environment is one new package plus one :func:`register` call at the bottom of this module. An
 entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
@@ -51,9 +52,18 @@ __all__ = ["EnvSpec", "BenchSpec", "BenchOption", "SweepKnobs", "ReportSpec", "r
            "get_env", "env_names", "report_spec", "resolve", "DEFAULT_ENV"]
 
 
-def resolve(path: str) -> Any:
-    """``"package.module"`` -> the module; ``"package.module:attr"`` -> the attribute (imported now)."""
+def resolve(path: str, *, attribute: bool = False) -> Any:
+    """``"package.module"`` -> the module; ``"package.module:attr"`` -> the attribute (imported now).
+
+    The one reader of pathcl's dotted entry points (the registry's fields, sweep run functions, policy factories).
+    ``attribute=True``: the path must name an attribute (ValueError otherwise). Import failures propagate as
+    ``ImportError`` (``ModuleNotFoundError`` names the missing package) and a missing attribute as
+    ``AttributeError``: callers add their own context."""
+    if not isinstance(path, str) or not path.partition(":")[0]:
+        raise ValueError(f'an entry point is "package.module" or "package.module:attribute", got {path!r}')
     module, _, attr = path.partition(":")
+    if attribute and not attr:
+        raise ValueError(f'expected "package.module:attribute", got {path!r}')
     mod = importlib.import_module(module)
     return getattr(mod, attr) if attr else mod
 
@@ -319,7 +329,7 @@ register(EnvSpec(
     trainer="pathcl.train.leaper",
     curriculum_column="leaper",
     suites="pathcl.evaluate.leaper",
-    # spec leaper.md section 9: 10 sampled episodes per level (and 1 argmax), 100 test levels (and 300 training)
+    # docs/leaper.md section 9: 10 sampled episodes per level (and 1 argmax), 100 test levels (and 300 training)
     eval_sizes=(10, 100),
     eval_size_names=("sampled episodes per level", "test levels (x3 training levels, at most 300)"),
     policies={"random": "pathcl.evaluate.leaper:random_policy", "scripted": "pathcl.evaluate.leaper:scripted_policy"},

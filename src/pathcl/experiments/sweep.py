@@ -35,7 +35,7 @@ Without ``[[variant]]`` tables the override axis has one point, label "" (varian
 their curricula are disjoint). Every run's settings are checked before any run starts (the run function's
 module's ``validate_run``, e.g. :func:`pathcl.commands.validate_run`).
 
-Files. Run directories are ``ROOT/<env>-<curriculum>[-<label>]-s<seed>`` (DESIGN.md's layout, written by
+Files. Run directories are ``ROOT/<env>-<curriculum>[-<label>]-s<seed>`` (``docs/design.md``'s layout, written by
 the trainer) plus the sweep's ``run.json`` (the request: label, overrides; reports read the label from it),
 ``log.txt`` (the run's stdout/stderr and progress bar) and ``done.json`` (finished). Beside them:
 ``ROOT/<run>.lock`` while a sweep holds the run, ``ROOT/<run>.log`` for a run that failed before its
@@ -56,7 +56,6 @@ started for the sweep. With Ray on several hosts ``ROOT`` must be a shared files
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import json
 import math
@@ -478,12 +477,13 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
 
 
 def resolve_run_fn(path: str) -> Callable[..., Any]:
-    module, _, func = path.partition(":")
+    """The run function ``"module:function"``; ValueError saying why it cannot be had."""
+    from pathcl.envs.registry import resolve
+
     try:
-        fn = getattr(importlib.import_module(module), func)
-    except (ImportError, AttributeError) as err:
+        return resolve(path, attribute=True)
+    except (ImportError, AttributeError, ValueError) as err:
         raise ValueError(f"run function {path!r} cannot be imported: {err}") from None
-    return fn
 
 
 def check_run_fn(cfg: SweepConfig, specs: list[RunSpec]) -> None:
@@ -515,8 +515,9 @@ def _validator(run_fn: str) -> Callable[[RunSpec], Any]:
     ``validate_run(env, curriculum, updates, seed, preset, overrides, eval_interval, config_fields)``
     (:func:`pathcl.commands.validate_run` builds the run's resolved configuration); a module without one
     is not checked."""
-    module = importlib.import_module(run_fn.partition(":")[0])
-    fn = getattr(module, "validate_run", None)
+    from pathcl.envs.registry import resolve
+
+    fn = getattr(resolve(run_fn.partition(":")[0]), "validate_run", None)
     if fn is None:
         return lambda s: None
     return lambda s: fn(s.env, s.curriculum, s.updates, s.seed, s.preset, dict(s.overrides), s.eval_interval,
