@@ -6,12 +6,12 @@ Run (``pip install minigrid``)::
     python examples/cleanrl_minigrid.py --switch episode             # per-episode level switching
     python examples/cleanrl_minigrid.py --total-timesteps 4096 --curriculum dr
 
-A level is a MiniGrid environment's constructor arguments and a layout seed: ``(kind, size, seed)`` with kind
-``"empty"`` (``minigrid.envs.EmptyEnv``) or ``"doorkey"`` (``DoorKeyEnv``), size 5, 6 or 8 and seed 0-3. The
-curriculum DAG (``minigrid_dag``) runs from the empty 5x5 rooms to larger empty rooms and to door-and-key rooms
-of the same size, then to larger door-and-key rooms. ``MiniGridLevels`` is the env with a settable, sticky
-``level`` (it rebuilds the MiniGrid env when the kind or size changes and resets it with the level's seed);
-``pathcl.integrations.KwargsLevels`` is the library's general form of it.
+A level is a MiniGrid id and a layout seed, ``("MiniGrid-DoorKey-6x6-v0", 2)``: kinds Empty and DoorKey, sizes 5, 6
+and 8, seeds 0-3. The curriculum DAG (``minigrid_dag``) runs from the empty 5x5 rooms to larger empty rooms and
+to door-and-key rooms of the same size, then to larger door-and-key rooms. The sub-envs are
+``pathcl.integrations.KwargsLevels`` (it builds and caches the MiniGrid env of each id, resets it with the level's
+seed and keeps the level across autoresets), with a factory that flattens MiniGrid's 7x7x3 view, and
+``Recorder``, which notes each episode's level and return for the summary and the tests.
 
 The student is a linear softmax policy and a linear critic on the 7x7x3 egocentric view, trained with GAE
 advantages (``pathcl.scores.gae``) by plain policy-gradient steps: a stand-in for your network, small enough for
@@ -45,17 +45,18 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium
+import minigrid  # noqa: F401 - registers the MiniGrid ids
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from minigrid.envs import DoorKeyEnv, EmptyEnv
+from gymnasium.wrappers import FlattenObservation
+from minigrid.wrappers import ImgObsWrapper
 
 from pathcl.curricula import Curriculum, make_curriculum, preset
 from pathcl.dag import ExplicitDAG
-from pathcl.integrations import CurriculumVectorEnv
+from pathcl.integrations import CurriculumVectorEnv, KwargsLevels
 from pathcl.scores import gae
 
-KINDS = {"empty": EmptyEnv, "doorkey": DoorKeyEnv}
+KINDS = ("Empty", "DoorKey")
 SIZES = (5, 6, 8)
 SEEDS = (0, 1, 2, 3)
 
@@ -76,56 +77,53 @@ class Args:
     eps_es: float = 0.5  # PATH's mastery threshold on the mean return (MiniGrid returns are in [0, 1])
 
 
-class MiniGridLevels(gymnasium.Env):
-    """A MiniGrid env whose level ``(kind, size, seed)`` is set by ``reset(options={"level": ...})`` or the
-    ``level`` attribute and kept across resets (pathcl's level convention).
+def minigrid_id(kind: str, size: int) -> str:
+    return f"MiniGrid-{kind}-{size}x{size}-v0"
 
-    Observations: the flattened 7x7x3 egocentric image (uint8), the same shape for every level. Actions: MiniGrid's
-    7. ``finished``: ``(level, return, reset_index)`` of every episode completed (for the tests).
-    """
 
-    observation_space = spaces.Box(0, 255, (7 * 7 * 3,), np.uint8)
-    action_space = spaces.Discrete(7)
+def make_minigrid(env_id: str) -> gymnasium.Env:
+    """``KwargsLevels``' factory: the MiniGrid env of ``env_id`` with its 7x7x3 view flattened (uint8, 147)."""
+    return FlattenObservation(ImgObsWrapper(gymnasium.make(env_id)))
 
-    def __init__(self, level: tuple[str, int, int] = ("empty", 5, 0)):
-        self.level = tuple(level)
-        self._env: gymnasium.Env | None = None
-        self._built: tuple[str, int] | None = None
+
+class Recorder(gymnasium.Wrapper):
+    """Notes each reset's level (``resets``) and each finished episode's ``(level, return, reset_index)``
+    (``finished``); the level itself lives in the wrapped :class:`KwargsLevels`."""
+
+    def __init__(self, env: gymnasium.Env):
+        super().__init__(env)
+        self.resets: list[tuple[str, int]] = []
+        self.finished: list[tuple[tuple[str, int], float, int]] = []
         self._ret = 0.0
-        self.resets: list[tuple[str, int, int]] = []
-        self.finished: list[tuple[tuple[str, int, int], float, int]] = []
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        if options and "level" in options:
-            self.level = tuple(options["level"])
-        kind, size, layout_seed = self.level
-        if self._built != (kind, size):  # rebuild only when the constructor arguments change
-            self._env = KINDS[kind](size=size)
-            self._built = (kind, size)
-        obs, info = self._env.reset(seed=int(layout_seed))
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.resets.append(info["level"])
         self._ret = 0.0
-        self.resets.append(self.level)
-        return obs["image"].reshape(-1), info
+        return obs, info
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self._env.step(int(action))
+        obs, reward, terminated, truncated, info = self.env.step(action)
         self._ret += float(reward)
         if terminated or truncated:
-            self.finished.append((self.level, self._ret, len(self.resets) - 1))
-        return obs["image"].reshape(-1), float(reward), terminated, truncated, info
+            self.finished.append((info["level"], self._ret, len(self.resets) - 1))
+        return obs, reward, terminated, truncated, info
+
+
+def make_sub_env() -> gymnasium.Env:
+    return Recorder(KwargsLevels((minigrid_id("Empty", 5), 0), factory=make_minigrid))
 
 
 def minigrid_dag() -> ExplicitDAG:
-    """empty n -> empty n' (next size), empty n -> doorkey n, doorkey n -> doorkey n'; any seed to any seed."""
+    """Empty n -> Empty n' (next size), Empty n -> DoorKey n, DoorKey n -> DoorKey n'; any seed to any seed."""
     edges = []
     for i, n in enumerate(SIZES):
         for s in SEEDS:
             for s2 in SEEDS:
-                edges.append((("empty", n, s), ("doorkey", n, s2)))
+                edges.append(((minigrid_id("Empty", n), s), (minigrid_id("DoorKey", n), s2)))
                 if i + 1 < len(SIZES):
-                    edges.append((("empty", n, s), ("empty", SIZES[i + 1], s2)))
-                    edges.append((("doorkey", n, s), ("doorkey", SIZES[i + 1], s2)))
+                    edges.append(((minigrid_id("Empty", n), s), (minigrid_id("Empty", SIZES[i + 1]), s2)))
+                    edges.append(((minigrid_id("DoorKey", n), s), (minigrid_id("DoorKey", SIZES[i + 1]), s2)))
     return ExplicitDAG(edges)
 
 
@@ -135,7 +133,7 @@ def make_envs(args: Args) -> tuple[CurriculumVectorEnv, Curriculum]:
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)
-    vec = SyncVectorEnv([MiniGridLevels for _ in range(args.num_envs)], autoreset_mode=AutoresetMode.SAME_STEP)
+    vec = SyncVectorEnv([make_sub_env for _ in range(args.num_envs)], autoreset_mode=AutoresetMode.SAME_STEP)
     envs = CurriculumVectorEnv(vec, curriculum, switch=args.switch, gamma=args.gamma, gae_lambda=args.gae_lambda)
     return envs, curriculum
 
@@ -209,5 +207,5 @@ if __name__ == "__main__":
     args = parse_args()
     envs, curriculum = make_envs(args)
     out = train(args, envs, curriculum)
-    episodes = sum(len(e.unwrapped.finished) for e in envs.unwrapped.envs)
+    episodes = sum(len(e.finished) for e in envs.unwrapped.envs)
     print({**out, "episodes_completed": episodes})

@@ -6,8 +6,8 @@ Run (``pip install "pathcl[sb3]" minigrid``)::
     python examples/sb3_minigrid.py --switch episode              # per-episode level switching
     python examples/sb3_minigrid.py --total-timesteps 2048 --save-dir /tmp/ckpt   # with checkpoints
 
-The levels, the DAG and the level-aware env are ``examples/cleanrl_minigrid.py``'s (``MiniGridLevels``: a level
-is ``(kind, size, seed)``, the MiniGrid constructor's arguments and a layout seed). What pathcl adds to an
+The levels, the DAG and the sub-envs are ``examples/cleanrl_minigrid.py``'s: a level is a MiniGrid id and a layout
+seed, ``("MiniGrid-DoorKey-6x6-v0", 2)``, played by ``pathcl.integrations.KwargsLevels``. What pathcl adds to an
 ordinary SB3 script is the curriculum (``preset(..., batch_size=, updates=)`` scales the paper's hyperparameters
 to this budget) and the callback; the callback logs ``curriculum/phase``, ``curriculum/mean_return`` and
 ``curriculum/mean_score`` with SB3's other numbers, and with ``--save-dir`` writes the curriculum's state beside
@@ -39,7 +39,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cleanrl_minigrid import MiniGridLevels, minigrid_dag  # noqa: E402
+from cleanrl_minigrid import make_sub_env, minigrid_dag  # noqa: E402
 
 from pathcl.curricula import make_curriculum, preset  # noqa: E402
 from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)
-    env = DummyVecEnv([MiniGridLevels for _ in range(args.num_envs)])  # MiniGridLevels keeps its level: no wrapper
+    env = DummyVecEnv([make_sub_env for _ in range(args.num_envs)])  # KwargsLevels keeps its level: no StickyLevel
 
     every = args.n_steps * 4  # checkpoints: the same save_freq / save_path / name_prefix pair the files by step
     save = {"save_freq": every, "save_path": args.save_dir, "name_prefix": "ppo"} if args.save_dir else {}

@@ -1,5 +1,6 @@
 """A real client (issue 14, item 8): a CleanRL-style numpy loop with PATH on Farama MiniGrid, through
-``pathcl.integrations.CurriculumVectorEnv``, in both switching modes (``examples/cleanrl_minigrid.py``).
+``pathcl.integrations.CurriculumVectorEnv`` over ``KwargsLevels`` sub-envs, in both switching modes
+(``examples/cleanrl_minigrid.py``).
 
 Asserted: each sub-env's resets are onto its slot's level (levels stick across autoresets), PATH's pointers
 advance, and every ``curriculum.update`` gets, per slot, the mean return and count of exactly the episodes
@@ -39,7 +40,7 @@ def test_path_on_minigrid_from_a_cleanrl_style_loop(switch):
                    switch=switch, eps_es=0.05)
     envs, cur = ex.make_envs(args)
     calls = spy(cur)
-    subs = [e.unwrapped for e in envs.unwrapped.envs]
+    subs = list(envs.unwrapped.envs)  # the Recorders (the levels live in the KwargsLevels inside)
     # per update: the first reset index of each sub-env on the batch's levels
     marks = [[0] * args.num_envs]
     seen_levels: list[list] = []
