@@ -25,9 +25,9 @@ without a completed episode).
 Measured (one run each at the defaults, 51,200 steps, seed 0; a 2-core machine whose cores were both busy with
 a training sweep, load average ~6.5, so wall times are ~2x the CPU times):
 
-- ``--switch rollout``: 8.3 CPU-s (17 s wall); 50 curriculum updates, 210 episodes completed (the resets at each
+- ``--switch rollout``: 10.0 CPU-s (16 s wall); 50 curriculum updates, 210 episodes completed (the resets at each
   rollout start cut the rest), PATH advances 49, mean return of the last update 0.65;
-- ``--switch episode``: 8.2 CPU-s (16 s wall); 20 curriculum updates (one per batch whose every slot completed an
+- ``--switch episode``: 10.3 CPU-s (17 s wall); 20 curriculum updates (one per batch whose every slot completed an
   episode), 578 episodes completed, of which 152 dropped (in flight on an old level when its batch was updated),
   advances 16, mean return of the last update 0.29.
 

@@ -14,11 +14,11 @@ to this budget) and the callback; the callback logs ``curriculum/phase``, ``curr
 each of ``CheckpointCallback``'s model files (``CurriculumCallback(...).load(path)`` resumes it).
 
 Measured (one run each at the defaults, 40,960 steps, seed 0, torch 2.13 CPU on one thread, SB3 2.9; a 2-core
-machine whose cores were both busy with a training sweep, load average ~7):
+machine whose cores were both busy with a training sweep, load average ~6):
 
-- ``--switch rollout``: 14.3 CPU-s (25 s wall); 40 curriculum updates, PATH advances 138 and its switch to the
+- ``--switch rollout``: 14.9 CPU-s (22 s wall); 40 curriculum updates, PATH advances 138 and its switch to the
   active phase, mean return of the last update 0.95;
-- ``--switch episode``: 13.2 CPU-s (20 s wall); 13 curriculum updates (a batch waits until each of its slots has
+- ``--switch episode``: 14.7 CPU-s (22 s wall); 13 curriculum updates (a batch waits until each of its slots has
   completed an episode), advances 55, 102 episodes dropped (in flight on an old level when their batch was
   updated), mean return of the last update 0.94.
 
