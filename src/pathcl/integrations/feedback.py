@@ -73,6 +73,7 @@ only stores each step's arrays (shapes are checked once per rollout, in :meth:`R
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from typing import Any
 
@@ -407,8 +408,10 @@ class RolloutFeedback:
     # --- shared ----------------------------------------------------------------------------------------
     def _update(self, got: SlotScores, keys: list[Any], levels: list[Any]) -> SlotScores:
         self.curriculum.update(self._batch, returns=got.mean_return, scores=got.scores, episodes=got.episodes)
-        for k, lv, now in zip(keys, levels, got.max_return, strict=True):
-            self._remember(k, lv, now)
+        if self.max_history:
+            for k, lv, now in zip(keys, levels, got.max_return.tolist(), strict=True):
+                if now != -math.inf:  # a level with a completed episode
+                    self._remember(k, lv, now)
         self.last = got
         return got
 
@@ -504,9 +507,9 @@ class RolloutFeedback:
         return arr
 
     def _remember(self, key: Any, level: Any, best: float) -> None:
-        if not np.isfinite(best) or self.max_history == 0:
+        if not math.isfinite(best) or self.max_history == 0:
             return
-        _, old = self._best.pop(key, (level, -np.inf))
+        _, old = self._best.pop(key, (level, -math.inf))
         self._best[key] = (level, max(old, float(best)))
         while len(self._best) > self.max_history:
             self._best.popitem(last=False)
