@@ -18,6 +18,18 @@ Printed: the ratio wrapped / raw of steps per CPU-second (1.0: free) for MiniGri
 trivial env (a few microseconds a step, so the wrapper's per-step cost shows), with ``switch="rollout"`` and
 ``switch="episode"``; how it scales with B and T on the trivial env; and the time of one ``end_rollout``'s
 scoring, vectorised (``pathcl.scores.masked_slot_scores``) against the per-slot loop it replaced.
+
+Measured (one full run; a 2-core machine whose cores were both busy with a training sweep, load average 5.4-5.9,
+this benchmark niced; ratios are of CPU-seconds, so the load shifts them less than the absolute figures):
+
+- MiniGrid EmptyEnv-8x8, B=8, T=128: wrapped/raw 1.006 (``switch="rollout"``), 0.968 (``"episode"``); ~11,300
+  steps per CPU-s either way, MiniGrid's own step dominating.
+- Trivial env (~2.7 us per sub-env step), B=8, T=128: 0.768 (rollout), 0.651 (episode); T=512: 0.803; B=32:
+  0.79-0.88; B=1: 0.61-0.74. What is left is about 2 us per vector step (recording, ``info["level"]``) and about
+  0.7 ms per rollout (sampling, assigning and reading back the levels, ``curriculum.update``, the best-return
+  history), of which the score itself is 0.09 ms.
+- Scoring one rollout: B=8, T=128: 7.6 ms per-slot vs 0.09 ms vectorised; B=32, T=128: 31 vs 0.19; B=8, T=512:
+  35 vs 0.25; B=64, T=256: 125 vs 0.77.
 """
 
 from __future__ import annotations
