@@ -63,6 +63,7 @@ inside the rollout (0.0 where none did) and ``episodes[b]`` their count; this is
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -76,6 +77,9 @@ __all__ = [
     "episode_returns",
     "aggregate_per_slot",
     "slot_scores",
+    "masked_slot_scores",
+    "episode_segments",
+    "gae_vectorised",
     "PositiveValueLoss",
     "MaxMC",
     "AGGREGATES",
@@ -98,6 +102,15 @@ class SlotScores(NamedTuple):
     mean_return: np.ndarray
     episodes: np.ndarray
     max_return: np.ndarray
+
+    @property
+    def returns(self) -> np.ndarray:
+        """``mean_return`` under the name ``curriculum.update`` takes it (``returns=``)."""
+        return self.mean_return
+
+    def update_kwargs(self) -> dict[str, np.ndarray]:
+        """``{"returns", "scores", "episodes"}``: ``curriculum.update(batch, **slot_scores.update_kwargs())``."""
+        return {"returns": self.mean_return, "scores": self.scores, "episodes": self.episodes}
 
 
 def _as_2d(rewards, values, dones, last_value):
@@ -139,6 +152,87 @@ def gae(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> 
         adv[t] = running
         next_value = v[t]
     return _restore(adv, squeeze)
+
+
+def gae_vectorised(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> np.ndarray:
+    """:func:`gae` on ``(T, B)`` arrays in blocks of time instead of one Python step per ``t``.
+
+    Within a block of ``L`` steps, ``A_t = sum_k (gamma lambda)^(k - t) delta_k`` over the rest of ``t``'s
+    episode in the block is a reversed cumulative sum of ``(gamma lambda)^k delta_k`` divided by
+    ``(gamma lambda)^t``, cut at the next done, plus the carried ``A`` of the next block where no done
+    intervenes. ``L`` keeps ``(gamma lambda)^L >= 1e-4`` (one block for T <= 150 at gamma 0.99, lambda 0.95),
+    so the rescaling costs at most 4 of float64's 16 digits; it agrees with :func:`gae` to about 1e-12 of the
+    TD errors' scale (tested). Cost: a dozen array operations per block instead of four per step.
+    """
+    r, v, d, last, squeeze = _as_2d(rewards, values, dones, last_value)
+    num_t, num_b = r.shape
+    not_done = 1.0 - d
+    next_value = np.empty_like(v)
+    next_value[:-1] = v[1:]
+    next_value[-1] = last
+    delta = r + gamma * next_value * not_done - v
+    g = gamma * gae_lambda
+    if g == 0.0:
+        return _restore(delta, squeeze)
+    block = num_t if g >= 1.0 else max(1, min(num_t, int(np.log(1e-4) / np.log(g))))
+    adv = np.empty_like(delta)
+    carry = np.zeros(num_b)
+    cols = np.arange(num_b)
+    for end in range(num_t, 0, -block):
+        start = max(0, end - block)
+        n = end - start
+        power, rest = _powers(g, n)
+        weighted = delta[start:end] * power
+        prefix = np.cumsum(weighted, axis=0)
+        tail_sum = np.empty((n + 1, num_b))  # tail_sum[j] = sum over j' >= j of power * delta; row n: 0
+        tail_sum[0] = prefix[-1]
+        tail_sum[1:] = prefix[-1] - prefix
+        tail_sum[n] = 0.0
+        idx = np.where(d[start:end], _arange_col(n), n)
+        next_done = np.minimum.accumulate(idx[::-1], axis=0)[::-1]  # first done at or after j; n if none
+        np.minimum(next_done + 1, n, out=idx)
+        a = (tail_sum[:n] - tail_sum.ravel()[idx * num_b + cols]) / power
+        a += (next_done == n) * rest * carry
+        adv[start:end] = a
+        carry = a[0]
+    return _restore(adv, squeeze)
+
+
+@functools.lru_cache(maxsize=64)
+def _powers(g: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(g^k, g^(n - k))`` for k = 0..n-1 as read-only (n, 1) columns (cached: the same per rollout length)."""
+    k = np.arange(n, dtype=np.float64)[:, None]
+    out = (g ** k, g ** (n - k))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _arange_col(n: int) -> np.ndarray:
+    out = np.arange(n)[:, None]
+    out.setflags(write=False)
+    return out
+
+
+def _completed_returns(r: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`episode_returns` of ``(T, B)`` arrays without a loop over T: ``(mean_return, episodes, max_return)``."""
+    num_b = r.shape[1]
+    count = d.sum(axis=0)
+    if not count.any():
+        return np.zeros(num_b), count.astype(np.int64), np.full(num_b, -np.inf)
+    c = np.cumsum(r, axis=0)
+    cols, steps = np.nonzero(d.T)  # the dones, column by column, in time order
+    at = c[steps, cols]  # cumulative return at each done
+    episode = at.copy()
+    same = cols[1:] == cols[:-1]
+    episode[1:] -= np.where(same, at[:-1], 0.0)  # minus the cumulative return at the column's previous done
+    starts = np.flatnonzero(np.concatenate(([True], ~same)))
+    best = np.full(num_b, -np.inf)
+    best[cols[starts]] = np.maximum.reduceat(episode, starts)
+    total = np.zeros(num_b)
+    total[cols[starts]] = np.add.reduceat(episode, starts)
+    return total / np.maximum(count, 1), count.astype(np.int64), best
 
 
 def positive_value_loss(rewards, values, dones, last_value, gamma: float, gae_lambda: float) -> np.ndarray:
@@ -290,3 +384,98 @@ class MaxMC:
             rewards, values, dones, last_value, gamma=1.0, gae_lambda=1.0, score="maxmc",
             aggregate=self.aggregate, max_return=max_return,
         )
+
+
+def episode_segments(x, dones) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-episode sums of ``x`` along time, without a Python loop (cumulative sums over ``(T, B)``).
+
+    Args:
+        x: ``(T, B)`` per-step numbers (e.g. rewards, with skipped steps already zeroed).
+        dones: ``(T, B)`` bool, the step ended an episode.
+
+    Returns:
+        ``(at_done, first, tail)``: ``at_done[t, b]`` is the sum of ``x[:, b]`` over the episode that ends at
+        step ``t`` (from the step after the previous done, or from step 0) and 0 where ``dones[t, b]`` is False;
+        ``first[t, b]`` marks each column's first done (the episode that began before the rollout, if any);
+        ``tail[b]`` is the sum after the column's last done (the whole column where it has none).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    d = np.asarray(dones, dtype=bool)
+    num_t, num_b = x.shape
+    c = np.cumsum(x, axis=0)
+    t_idx = np.arange(num_t)[:, None]
+    last_done = np.maximum.accumulate(np.where(d, t_idx, -1), axis=0)  # latest done at or before t
+    prev = np.empty_like(last_done)
+    prev[0] = -1
+    prev[1:] = last_done[:-1]  # latest done strictly before t
+    base = np.where(prev >= 0, np.take_along_axis(c, np.maximum(prev, 0), axis=0), 0.0)
+    at_done = np.where(d, c - base, 0.0)
+    first = d & (prev < 0)
+    end = last_done[-1]
+    tail = c[-1] - np.where(end >= 0, c[np.maximum(end, 0), np.arange(num_b)], 0.0)
+    return at_done, first, tail
+
+
+def masked_slot_scores(
+    rewards,
+    values,
+    dones,
+    last_value,
+    *,
+    gamma: float,
+    gae_lambda: float,
+    score: str = "pvl",
+    aggregate: str = "steps",
+    max_return=None,
+    skip=None,
+) -> SlotScores:
+    """:func:`slot_scores` of every worker's trajectory with its ``skip`` steps removed, vectorised over ``(T, B)``.
+
+    Equal to calling :func:`slot_scores` once per worker ``b`` on ``rewards[~skip[:, b], b]`` (and the same rows
+    of ``values`` and ``dones``), which is what it is tested against. A skipped step is Gymnasium's ``NEXT_STEP``
+    reset step: it follows a done, so neither the TD error nor the GAE recursion of any kept step reaches it
+    (the done before it cuts both) and dropping it is a mask on the per-step score; a skip not right after a done
+    would be a trajectory with a hole, which this function does not check. ``skip=None``: :func:`slot_scores`.
+
+    Cost: a few array operations on ``(T, B)`` (:func:`gae_vectorised`, cumulative sums for the per-episode
+    numbers); calling :func:`slot_scores` once per worker costs ``B`` Python passes over T.
+    """
+    if aggregate not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+    r, v, d, last, squeeze = _as_2d(rewards, values, dones, last_value)
+    if squeeze:
+        raise ValueError("masked_slot_scores takes (T, B) arrays; use slot_scores for one trajectory")
+    skip = None if skip is None else np.asarray(skip, dtype=bool)
+    if skip is not None and skip.shape != r.shape:
+        raise ValueError(f"skip must have shape {r.shape}, got {skip.shape}")
+    if skip is not None and not skip.any():
+        skip = None
+    k = None if skip is None else (~skip).astype(np.float64)
+    mean_return, count, best = _completed_returns(r if k is None else r * k, d)
+    if score == "pvl":
+        if last is None:
+            raise ValueError('last_value is required for score="pvl"')
+        per_step = np.maximum(gae_vectorised(r, v, d, last, gamma, gae_lambda), 0.0)
+    elif score == "maxmc":
+        r_max = best
+        if max_return is not None:
+            prior = np.asarray(max_return, dtype=np.float64).reshape(-1)
+            if prior.shape != best.shape:
+                raise ValueError(f"max_return must have shape {best.shape}, got {np.shape(max_return)}")
+            r_max = np.fmax(best, np.where(np.isnan(prior), -np.inf, prior))
+        per_step = np.where(np.isfinite(r_max), r_max, 0.0)[None, :] - v
+    else:
+        raise ValueError(f"score must be 'pvl' or 'maxmc', got {score!r}")
+    if k is None:
+        over_steps = per_step.mean(axis=0)
+    else:
+        per_step = per_step * k
+        over_steps = per_step.sum(axis=0) / np.maximum(k.sum(axis=0), 1.0)
+    if aggregate == "steps":
+        scores = over_steps
+    else:
+        sum_at, _, _ = episode_segments(per_step, d)
+        len_at, _, _ = episode_segments(np.ones_like(per_step) if k is None else k, d)
+        per_episode = np.where(d, sum_at / np.maximum(len_at, 1.0), 0.0).sum(axis=0)
+        scores = np.where(count > 0, per_episode / np.maximum(count, 1), over_steps)
+    return SlotScores(scores, mean_return, count, best)
