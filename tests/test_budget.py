@@ -25,21 +25,21 @@ def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
 
 
 def test_cpu_maze_budget_scales_buffers_switch_and_top_k():
-    hp = preset("maze", "path", batch_size=16, updates=1600)
+    hp = preset("minigrid", "path", batch_size=16, updates=1600)
     # f = 16 * 1600 / (32 * 20000) = 0.04
-    assert budget_fraction("maze", 16, 1600) == pytest.approx(0.04)
+    assert budget_fraction("minigrid", 16, 1600) == pytest.approx(0.04)
     assert hp["buffer_size"] == 160 and hp["switch_after"] == 8 and hp["switch_check_interval"] == 80
     assert hp["top_k"] == 4
     # per-draw rules stay the paper's
     for key in ("eps_es", "eps_p", "replay_rate", "temperature", "staleness"):
-        assert hp[key] == PRESETS["maze"]["path"][key]
-    assert preset("maze", "robust-plr", batch_size=16, updates=1600)["buffer_size"] == 160
-    assert preset("maze", "accel", batch_size=16, updates=1600)["buffer_size"] == 160
+        assert hp[key] == PRESETS["minigrid"]["path"][key]
+    assert preset("minigrid", "robust-plr", batch_size=16, updates=1600)["buffer_size"] == 160
+    assert preset("minigrid", "accel", batch_size=16, updates=1600)["buffer_size"] == 160
 
 
 def test_invariants_equal_at_both_scales():
-    paper = budget_invariants(preset("maze", "path"), batch_size=32, updates=20_000)
-    cpu = budget_invariants(preset("maze", "path", batch_size=16, updates=1600), batch_size=16, updates=1600)
+    paper = budget_invariants(preset("minigrid", "path"), batch_size=32, updates=20_000)
+    cpu = budget_invariants(preset("minigrid", "path", batch_size=16, updates=1600), batch_size=16, updates=1600)
     for key in ("draws_per_slot", "replays_per_slot", "switch_after_per_pointer", "switch_checks", "paths_per_anchor"):
         assert cpu[key] == pytest.approx(paper[key]), key
     assert paper["draws_per_slot"] == 160
@@ -52,7 +52,7 @@ def test_infeasible_budget_is_clamped_with_a_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         preset("bipedal", "path", batch_size=8, updates=200, warn=False)
-        preset("maze", "path", batch_size=16, updates=1600)  # feasible: no warning
+        preset("minigrid", "path", batch_size=16, updates=1600)  # feasible: no warning
 
 
 def test_leaper_column_is_the_appendix_and_needs_no_scaling_at_its_budget():
@@ -81,7 +81,7 @@ def test_buffer_smaller_than_the_batch_replays():
 
 def test_bad_budget_is_a_value_error():
     with pytest.raises(ValueError, match="updates"):
-        preset("maze", "path", batch_size=16, updates=0)
+        preset("minigrid", "path", batch_size=16, updates=0)
 
 
 def test_run_config_records_the_scaled_values():
@@ -151,6 +151,6 @@ def test_accel_easy_edit_base_is_dcds_rule():
     scores = np.zeros(8)
     cur.update(batch, returns=returns, scores=scores, episodes=np.ones(8, dtype=int))
     assert cur._to_edit == [80, 20, 40, 60] * 2
-    assert PRESETS["maze"]["accel"]["edit_base"] == "easy" and PRESETS["bipedal"]["accel"]["edit_base"] == "easy"
+    assert PRESETS["minigrid"]["accel"]["edit_base"] == "easy" and PRESETS["bipedal"]["accel"]["edit_base"] == "easy"
     batch_base = make_curriculum("accel", g, batch_size=8, seed=0, buffer_size=8, replay_rate=1.0)
     assert batch_base.edit_base == "batch"  # the class default: dcd's argparse default, JaxUED

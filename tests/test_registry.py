@@ -40,7 +40,12 @@ def test_every_field_is_given_and_well_formed(name):
     spec = get_env(name)
     assert spec.name == name and spec.title
     for f in dataclasses.fields(EnvSpec):
-        assert getattr(spec, f.name) not in (None, "", (), {}), f.name
+        if f.name not in ("curriculum_table", "paper_budget"):  # optional: the paper's columns need neither
+            assert getattr(spec, f.name) not in (None, "", (), {}), f.name
+    from pathcl.curricula.budget import PAPER_BUDGETS
+    from pathcl.curricula.presets import PRESETS as COLUMNS
+
+    assert spec.curriculum_column in COLUMNS and spec.curriculum_column in PAPER_BUDGETS
     assert all(isinstance(n, int) and n >= 1 for n in spec.eval_sizes) and len(spec.eval_size_names) == 2
     assert isinstance(spec.bench, BenchSpec) and spec.bench.updates >= 1 and ":" in spec.bench.function
     knobs = spec.sweep

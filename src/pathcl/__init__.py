@@ -40,3 +40,13 @@ def _register_gymnasium_ids() -> bool:
 
 
 _register_gymnasium_ids()
+
+
+def register_env(*args, **kwargs):
+    """Register an environment with pathcl's commands (:func:`pathcl.registry.register_env`; imported on call)."""
+    from pathcl.registry import register_env as _register_env
+
+    return _register_env(*args, **kwargs)
+
+
+__all__ = ["__version__", "register_env"]

@@ -492,6 +492,11 @@ def _print_figures(figures: dict[str, Any], as_json: bool) -> int:
     return 0
 
 
+def no_benchmark(preset: str, updates: int, **options: Any) -> dict[str, Any]:
+    """The benchmark of an environment registered without one (``pathcl.register_env`` leaves ``bench`` out)."""
+    raise ValueError("this environment has no benchmark; register it with bench=BenchSpec(...) to add one")
+
+
 def bench(args) -> int:
     """``pathcl bench <env>``: the environment's benchmark (``EnvSpec.bench``), printed or as one JSON object."""
     spec = get_env(args.bench)

@@ -6,8 +6,16 @@ branch on its name. Everything heavy is named by a dotted path (``"package.modul
 ``pathcl``, and the light core) imports no JAX and no environment code (``import pathcl`` itself imports only
 Gymnasium, when installed, to register the walker's id by an entry-point string: see :mod:`pathcl`).
 
-Adding an environment is one new package plus one :func:`register` call at the bottom of this module. An
-entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
+This module is the composition root: it sits above ``envs/``, ``train/`` and ``evaluate/`` and names their code by
+strings; only the commands (``pathcl.cli``, ``pathcl.commands``, ``pathcl.experiments``) import it.
+
+Adding an environment, from any package (Gymnasium style): ``pathcl.register_env(name=..., family="pkg.mod:Family",
+trainer="pkg.train_mod", suites="pkg.eval_mod", curriculum_column=..., ...)`` (or ``register_env(EnvSpec(...))``) at
+import time of that package; the built-in three are registered at the bottom of this module. A column of curriculum
+hyperparameters outside the paper's comes with the entry (``curriculum_table`` and ``paper_budget``: the budget rule
+needs the budget the values belong to; an environment without one is refused at registration, never silently
+unscaled). The trainer module's contract is :class:`TrainerModule` (:func:`check_trainer` lists what a module lacks).
+An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
 
 - ``name``: the command-line name (``pathcl train NAME``), also the ``env`` of its run directories' configs and
   the first part of sweep run names; ``title``: a few words for help texts and errors ("the MiniGrid maze").
@@ -19,7 +27,9 @@ entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` 
   evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
   ``load_run(run_dir) -> (config, network, params, counters)``.
 - ``presets``: the trainer preset names (``--preset``), ``("paper", "cpu")``.
-- ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against.
+- ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against (the paper's
+  ``"minigrid"``, ``"bipedal"``, ``"leaper"``, or a new one given by ``curriculum_table`` = ``"module:attr"`` of a
+  ``{curriculum: hyperparameters}`` dict with ``paper_budget`` = ``(workers, PPO updates)``).
 - ``suites``: the evaluation module. It must hold ``policy_of_run(config, network, params) -> policy``,
   ``run_suites(policy, suite, *, episodes, layouts, max_steps, png, workers) -> {"robustness": ...,
   "generalization": ..., ...}`` (``suite``: ``"robustness"``, ``"generalization"`` or ``"all"``; ``png(name)``
@@ -44,13 +54,15 @@ sets in the generalization table (``ReportSpec.generalization_sets``); the maze 
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from pathcl.entrypoints import resolve
 
-__all__ = ["EnvSpec", "BenchSpec", "BenchOption", "SweepKnobs", "ReportSpec", "register", "unregister",
-           "get_env", "env_names", "report_spec", "resolve", "DEFAULT_ENV"]
+__all__ = ["register_env", "TrainerModule", "TrainConfigType", "check_trainer", "EnvSpec", "BenchSpec", "BenchOption",
+           "SweepKnobs", "ReportSpec", "register", "unregister", "get_env", "env_names", "report_spec", "resolve",
+           "DEFAULT_ENV"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +191,8 @@ class EnvSpec:
     sweep: SweepKnobs
     report: ReportSpec
     presets: tuple[str, ...] = ("paper", "cpu")
+    curriculum_table: str | None = None
+    paper_budget: tuple[int, int] | None = None
 
     def trainer_module(self) -> Any:
         """The trainer module (imported now)."""
@@ -197,6 +211,116 @@ class EnvSpec:
 
 
 _REGISTRY: dict[str, EnvSpec] = {}
+
+
+@runtime_checkable
+class TrainConfigType(Protocol):
+    """What the commands need of a trainer's ``TrainConfig`` class (a :class:`pathcl.train.config.RunConfig`)."""
+
+    SUB_CONFIGS: ClassVar[dict[str, type]]
+    CURRICULUM_PRESET: ClassVar[str]
+
+    @classmethod
+    def from_preset(cls, preset: str = "paper", **fields: Any) -> Any: ...
+
+    @classmethod
+    def from_run_dir(cls, run_dir: Any) -> tuple[Any, Any]: ...
+
+    def resolved(self) -> Any: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class TrainerModule(Protocol):
+    """The trainer module an :class:`EnvSpec` names (``trainer``): what ``pathcl train|eval|sweep`` call.
+
+    ``TrainConfig``: a :class:`TrainConfigType`; ``PRESETS``: ``{preset name: TrainConfig}`` (keys = ``presets``);
+    ``make_network(config)``; ``init_train_state(config, network, key)``; ``train(config, out_dir, *, resume,
+    evaluate_fn, progress)`` -> a result with ``counters`` and ``train_state.params`` (built on
+    :func:`pathcl.train.loop.train_loop`); ``load_run(run_dir) -> (config, network, params, counters)``. Optional:
+    ``SECONDS_PER_UPDATE`` / ``SECONDS_PER_EVALUATION`` (the sweep's dry-run estimate)."""
+
+    TrainConfig: type
+    PRESETS: dict[str, Any]
+
+    def make_network(self, config: Any) -> Any: ...
+
+    def init_train_state(self, config: Any, network: Any, key: Any) -> Any: ...
+
+    def train(self, config: Any, out_dir: Any, *, resume: bool = False, evaluate_fn: Any = None,
+              progress: bool = True) -> Any: ...
+
+    def load_run(self, run_dir: Any) -> tuple[Any, Any, Any, Any]: ...
+
+
+def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
+    """What ``module`` lacks of :class:`TrainerModule` (and, with ``spec``, how it disagrees with it); [] if none."""
+    problems = [f"missing {name}" for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state",
+                                               "train", "load_run") if not hasattr(module, name)]
+    config = getattr(module, "TrainConfig", None)
+    if config is not None:
+        problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_PRESET", "from_preset",
+                                                               "from_run_dir", "resolved", "to_dict")
+                     if not hasattr(config, name)]
+    if not problems and not isinstance(module, TrainerModule):
+        problems.append("does not satisfy TrainerModule")
+    if spec is not None and not problems:
+        if set(module.PRESETS) != set(spec.presets):
+            problems.append(f"PRESETS {sorted(module.PRESETS)} != the entry's presets {list(spec.presets)}")
+        if config.CURRICULUM_PRESET != spec.curriculum_column:
+            problems.append(f"TrainConfig.CURRICULUM_PRESET {config.CURRICULUM_PRESET!r} != the entry's "
+                            f"curriculum_column {spec.curriculum_column!r}")
+        env = getattr(config, "env", None)
+        if env is not None and env != spec.name:
+            problems.append(f"TrainConfig.env defaults to {env!r}, not the entry's name {spec.name!r}")
+    return problems
+
+
+def register_env(spec: EnvSpec | None = None, /, *, replace: bool = False, **fields: Any) -> EnvSpec:
+    """Register an environment with the commands: ``register_env(EnvSpec(...))`` or ``register_env(name=..., ...)``
+    with :class:`EnvSpec`'s fields (``bench``, ``sweep``, ``report`` may be left out: generic ones).
+
+    Heavy parts are ``"module:attr"`` strings imported when a command uses them. A ``curriculum_column`` that is
+    not one of the paper's needs ``curriculum_table`` and ``paper_budget`` (registered with
+    :func:`pathcl.curricula.register_column`). Raises ValueError naming the problem: a taken name (unless
+    ``replace``), a malformed name, an unknown column without a table, a missing paper budget.
+    """
+    if spec is None:
+        fields.setdefault("bench", BenchSpec("pathcl.commands:no_benchmark", "no benchmark", 1, "updates"))
+        fields.setdefault("sweep", SweepKnobs(cpu_updates=100, cpu_evals=2, early_stop=()))
+        name = fields.get("name", "env")
+        fields.setdefault("report", ReportSpec(robustness_label=f"tab:{name}_robustness",
+                                               generalization_label=f"tab:{name}_generalization"))
+        try:
+            spec = EnvSpec(**fields)
+        except TypeError as err:
+            raise ValueError(f"register_env: {err}") from None
+    elif fields:
+        raise ValueError("register_env takes an EnvSpec or its fields, not both")
+    if not isinstance(spec.name, str) or not re.fullmatch(r"[a-z][a-z0-9_-]*", spec.name):
+        raise ValueError(f"environment name {spec.name!r}: lower-case letters, digits, '-' and '_', starting "
+                         "with a letter")
+    from pathcl.curricula.budget import PAPER_BUDGETS
+    from pathcl.curricula.presets import PRESETS as COLUMNS
+
+    if spec.curriculum_table is not None or spec.paper_budget is not None:
+        if spec.curriculum_table is None or spec.paper_budget is None:
+            raise ValueError(f"environment {spec.name!r}: a new curriculum column needs both curriculum_table and "
+                             "paper_budget (the budget its values belong to)")
+        from pathcl.curricula import register_column
+
+        if spec.name in _REGISTRY and not replace:
+            raise ValueError(f"environment {spec.name!r} is already registered")
+        register_column(spec.curriculum_column, resolve(spec.curriculum_table), paper_budget=spec.paper_budget,
+                        replace=replace)
+    elif spec.curriculum_column not in COLUMNS:
+        raise ValueError(f"environment {spec.name!r}: curriculum column {spec.curriculum_column!r} does not exist "
+                         f"(the paper's: {', '.join(sorted(COLUMNS))}); give curriculum_table and paper_budget")
+    if spec.curriculum_column not in PAPER_BUDGETS:
+        raise ValueError(f"environment {spec.name!r}: curriculum column {spec.curriculum_column!r} has no paper "
+                         "budget; give paper_budget=(workers, PPO updates)")
+    return register(spec, replace=replace)
 
 
 def register(spec: EnvSpec, *, replace: bool = False) -> EnvSpec:

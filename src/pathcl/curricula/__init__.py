@@ -19,7 +19,7 @@ from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
 from pathcl.curricula.dr import DomainRandomization
 from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
 from pathcl.curricula.plr import ACCEL, PLR, RobustPLR
-from pathcl.curricula.presets import PRESETS, preset
+from pathcl.curricula.presets import PRESETS, preset, register_column
 from pathcl.dag import LevelFamily
 
 CURRICULA: dict[str, type[Curriculum]] = {
@@ -72,5 +72,5 @@ def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: in
 __all__ = [
     "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "DomainRandomization", "NOT_IN_BUFFER",
     "PRESETS", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
-    "make_curriculum", "preset",
+    "make_curriculum", "preset", "register_column",
 ]

@@ -42,13 +42,13 @@ import math
 import warnings
 from typing import Any
 
-__all__ = ["PAPER_BUDGETS", "BudgetWarning", "budget_fraction", "scale_hparams", "budget_invariants",
+__all__ = ["PAPER_BUDGETS", "BudgetWarning", "register_paper_budget", "budget_fraction", "scale_hparams",
+           "budget_invariants",
            "MIN_BUFFER_BATCHES"]
 
 #: (B workers, U PPO updates) of the paper's runs, per curriculum preset column.
 PAPER_BUDGETS: dict[str, tuple[int, int]] = {
     "minigrid": (32, 20_000),  # Table "Hyperparameters": 32 workers; Section 4: 20k PPO updates
-    "maze": (32, 20_000),
     "bipedal": (16, 20_000),  # Table "Hyperparameters": 16 workers; 20k updates
     "leaper": (32, 1_000),  # Appendix "Leaper": 32 workers, 1000 PPO updates
 }
@@ -61,10 +61,28 @@ class BudgetWarning(UserWarning):
     """A scaled curriculum setting had to be clamped: the run cannot keep the paper's draws per slot."""
 
 
+def register_paper_budget(column: str, budget: tuple[int, int], *, replace: bool = False) -> None:
+    """Record the ``(workers, PPO updates)`` a new column's hyperparameters belong to (``register_column``)."""
+    if column in PAPER_BUDGETS and not replace and PAPER_BUDGETS[column] != tuple(budget):
+        raise ValueError(f"column {column!r} already has the paper budget {PAPER_BUDGETS[column]}")
+    ok = isinstance(budget, tuple | list) and len(budget) == 2 and all(
+        isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in budget)
+    if not ok:
+        raise ValueError(f"a paper budget is (workers, PPO updates), two integers >= 1; got {budget!r}")
+    PAPER_BUDGETS[column] = (int(budget[0]), int(budget[1]))
+
+
 def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> float:
-    """``f = B * U / (B_paper * U_paper)``; 1.0 when either is None or the env has no paper budget."""
-    if batch_size is None or updates is None or env not in PAPER_BUDGETS:
+    """``f = B * U / (B_paper * U_paper)`` for column ``env``; 1.0 when either is None.
+
+    Raises ValueError when a budget is given for a column without a paper budget: scaling would silently be
+    off (register one with :func:`register_paper_budget`, or ``pathcl.register_env(..., paper_budget=)``)."""
+    if batch_size is None or updates is None:
         return 1.0
+    if env not in PAPER_BUDGETS:
+        raise ValueError(f"curriculum column {env!r} has no paper budget to scale from; known: "
+                         f"{', '.join(sorted(PAPER_BUDGETS))}; pass paper_budget=(workers, updates) to "
+                         "pathcl.register_env (or pathcl.curricula.register_column)")
     b0, u0 = PAPER_BUDGETS[env]
     for name, value in (("batch_size", batch_size), ("updates", updates)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:

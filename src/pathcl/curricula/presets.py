@@ -70,20 +70,43 @@ PRESETS["leaper"] = {
     "path-random": dict(_LEAPER_PATH),
     "path-active": dict(_LEAPER_PATH),
 }
-PRESETS["maze"] = PRESETS["minigrid"]
+
+
+def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budget: tuple[int, int],
+                    replace: bool = False) -> None:
+    """Add a hyperparameter column for an environment outside the paper (``pathcl.register_env`` calls it).
+
+    Args:
+        column: the column's name (what :func:`preset` and a trainer's ``CURRICULUM_PRESET`` name).
+        table: ``{curriculum name: keyword hyperparameters}``; curricula left out get their class defaults.
+        paper_budget: ``(workers, PPO updates)`` the table's values belong to: the budget rule scales smaller
+            runs from it (:mod:`pathcl.curricula.budget`).
+        replace: allow replacing an existing column (ValueError otherwise).
+    """
+    from pathcl.curricula import CURRICULA
+    from pathcl.curricula.budget import register_paper_budget
+
+    if column in PRESETS and not replace:
+        raise ValueError(f"curriculum column {column!r} already exists; pass replace=True to replace it")
+    unknown = sorted(set(table) - set(CURRICULA))
+    if unknown:
+        raise ValueError(f"column {column!r}: unknown curricula {', '.join(unknown)}; allowed: {', '.join(CURRICULA)}")
+    register_paper_budget(column, paper_budget, replace=replace)
+    PRESETS[column] = {name: dict(table.get(name, {})) for name in CURRICULA}
 
 
 def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
            warn: bool = True) -> dict[str, Any]:
-    """The paper's hyperparameters for ``curriculum`` on ``env`` ("minigrid"/"maze", "bipedal", "leaper"), scaled to a
-    budget of ``batch_size`` workers x ``updates`` PPO updates.
+    """The paper's hyperparameters for ``curriculum`` in column ``env`` ("minigrid", "bipedal", "leaper", or one
+    added by :func:`register_column`), scaled to a budget of ``batch_size`` workers x ``updates`` PPO updates.
 
     Without a budget, or at or above the paper's (maze 32 x 20k, walker 16 x 20k), exactly the paper's
     values; below it, the values of :func:`pathcl.curricula.budget.scale_hparams` (buffer size, T_switch,
     switch check interval, top-k), with a ``BudgetWarning`` when a value had to be clamped.
     """
     if env not in PRESETS:
-        raise ValueError(f"unknown preset environment {env!r}; choose one of {', '.join(sorted(PRESETS))}")
+        raise ValueError(f"unknown curriculum column {env!r}; choose one of {', '.join(sorted(PRESETS))} (an "
+                         "environment outside the paper adds its own with pathcl.register_env)")
     table = PRESETS[env]
     if curriculum not in table:
         raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(table)}")

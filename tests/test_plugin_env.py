@@ -1,0 +1,223 @@
+"""An environment from outside pathcl: everything it needs lives in this file, it is registered with the public
+``pathcl.register_env`` (its own curriculum column and paper budget included), and ``pathcl train``, ``pathcl eval``
+and ``pathcl sweep --dry-run`` run it through the command-line code path."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pathcl
+from pathcl import registry
+from pathcl.agents.ppo import SlotStats
+from pathcl.cli import main
+from pathcl.dag import ExplicitDAG
+from pathcl.train.config import RunConfig
+
+# --- the environment: a chain of rooms, room k solved once the policy's skill exceeds k -----------------------
+ROOMS = [f"room{k}" for k in range(6)]
+
+
+def family():
+    return _StackingDAG()
+
+
+def _level_index(levels) -> np.ndarray:
+    return np.asarray([ROOMS.index(lv) for lv in levels], np.float32)
+
+
+# --- the trainer module (the TrainerModule protocol) -------------------------------------------------------------
+@dataclass(frozen=True)
+class ToyPPO:
+    num_workers: int = 4
+    rollout_len: int = 8
+
+
+@dataclass(frozen=True)
+class TrainConfig(RunConfig):
+    preset: str = "paper"
+    env: str = "toyrooms"
+    curriculum: str = "path"
+    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    updates: int = 40
+    log_interval: int = 2
+    eval_interval: int = 0
+    checkpoint_interval: int = 2
+    p_perturb: float = 0.0
+    ppo: ToyPPO = field(default_factory=ToyPPO)
+
+    ENV: ClassVar[str] = "toyrooms"
+    CURRICULUM_PRESET: ClassVar[str] = "toyrooms"
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": ToyPPO}
+
+    def __post_init__(self):
+        self._check_common()
+
+
+PRESETS = {"paper": TrainConfig(), "cpu": TrainConfig(preset="cpu", updates=8)}
+#: the column of curriculum hyperparameters this environment brings, for a budget of 4 workers x 40 updates
+TABLE = {"path": {"buffer_size": 16, "eps_es": 0.7, "eps_p": 3, "switch_after": 4, "switch_check_interval": 10},
+         "robust-plr": {"buffer_size": 16}, "dr": {}}
+
+
+class State(NamedTuple):
+    params: jax.Array  # the policy's skill
+    step: jax.Array
+
+
+def make_network(config):
+    return None
+
+
+def init_train_state(config, network, key):
+    return State(jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
+
+
+def _rollout(params, rollout_state, levels, key):
+    solved = (params > levels).astype(jnp.float32)
+    return None, SlotStats(scores=1.0 - solved, mean_return=solved, episodes=jnp.ones_like(levels, jnp.int32)), None
+
+
+def _update(state, traj, key):
+    return State(state.params + 0.25, state.step + 1), {"loss": jnp.zeros(())}
+
+
+def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
+    from pathcl.curricula import make_curriculum
+    from pathcl.train.loop import Hooks, train_loop
+    from pathcl.train.rundir import RunDir
+
+    config = config.resolved()
+    fam = _StackingDAG()
+    curriculum = make_curriculum(config.curriculum, fam, batch_size=config.ppo.num_workers, seed=config.seed,
+                                 **config.curriculum_hparams)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
+    state = init_train_state(config, None, init_key)
+    return train_loop(config, run, family=fam, curriculum=curriculum, train_state=state, loop_key=loop_key,
+                      hooks=Hooks(rollout=_rollout, update=_update), resume=resume, evaluate_fn=evaluate_fn,
+                      progress=progress)
+
+
+class _StackingDAG(ExplicitDAG):
+    def __init__(self):
+        super().__init__([(a, b) for a, b in zip(ROOMS, ROOMS[1:], strict=False)])
+
+    def stack(self, levels):
+        return jnp.asarray(_level_index(levels))
+
+
+def load_run(run_dir):
+    from pathcl.train.checkpoint import load_checkpoint
+
+    run, config = TrainConfig.from_run_dir(run_dir)
+    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=init_train_state(config, None, None))
+    return config, None, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+
+
+# --- the suites module -------------------------------------------------------------------------------------------
+def policy_of_run(config, network, params):
+    return float(params)
+
+
+def zero_policy():
+    return 0.0
+
+
+def run_suites(policy, suite="all", *, episodes=1, layouts=6, max_steps=None, png=None, workers=None):
+    skill = float(policy)
+    solved = {room: float(skill > k) for k, room in enumerate(ROOMS)}
+    out = {}
+    if suite in ("robustness", "all"):
+        out["robustness"] = {"solved_rate": solved, "mean_solved_rate": float(np.mean(list(solved.values())))}
+    if suite in ("generalization", "all"):
+        out["generalization"] = {"solved_rate": float(np.mean(list(solved.values())[:layouts]))}
+    return out
+
+
+def markdown_table(results):
+    return "| suite | value |\n|---|---|\n" + "".join(f"| {k} | {v} |\n" for k, v in sorted(results.items()))
+
+
+@pytest.fixture
+def toyrooms():
+    from pathcl.curricula.budget import PAPER_BUDGETS
+    from pathcl.curricula.presets import PRESETS as COLUMNS
+
+    spec = pathcl.register_env(
+        name="toyrooms", title="a chain of toy rooms", family="test_plugin_env:family", trainer="test_plugin_env",
+        suites="test_plugin_env", curriculum_column="toyrooms", curriculum_table="test_plugin_env:TABLE",
+        paper_budget=(4, 40), eval_sizes=(1, 6), eval_size_names=("episodes per room", "rooms"),
+        policies={"zero": "test_plugin_env:zero_policy"})
+    yield spec
+    registry.unregister("toyrooms")
+    COLUMNS.pop("toyrooms", None)
+    PAPER_BUDGETS.pop("toyrooms", None)
+
+
+def test_the_trainer_satisfies_the_protocol(toyrooms):
+    import test_plugin_env
+
+    assert isinstance(test_plugin_env, registry.TrainerModule)
+    assert registry.check_trainer(test_plugin_env, toyrooms) == []
+    assert "missing load_run" in registry.check_trainer(json)  # any module: says what it lacks
+
+
+@pytest.mark.parametrize("name", registry.env_names())
+def test_every_built_in_trainer_satisfies_the_protocol(name):
+    try:
+        module = registry.get_env(name).trainer_module()
+    except ModuleNotFoundError as err:
+        pytest.skip(f"{name}: {err.name} is not installed")
+    assert registry.check_trainer(module, registry.get_env(name)) == []
+
+
+def test_train_eval_and_sweep_dry_run_through_the_cli(toyrooms, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "toyrooms", "--curriculum", "path", "--updates", "8", "--seed", "0", "--out", str(out),
+                 "--preset", "cpu"]) == 0
+    config = json.loads((out / "config.json").read_text())["config"]
+    # the column's budget (4 x 40) scales this run (4 x 8): f = 1/5, buffer 16 -> clamped at 4 batches (16)
+    assert config["env"] == "toyrooms" and config["curriculum_hparams"]["switch_check_interval"] == 2
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == [2, 4, 6, 8] and rows[-1]["mean_return"] > rows[0]["mean_return"]
+    final = json.loads((out / "eval" / "update_8.json").read_text())
+    assert final["robustness"]["solved_rate"]["room1"] == 1.0  # skill 2.0 after 8 updates
+    capsys.readouterr()
+    assert main(["eval", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["robustness"]["mean_solved_rate"] == pytest.approx(2 / 6)
+    assert main(["eval", "--env", "toyrooms", "--policy", "zero", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["generalization"]["solved_rate"] == 0.0
+    assert main(["sweep", "--preset", "main", "--env", "toyrooms", "--scale", "cpu", "--seeds", "1", "--dry-run"]) == 0
+    listed = capsys.readouterr().out
+    assert "toyrooms-path-s0" in listed and "toyrooms-dr-s0" in listed
+
+
+def test_register_env_refuses_what_would_run_wrong(toyrooms):
+    base = dict(title="t", family="test_plugin_env:family", trainer="test_plugin_env", suites="test_plugin_env",
+                eval_sizes=(1, 1), eval_size_names=("a", "b"), policies={"zero": "test_plugin_env:zero_policy"})
+    with pytest.raises(ValueError, match="already registered"):
+        pathcl.register_env(name="toyrooms", curriculum_column="minigrid", **base)
+    with pytest.raises(ValueError, match="curriculum column 'nocolumn' does not exist"):
+        pathcl.register_env(name="other", curriculum_column="nocolumn", **base)
+    with pytest.raises(ValueError, match="needs both curriculum_table and paper_budget"):
+        pathcl.register_env(name="other", curriculum_column="newcol", curriculum_table="test_plugin_env:TABLE", **base)
+    with pytest.raises(ValueError, match="environment name"):
+        pathcl.register_env(name="Bad Name", curriculum_column="minigrid", **base)
+    assert "other" not in registry.env_names()
+
+
+def test_a_column_without_a_paper_budget_is_an_error_not_an_unscaled_run():
+    from pathcl.curricula.budget import budget_fraction
+
+    assert budget_fraction("minigrid", 16, 1600) == pytest.approx(0.04)
+    assert budget_fraction("nocolumn", None, None) == 1.0  # no budget asked: nothing to scale
+    with pytest.raises(ValueError, match="no paper budget"):
+        budget_fraction("nocolumn", 16, 1600)
