@@ -87,7 +87,7 @@ from typing import Any
 import numpy as np
 
 from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number
-from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
+from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
 __all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
@@ -183,12 +183,12 @@ class PathCurriculum(Curriculum):
             p = replay_distribution(self.weights, self.last_sampled, self.clock,
                                     np.ones(self.buffer_size, dtype=bool), self.score_transform,
                                     self.temperature, self.staleness)
-            slots = self.rng.choice(self.buffer_size, size=b, p=p)
+            slots = draw(self.rng, p, b)  # = self.rng.choice(N, size=b, p=p), draw for draw
             self.last_sampled[slots] = self.clock
             self.replay_batches += 1
             self.instruments["replay_draws"] += b
             self.instruments["replay_to_unscored"] += int((~self.scored[slots]).sum())
-            return Batch([self.levels[i] for i in slots], slots, train=True, kind="replay")
+            return Batch([self.levels[i] for i in slots.tolist()], slots, train=True, kind="replay")
         self.fresh_batches += 1
         levels = [self.family.sample_source(self.rng) for _ in range(b)]
         return Batch(levels, np.full(b, NOT_IN_BUFFER), train=True, kind="fresh")
@@ -331,15 +331,8 @@ class PathCurriculum(Curriculum):
         if m == 0:
             return
         depths = np.zeros(m, dtype=np.int64) if depths is None else depths
+        evict = self._eviction_set(weights)
         n = self.buffer_size
-        all_w = np.concatenate([self.weights, weights])
-        all_born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
-        # new entries are younger than old ones, and later new entries younger than earlier ones
-        all_order = np.concatenate([np.zeros(n, dtype=np.int64), np.arange(1, m + 1)])
-        # only entries with a weight up to the m-th smallest can be evicted: sort those alone (O(N) not O(N log N))
-        cut = np.partition(all_w, m - 1)[m - 1]
-        cand = np.flatnonzero(all_w <= cut)
-        evict = cand[np.lexsort((all_order[cand], all_born[cand], all_w[cand]))[:m]]
         freed = np.sort(evict[evict < n])
         kept_new = np.setdiff1d(np.arange(m), evict[evict >= n] - n, assume_unique=True)
         ins = self.instruments
@@ -355,6 +348,32 @@ class PathCurriculum(Curriculum):
         self.born[freed] = self.clock
         self.last_sampled[freed] = self.clock
         self.counters[freed] = 0
+
+    def _eviction_set(self, weights: np.ndarray) -> np.ndarray:
+        """Positions (0..N-1: buffer slots, N..N+m-1: the m new entries) of the m entries to evict: the m smallest
+        by (weight, insertion time, position), which is "minimum weight first, oldest first" (new entries are the
+        youngest, and later new entries younger than earlier ones, so position breaks ties of insertion time the
+        way the batch order does).
+
+        O(N): the entries strictly below the m-th smallest weight are all evicted; among the entries *at* that
+        weight only the oldest few are, picked with one ``argpartition`` of an integer key. (A ``lexsort`` of the
+        tied entries, the earlier code, was O(N log N) and dominated PATH:Active's update whenever most weights
+        were tied - the constant new-entry weight 1 makes that the usual case.) The set is the same, so the
+        buffer is the same entry for entry.
+        """
+        m = len(weights)
+        n = self.buffer_size
+        all_w = np.concatenate([self.weights, weights])
+        cut = np.partition(all_w, m - 1)[m - 1]
+        below = np.flatnonzero(all_w < cut)
+        tied = np.flatnonzero(all_w == cut)
+        need = m - len(below)
+        if need < len(tied):
+            born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])[tied]
+            # unique integer key, oldest first, then lower position; fits in int64 while clock * (N + m) < 2^63
+            key = born * (n + m) + tied
+            tied = tied[np.argpartition(key, need - 1)[:need]]
+        return np.concatenate([below, tied])
 
     def _update(self, batch, returns, scores, episodes) -> None:
         if batch.kind == "random":

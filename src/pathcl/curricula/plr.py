@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number, level_key
-from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
+from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
 __all__ = ["PLR", "RobustPLR", "ACCEL", "EVICTIONS", "EDIT_BASES"]
@@ -144,10 +144,11 @@ class PLR(Curriculum):
     def _sample(self) -> Batch:
         self.clock += 1
         if self.can_replay() and self.rng.random() < self.replay_rate:
-            slots = self.rng.choice(self.buffer_size, size=self.batch_size, p=self.replay_probabilities())
+            # = self.rng.choice(N, size=B, p=...), draw for draw
+            slots = draw(self.rng, self.replay_probabilities(), self.batch_size)
             self.last_sampled[slots] = self.clock
             self.replays += 1
-            return Batch([self.levels[s] for s in slots], slots, train=True, kind="replay")
+            return Batch([self.levels[s] for s in slots.tolist()], slots, train=True, kind="replay")
         levels = [self._new_level() for _ in range(self.batch_size)]
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
 

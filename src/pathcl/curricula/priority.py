@@ -23,38 +23,60 @@ import numpy as np
 SCORE_TRANSFORMS = ("rank", "power", "proportional")
 
 
+def _ranks_power(s: np.ndarray, exponent: float) -> np.ndarray:
+    """``rank(s_i) ** exponent`` with rank = 1 + number of strictly higher scores (ties share the best rank).
+
+    One ``argsort``, then O(N): after sorting, a tie group ends where the next value differs, and every member
+    of a group has rank ``N - end + 1`` (``end``: one past the group's last sorted position, which is what
+    ``np.searchsorted(ascending, ascending, side="right")`` returns, at a third of its cost). The power is taken
+    once per distinct score, so buffers full of tied weights (PATH's newcomers all weigh 1) pay for few calls;
+    each value is the same float as ``ranks ** exponent`` elementwise.
+    """
+    n = len(s)
+    order = np.argsort(s)
+    ascending = s[order]
+    group_end = np.empty(n, dtype=bool)
+    group_end[-1] = True
+    np.not_equal(ascending[1:], ascending[:-1], out=group_end[:-1])
+    ends = np.flatnonzero(group_end) + 1  # one past each tie group, ascending
+    h_group = (n - ends + 1).astype(np.float64) ** exponent
+    h = np.empty(n, dtype=np.float64)
+    h[order] = np.repeat(h_group, np.diff(ends, prepend=0))
+    return h
+
+
 def score_distribution(scores: np.ndarray, valid: np.ndarray, transform: str, temperature: float) -> np.ndarray:
     """P_S over the buffer (zeros on invalid entries)."""
     n_valid = int(valid.sum())
-    out = np.zeros(len(scores), dtype=np.float64)
     if n_valid == 0:
-        return out
-    s = scores[valid]
+        return np.zeros(len(scores), dtype=np.float64)
+    everywhere = n_valid == len(scores)  # a full buffer (always, for PATH): no masking copies
+    s = scores if everywhere else scores[valid]
     if transform == "rank":
-        # rank = 1 + number of strictly higher scores (ties share the best rank); searchsorted on sorted
-        # queries is ~2x faster than on the unsorted scores (numpy 2.x, N = 4000: 0.3 ms vs 0.7 ms)
-        order = np.argsort(s)
-        ascending = s[order]
-        ranks = np.empty(len(s), dtype=np.float64)
-        ranks[order] = len(s) - np.searchsorted(ascending, ascending, side="right") + 1
-        h = ranks ** (-1.0 / temperature)
+        h = _ranks_power(s, -1.0 / temperature)
     elif transform == "power":
-        h = np.clip(s, 0.0, None) ** (1.0 / temperature)
+        h = np.maximum(s, 0.0) ** (1.0 / temperature)
     else:
-        h = np.clip(s, 0.0, None)
+        h = np.maximum(s, 0.0)
     total = h.sum()
+    if everywhere:
+        return h / total if total > 0 and np.isfinite(total) else np.full(n_valid, 1.0 / n_valid)
+    out = np.zeros(len(scores), dtype=np.float64)
     out[valid] = h / total if total > 0 and np.isfinite(total) else 1.0 / n_valid
     return out
 
 
 def staleness_distribution(last_sampled: np.ndarray, now: int, valid: np.ndarray) -> np.ndarray:
     """P_C: proportional to ``now - last_sampled`` over the valid entries."""
-    out = np.zeros(len(last_sampled), dtype=np.float64)
     n_valid = int(valid.sum())
     if n_valid == 0:
-        return out
-    age = np.clip(now - last_sampled[valid], 0, None).astype(np.float64)
+        return np.zeros(len(last_sampled), dtype=np.float64)
+    everywhere = n_valid == len(last_sampled)
+    age = np.maximum(now - (last_sampled if everywhere else last_sampled[valid]), 0).astype(np.float64)
     total = age.sum()
+    if everywhere:
+        return age / total if total > 0 else np.full(n_valid, 1.0 / n_valid)
+    out = np.zeros(len(last_sampled), dtype=np.float64)
     out[valid] = age / total if total > 0 else 1.0 / n_valid
     return out
 
@@ -66,3 +88,15 @@ def replay_distribution(scores: np.ndarray, last_sampled: np.ndarray, now: int, 
     if staleness > 0:
         p = (1.0 - staleness) * p + staleness * staleness_distribution(last_sampled, now, valid)
     return p / p.sum()
+
+
+def draw(rng: np.random.Generator, p: np.ndarray, size: int) -> np.ndarray:
+    """``size`` indices drawn with replacement from ``p``: the same draws as ``rng.choice(len(p), size, p=p)``.
+
+    It is numpy's own algorithm for that call (inverse CDF: ``cumsum``, normalised by its last value, and
+    ``searchsorted`` of ``size`` uniforms, side ``"right"``) without ``choice``'s validation of ``p`` (a sum
+    check and a sign check over N entries, ~40 us at N = 4000, which a distribution built here never fails).
+    """
+    cdf = p.cumsum()
+    cdf /= cdf[-1]
+    return cdf.searchsorted(rng.random(size), side="right").astype(np.int64, copy=False)
