@@ -209,6 +209,15 @@ class ExplicitDAG:
         return len(self._nodes)
 
     # --- level-family protocol -----------------------------------------------------------------
+    # The methods below run a few hundred times per curriculum batch (PATH's successors, ACCEL's edits), so each
+    # looks its node up once in the successor table (tuples built in __init__) instead of going through
+    # ``successors`` / ``is_sink`` several times; the random draws are exactly the ones the plain definitions make.
+    def _children(self, node: Hashable) -> tuple[Hashable, ...]:
+        try:
+            return self._succ[node]
+        except KeyError:
+            raise ValueError(f"unknown node {node!r}") from None
+
     def sample_source(self, rng: np.random.Generator) -> Hashable:
         return self._sources[rng.integers(len(self._sources))]
 
@@ -218,17 +227,21 @@ class ExplicitDAG:
 
     def sample_successor(self, level: Hashable, rng: np.random.Generator) -> Hashable:
         """K ~ U{1..k_max} successive uniform edges, stopping early at a sink."""
-        if self.is_sink(level):
+        children = self._children(level)
+        if not children:
             raise ValueError(f"node {level!r} is a sink: it has no successor")
-        k = 1 if self.k_max == 1 else int(rng.integers(1, self.k_max + 1))
+        if self.k_max == 1:
+            return children[rng.integers(len(children))]
+        k = int(rng.integers(1, self.k_max + 1))
         for _ in range(k):
-            if self.is_sink(level):
+            if not children:
                 break
-            level = self._one_edge(level, rng)
+            level = children[rng.integers(len(children))]
+            children = self._succ[level]
         return level
 
     def is_sink(self, level: Hashable) -> bool:
-        return not self.successors(level)
+        return not self._children(level)
 
     def sample_uniform(self, rng: np.random.Generator) -> Hashable:
         return self._nodes[rng.integers(len(self._nodes))]
@@ -236,9 +249,57 @@ class ExplicitDAG:
     def mutate(self, level: Hashable, rng: np.random.Generator) -> Hashable:
         if self._mutate_fn is not None:
             return self._mutate_fn(level, rng)
-        if self.is_sink(level):
+        children = self._children(level)
+        if not children:
             return self.sample_source(rng)
-        return self._one_edge(level, rng)
+        return children[rng.integers(len(children))]
+
+    # --- batch forms (module docstring): one rng.integers call per batch, the same draws as the loops ----------
+    def _overrides(self, *names: str) -> bool:
+        """True if a subclass redefines one of these methods: its batch forms then run the plain loops."""
+        return any(getattr(type(self), n) is not getattr(ExplicitDAG, n) for n in names)
+
+    def sample_source_batch(self, rng: np.random.Generator, k: int) -> list[Hashable]:
+        """``[self.sample_source(rng) for _ in range(k)]``, draw for draw, in one call."""
+        if self._overrides("sample_source"):
+            return [self.sample_source(rng) for _ in range(k)]
+        if k <= 0:
+            return []
+        return [self._sources[i] for i in rng.integers(len(self._sources), size=k).tolist()]
+
+    def sample_uniform_batch(self, rng: np.random.Generator, k: int) -> list[Hashable]:
+        """``[self.sample_uniform(rng) for _ in range(k)]``, draw for draw, in one call."""
+        if self._overrides("sample_uniform"):
+            return [self.sample_uniform(rng) for _ in range(k)]
+        if k <= 0:
+            return []
+        return [self._nodes[i] for i in rng.integers(len(self._nodes), size=k).tolist()]
+
+    def advance_batch(self, levels: Sequence[Hashable], rng: np.random.Generator) -> tuple[list[Hashable], np.ndarray]:
+        """For each level in order: a uniform source if it is a sink, else ``sample_successor(level, rng)``.
+
+        Returns ``(new levels, bool array: the level was a sink)``, draw for draw the loop
+        ``[sample_source(rng) if is_sink(v) else sample_successor(v, rng) for v in levels]``. With one edge per
+        transition (``k_max=1``) every element is one bounded integer draw, so they are made in one
+        ``rng.integers(0, bounds)`` call (numpy draws an array of bounds element by element, each exactly as
+        the scalar call would; ``tests/test_dag.py`` checks this against the loop)."""
+        sinks = np.zeros(len(levels), dtype=bool)
+        if self.k_max != 1 or self._overrides("sample_source", "sample_successor", "is_sink"):
+            out = []
+            for j, level in enumerate(levels):
+                sinks[j] = self.is_sink(level)
+                out.append(self.sample_source(rng) if sinks[j] else self.sample_successor(level, rng))
+            return out, sinks
+        if len(levels) == 0:
+            return [], sinks
+        kids = [self._children(level) for level in levels]
+        n_sources = len(self._sources)
+        bounds = np.fromiter((len(c) or n_sources for c in kids), dtype=np.int64, count=len(kids))
+        out = [c[i] if c else self._sources[i] for c, i in zip(kids, rng.integers(0, bounds).tolist(), strict=True)]
+        for j, c in enumerate(kids):
+            if not c:
+                sinks[j] = True
+        return out, sinks
 
     def encode(self, level: Hashable) -> Any:
         return _json_key(level)

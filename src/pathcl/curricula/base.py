@@ -12,7 +12,7 @@ import numpy as np
 
 from pathcl.dag import LevelFamily
 
-__all__ = ["Batch", "Curriculum", "NOT_IN_BUFFER"]
+__all__ = ["Batch", "Curriculum", "NOT_IN_BUFFER", "advance_levels", "sample_sources", "sample_uniforms"]
 
 #: ``batch.slots`` value of a level that does not live in the curriculum's buffer (DR draws, new PLR levels).
 NOT_IN_BUFFER = -1
@@ -37,6 +37,46 @@ class Batch:
     kind: str = "new"
     token: int = 0
     parents: np.ndarray | None = field(default=None, repr=False)
+
+
+def _batch_form(family: LevelFamily, name: str) -> Any:
+    """The batch form ``name`` of ``family``'s level-family methods (:mod:`pathcl.dag`, "Batch forms"), or None.
+
+    Looked up on the family's class, not the instance: wrappers such as ``PerturbedFamily`` forward unknown
+    attributes to their base, and the base's batch form would bypass the wrapper's own ``sample_successor``."""
+    return getattr(type(family), name, None)
+
+
+def sample_sources(family: LevelFamily, rng: np.random.Generator, k: int) -> list[Any]:
+    """``[family.sample_source(rng) for _ in range(k)]``, in one call where the family has a batch form."""
+    fast = _batch_form(family, "sample_source_batch")
+    return fast(family, rng, k) if fast is not None else [family.sample_source(rng) for _ in range(k)]
+
+
+def sample_uniforms(family: LevelFamily, rng: np.random.Generator, k: int) -> list[Any]:
+    """``[family.sample_uniform(rng) for _ in range(k)]``, in one call where the family has a batch form."""
+    fast = _batch_form(family, "sample_uniform_batch")
+    return fast(family, rng, k) if fast is not None else [family.sample_uniform(rng) for _ in range(k)]
+
+
+def advance_levels(family: LevelFamily, levels: Sequence[Any],
+                   rng: np.random.Generator) -> tuple[list[Any], np.ndarray]:
+    """For each level, in order: a fresh source if it is a sink, else ``family.sample_successor(level, rng)``.
+
+    Returns the new levels and a bool array (True where the level was a sink). PATH moves pointers this way; the
+    family's ``advance_batch`` form, if it has one, does it in one call with the same draws."""
+    fast = _batch_form(family, "advance_batch")
+    if fast is not None:
+        return fast(family, levels, rng)
+    out: list[Any] = []
+    sinks = np.zeros(len(levels), dtype=bool)
+    for j, level in enumerate(levels):
+        if family.is_sink(level):
+            sinks[j] = True
+            out.append(family.sample_source(rng))
+        else:
+            out.append(family.sample_successor(level, rng))
+    return out, sinks
 
 
 def check_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
+from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, sample_uniforms
 from pathcl.dag import LevelFamily
 
 
@@ -17,7 +17,7 @@ class DomainRandomization(Curriculum):
         super().__init__(family, batch_size, seed)
 
     def _sample(self) -> Batch:
-        levels = [self.family.sample_uniform(self.rng) for _ in range(self.batch_size)]
+        levels = sample_uniforms(self.family, self.rng, self.batch_size)
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=True, kind="new")
 
     def _update(self, batch, returns, scores, episodes) -> None:

@@ -86,7 +86,15 @@ from typing import Any
 
 import numpy as np
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number
+from pathcl.curricula.base import (
+    NOT_IN_BUFFER,
+    Batch,
+    Curriculum,
+    advance_levels,
+    check_choice,
+    check_number,
+    sample_sources,
+)
 from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
@@ -151,7 +159,7 @@ class PathCurriculum(Curriculum):
         self.mastered_pointer = check_choice("mastered_pointer", mastered_pointer, MASTERED_POINTER)
 
         n = self.buffer_size
-        self.levels: list[Any] = [self.family.sample_source(self.rng) for _ in range(n)]
+        self.levels: list[Any] = sample_sources(self.family, self.rng, n)
         self.weights = np.ones(n, dtype=np.float64)
         self.counters = np.zeros(n, dtype=np.int64)
         self.last_sampled = np.zeros(n, dtype=np.int64)
@@ -190,14 +198,14 @@ class PathCurriculum(Curriculum):
             self.instruments["replay_to_unscored"] += int((~self.scored[slots]).sum())
             return Batch([self.levels[i] for i in slots.tolist()], slots, train=True, kind="replay")
         self.fresh_batches += 1
-        levels = [self.family.sample_source(self.rng) for _ in range(b)]
+        levels = sample_sources(self.family, self.rng, b)
         return Batch(levels, np.full(b, NOT_IN_BUFFER), train=True, kind="fresh")
 
     def _append_sources(self) -> None:
         b = self.batch_size
         self.fresh_batches += 1
         self.instruments["appended_sources"] += b
-        levels = [self.family.sample_source(self.rng) for _ in range(b)]
+        levels = sample_sources(self.family, self.rng, b)
         w = self.new_weight if self.new_weight_rule == "constant" else float(np.median(self.weights))
         self._insert_and_evict(levels, np.full(b, w), np.zeros(b, dtype=np.int64))
 
@@ -276,24 +284,23 @@ class PathCurriculum(Curriculum):
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
             new_depths.extend([0] * len(uniq))
-        mastered = np.flatnonzero([self._mastered(r, e) for r, e in zip(mean_ret, n_eps, strict=True)])
+        mastered = np.flatnonzero(self._mastered_mask(mean_ret, n_eps))
         if len(mastered):
             m = min(len(mastered), self.top_k)
             top = mastered[np.argsort(-score[mastered], kind="stable")[:m]]
             self.instruments["anchors"] += m
-            for j in range(b):  # L: the top entries cycled to length B
-                parent = top[j % m]
-                level = entry_levels[parent]
-                if self.family.is_sink(level):
-                    new_levels.append(self.family.sample_source(self.rng))
-                    new_depths.append(0)
-                else:
-                    new_levels.append(self.family.sample_successor(level, self.rng))
-                    new_depths.append(int(entry_depths[parent]) + 1)
-                    self.advances += 1
-                new_weights.append(self._child_weight(score[parent]))
-            if self.mastered_pointer == "advance":
-                self._advance_mastered(batch.kind, uniq, mastered, entry_levels, entry_depths, score,
+            parents = top[np.arange(b) % m]  # L: the top entries cycled to length B
+            movers = mastered if self.mastered_pointer == "advance" else mastered[:0]
+            # one pass over the family for L's children, then the advancing pointers: the order of the old loops
+            walkers = np.concatenate([parents, movers]).tolist()
+            nxt, at_sink = advance_levels(self.family, [entry_levels[j] for j in walkers], self.rng)
+            child_sink, mover_sink = at_sink[:b], at_sink[b:]
+            new_levels.extend(nxt[:b])
+            new_depths.extend(np.where(child_sink, 0, entry_depths[parents] + 1).tolist())
+            new_weights.extend(self._child_weights(score[parents]).tolist())
+            self.advances += int(b - child_sink.sum())
+            if len(movers):
+                self._advance_mastered(batch.kind, uniq, movers, nxt[b:], mover_sink, entry_depths, score,
                                        new_levels, new_weights, new_depths)
         self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64),
                                np.asarray(new_depths, dtype=np.int64),
@@ -301,26 +308,41 @@ class PathCurriculum(Curriculum):
         self.instruments["active_updates"] += 1
         self.steps += 1
 
+    def _mastered_mask(self, mean_return: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        """``_mastered`` over arrays."""
+        if self.eps_es is None:
+            return np.zeros(len(mean_return), dtype=bool)
+        return (episodes > 0) & (mean_return >= self.eps_es)
+
     def _child_weight(self, parent_score: float) -> float:
         return self.new_weight if self.new_weight_rule == "constant" else float(parent_score)
 
-    def _advance_mastered(self, kind, uniq, mastered, entry_levels, entry_depths, score,
+    def _child_weights(self, parent_scores: np.ndarray) -> np.ndarray:
+        """``_child_weight`` over an array."""
+        if self.new_weight_rule == "constant":
+            return np.full(len(parent_scores), self.new_weight)
+        return np.asarray(parent_scores, dtype=np.float64)
+
+    def _advance_mastered(self, kind, uniq, mastered, nxt, at_sink, entry_depths, score,
                           new_levels, new_weights, new_depths) -> None:
         """Section 3.2's "we advance by sampling an outgoing edge": every mastered pointer of the batch moves
-        to a successor (a source at a sink), in place, weighted as a child of the node it leaves."""
-        for j in mastered.tolist():
-            level = entry_levels[j]
-            if self.family.is_sink(level):
-                nxt, depth = self.family.sample_source(self.rng), 0
-            else:
-                nxt, depth = self.family.sample_successor(level, self.rng), int(entry_depths[j]) + 1
-                self.advances += 1
-            if kind == "replay":
-                slot = int(uniq[j])
-                self.levels[slot], self.depth[slot] = nxt, depth
-                self.weights[slot], self.scored[slot] = self._child_weight(score[j]), False
-            else:  # the fresh batch's entries are the first new entries
-                new_levels[j], new_depths[j], new_weights[j] = nxt, depth, self._child_weight(score[j])
+        to a successor (a source at a sink), in place, weighted as a child of the node it leaves.
+
+        ``nxt`` / ``at_sink``: the level each mastered pointer moves to and whether it left a sink (drawn by
+        :func:`~pathcl.curricula.base.advance_levels`)."""
+        depths = np.where(at_sink, 0, entry_depths[mastered] + 1)
+        weights = self._child_weights(score[mastered])
+        self.advances += int(len(mastered) - at_sink.sum())
+        if kind == "replay":
+            slots = uniq[mastered]
+            for slot, level in zip(slots.tolist(), nxt, strict=True):
+                self.levels[slot] = level
+            self.depth[slots] = depths
+            self.weights[slots] = weights
+            self.scored[slots] = False
+        else:  # the fresh batch's entries are the first new entries
+            for j, level, depth, weight in zip(mastered.tolist(), nxt, depths.tolist(), weights.tolist(), strict=True):
+                new_levels[j], new_depths[j], new_weights[j] = level, depth, weight
 
     def _insert_and_evict(self, levels: list[Any], weights: np.ndarray, depths: np.ndarray | None = None,
                           n_scored: int = 0) -> None:
@@ -334,7 +356,9 @@ class PathCurriculum(Curriculum):
         evict = self._eviction_set(weights)
         n = self.buffer_size
         freed = np.sort(evict[evict < n])
-        kept_new = np.setdiff1d(np.arange(m), evict[evict >= n] - n, assume_unique=True)
+        keep = np.ones(m, dtype=bool)
+        keep[evict[evict >= n] - n] = False
+        kept_new = np.flatnonzero(keep)  # the new entries that stay, in batch order
         ins = self.instruments
         ins["evicted"] += len(freed)
         ins["evicted_scored"] += int(self.scored[freed].sum())

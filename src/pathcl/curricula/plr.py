@@ -40,7 +40,16 @@ from typing import Any
 
 import numpy as np
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number, level_key
+from pathcl.curricula.base import (
+    NOT_IN_BUFFER,
+    Batch,
+    Curriculum,
+    check_choice,
+    check_number,
+    level_key,
+    sample_sources,
+    sample_uniforms,
+)
 from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
@@ -48,6 +57,38 @@ __all__ = ["PLR", "RobustPLR", "ACCEL", "EVICTIONS", "EDIT_BASES"]
 
 EVICTIONS = ("replay_support", "score")
 EDIT_BASES = ("batch", "easy", "lowest-score")
+
+
+class _SupportQueue:
+    """The eviction candidates of one batch under ``eviction="replay_support"``, in the order in which repeated
+    ``np.argmin(support)`` calls would return them when each inserted slot's value is then set to +inf (dcd's
+    rule as pathcl applies it: the distribution is computed once per batch, module docstring).
+
+    That order is ascending (value, slot), so the first ``k`` candidates (``k``: the most insertions the batch
+    can make) are found with one O(N) ``partition`` and a sort of ``k`` entries, instead of one O(N) ``argmin``
+    per new level; past them it falls back to ``argmin`` on the array itself. ``support`` is modified in place.
+    """
+
+    def __init__(self, support: np.ndarray, k: int):
+        self.support = support
+        k = min(max(int(k), 1), len(support))
+        cut = np.partition(support, k - 1)[k - 1]
+        below = np.flatnonzero(support < cut)
+        below = below[np.argsort(support[below], kind="stable")]  # ascending value, ties by slot
+        tied = np.flatnonzero(support == cut)[: k - len(below)]  # lowest slots first, as argmin picks
+        self._order = np.concatenate([below, tied]).tolist()
+        self._next = 0
+
+    def peek(self) -> int:
+        """The slot ``np.argmin(support)`` returns now."""
+        if self._next < len(self._order):
+            return self._order[self._next]
+        return int(np.argmin(self.support))
+
+    def take(self, slot: int) -> None:
+        """``slot`` (the current candidate) got a new level: it is no candidate for the rest of the batch."""
+        self.support[slot] = np.inf
+        self._next += 1
 
 
 class PLR(Curriculum):
@@ -87,6 +128,7 @@ class PLR(Curriculum):
         self.last_sampled = np.zeros(n, dtype=np.int64)
         self.valid = np.zeros(n, dtype=bool)
         self._index: dict[Any, int] = {}
+        self._n_valid = 0  # = valid.sum(), kept by _insert and _load_state (the per-insert "is it full?" test)
         self.clock = 0  # batches sampled so far: the staleness time unit
         self.replays = 0
         self.evictions = 0
@@ -94,7 +136,8 @@ class PLR(Curriculum):
     # --- buffer -----------------------------------------------------------------------------------
     @property
     def fill(self) -> int:
-        return int(self.valid.sum())
+        """Levels in the buffer (0..buffer_size)."""
+        return self._n_valid
 
     def can_replay(self) -> bool:
         # draws are with replacement, so a buffer smaller than the batch (the paper's Leaper: 30 levels for 32
@@ -105,21 +148,22 @@ class PLR(Curriculum):
         return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
                                    self.score_transform, self.temperature, self.staleness)
 
-    def _insert(self, level: Any, score: float, support: np.ndarray | None = None) -> int:
+    def _insert(self, level: Any, score: float, support: _SupportQueue | None = None) -> int:
         """dcd's insertion rule (module docstring); returns the slot or NOT_IN_BUFFER.
 
-        ``support``: the replay distribution of this batch (``eviction="replay_support"``); the inserted
-        entry's value is set to +inf in place."""
+        ``support``: the replay distribution of this batch (``eviction="replay_support"``) as a
+        :class:`_SupportQueue`; the inserted entry leaves it (its value becomes +inf)."""
         key = level_key(self.family, level)
         slot = self._index.get(key)
         if slot is not None:
             self.scores[slot] = score
             return slot
-        if not self.valid.all():
-            slot = int(np.flatnonzero(~self.valid)[0])
+        if self._n_valid < self.buffer_size:
+            slot = int(np.argmin(self.valid))  # the first free slot
+            self._n_valid += 1
         else:
             if support is not None:
-                slot = int(np.argmin(support))
+                slot = support.peek()
             else:
                 low = self.scores.min()
                 candidates = np.flatnonzero(self.scores == low)
@@ -128,18 +172,19 @@ class PLR(Curriculum):
                 return NOT_IN_BUFFER
             del self._index[level_key(self.family, self.levels[slot])]
             self.evictions += 1
+            if support is not None:
+                support.take(slot)  # a level inserted in this batch is not evicted by the same batch
         self.levels[slot] = level
         self.scores[slot] = score
         self.last_sampled[slot] = self.clock
         self.valid[slot] = True
         self._index[key] = slot
-        if support is not None:
-            support[slot] = np.inf  # a level inserted in this batch is not evicted by the same batch
         return slot
 
     # --- sampling ---------------------------------------------------------------------------------
-    def _new_level(self) -> Any:
-        return self.family.sample_uniform(self.rng)
+    def _new_levels(self, k: int) -> list[Any]:
+        """``k`` new levels: uniform draws (DR)."""
+        return sample_uniforms(self.family, self.rng, k)
 
     def _sample(self) -> Batch:
         self.clock += 1
@@ -149,7 +194,7 @@ class PLR(Curriculum):
             self.last_sampled[slots] = self.clock
             self.replays += 1
             return Batch([self.levels[s] for s in slots.tolist()], slots, train=True, kind="replay")
-        levels = [self._new_level() for _ in range(self.batch_size)]
+        levels = self._new_levels(self.batch_size)
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
 
     def _update(self, batch, returns, scores, episodes) -> None:
@@ -157,12 +202,13 @@ class PLR(Curriculum):
             # a slot drawn twice keeps the score of its last rollout in the batch
             self.scores[batch.slots] = scores
         else:
-            support = (self.replay_probabilities() if self.eviction == "replay_support" and self.valid.all()
-                       else None)
-            for level, score in zip(batch.levels, scores, strict=True):
-                if support is None and self.eviction == "replay_support" and self.valid.all():
-                    support = self.replay_probabilities()  # the buffer filled up inside this batch
-                self._insert(level, float(score), support)
+            replay_support = self.eviction == "replay_support"
+            support = None
+            for level, score in zip(batch.levels, scores.tolist(), strict=True):
+                if support is None and replay_support and self._n_valid == self.buffer_size:
+                    # once per batch (module docstring); also when the buffer filled up inside this batch
+                    support = _SupportQueue(self.replay_probabilities(), len(batch.levels))
+                self._insert(level, score, support)
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:
@@ -188,6 +234,7 @@ class PLR(Curriculum):
             self.levels[slot] = level
             self.valid[slot] = True
             self._index[level_key(self.family, level)] = slot
+        self._n_valid = int(self.valid.sum())
         self.scores = np.asarray(state["scores"], dtype=np.float64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
         self.clock = int(state["clock"])
@@ -240,15 +287,16 @@ class ACCEL(RobustPLR):
         self.generator = check_choice("generator", generator, ("easy", "uniform"))
         self._to_edit: list[Any] = []
 
-    def _new_level(self) -> Any:
+    def _new_levels(self, k: int) -> list[Any]:
         if self.generator == "uniform":
-            return self.family.sample_uniform(self.rng)
+            return sample_uniforms(self.family, self.rng, k)
         easy = getattr(self.family, "sample_easy", None)
-        return easy(self.rng) if easy is not None else self.family.sample_source(self.rng)
+        return [easy(self.rng) for _ in range(k)] if easy is not None else sample_sources(self.family, self.rng, k)
 
     def _edit(self, level: Any) -> Any:
+        mutate, rng = self.family.mutate, self.rng  # num_edits x B calls per edit batch: bind once
         for _ in range(self.num_edits):
-            level = self.family.mutate(level, self.rng)
+            level = mutate(level, rng)
         return level
 
     def _sample(self) -> Batch:

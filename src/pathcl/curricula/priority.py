@@ -18,6 +18,8 @@ When every h_i (or every staleness) is 0 the corresponding term is uniform over 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 SCORE_TRANSFORMS = ("rank", "power", "proportional")
@@ -28,9 +30,8 @@ def _ranks_power(s: np.ndarray, exponent: float) -> np.ndarray:
 
     One ``argsort``, then O(N): after sorting, a tie group ends where the next value differs, and every member
     of a group has rank ``N - end + 1`` (``end``: one past the group's last sorted position, which is what
-    ``np.searchsorted(ascending, ascending, side="right")`` returns, at a third of its cost). The power is taken
-    once per distinct score, so buffers full of tied weights (PATH's newcomers all weigh 1) pay for few calls;
-    each value is the same float as ``ranks ** exponent`` elementwise.
+    ``np.searchsorted(ascending, ascending, side="right")`` returns, at a third of its cost). The powers come from
+    a table cached per (N, exponent), the same floats as ``ranks ** exponent`` computed elementwise.
     """
     n = len(s)
     order = np.argsort(s)
@@ -39,10 +40,25 @@ def _ranks_power(s: np.ndarray, exponent: float) -> np.ndarray:
     group_end[-1] = True
     np.not_equal(ascending[1:], ascending[:-1], out=group_end[:-1])
     ends = np.flatnonzero(group_end) + 1  # one past each tie group, ascending
-    h_group = (n - ends + 1).astype(np.float64) ** exponent
     h = np.empty(n, dtype=np.float64)
-    h[order] = np.repeat(h_group, np.diff(ends, prepend=0))
+    if len(ends) == n:  # no ties: sorted position i has rank n - i
+        h[order] = _rank_powers(n, exponent)[::-1]
+        return h
+    sizes = np.empty(len(ends), dtype=np.int64)  # = np.diff(ends, prepend=0), without its Python overhead
+    sizes[0] = ends[0]
+    np.subtract(ends[1:], ends[:-1], out=sizes[1:])
+    h[order] = np.repeat(_rank_powers(n, exponent)[n - ends], sizes)
     return h
+
+
+@functools.lru_cache(maxsize=16)
+def _rank_powers(n: int, exponent: float) -> np.ndarray:
+    """``rank ** exponent`` for rank = 1..n, in rank order (read-only; cached per buffer size and temperature).
+
+    The same floats as ``ranks ** exponent`` computed elementwise: one ufunc, one float64 input per element."""
+    table = np.arange(1, n + 1, dtype=np.float64) ** exponent
+    table.flags.writeable = False
+    return table
 
 
 def score_distribution(scores: np.ndarray, valid: np.ndarray, transform: str, temperature: float) -> np.ndarray:
