@@ -87,9 +87,10 @@ def test_eval_reference_policy_json(capsys):
 
 
 def test_bench_overhead_json(capsys):
-    code, out, _ = run(capsys, "bench", "overhead", "--json", "--repeats", "20", "--buffer-size", "200")
+    code, out, _ = run(capsys, "bench", "overhead", "--json", "--repeats", "20", "--buffer-size", "200",
+                       "--families", "layered")
     assert code == 0
-    figures = json.loads(out)
+    figures = json.loads(out)["layered"]
     assert {"path-random", "path-active", "plr", "accel"} <= set(figures)
     assert all(v["sample_update_ms"] > 0 for v in figures.values())
 

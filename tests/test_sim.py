@@ -354,4 +354,31 @@ def test_overhead_measures_every_curriculum(capsys):
     args = add_bench_overhead_arguments(argparse.ArgumentParser()).parse_args(
         ["--curricula", "dr", "--repeats", "3", "--buffer-size", "64", "--json"])
     assert bench_overhead_main(args) == 0
-    assert set(json.loads(capsys.readouterr().out)) == {"dr"}
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"layered", "explicit"} and all(set(rows) == {"dr"} for rows in out.values())
+
+
+def test_overhead_prints_a_table_per_family_and_rejects_unknown_ones(capsys):
+    from pathcl.overhead import add_bench_overhead_arguments, bench_overhead_main
+
+    parser = add_bench_overhead_arguments(argparse.ArgumentParser())
+    assert bench_overhead_main(parser.parse_args(["--curricula", "dr,path-active", "--repeats", "3",
+                                                  "--buffer-size", "64"])) == 0
+    out = capsys.readouterr().out
+    assert "layered: pathcl.sim.LayeredDAG" in out and "explicit: ExplicitDAG, 40k" in out
+    assert out.count("path-active") == 2
+    with pytest.raises(ValueError, match="unknown overhead family 'maze'"):
+        bench_overhead_main(parser.parse_args(["--families", "maze"]))
+
+
+def test_explicit_overhead_dag_is_layered_with_sources_and_sinks_at_the_ends():
+    from pathcl.overhead import explicit_overhead_dag
+
+    dag = explicit_overhead_dag(layers=4, width=50, children=3, seed=1)
+    assert len(dag) == 200
+    assert set(dag.sources) == set(range(50)) and set(dag.sinks) == set(range(150, 200))
+    for u in dag.nodes:
+        kids = dag.successors(u)
+        assert all(v // 50 == u // 50 + 1 for v in kids)
+        assert len(kids) >= (3 if u < 150 else 0) and len(set(kids)) == len(kids)
+    assert [dag.depth(u) for u in (0, 75, 199)] == [0, 1, 3]

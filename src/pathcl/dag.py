@@ -14,6 +14,15 @@ A *level family* is everything a curriculum needs to know about an environment's
 ``rng`` is always a :class:`numpy.random.Generator`; a family never keeps random state of its own,
 so a curriculum's whole state is its own data plus its generator.
 
+Batch forms (optional, for speed): a family may also define ``sample_source_batch(rng, k)``,
+``sample_uniform_batch(rng, k)`` (lists of k levels) and ``advance_batch(levels, rng)`` (for each level in order a
+source if it is a sink, else a successor; returns the new levels and a bool array marking the sinks). Each must
+return exactly what the loop of one-level calls returns and leave ``rng`` in the same state, so a curriculum's
+batches are the same with or without them. Curricula look them up on the family's *class*
+(:func:`pathcl.curricula.base.sample_sources` and friends), so the wrappers below, which forward unknown
+attributes to their base, never use the base's batch forms past their own ``sample_successor``.
+:class:`ExplicitDAG` defines all three (one ``rng.integers`` call per batch instead of one per level).
+
 This module depends on numpy only.
 """
 
@@ -292,13 +301,14 @@ class ExplicitDAG:
             return out, sinks
         if len(levels) == 0:
             return [], sinks
-        kids = [self._children(level) for level in levels]
-        n_sources = len(self._sources)
-        bounds = np.fromiter((len(c) or n_sources for c in kids), dtype=np.int64, count=len(kids))
+        try:
+            kids = [self._succ[level] for level in levels]
+        except KeyError as err:
+            raise ValueError(f"unknown node {err.args[0]!r}") from None
+        n_kids = np.fromiter(map(len, kids), dtype=np.int64, count=len(kids))
+        sinks = n_kids == 0
+        bounds = np.where(sinks, len(self._sources), n_kids)
         out = [c[i] if c else self._sources[i] for c, i in zip(kids, rng.integers(0, bounds).tolist(), strict=True)]
-        for j, c in enumerate(kids):
-            if not c:
-                sinks[j] = True
         return out, sinks
 
     def encode(self, level: Hashable) -> Any:

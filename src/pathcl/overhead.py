@@ -3,9 +3,15 @@
 A curriculum runs once per PPO update, between rollouts; its cost should be negligible next to a rollout
 (MiniGrid: 32 workers x 256 steps). :func:`measure_overhead` times each curriculum at the paper's MiniGrid
 scale (buffer N = 4000, B = 32; Table 7) with random feedback - returns uniform in [0, 1] (so about 30%
-of slots meet the early-stop threshold 0.7), scores uniform in [0, 1], one episode per slot - on a cheap
-level family (:class:`pathcl.sim.LayeredDAG`, 10^5 nodes, whose successor and mutate calls take ~1 us), so
-the numbers are the curricula's own cost.
+of slots meet the early-stop threshold 0.7: many mastered entries per batch, and PATH appends B successors on
+nearly every update), scores uniform in [0, 1], one episode per slot. Two level families
+(:data:`OVERHEAD_FAMILIES`; ``pathcl bench overhead`` prints a table for each in one run):
+
+- ``"layered"``: :class:`pathcl.sim.LayeredDAG` (10^5 nodes, numpy-backed, successor and mutate calls ~1 us), so
+  the numbers are the curricula's own cost;
+- ``"explicit"``: an :class:`pathcl.dag.ExplicitDAG` of 40,000 int nodes (:func:`explicit_overhead_dag`: 20
+  layers x 2000 nodes, 3 edges from each node to the next layer) - the user-facing family of the README, so the
+  numbers include its per-node Python methods.
 
 PATH is measured in both phases: ``"path-random"`` (the random phase, forever), ``"path-active"`` (the
 active phase from the start) and ``"path"`` after forcing the switch (``switch_after=0``,
@@ -26,11 +32,58 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["OVERHEAD_CURRICULA", "measure_overhead", "format_overhead_table", "add_bench_overhead_arguments",
-           "bench_overhead_main"]
+__all__ = ["OVERHEAD_CURRICULA", "OVERHEAD_FAMILIES", "explicit_overhead_dag", "overhead_family", "measure_overhead",
+           "format_overhead_table", "add_bench_overhead_arguments", "bench_overhead_main"]
 
 #: What ``pathcl bench overhead`` measures by default: every curriculum, PATH in both phases.
 OVERHEAD_CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+
+#: The level families ``pathcl bench overhead`` times the curricula on (module docstring): name -> description.
+OVERHEAD_FAMILIES = {
+    "layered": "pathcl.sim.LayeredDAG, 10^5 nodes",
+    "explicit": "ExplicitDAG, 40k int nodes (20 layers x 2000, 3 edges each to the next layer)",
+}
+
+
+def explicit_overhead_dag(layers: int = 20, width: int = 2000, children: int = 3, seed: int = 0):
+    """An :class:`~pathcl.dag.ExplicitDAG` of ``layers * width`` int nodes (``layer * width + index``).
+
+    Every node of a non-final layer has ``children`` distinct children drawn uniformly from the next layer; a
+    node of a later layer that got no parent gets one edge from a uniform node of the layer before, so the
+    sources are exactly layer 0 and the sinks exactly the last layer. Defaults: 20 x 2000 = 40,000 nodes,
+    about 114,000 edges; ``seed`` fixes the graph. Built with numpy, then ``ExplicitDAG(edges)`` (~0.5 s).
+    """
+    from pathcl.dag import ExplicitDAG
+
+    if layers < 2 or width < children or children < 1:
+        raise ValueError(f"need layers >= 2 and 1 <= children <= width, got {layers}, {width}, {children}")
+    rng = np.random.default_rng([seed, 0xE7])
+    n_par = (layers - 1) * width
+    kids = rng.integers(0, width, size=(n_par, children))
+    while True:  # redraw the rows with a repeated child until every row is distinct
+        ordered = np.sort(kids, axis=1)
+        dup = np.flatnonzero((ordered[:, 1:] == ordered[:, :-1]).any(axis=1))
+        if dup.size == 0:
+            break
+        kids[dup] = rng.integers(0, width, size=(dup.size, children))
+    parents = np.arange(n_par)
+    src = np.repeat(parents, children)
+    dst = (((parents // width + 1) * width)[:, None] + kids).reshape(-1)
+    orphans = np.setdiff1d(np.arange(width, layers * width), dst)
+    src = np.concatenate([src, (orphans // width - 1) * width + rng.integers(0, width, size=orphans.size)])
+    dst = np.concatenate([dst, orphans])
+    return ExplicitDAG(zip(src.tolist(), dst.tolist(), strict=True))
+
+
+def overhead_family(name: str):
+    """The level family ``name`` of :data:`OVERHEAD_FAMILIES`."""
+    if name == "layered":
+        from pathcl.sim import LayeredDAG
+
+        return LayeredDAG()
+    if name == "explicit":
+        return explicit_overhead_dag()
+    raise ValueError(f"unknown overhead family {name!r}; choose one of {', '.join(OVERHEAD_FAMILIES)}")
 
 
 def _make(name: str, family: Any, buffer_size: int, batch_size: int, seed: int):
@@ -69,7 +122,8 @@ def measure_overhead(
         repeats: timed sample + update pairs per curriculum (default 300).
         warmup: untimed pairs first, at least (default 50); PLR-family curricula continue until their
             buffer is full (or ``max_warmup`` pairs, default 2000), so replay and eviction are measured.
-        family: level family (default: ``pathcl.sim.LayeredDAG()``, 10^5 nodes).
+        family: level family (default: ``pathcl.sim.LayeredDAG()``, 10^5 nodes; :func:`overhead_family` gives
+            the other case).
         seed: seeds the curricula and the random feedback.
 
     Returns:
@@ -116,8 +170,11 @@ def measure_overhead(
     return out
 
 
-def format_overhead_table(results: dict[str, dict[str, Any]], buffer_size: int, batch_size: int) -> str:
-    lines = [f"curriculum overhead: one sample() + update(), N={buffer_size}, B={batch_size}",
+def format_overhead_table(results: dict[str, dict[str, Any]], buffer_size: int, batch_size: int,
+                          family: str | None = None) -> str:
+    """A text table of :func:`measure_overhead`'s results; ``family``: a description for the title line."""
+    lines = [f"curriculum overhead: one sample() + update(), N={buffer_size}, B={batch_size}"
+             + (f", {family}" if family else ""),
              f"{'curriculum':<12}{'median ms':>11}{'p90 ms':>9}{'mean ms':>9}  phase"]
     for name, row in results.items():
         lines.append(f"{name:<12}{row['sample_update_ms']:>11.3f}{row['p90_ms']:>9.3f}{row['mean_ms']:>9.3f}"
@@ -130,24 +187,35 @@ def add_bench_overhead_arguments(parser: argparse.ArgumentParser) -> argparse.Ar
     parser.add_argument("--curricula", type=lambda t: [x for x in t.replace(",", " ").split() if x],
                         default=list(OVERHEAD_CURRICULA),
                         help=f"comma-separated curricula (default: {','.join(OVERHEAD_CURRICULA)})")
+    parser.add_argument("--families", type=lambda t: [x for x in t.replace(",", " ").split() if x],
+                        default=list(OVERHEAD_FAMILIES),
+                        help="comma-separated level families, one table each: layered (pathcl.sim.LayeredDAG, "
+                             "10^5 nodes), explicit (ExplicitDAG, 40k nodes) (default: %(default)s)")
     parser.add_argument("--buffer-size", type=int, default=4000, help="buffer size N (default: %(default)s)")
     parser.add_argument("--batch-size", type=int, default=32, help="levels per batch B (default: %(default)s)")
     parser.add_argument("--repeats", type=int, default=300, help="timed pairs per curriculum (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed (default: %(default)s)")
     parser.add_argument("--json", action="store_true",
-                        help="print {curriculum: median sample_update_ms} as JSON instead of a table")
+                        help="print {family: {curriculum: {sample_update_ms: median, ...}}} as JSON instead of tables")
     return parser
 
 
 def bench_overhead_main(args: argparse.Namespace) -> int:
-    """Run :func:`measure_overhead` from parsed arguments.
+    """Run :func:`measure_overhead` from parsed arguments, once per family of ``args.families``.
 
-    Prints a table, or JSON ``name -> {"sample_update_ms": median, ...}``.
+    Prints one table per family, or JSON ``family -> curriculum -> {"sample_update_ms": median, ...}``.
     """
-    results = measure_overhead(args.curricula, buffer_size=args.buffer_size, batch_size=args.batch_size,
-                               repeats=args.repeats, seed=args.seed)
+    unknown = [f for f in args.families if f not in OVERHEAD_FAMILIES]
+    if unknown or not args.families:
+        raise ValueError(f"unknown overhead family {', '.join(map(repr, unknown)) or '(none given)'}; "
+                         f"choose from {', '.join(OVERHEAD_FAMILIES)}")
+    results = {}
+    for fam in args.families:
+        results[fam] = measure_overhead(args.curricula, buffer_size=args.buffer_size, batch_size=args.batch_size,
+                                        repeats=args.repeats, seed=args.seed, family=overhead_family(fam))
     if args.json:
         print(json.dumps(results))
     else:
-        print(format_overhead_table(results, args.buffer_size, args.batch_size))
+        print("\n\n".join(format_overhead_table(results[fam], args.buffer_size, args.batch_size,
+                                                 f"{fam}: {OVERHEAD_FAMILIES[fam]}") for fam in args.families))
     return 0
