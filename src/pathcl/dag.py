@@ -23,6 +23,10 @@ batches are the same with or without them. Curricula look them up on the family'
 attributes to their base, never use the base's batch forms past their own ``sample_successor``.
 :class:`ExplicitDAG` defines all three (one ``rng.integers`` call per batch instead of one per level).
 
+Level counts (optional): ``num_levels(kind)`` - how many distinct levels ``sample_uniform`` (``"uniform"``),
+``sample_source`` (``"source"``) or ``sample_easy`` (``"easy"``) can return, or None where unknown. Buffered
+curricula (PLR, Robust PLR, ACCEL) use it to warn at construction when their buffer can never fill.
+
 This module depends on numpy only.
 """
 
@@ -216,6 +220,18 @@ class ExplicitDAG:
 
     def __len__(self) -> int:
         return len(self._nodes)
+
+    def num_levels(self, kind: str = "uniform") -> int | None:
+        """How many distinct levels ``sample_uniform`` (``kind="uniform"``: every node) or ``sample_source``
+        (``"source"``: the sources) can return; None for any other kind (this family has no ``sample_easy``).
+
+        Optional level-family method (module docstring): buffered curricula use it to warn when their buffer can
+        never fill (:class:`pathcl.curricula.CurriculumWarning`)."""
+        if kind == "uniform":
+            return len(self._nodes)
+        if kind == "source":
+            return len(self._sources)
+        return None
 
     # --- level-family protocol -----------------------------------------------------------------
     # The methods below run a few hundred times per curriculum batch (PATH's successors, ACCEL's edits), so each

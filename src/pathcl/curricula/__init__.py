@@ -15,7 +15,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
+from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, CurriculumWarning
 from pathcl.curricula.dr import DomainRandomization
 from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
 from pathcl.curricula.plr import ACCEL, PLR, RobustPLR
@@ -70,7 +70,7 @@ def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: in
 
 
 __all__ = [
-    "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "DomainRandomization", "NOT_IN_BUFFER",
+    "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization", "NOT_IN_BUFFER",
     "PRESETS", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
     "make_curriculum", "preset",
 ]

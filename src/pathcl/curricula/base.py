@@ -12,10 +12,17 @@ import numpy as np
 
 from pathcl.dag import LevelFamily
 
-__all__ = ["Batch", "Curriculum", "NOT_IN_BUFFER", "advance_levels", "sample_sources", "sample_uniforms"]
+__all__ = ["Batch", "Curriculum", "CurriculumWarning", "NOT_IN_BUFFER", "advance_levels", "sample_sources",
+           "sample_uniforms"]
 
 #: ``batch.slots`` value of a level that does not live in the curriculum's buffer (DR draws, new PLR levels).
 NOT_IN_BUFFER = -1
+
+
+class CurriculumWarning(UserWarning):
+    """A curriculum's settings cannot work as meant on its level family - e.g. a PLR-family buffer that can never
+    fill, so it never replays (and Robust PLR / ACCEL never train). The message says which hyperparameter to
+    change, and to what."""
 
 
 @dataclass

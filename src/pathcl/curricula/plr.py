@@ -36,6 +36,10 @@ buffer is not duplicated: its score is updated instead.
 
 from __future__ import annotations
 
+import math
+import os
+import sys
+import warnings
 from typing import Any
 
 import numpy as np
@@ -44,6 +48,7 @@ from pathcl.curricula.base import (
     NOT_IN_BUFFER,
     Batch,
     Curriculum,
+    CurriculumWarning,
     check_choice,
     check_number,
     level_key,
@@ -57,6 +62,16 @@ __all__ = ["PLR", "RobustPLR", "ACCEL", "EVICTIONS", "EDIT_BASES"]
 
 EVICTIONS = ("replay_support", "score")
 EDIT_BASES = ("batch", "easy", "lowest-score")
+
+
+def _caller_stacklevel() -> int:
+    """The ``warnings.warn`` stacklevel of the first frame outside ``pathcl.curricula`` (the user's
+    ``make_curriculum`` / ``update`` call), however deep the curriculum's own calls are."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1  # frame 1: the caller of this function, i.e. warnings.warn's caller
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 class _SupportQueue:
@@ -106,6 +121,21 @@ class PLR(Curriculum):
         min_fill: fraction of the buffer that must be filled before replay starts (dcd's
             ``level_replay_rho`` in the shipped configs, JaxUED's default: 0.5).
         eviction: ``"replay_support"`` (dcd's default) or ``"score"`` (module docstring).
+
+    Misuse warnings (:class:`~pathcl.curricula.CurriculumWarning`, at most one per curriculum). Replay needs
+    ``max(min(B, N), ceil(min_fill * N))`` distinct levels in the buffer (:meth:`replay_threshold`); a buffer
+    that never gets there never replays (PLR is then DR; Robust PLR and ACCEL never take a gradient step).
+
+    - At construction, when the family says how many distinct new levels it has (optional ``num_levels``,
+      :mod:`pathcl.dag`) and that is fewer than the threshold; the message gives the largest ``buffer_size``
+      (and ``min_fill``) that would work. ACCEL's new levels are the family's easy levels or sources unless
+      ``generator="uniform"``: its edits start only after the first replay, so they cannot fill the buffer.
+    - Robust PLR and ACCEL, while running: when ``stall_batches`` consecutive batches had ``train=False``.
+      ``stall_batches = max(100, 10 * (F + ceil(1 / replay_rate)))``, with F the expected number of batches
+      to fill the buffer to the threshold (threshold / B, or the coupon-collector expectation when the family
+      says how many distinct new levels it has): ten times the expected wait for a first replay, so a
+      working run practically never warns (paper settings: 650 batches). Not saved in ``state_dict``: a
+      resumed run counts from 0.
     """
 
     name = "plr"
@@ -132,6 +162,107 @@ class PLR(Curriculum):
         self.clock = 0  # batches sampled so far: the staleness time unit
         self.replays = 0
         self.evictions = 0
+        self._warned = False
+        self._untrained = 0  # consecutive batches with train=False (Robust PLR / ACCEL stall check)
+        self.stall_batches = self._stall_batches()
+        self._warn_if_unfillable()
+
+    # --- misuse warnings (class docstring) --------------------------------------------------------
+    def _new_level_kind(self) -> str:
+        """Which ``num_levels`` kind this curriculum's new levels come from."""
+        return "uniform"
+
+    def _distinct_new_levels(self) -> int | None:
+        """How many distinct new levels the family can give (its optional ``num_levels``), or None."""
+        count = getattr(self.family, "num_levels", None)
+        if count is None:
+            return None
+        try:
+            c = count(self._new_level_kind())
+        except (TypeError, ValueError):
+            return None
+        return None if c is None else int(c)
+
+    def _largest_buffer(self, levels: int) -> int:
+        """The largest ``buffer_size`` (<= the current one) whose replay threshold is at most ``levels``."""
+        lo, hi = 1, self.buffer_size  # the threshold of a 1-level buffer is 1; thresholds grow with the size
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if self.replay_threshold(mid) <= levels:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
+
+    def _fill_fix(self, levels: int) -> str:
+        """What to set so that a buffer of ``levels`` distinct levels replays."""
+        levels = max(int(levels), 1)
+        n = self.buffer_size
+        fixes = [f"buffer_size <= {self._largest_buffer(levels)}"]
+        if min(self.batch_size, n) <= levels:
+            mf = math.floor(levels / n * 1000) / 1000  # 3 decimals, rounded down until the threshold fits
+            while mf > 0 and math.ceil(mf * n) > levels:
+                mf = round(mf - 0.001, 3)
+            fixes.append(f"min_fill <= {mf:g} (with buffer_size={n})")
+        if getattr(self, "generator", None) == "easy":
+            uniform = getattr(self.family, "num_levels", lambda kind: None)("uniform")
+            also = "" if uniform is None or uniform >= self.replay_threshold() else \
+                f" with buffer_size <= {self._largest_buffer(uniform)}"
+            fixes.append(f"generator='uniform'{also} (edits start only after the first replay, so until then the "
+                         "buffer gets only the easy levels)")
+        return " or ".join(fixes)
+
+    def _effect(self) -> str:
+        if self.train_on_new:
+            return "it never replays (every batch is new levels: PLR reduces to DR)"
+        return "it never replays and never takes a gradient step (every batch has train=False)"
+
+    def _warn(self, message: str) -> None:
+        self._warned = True
+        warnings.warn(message, CurriculumWarning, stacklevel=_caller_stacklevel())
+
+    def _warn_if_unfillable(self) -> None:
+        """The construction-time check (class docstring)."""
+        if not self.train_on_new and self.replay_rate == 0:
+            self._warn(f"{self.name}: replay_rate=0, so it never replays and never takes a gradient step (it "
+                       "trains only on replayed levels); set replay_rate > 0")
+            return
+        need, levels = self.replay_threshold(), self._distinct_new_levels()
+        if levels is None or levels >= need:
+            return
+        source = {"uniform": "family.sample_uniform", "source": "the family's sources",
+                  "easy": "family.sample_easy"}[self._new_level_kind()]
+        self._warn(f"{self.name}: the buffer must hold {need} distinct levels before it replays (buffer_size="
+                   f"{self.buffer_size}, min_fill={self.min_fill:g}, batch_size={self.batch_size}: max(min(batch_size, "
+                   f"buffer_size), ceil(min_fill * buffer_size))), but its new levels ({source}) are only {levels} "
+                   f"distinct level{'s' * (levels != 1)}, so {self._effect()}. Set {self._fill_fix(levels)}.")
+
+    def _stall_batches(self) -> int | None:
+        """Batches without training after which Robust PLR / ACCEL warn (class docstring); None for PLR."""
+        if self.train_on_new or self.replay_rate == 0:
+            return None
+        need, levels = self.replay_threshold(), self._distinct_new_levels()
+        draws = float(need)
+        if levels is not None and levels >= need:  # coupon collector: draws to see `need` of `levels` distinct
+            draws = levels * float(np.sum(1.0 / np.arange(levels - need + 1, levels + 1)))
+        return max(100, 10 * (math.ceil(draws / self.batch_size) + math.ceil(1.0 / self.replay_rate)))
+
+    def _check_stall(self, batch: Batch) -> None:
+        """The running check (class docstring), once per update."""
+        if self.stall_batches is None:
+            return
+        self._untrained = 0 if batch.train else self._untrained + 1
+        if self._untrained != self.stall_batches or self._warned:
+            return
+        head = f"{self.name}: no batch has trained (train=True) in the last {self.stall_batches} batches"
+        if self.can_replay():
+            self._warn(f"{head}, although the buffer can replay: replay_rate={self.replay_rate:g} is too low; set "
+                       "a larger replay_rate")
+        else:
+            self._warn(f"{head} (10x the expected wait for a first replay): the buffer holds {self.fill} distinct "
+                       f"levels and replays from {self.replay_threshold()} (buffer_size={self.buffer_size}, "
+                       f"min_fill={self.min_fill:g}), and the family's new levels keep repeating. Set "
+                       f"{self._fill_fix(self.fill)}.")
 
     # --- buffer -----------------------------------------------------------------------------------
     @property
@@ -139,10 +270,17 @@ class PLR(Curriculum):
         """Levels in the buffer (0..buffer_size)."""
         return self._n_valid
 
-    def can_replay(self) -> bool:
+    def replay_threshold(self, buffer_size: int | None = None) -> int:
+        """Distinct levels the buffer must hold before replay: ``max(min(B, N), ceil(min_fill * N))``.
+
+        ``buffer_size``: N (default: this curriculum's)."""
+        n = self.buffer_size if buffer_size is None else int(buffer_size)
         # draws are with replacement, so a buffer smaller than the batch (the paper's Leaper: 30 levels for 32
         # workers) replays once it is full
-        return self.fill >= max(min(self.batch_size, self.buffer_size), int(np.ceil(self.min_fill * self.buffer_size)))
+        return max(min(self.batch_size, n), math.ceil(self.min_fill * n))
+
+    def can_replay(self) -> bool:
+        return self.fill >= self.replay_threshold()
 
     def replay_probabilities(self) -> np.ndarray:
         return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
@@ -198,6 +336,7 @@ class PLR(Curriculum):
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
 
     def _update(self, batch, returns, scores, episodes) -> None:
+        self._check_stall(batch)
         if batch.kind == "replay":
             # a slot drawn twice keeps the score of its last rollout in the batch
             self.scores[batch.slots] = scores
@@ -281,11 +420,17 @@ class ACCEL(RobustPLR):
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, num_edits: int = 5,
                  edit_base: str = "batch", generator: str = "easy", replay_rate: float = 0.8, **kwargs: Any):
-        super().__init__(family, batch_size, seed, replay_rate=replay_rate, **kwargs)
+        # set before PLR.__init__, whose fill check (class docstring of PLR) depends on the generator
         self.num_edits = check_number("num_edits", num_edits, low=1, integer=True)
         self.edit_base = check_choice("edit_base", edit_base, EDIT_BASES)
         self.generator = check_choice("generator", generator, ("easy", "uniform"))
         self._to_edit: list[Any] = []
+        super().__init__(family, batch_size, seed, replay_rate=replay_rate, **kwargs)
+
+    def _new_level_kind(self) -> str:
+        if self.generator == "uniform":
+            return "uniform"
+        return "easy" if getattr(self.family, "sample_easy", None) is not None else "source"
 
     def _new_levels(self, k: int) -> list[Any]:
         if self.generator == "uniform":
