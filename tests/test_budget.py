@@ -136,6 +136,8 @@ def test_robust_plr_takes_no_gradient_on_new_levels():
     assert kinds == {("new", False), ("replay", True)}
 
 
+# the test fills the buffer by hand; built on a one-source chain, ACCEL rightly warns that it could not fill it
+@pytest.mark.filterwarnings("ignore::pathcl.curricula.CurriculumWarning")
 def test_accel_easy_edit_base_is_dcds_rule():
     """dcd adversarial_runner.py: the 4 replayed levels with the smallest (mean return - score), B/4 times."""
     g = ExplicitDAG([(i, i + 1) for i in range(100)])

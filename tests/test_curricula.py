@@ -148,6 +148,8 @@ def test_unknown_curriculum_name_lists_the_choices():
         make_curriculum("dr", chain(), batch_size=0)
 
 
+# a 51-node chain cannot fill the paper's buffers (CurriculumWarning, tested below); only the hyperparameters matter
+@pytest.mark.filterwarnings("ignore::pathcl.curricula.CurriculumWarning")
 def test_presets_are_the_papers_table():
     assert preset("minigrid", "path") == PRESETS["minigrid"]["path"]
     mg, bw = PRESETS["minigrid"], PRESETS["bipedal"]
@@ -490,3 +492,182 @@ def test_accel_new_levels_are_easy_sources():
     cur = make_curriculum("accel", g, batch_size=4, seed=0, buffer_size=8)
     batch = cur.sample()
     assert batch.kind == "new" and not batch.train and all(lv in g.sources for lv in batch.levels)
+
+
+# --- the hot path (issue 16): each fast piece against the straightforward rule it replaced ------------------
+@pytest.mark.parametrize("seed", range(30))
+def test_eviction_set_is_minimum_weight_then_oldest(seed):
+    """The O(N) eviction set equals main's lexsort rule: (weight, insertion time, new after old, batch order)."""
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 40)), int(rng.integers(1, 20))
+    cur = make_curriculum("path-active", chain(10), batch_size=2, seed=0, buffer_size=n)
+    cur.weights = np.round(rng.random(n), 1) if seed % 2 else np.ones(n)  # heavy ties, or all tied
+    cur.born = rng.integers(0, 5, size=n)
+    cur.clock = int(rng.integers(4, 6))  # new entries may share the clock with old ones
+    weights = np.where(rng.random(m) < 0.5, 1.0, np.round(rng.random(m), 1))
+    all_w = np.concatenate([cur.weights, weights])
+    all_born = np.concatenate([cur.born, np.full(m, cur.clock)])
+    all_order = np.concatenate([np.zeros(n, dtype=np.int64), np.arange(1, m + 1)])
+    reference = np.lexsort((all_order, all_born, all_w))[:m]
+    assert sorted(cur._eviction_set(weights).tolist()) == sorted(reference.tolist())
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_support_queue_gives_the_repeated_argmin_order(seed):
+    from pathcl.curricula.plr import _SupportQueue
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 50))
+    support = np.round(rng.random(n), 1)  # ties
+    reference, ref = [], support.copy()
+    queue = _SupportQueue(support.copy(), k=int(rng.integers(1, 60)))
+    for _ in range(n + 3):  # past k, and past N (all +inf: argmin 0, as before)
+        slot = int(np.argmin(ref))
+        ref[slot] = np.inf
+        reference.append(slot)
+        assert queue.peek() == slot
+        queue.take(slot)
+    assert len(reference) == n + 3
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_rank_transform_matches_searchsorted_ranks(seed):
+    from pathcl.curricula.priority import score_distribution
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 300))
+    scores = np.round(rng.random(n), int(rng.integers(0, 3)))  # from all tied to mostly distinct
+    valid = rng.random(n) < 0.8 if seed % 2 else np.ones(n, dtype=bool)
+    if not valid.any():
+        valid[0] = True
+    s = scores[valid]
+    order = np.argsort(s)
+    ranks = np.empty(len(s))
+    ranks[order] = len(s) - np.searchsorted(s[order], s[order], side="right") + 1  # main's rule
+    h = ranks ** (-1.0 / 0.3)
+    expected = np.zeros(n)
+    expected[valid] = h / h.sum()
+    assert np.array_equal(score_distribution(scores, valid, "rank", 0.3), expected)  # bit for bit
+
+
+def test_draw_is_rng_choice_draw_for_draw():
+    from pathcl.curricula.priority import draw
+
+    for seed in range(10):
+        p = np.random.default_rng(seed).random(500)
+        p /= p.sum()
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        assert np.array_equal(draw(a, p, 32), b.choice(500, size=32, p=p))
+        assert a.bit_generator.state == b.bit_generator.state
+
+
+# --- misuse: a buffer that can never fill (issue 14) -------------------------------------------------------
+README_EDGES = [("easy", "medium"), ("medium", "hard"), ("easy", "tricky")]
+
+
+def run_batches(cur, n, seed=0):
+    rng = np.random.default_rng(seed)
+    trained = 0
+    for _ in range(n):
+        batch = cur.sample()
+        trained += batch.train
+        b = len(batch.levels)
+        cur.update(batch, returns=rng.random(b), scores=rng.random(b), episodes=np.ones(b, dtype=int))
+    return trained
+
+
+def curriculum_warnings(record):
+    from pathcl.curricula import CurriculumWarning
+
+    return [str(w.message) for w in record if issubclass(w.category, CurriculumWarning)]
+
+
+@pytest.mark.parametrize("name, fixes", [
+    ("robust-plr", [{"buffer_size": 8}, {"min_fill": 0.25}]),
+    ("accel", [{"buffer_size": 1}, {"generator": "uniform", "buffer_size": 8}]),
+    ("plr", [{"buffer_size": 8}]),
+])
+def test_readme_buffer_that_cannot_fill_warns_once_with_the_fix(name, fixes):
+    import warnings
+
+    from pathcl.curricula import CurriculumWarning
+
+    assert issubclass(CurriculumWarning, UserWarning)
+    hp = {**preset("minigrid", name), "buffer_size": 16}
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        cur = make_curriculum(name, ExplicitDAG(README_EDGES), batch_size=4, seed=0, **hp)
+        trained = run_batches(cur, 300)
+    [message] = curriculum_warnings(record)  # once, though 300 batches went by
+    assert "buffer_size=16" in message and "min_fill=0.5" in message and "8 distinct levels" in message
+    if name == "plr":
+        assert trained == 300 and "PLR reduces to DR" in message
+    else:
+        assert trained == 0 and "never takes a gradient step" in message
+    if name == "accel":  # one easy level (the source) until a first replay that never comes
+        assert "only 1 distinct level" in message and "generator='uniform' with buffer_size <= 8" in message
+    else:
+        assert "only 4 distinct levels" in message and "buffer_size <= 8" in message and "min_fill <= 0.25" in message
+    for fix in fixes:  # following the advice: no warning, and it replays (and trains)
+        with warnings.catch_warnings(record=True) as record:
+            warnings.simplefilter("always")
+            cur = make_curriculum(name, ExplicitDAG(README_EDGES), batch_size=4, seed=0, **{**hp, **fix})
+            run_batches(cur, 100)
+        assert curriculum_warnings(record) == [] and cur.replays > 0, fix
+
+
+def test_stalled_training_warns_once_after_stall_batches():
+    """A family that does not say how many levels it has (no num_levels): the running check catches it."""
+    import warnings
+
+    from pathcl.dag import OnTheFlyDAG
+
+    four = OnTheFlyDAG(lambda rng: 0, lambda lv, rng: lv + 1, lambda lv: lv == 3,
+                       uniform=lambda rng: int(rng.integers(4)))
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        cur = make_curriculum("robust-plr", four, batch_size=4, seed=0, buffer_size=16)
+        assert cur.stall_batches == 100  # max(100, 10 x (8 / 4 batches to fill + 1 / 0.5))
+        run_batches(cur, 99)
+        assert curriculum_warnings(record) == []
+        run_batches(cur, 300)
+    [message] = curriculum_warnings(record)
+    assert "no batch has trained (train=True) in the last 100 batches" in message
+    assert "holds 4 distinct levels and replays from 8" in message
+    assert "buffer_size <= 8" in message and "min_fill <= 0.25" in message
+
+
+def test_rare_replays_warn_about_the_replay_rate():
+    import warnings
+
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        cur = make_curriculum("robust-plr", chain(1000), batch_size=4, seed=0, buffer_size=8, replay_rate=1e-6)
+        assert cur.stall_batches > 10**6
+        cur.stall_batches = 20  # (the documented attribute) so that the test sees the rare-replay branch
+        run_batches(cur, 40)
+        [message] = curriculum_warnings(record)
+    assert "although the buffer can replay: replay_rate=1e-06 is too low" in message
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        make_curriculum("robust-plr", chain(1000), batch_size=4, seed=0, buffer_size=8, replay_rate=0.0)
+        make_curriculum("plr", chain(1000), batch_size=4, seed=0, buffer_size=8, replay_rate=0.0)  # = DR: allowed
+    [message] = curriculum_warnings(record)
+    assert message.startswith("robust-plr: replay_rate=0") and "set replay_rate > 0" in message
+
+
+@pytest.mark.parametrize("name, batches", [("plr", 200), ("robust-plr", 200), ("accel", 700)])
+def test_paper_settings_on_a_large_family_do_not_warn(name, batches):
+    """N = 4000, B = 32 (Table 7) on 40k nodes; ACCEL's easy levels are the 2000 sources, which fill exactly
+    the 2000 levels its buffer needs (a coupon collector: ~510 batches) - slow, but no misuse."""
+    import warnings
+
+    from pathcl.overhead import explicit_overhead_dag
+
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        cur = make_curriculum(name, explicit_overhead_dag(), batch_size=32, seed=0, **preset("minigrid", name))
+        trained = run_batches(cur, batches)
+    assert curriculum_warnings(record) == []
+    assert cur.replays > 0 and trained > 0
+    assert cur.stall_batches is None if name == "plr" else cur.stall_batches >= 650

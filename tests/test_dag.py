@@ -142,3 +142,67 @@ def test_random_graphs_are_accepted_iff_acyclic(edges):
         ExplicitDAG(backward or [(0, 1)])
     except CycleError:
         assert has_cycle
+
+
+# --- batch forms (issue 16): one rng.integers call, the same draws as the one-level loops ------------------
+def _same_rngs(seed=0, burn=0):
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    for r in (a, b):
+        r.integers(7, size=burn)  # leaves PCG64 holding half a 64-bit word for some seeds
+    return a, b
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_explicit_dag_batch_forms_draw_like_the_loops(seed):
+    rng = np.random.default_rng(seed)
+    g = ExplicitDAG([(i, j) for i in range(30) for j in range(i + 1, 30) if rng.random() < 0.1], nodes=[99])
+    levels = [g.nodes[i] for i in rng.integers(len(g), size=40)]  # sinks (incl. isolated 99) and inner nodes
+    a, b = _same_rngs(seed, burn=seed)
+    expected = [g.sample_source(b) if g.is_sink(v) else g.sample_successor(v, b) for v in levels]
+    out, sinks = g.advance_batch(levels, a)
+    assert out == expected and sinks.tolist() == [g.is_sink(v) for v in levels]
+    assert a.bit_generator.state == b.bit_generator.state
+    assert g.sample_source_batch(a, 17) == [g.sample_source(b) for _ in range(17)]
+    assert g.sample_uniform_batch(a, 17) == [g.sample_uniform(b) for _ in range(17)]
+    assert g.sample_source_batch(a, 0) == [] and g.advance_batch([], a)[0] == []
+    assert a.bit_generator.state == b.bit_generator.state
+
+
+def test_batch_forms_fall_back_to_the_loops_where_they_must():
+    one_source = ExplicitDAG([("s", "a"), ("a", "b")])  # bounds of 1: no draw at all, in both forms
+    a, b = _same_rngs()
+    assert one_source.advance_batch(["s", "b", "a"], a)[0] == ["a", "s", "b"]
+    assert a.bit_generator.state == b.bit_generator.state
+    k2 = ExplicitDAG([(i, i + 1) for i in range(20)], k_max=2)  # K ~ U{1, 2}: the loop
+    a, b = _same_rngs(3)
+    assert k2.advance_batch([0, 5, 20], a)[0] == [k2.sample_successor(0, b), k2.sample_successor(5, b),
+                                                  k2.sample_source(b)]
+
+    class Shifted(ExplicitDAG):
+        def sample_source(self, rng):
+            return "s" if rng.random() < 2 else None
+
+    g = Shifted([("s", "a")])
+    assert g.sample_source_batch(np.random.default_rng(0), 2) == ["s", "s"]  # its own method, not the table
+    assert g.advance_batch(["a"], np.random.default_rng(0))[0] == ["s"]
+    with pytest.raises(ValueError, match="unknown node"):
+        one_source.advance_batch(["nope"], np.random.default_rng(0))
+
+
+def test_curricula_do_not_use_a_wrapped_familys_batch_forms():
+    from pathcl.curricula.base import advance_levels, sample_sources
+
+    base = ExplicitDAG([(i, i + 1) for i in range(50)])
+    wrapped = PerturbedFamily(base, 1.0)  # every successor is a uniform node
+    assert hasattr(wrapped, "advance_batch")  # forwarded by __getattr__ - which is why curricula look at the class
+    a, b = _same_rngs()
+    out, _ = advance_levels(wrapped, [0, 10, 20], a)
+    assert out == [wrapped.sample_successor(v, b) for v in (0, 10, 20)]
+    assert sample_sources(wrapped, a, 3) == [wrapped.sample_source(b) for _ in range(3)]
+
+
+def test_num_levels_counts_nodes_and_sources():
+    g = diamond()
+    assert g.num_levels("uniform") == 6 and g.num_levels() == 6 and g.num_levels("source") == 2
+    assert g.num_levels("easy") is None
+    assert KStepFamily(g, 2).num_levels("source") == 2  # wrappers forward it: their new levels are the base's
