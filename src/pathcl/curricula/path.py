@@ -106,6 +106,18 @@ FRESH_BRANCHES = ("append", "rollout")
 MASTERED_POINTER = ("advance", "stay")
 
 
+def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, return_inverse=True)`` for a short int array, without its Python overhead (~10 us)."""
+    order = np.argsort(keys, kind="stable")
+    ordered = keys[order]
+    first = np.empty(len(keys), dtype=bool)
+    first[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return ordered[first], inverse
+
+
 class PathCurriculum(Curriculum):
     """PATH: PATH:Random until ``n >= switch_after`` at a check, then PATH:Active on the same buffer.
 
@@ -261,10 +273,9 @@ class PathCurriculum(Curriculum):
         b = self.batch_size
         # entries rolled out in this batch: buffer slots (replay) or new sources (fresh)
         if batch.kind == "replay":
-            keys = batch.slots
-        else:
-            keys = np.arange(b)  # position in the fresh batch
-        uniq, inverse = np.unique(keys, return_inverse=True)
+            uniq, inverse = _unique_inverse(batch.slots)
+        else:  # position in the fresh batch
+            uniq = inverse = np.arange(b)
         score = np.bincount(inverse, weights=scores) / np.bincount(inverse)
         n_eps = np.bincount(inverse, weights=episodes)
         ret_sum = np.bincount(inverse, weights=returns * episodes)
