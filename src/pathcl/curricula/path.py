@@ -391,23 +391,24 @@ class PathCurriculum(Curriculum):
         way the batch order does).
 
         O(N): the entries strictly below the m-th smallest weight are all evicted; among the entries *at* that
-        weight only the oldest few are, picked with one ``argpartition`` of an integer key. (A ``lexsort`` of the
+        weight only the oldest few are, found with one ``partition`` of their insertion times. (A ``lexsort`` of the
         tied entries, the earlier code, was O(N log N) and dominated PATH:Active's update whenever most weights
         were tied - the constant new-entry weight 1 makes that the usual case.) The set is the same, so the
         buffer is the same entry for entry.
         """
         m = len(weights)
-        n = self.buffer_size
         all_w = np.concatenate([self.weights, weights])
         cut = np.partition(all_w, m - 1)[m - 1]
         below = np.flatnonzero(all_w < cut)
         tied = np.flatnonzero(all_w == cut)
         need = m - len(below)
         if need < len(tied):
+            # the `need` oldest, ties of insertion time by position: everything born before the need-th oldest
+            # time, then the lowest positions born at that time (`tied` is ascending)
             born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])[tied]
-            # unique integer key, oldest first, then lower position; fits in int64 while clock * (N + m) < 2^63
-            key = born * (n + m) + tied
-            tied = tied[np.argpartition(key, need - 1)[:need]]
+            last = np.partition(born, need - 1)[need - 1]
+            older = tied[born < last]
+            tied = np.concatenate([older, tied[born == last][: need - len(older)]])
         return np.concatenate([below, tied])
 
     def _update(self, batch, returns, scores, episodes) -> None:

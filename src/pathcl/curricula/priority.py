@@ -34,6 +34,8 @@ def _ranks_power(s: np.ndarray, exponent: float) -> np.ndarray:
     a table cached per (N, exponent), the same floats as ``ranks ** exponent`` computed elementwise.
     """
     n = len(s)
+    if s.min() == s.max():  # every score tied, rank 1 (PATH's buffer of weight-1 newcomers): 1 ** exponent = 1
+        return np.ones(n, dtype=np.float64)
     order = np.argsort(s)
     ascending = s[order]
     group_end = np.empty(n, dtype=bool)
