@@ -9,7 +9,7 @@ mean return reaches ``eps_es`` the pointer advances to a successor (to a fresh s
 sink); else if ``c_i >= eps_p`` the path is terminated and restarted from a fresh source. Every move
 resets ``c_i <- 0, w_i <- 1``; ``n`` counts sink endings and patience restarts (as Algorithm 2 does).
 
-Choices where Algorithm 2 is ambiguous (each is tested in ``tests/test_curricula_path.py``):
+Choices where Algorithm 2 is ambiguous (each is tested in ``tests/test_curricula.py``):
 
 - *A pointer drawn twice in one batch* moves at most once: its occurrences are processed in batch order
   and, once it has moved, later occurrences (rollouts of the level it has left) are ignored.
