@@ -382,3 +382,21 @@ def test_explicit_overhead_dag_is_layered_with_sources_and_sinks_at_the_ends():
         assert all(v // 50 == u // 50 + 1 for v in kids)
         assert len(kids) >= (3 if u < 150 else 0) and len(set(kids)) == len(kids)
     assert [dag.depth(u) for u in (0, 75, 199)] == [0, 1, 3]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_layered_dag_batch_forms_draw_like_the_loops(seed):
+    """advance_batch / sample_source_batch / sample_uniform_batch: same levels, same generator state."""
+    g = LayeredDAG(5, 30, 2, 2)
+    levels = np.random.default_rng(seed).integers(g.num_nodes, size=40).tolist() + [g.num_nodes - 1, 0]
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    a.integers(7, size=seed), b.integers(7, size=seed)  # for odd seeds PCG64 holds half a word
+    expected = [g.sample_source(b) if g.is_sink(v) else g.sample_successor(v, b) for v in levels]
+    out, sinks = g.advance_batch(levels, a)
+    assert out == expected and sinks.tolist() == [g.is_sink(v) for v in levels]
+    assert g.sample_source_batch(a, 9) == [g.sample_source(b) for _ in range(9)]
+    assert g.sample_uniform_batch(a, 9) == [g.sample_uniform(b) for _ in range(9)]
+    assert g.advance_batch([], a)[0] == [] and g.sample_uniform_batch(a, 0) == []
+    assert a.bit_generator.state == b.bit_generator.state
+    with pytest.raises(ValueError, match="outside this LayeredDAG"):
+        g.advance_batch([3, -1], a)

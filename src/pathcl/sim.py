@@ -324,6 +324,48 @@ class LayeredDAG:
         layer = float(int(level) // self.width)
         return {"layer": layer, "depth": layer}
 
+    # --- batch forms (pathcl.dag, "Batch forms"): one rng.integers call, the same draws as the loops ---------
+    def _overrides(self, *names: str) -> bool:
+        """True if a subclass redefines one of these methods: its batch forms then run the plain loops."""
+        return any(getattr(type(self), n) is not getattr(LayeredDAG, n) for n in names)
+
+    def sample_source_batch(self, rng: np.random.Generator, k: int) -> list[int]:
+        """``[self.sample_source(rng) for _ in range(k)]``, draw for draw, in one call."""
+        if self._overrides("sample_source"):
+            return [self.sample_source(rng) for _ in range(k)]
+        return rng.integers(self.width, size=k).tolist() if k > 0 else []
+
+    def sample_uniform_batch(self, rng: np.random.Generator, k: int) -> list[int]:
+        """``[self.sample_uniform(rng) for _ in range(k)]``, draw for draw, in one call."""
+        if self._overrides("sample_uniform"):
+            return [self.sample_uniform(rng) for _ in range(k)]
+        return rng.integers(self.num_nodes, size=k).tolist() if k > 0 else []
+
+    def advance_batch(self, levels: Sequence[int], rng: np.random.Generator) -> tuple[list[int], np.ndarray]:
+        """For each level in order: a uniform source if it is a sink, else ``sample_successor(level, rng)``.
+
+        Returns ``(new levels, bool array: the level was a sink)``, draw for draw the loop of the one-level
+        methods: every element is one bounded integer draw, made together in one ``rng.integers(0, bounds)``
+        call (numpy draws an array of bounds element by element as the scalar calls do; tests/test_sim.py)."""
+        if self._overrides("sample_source", "sample_successor", "is_sink"):
+            sinks = np.zeros(len(levels), dtype=bool)
+            out = []
+            for j, level in enumerate(levels):
+                sinks[j] = self.is_sink(level)
+                out.append(self.sample_source(rng) if sinks[j] else self.sample_successor(level, rng))
+            return out, sinks
+        v = np.fromiter((int(x) for x in levels), dtype=np.int64, count=len(levels))
+        sinks = v >= self.num_nodes - self.width
+        if np.any(v[~sinks] < 0):  # sample_successor's range check (is_sink accepts any int)
+            self._check(int(v[~sinks][v[~sinks] < 0][0]))
+        if len(v) == 0:
+            return [], sinks
+        start = self._fwd_ptr[np.where(sinks, 0, v)]
+        bounds = np.where(sinks, self.width, self._fwd_ptr[np.where(sinks, 0, v) + 1] - start)
+        pick = rng.integers(0, bounds)
+        out = np.where(sinks, pick, self._fwd[np.where(sinks, 0, start + pick)])
+        return out.tolist(), sinks
+
 
 def _popcount(a: np.ndarray) -> np.ndarray:
     if hasattr(np, "bitwise_count"):  # numpy >= 2.0
