@@ -3,7 +3,8 @@
 Each case runs a curriculum with fixed seeds and fixed random feedback and hashes, per batch, its kind, train
 flag, slots and levels, then the final ``state_dict`` (buffer, weights/scores, generator state). The digests in
 ``EXPECTED`` were recorded with the code of main at 0359356 (before issue 16's vectorisation), so a match means
-the optimised curricula make the same draws, batch for batch, and end in the same state.
+the optimised curricula and families (ExplicitDAG, pathcl.sim.LayeredDAG) make the same draws, batch for batch,
+and end in the same state.
 
 To re-record after a deliberate behaviour change (or a numpy release that changes ``Generator`` streams):
 ``PYTHONPATH=src python3 tests/test_curriculum_streams.py`` prints the table.
@@ -18,6 +19,7 @@ import pytest
 
 from pathcl.curricula import make_curriculum, preset
 from pathcl.dag import ExplicitDAG
+from pathcl.sim import LayeredDAG
 
 ALL = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
 
@@ -38,6 +40,8 @@ FAMILIES = {
     "ints": lambda: layered(8, 60, 3, seed=1),
     "names_k2": lambda: layered(6, 12, 2, seed=3, k_max=2, names=True),
     "regime": lambda: layered(20, 2000, 3, seed=0),  # issue 16's regime: 40k nodes, N = 4000, B = 32
+    "sim": lambda: LayeredDAG(6, 40, 2, 3),  # pathcl.sim's numpy-backed DAG (the overhead bench's family)
+    "bench": lambda: LayeredDAG(),  # the overhead bench's family: 10^5 nodes, N = 4000, B = 32
 }
 
 
@@ -54,6 +58,8 @@ def _cases():
         if name == "path":
             regime.update(switch_after=0, switch_check_interval=1)
         cases.append(("regime", name, regime, 32, 150, "plain"))
+        cases.append(("sim", name, small, 8, 250, "ties"))
+        cases.append(("bench", name, regime, 32, 150, "plain"))
     variants = [("path-active", {"fresh_branch": "rollout"}), ("path-active", {"new_weight_rule": "parent"}),
                 ("path-active", {"mastered_pointer": "stay"}), ("path-active", {"eps_es": None}),
                 ("path-active", {"score_transform": "proportional", "staleness": 0.0}),
@@ -116,36 +122,50 @@ EXPECTED = {
     'ints-dr-episodes': 'd4100566f1e4a3c8',
     'names_k2-dr-plain': '36c8024e3021977e',
     'regime-dr-plain': '5d98b4ed71d671e7',
+    'sim-dr-ties': '616caa8ea9659f80',
+    'bench-dr-plain': 'b47e8d50610958a3',
     'ints-plr-plain': 'c65f6e2ddd3c3700',
     'ints-plr-ties': '413b91f67bad16d8',
     'ints-plr-episodes': '8d3a011eb91d5984',
     'names_k2-plr-plain': '8ef74c9568da7d95',
     'regime-plr-plain': '9edd64248e96f645',
+    'sim-plr-ties': '7dd5ad3969885ed5',
+    'bench-plr-plain': '4d91b15f5f78a093',
     'ints-robust-plr-plain': 'dfabbc12ed94cb97',
     'ints-robust-plr-ties': '06b29d320bc0d841',
     'ints-robust-plr-episodes': '1c002538e8fc2552',
     'names_k2-robust-plr-plain': 'ffc40ab0bf3b6511',
     'regime-robust-plr-plain': '6c261c0598ef8f8f',
+    'sim-robust-plr-ties': '80cedb3cb67624e6',
+    'bench-robust-plr-plain': '723782da415a42d5',
     'ints-accel-plain': '2928db2d185c402b',
     'ints-accel-ties': 'd1d494583378ccad',
     'ints-accel-episodes': '0ea5704bd64a8a06',
     'names_k2-accel-plain': '951a5e2d360f2400',
     'regime-accel-plain': '928088eebe8f4102',
+    'sim-accel-ties': '28651fa7abc14fc1',
+    'bench-accel-plain': '69a8760c38e31755',
     'ints-path-random-plain': '672a89e95fc71804',
     'ints-path-random-ties': 'c9970462e2c3ef09',
     'ints-path-random-episodes': 'e46250ccf0e217b0',
     'names_k2-path-random-plain': '61667fbd7e2cb9d0',
     'regime-path-random-plain': 'dd275037c2ec4d46',
+    'sim-path-random-ties': '4eaa5f4bb737778f',
+    'bench-path-random-plain': '89288a8d3980358e',
     'ints-path-active-plain': 'b0f166685a9cf1ab',
     'ints-path-active-ties': '8b28c5958c2b8a3b',
     'ints-path-active-episodes': '30c4b01ba5e62aef',
     'names_k2-path-active-plain': '9a064ede2beb6063',
     'regime-path-active-plain': '326900d4a1c94063',
+    'sim-path-active-ties': '5b2ace216791dde4',
+    'bench-path-active-plain': 'a7c669326784aa16',
     'ints-path-plain-switch_after=2,switch_check_interval=20': 'c7ad5e03f9e3b30f',
     'ints-path-ties-switch_after=2,switch_check_interval=20': 'c64f82facd5b2e94',
     'ints-path-episodes-switch_after=2,switch_check_interval=20': '788b6fb360a567e1',
     'names_k2-path-plain-switch_after=2,switch_check_interval=20': '4f3f591a5d50200d',
     'regime-path-plain-switch_after=0,switch_check_interval=1': '3c7e74daa1a70b29',
+    'sim-path-ties-switch_after=2,switch_check_interval=20': 'dd4b886d74836569',
+    'bench-path-plain-switch_after=0,switch_check_interval=1': '9269227074950b39',
     'ints-path-active-plain-fresh_branch=rollout': 'e240e9ae09239695',
     'ints-path-active-ties-fresh_branch=rollout': '88bbaee092fafdff',
     'ints-path-active-plain-new_weight_rule=parent': '3c01e3a62e2b8d1f',
