@@ -548,6 +548,17 @@ def test_rank_transform_matches_searchsorted_ranks(seed):
     expected = np.zeros(n)
     expected[valid] = h / h.sum()
     assert np.array_equal(score_distribution(scores, valid, "rank", 0.3), expected)  # bit for bit
+    # with a sort-order hint kept between calls (as the curricula do), after few and after many changes
+    hint: dict = {}
+    for changed in (0, 3, n // 2, n):
+        scores[rng.choice(n, size=changed, replace=False)] = np.round(rng.random(changed), 2)
+        s = scores[valid]
+        ranks = np.array([1 + np.sum(s > x) for x in s], dtype=np.float64)  # the definition, O(N^2)
+        h = ranks ** (-1.0 / 0.3)
+        expected = np.zeros(n)
+        expected[valid] = h / h.sum()
+        assert np.array_equal(score_distribution(scores, valid, "rank", 0.3, hint), expected)
+        assert np.all(np.diff(s[hint["order"]]) >= 0)  # the hint is an order that sorts the scores
 
 
 def test_draw_is_rng_choice_draw_for_draw():

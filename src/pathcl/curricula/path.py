@@ -178,6 +178,7 @@ class PathCurriculum(Curriculum):
         self.born = np.zeros(n, dtype=np.int64)  # insertion time: eviction tie-break, oldest first
         self.depth = np.zeros(n, dtype=np.int64)  # DAG steps from the entry's source (instrument)
         self.scored = np.zeros(n, dtype=bool)  # weight is a measured score, not a newcomer's (instrument)
+        self._rank_hint: dict = {}  # the last sort order of the weights: a speed hint, never changes a result
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -202,7 +203,7 @@ class PathCurriculum(Curriculum):
         if self.fresh_branch == "append" or self.rng.random() < self.replay_rate:
             p = replay_distribution(self.weights, self.last_sampled, self.clock,
                                     np.ones(self.buffer_size, dtype=bool), self.score_transform,
-                                    self.temperature, self.staleness)
+                                    self.temperature, self.staleness, self._rank_hint)
             slots = draw(self.rng, p, b)  # = self.rng.choice(N, size=b, p=p), draw for draw
             self.last_sampled[slots] = self.clock
             self.replay_batches += 1

@@ -159,6 +159,7 @@ class PLR(Curriculum):
         self.valid = np.zeros(n, dtype=bool)
         self._index: dict[Any, int] = {}
         self._n_valid = 0  # = valid.sum(), kept by _insert and _load_state (the per-insert "is it full?" test)
+        self._rank_hint: dict = {}  # the last sort order of the scores: a speed hint, never changes a result
         self.clock = 0  # batches sampled so far: the staleness time unit
         self.replays = 0
         self.evictions = 0
@@ -284,7 +285,7 @@ class PLR(Curriculum):
 
     def replay_probabilities(self) -> np.ndarray:
         return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
-                                   self.score_transform, self.temperature, self.staleness)
+                                   self.score_transform, self.temperature, self.staleness, self._rank_hint)
 
     def _insert(self, level: Any, score: float, support: _SupportQueue | None = None) -> int:
         """dcd's insertion rule (module docstring); returns the slot or NOT_IN_BUFFER.

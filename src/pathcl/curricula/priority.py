@@ -25,32 +25,55 @@ import numpy as np
 SCORE_TRANSFORMS = ("rank", "power", "proportional")
 
 
-def _ranks_power(s: np.ndarray, exponent: float) -> np.ndarray:
+def _ranks_power(s: np.ndarray, exponent: float, hint: dict | None = None) -> np.ndarray:
     """``rank(s_i) ** exponent`` with rank = 1 + number of strictly higher scores (ties share the best rank).
 
-    One ``argsort``, then O(N): after sorting, a tie group ends where the next value differs, and every member
-    of a group has rank ``N - end + 1`` (``end``: one past the group's last sorted position, which is what
+    One sort, then O(N): after sorting, a tie group ends where the next value differs, and every member of a
+    group has rank ``N - end + 1`` (``end``: one past the group's last sorted position, which is what
     ``np.searchsorted(ascending, ascending, side="right")`` returns, at a third of its cost). The powers come from
     a table cached per (N, exponent), the same floats as ``ranks ** exponent`` computed elementwise.
+
+    ``hint``: a dict the caller keeps between calls (key ``"order"``: the last sort order). A buffer changes in a
+    few dozen entries per batch, so the last order leaves the scores nearly sorted, and a stable sort (timsort)
+    of nearly sorted data is ~2x faster than a fresh ``argsort``. Ranks depend on the values only, so any
+    order that sorts ``s`` gives the same result.
     """
     n = len(s)
     if s.min() == s.max():  # every score tied, rank 1 (PATH's buffer of weight-1 newcomers): 1 ** exponent = 1
         return np.ones(n, dtype=np.float64)
-    order = np.argsort(s)
+    order = _sort_order(s, hint)
     ascending = s[order]
     group_end = np.empty(n, dtype=bool)
     group_end[-1] = True
     np.not_equal(ascending[1:], ascending[:-1], out=group_end[:-1])
-    ends = np.flatnonzero(group_end) + 1  # one past each tie group, ascending
     h = np.empty(n, dtype=np.float64)
-    if len(ends) == n:  # no ties: sorted position i has rank n - i
+    if np.count_nonzero(group_end) == n:  # no ties: sorted position i has rank n - i
         h[order] = _rank_powers(n, exponent)[::-1]
         return h
+    ends = np.flatnonzero(group_end) + 1  # one past each tie group, ascending
     sizes = np.empty(len(ends), dtype=np.int64)  # = np.diff(ends, prepend=0), without its Python overhead
     sizes[0] = ends[0]
     np.subtract(ends[1:], ends[:-1], out=sizes[1:])
     h[order] = np.repeat(_rank_powers(n, exponent)[n - ends], sizes)
     return h
+
+
+def _sort_order(s: np.ndarray, hint: dict | None) -> np.ndarray:
+    """An order that sorts ``s`` ascending, reusing ``hint["order"]`` when it leaves ``s`` nearly sorted."""
+    last = None if hint is None else hint.get("order")
+    order = None
+    if last is not None and len(last) == len(s):
+        near = s[last]
+        descents = np.count_nonzero(near[1:] < near[:-1])
+        if descents == 0:
+            order = last
+        elif descents * 16 < len(s):  # a few dozen moved entries; else timsort would lose to a fresh argsort
+            order = last[np.argsort(near, kind="stable")]
+    if order is None:
+        order = np.argsort(s)
+    if hint is not None:
+        hint["order"] = order
+    return order
 
 
 @functools.lru_cache(maxsize=16)
@@ -63,15 +86,16 @@ def _rank_powers(n: int, exponent: float) -> np.ndarray:
     return table
 
 
-def score_distribution(scores: np.ndarray, valid: np.ndarray, transform: str, temperature: float) -> np.ndarray:
-    """P_S over the buffer (zeros on invalid entries)."""
+def score_distribution(scores: np.ndarray, valid: np.ndarray, transform: str, temperature: float,
+                       hint: dict | None = None) -> np.ndarray:
+    """P_S over the buffer (zeros on invalid entries). ``hint``: see :func:`_ranks_power` (rank transform)."""
     n_valid = int(valid.sum())
     if n_valid == 0:
         return np.zeros(len(scores), dtype=np.float64)
     everywhere = n_valid == len(scores)  # a full buffer (always, for PATH): no masking copies
     s = scores if everywhere else scores[valid]
     if transform == "rank":
-        h = _ranks_power(s, -1.0 / temperature)
+        h = _ranks_power(s, -1.0 / temperature, hint)
     elif transform == "power":
         h = np.maximum(s, 0.0) ** (1.0 / temperature)
     else:
@@ -100,12 +124,19 @@ def staleness_distribution(last_sampled: np.ndarray, now: int, valid: np.ndarray
 
 
 def replay_distribution(scores: np.ndarray, last_sampled: np.ndarray, now: int, valid: np.ndarray,
-                        transform: str, temperature: float, staleness: float) -> np.ndarray:
-    """(1 - rho) P_S + rho P_C; sums to 1 over the valid entries."""
-    p = score_distribution(scores, valid, transform, temperature)
-    if staleness > 0:
-        p = (1.0 - staleness) * p + staleness * staleness_distribution(last_sampled, now, valid)
-    return p / p.sum()
+                        transform: str, temperature: float, staleness: float, hint: dict | None = None) -> np.ndarray:
+    """(1 - rho) P_S + rho P_C; sums to 1 over the valid entries.
+
+    ``hint``: a dict kept by the caller between calls, which makes the rank transform cheaper (:func:`_ranks_power`);
+    the result is the same with or without it."""
+    p = score_distribution(scores, valid, transform, temperature, hint)
+    if staleness > 0:  # in place: the same operations as (1 - rho) * p + rho * q, without temporaries
+        q = staleness_distribution(last_sampled, now, valid)
+        p *= 1.0 - staleness
+        q *= staleness
+        p += q
+    p /= p.sum()
+    return p
 
 
 def draw(rng: np.random.Generator, p: np.ndarray, size: int) -> np.ndarray:
