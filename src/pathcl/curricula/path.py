@@ -400,17 +400,15 @@ class PathCurriculum(Curriculum):
         m = len(weights)
         all_w = np.concatenate([self.weights, weights])
         cut = np.partition(all_w, m - 1)[m - 1]
-        below = np.flatnonzero(all_w < cut)
-        tied = np.flatnonzero(all_w == cut)
-        need = m - len(below)
-        if need < len(tied):
-            # the `need` oldest, ties of insertion time by position: everything born before the need-th oldest
-            # time, then the lowest positions born at that time (`tied` is ascending)
-            born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])[tied]
-            last = np.partition(born, need - 1)[need - 1]
-            older = tied[born < last]
-            tied = np.concatenate([older, tied[born == last][: need - len(older)]])
-        return np.concatenate([below, tied])
+        evict = all_w < cut  # at most m - 1 entries: all go
+        need = m - np.count_nonzero(evict)  # >= 1 of the entries at weight `cut`, the oldest
+        born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
+        born[all_w != cut] = np.iinfo(np.int64).max  # only the entries at the cut compete on age
+        last = np.partition(born, need - 1)[need - 1]  # the need-th oldest insertion time among them
+        evict |= born < last
+        out = np.flatnonzero(evict)
+        # then, of those inserted at time `last`, the lowest positions
+        return np.concatenate([out, np.flatnonzero(born == last)[: m - len(out)]])
 
     def _update(self, batch, returns, scores, episodes) -> None:
         if batch.kind == "random":
