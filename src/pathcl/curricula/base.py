@@ -186,9 +186,9 @@ class Curriculum(ABC):
         for arr_name, arr in (("returns", returns), ("scores", scores), ("episodes", episodes)):
             if arr.shape != (b,):
                 raise ValueError(f"{arr_name} must have shape ({b},) (one value per slot), got {arr.shape}")
-        if not np.all(np.isfinite(scores)):
+        if not np.isfinite(scores).all():  # (the methods: np.all / np.any add ~2 us of dispatch each)
             raise ValueError("scores must be finite")
-        if np.any(episodes < 0):
+        if (episodes < 0).any():
             raise ValueError("episodes must be >= 0")
         self._pending = None
         self._update(batch, returns, scores, episodes.astype(np.int64))

@@ -288,10 +288,10 @@ class PathCurriculum(Curriculum):
         if batch.kind == "replay":
             self.weights[uniq] = score
             self.scored[uniq] = True
-            entry_levels = [self.levels[i] for i in uniq]
+            entry_levels = [self.levels[i] for i in uniq.tolist()]
             entry_depths = self.depth[uniq]
         else:
-            entry_levels = [batch.levels[i] for i in uniq]
+            entry_levels = list(batch.levels)  # uniq is 0..B-1
             entry_depths = np.zeros(len(uniq), dtype=np.int64)
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
@@ -414,7 +414,7 @@ class PathCurriculum(Curriculum):
         if batch.kind == "random":
             self._update_random(batch, returns, episodes)
         else:
-            self._update_active(batch, returns, np.clip(scores, 0.0, None), episodes)
+            self._update_active(batch, returns, np.maximum(scores, 0.0), episodes)  # = np.clip(scores, 0, None)
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:
