@@ -520,7 +520,7 @@ def test_support_queue_gives_the_repeated_argmin_order(seed):
     n = int(rng.integers(1, 50))
     support = np.round(rng.random(n), 1)  # ties
     reference, ref = [], support.copy()
-    queue = _SupportQueue(support.copy(), k=int(rng.integers(1, 60)))
+    queue = _SupportQueue(lambda: support.copy(), k=int(rng.integers(1, 60)))
     for _ in range(n + 3):  # past k, and past N (all +inf: argmin 0, as before)
         slot = int(np.argmin(ref))
         ref[slot] = np.inf
@@ -682,3 +682,60 @@ def test_paper_settings_on_a_large_family_do_not_warn(name, batches):
     assert curriculum_warnings(record) == []
     assert cur.replays > 0 and trained > 0
     assert cur.stall_batches is None if name == "plr" else cur.stall_batches >= 650
+
+
+def _reference_plr_new_batch_update(cur, levels, scores):
+    """main's PLR update for a batch of new levels: the support computed before the batch (or when the buffer
+    fills inside it), one np.argmin per insertion, +inf for each inserted slot."""
+    from pathcl.curricula.base import level_key
+    from pathcl.curricula.priority import replay_distribution
+
+    def probabilities():
+        return replay_distribution(cur.scores, cur.last_sampled, cur.clock, cur.valid, cur.score_transform,
+                                   cur.temperature, cur.staleness)
+
+    support = probabilities() if cur.valid.all() else None
+    for level, score in zip(levels, scores, strict=True):
+        if support is None and cur.valid.all():
+            support = probabilities()
+        key = level_key(cur.family, level)
+        if key in cur._index:
+            cur.scores[cur._index[key]] = score
+            continue
+        if not cur.valid.all():
+            slot = int(np.flatnonzero(~cur.valid)[0])
+        else:
+            slot = int(np.argmin(support))
+            if score < cur.scores[slot]:
+                continue
+            del cur._index[level_key(cur.family, cur.levels[slot])]
+        cur.levels[slot], cur.scores[slot], cur.last_sampled[slot], cur.valid[slot] = level, score, cur.clock, True
+        cur._index[key] = slot
+        if support is not None:
+            support[slot] = np.inf
+
+
+@pytest.mark.parametrize("name", ["plr", "robust-plr", "accel"])
+def test_new_level_insertions_match_the_per_level_argmin_reference(name):
+    """Many duplicate new levels (a 60-node family, buffer 24): dup score updates come before the evictions that
+    the once-per-batch distribution decides, which must still be the distribution from before those updates."""
+    import copy
+
+    g = layered_dag(layers=6, width=10)
+    cur = make_curriculum(name, g, batch_size=8, seed=0, buffer_size=24, replay_rate=0.5,
+                          **({"generator": "uniform"} if name == "accel" else {}))
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(150):
+        batch = cur.sample()
+        fb = feedback(rng, len(batch.levels))
+        if batch.kind in ("new", "edit"):
+            ref = copy.deepcopy(cur)
+            _reference_plr_new_batch_update(ref, batch.levels, np.asarray(fb["scores"], dtype=float).tolist())
+            cur.update(batch, **fb)
+            assert cur.levels == ref.levels and np.array_equal(cur.scores, ref.scores)
+            assert np.array_equal(cur.last_sampled, ref.last_sampled) and np.array_equal(cur.valid, ref.valid)
+            checked += 1
+        else:
+            cur.update(batch, **fb)
+    assert checked > 30 and cur.evictions > 0

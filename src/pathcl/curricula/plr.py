@@ -36,6 +36,7 @@ buffer is not duplicated: its score is updated instead.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
@@ -81,28 +82,42 @@ class _SupportQueue:
 
     That order is ascending (value, slot), so the first ``k`` candidates (``k``: the most insertions the batch
     can make) are found with one O(N) ``partition`` and a sort of ``k`` entries, instead of one O(N) ``argmin``
-    per new level; past them it falls back to ``argmin`` on the array itself. ``support`` is modified in place.
+    per new level; past them it falls back to ``argmin`` on the array itself.
+
+    ``compute()`` gives the distribution; it is called at the first ``peek``, i.e. only if some new level of the
+    batch is not already in the buffer (ACCEL's easy levels and small families: often none is). The caller makes
+    ``compute`` use the scores as they were when the queue was created (dup levels update scores before that
+    first peek; nothing else in the distribution changes until an insertion, which needs the peek first).
     """
 
-    def __init__(self, support: np.ndarray, k: int):
-        self.support = support
-        k = min(max(int(k), 1), len(support))
-        cut = np.partition(support, k - 1)[k - 1]
-        below = np.flatnonzero(support < cut)
-        below = below[np.argsort(support[below], kind="stable")]  # ascending value, ties by slot
-        tied = np.flatnonzero(support == cut)[: k - len(below)]  # lowest slots first, as argmin picks
-        self._order = np.concatenate([below, tied]).tolist()
+    def __init__(self, compute: Any, k: int):
+        self._compute = compute
+        self._k = int(k)
+        self.support: np.ndarray | None = None
+        self._order: list[int] = []
         self._next = 0
+
+    def _ready(self) -> np.ndarray:
+        if self.support is None:
+            support = self.support = self._compute()
+            k = min(max(self._k, 1), len(support))
+            cut = np.partition(support, k - 1)[k - 1]
+            below = np.flatnonzero(support < cut)
+            below = below[np.argsort(support[below], kind="stable")]  # ascending value, ties by slot
+            tied = np.flatnonzero(support == cut)[: k - len(below)]  # lowest slots first, as argmin picks
+            self._order = np.concatenate([below, tied]).tolist()
+        return self.support
 
     def peek(self) -> int:
         """The slot ``np.argmin(support)`` returns now."""
+        support = self._ready()
         if self._next < len(self._order):
             return self._order[self._next]
-        return int(np.argmin(self.support))
+        return int(np.argmin(support))
 
     def take(self, slot: int) -> None:
         """``slot`` (the current candidate) got a new level: it is no candidate for the rest of the batch."""
-        self.support[slot] = np.inf
+        self._ready()[slot] = np.inf
         self._next += 1
 
 
@@ -284,7 +299,11 @@ class PLR(Curriculum):
         return self.fill >= self.replay_threshold()
 
     def replay_probabilities(self) -> np.ndarray:
-        return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
+        return self._support(self.scores)
+
+    def _support(self, scores: np.ndarray) -> np.ndarray:
+        """The replay distribution with these scores (and the buffer's current staleness)."""
+        return replay_distribution(scores, self.last_sampled, self.clock, self.valid,
                                    self.score_transform, self.temperature, self.staleness, self._rank_hint)
 
     def _insert(self, level: Any, score: float, support: _SupportQueue | None = None) -> int:
@@ -347,7 +366,7 @@ class PLR(Curriculum):
             for level, score in zip(batch.levels, scores.tolist(), strict=True):
                 if support is None and replay_support and self._n_valid == self.buffer_size:
                     # once per batch (module docstring); also when the buffer filled up inside this batch
-                    support = _SupportQueue(self.replay_probabilities(), len(batch.levels))
+                    support = _SupportQueue(functools.partial(self._support, self.scores.copy()), len(batch.levels))
                 self._insert(level, score, support)
 
     # --- state ------------------------------------------------------------------------------------
