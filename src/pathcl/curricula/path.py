@@ -101,6 +101,7 @@ from pathcl.dag import LevelFamily
 __all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
 
 RANDOM, ACTIVE = "random", "active"
+_NEVER = np.iinfo(np.int64).max  # an insertion time later than any
 NEW_WEIGHT_RULES = ("parent", "constant")
 FRESH_BRANCHES = ("append", "rollout")
 MASTERED_POINTER = ("advance", "stay")
@@ -108,7 +109,7 @@ MASTERED_POINTER = ("advance", "stay")
 
 def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(keys, return_inverse=True)`` for a short int array, without its Python overhead (~10 us)."""
-    order = np.argsort(keys, kind="stable")
+    order = keys.argsort(kind="stable")
     ordered = keys[order]
     first = np.empty(len(keys), dtype=bool)
     first[:1] = True
@@ -280,7 +281,7 @@ class PathCurriculum(Curriculum):
         score = np.bincount(inverse, weights=scores) / np.bincount(inverse)
         n_eps = np.bincount(inverse, weights=episodes)
         ret_sum = np.bincount(inverse, weights=returns * episodes)
-        mean_ret = np.divide(ret_sum, n_eps, out=np.zeros_like(ret_sum), where=n_eps > 0)
+        mean_ret = np.divide(ret_sum, n_eps, out=np.zeros(len(ret_sum)), where=n_eps > 0)
 
         new_levels: list[Any] = []
         new_weights: list[float] = []
@@ -296,10 +297,10 @@ class PathCurriculum(Curriculum):
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
             new_depths.extend([0] * len(uniq))
-        mastered = np.flatnonzero(self._mastered_mask(mean_ret, n_eps))
+        mastered = self._mastered_mask(mean_ret, n_eps).nonzero()[0]
         if len(mastered):
             m = min(len(mastered), self.top_k)
-            top = mastered[np.argsort(-score[mastered], kind="stable")[:m]]
+            top = mastered[(-score[mastered]).argsort(kind="stable")[:m]]
             self.instruments["anchors"] += m
             parents = top[np.arange(b) % m]  # L: the top entries cycled to length B
             movers = mastered if self.mastered_pointer == "advance" else mastered[:0]
@@ -367,10 +368,11 @@ class PathCurriculum(Curriculum):
         depths = np.zeros(m, dtype=np.int64) if depths is None else depths
         evict = self._eviction_set(weights)
         n = self.buffer_size
-        freed = np.sort(evict[evict < n])
+        freed = evict[evict < n]
+        freed.sort()
         keep = np.ones(m, dtype=bool)
         keep[evict[evict >= n] - n] = False
-        kept_new = np.flatnonzero(keep)  # the new entries that stay, in batch order
+        kept_new = keep.nonzero()[0]  # the new entries that stay, in batch order
         ins = self.instruments
         ins["evicted"] += len(freed)
         ins["evicted_scored"] += int(self.scored[freed].sum())
@@ -403,12 +405,12 @@ class PathCurriculum(Curriculum):
         evict = all_w < cut  # at most m - 1 entries: all go
         need = m - np.count_nonzero(evict)  # >= 1 of the entries at weight `cut`, the oldest
         born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
-        born[all_w != cut] = np.iinfo(np.int64).max  # only the entries at the cut compete on age
+        born[all_w != cut] = _NEVER  # only the entries at the cut compete on age
         last = np.partition(born, need - 1)[need - 1]  # the need-th oldest insertion time among them
         evict |= born < last
-        out = np.flatnonzero(evict)
+        out = evict.nonzero()[0]
         # then, of those inserted at time `last`, the lowest positions
-        return np.concatenate([out, np.flatnonzero(born == last)[: m - len(out)]])
+        return np.concatenate([out, (born == last).nonzero()[0][: m - len(out)]])
 
     def _update(self, batch, returns, scores, episodes) -> None:
         if batch.kind == "random":

@@ -102,9 +102,9 @@ class _SupportQueue:
             support = self.support = self._compute()
             k = min(max(self._k, 1), len(support))
             cut = np.partition(support, k - 1)[k - 1]
-            below = np.flatnonzero(support < cut)
-            below = below[np.argsort(support[below], kind="stable")]  # ascending value, ties by slot
-            tied = np.flatnonzero(support == cut)[: k - len(below)]  # lowest slots first, as argmin picks
+            below = (support < cut).nonzero()[0]
+            below = below[support[below].argsort(kind="stable")]  # ascending value, ties by slot
+            tied = (support == cut).nonzero()[0][: k - len(below)]  # lowest slots first, as argmin picks
             self._order = np.concatenate([below, tied]).tolist()
         return self.support
 

@@ -50,7 +50,7 @@ def _ranks_power(s: np.ndarray, exponent: float, hint: dict | None = None) -> np
     if np.count_nonzero(group_end) == n:  # no ties: sorted position i has rank n - i
         h[order] = _rank_powers(n, exponent)[::-1]
         return h
-    ends = np.flatnonzero(group_end) + 1  # one past each tie group, ascending
+    ends = group_end.nonzero()[0] + 1  # one past each tie group, ascending
     sizes = np.empty(len(ends), dtype=np.int64)  # = np.diff(ends, prepend=0), without its Python overhead
     sizes[0] = ends[0]
     np.subtract(ends[1:], ends[:-1], out=sizes[1:])
@@ -68,9 +68,9 @@ def _sort_order(s: np.ndarray, hint: dict | None) -> np.ndarray:
         if descents == 0:
             order = last
         elif descents * 16 < len(s):  # a few dozen moved entries; else timsort would lose to a fresh argsort
-            order = last[np.argsort(near, kind="stable")]
+            order = last[near.argsort(kind="stable")]
     if order is None:
-        order = np.argsort(s)
+        order = s.argsort()
     if hint is not None:
         hint["order"] = order
     return order
