@@ -1,5 +1,6 @@
 """Invariants of the seven curricula (Algorithm 2 for the PATH family, dcd's rules for PLR/ACCEL)."""
 
+import functools
 import json
 
 import numpy as np
@@ -667,17 +668,22 @@ def test_rare_replays_warn_about_the_replay_rate():
     assert message.startswith("robust-plr: replay_rate=0") and "set replay_rate > 0" in message
 
 
+@functools.lru_cache(maxsize=1)
+def _large_family():
+    from pathcl.overhead import explicit_overhead_dag
+
+    return explicit_overhead_dag()  # 40k nodes, ~0.5 s to build: once for the module
+
+
 @pytest.mark.parametrize("name, batches", [("plr", 200), ("robust-plr", 200), ("accel", 700)])
 def test_paper_settings_on_a_large_family_do_not_warn(name, batches):
     """N = 4000, B = 32 (Table 7) on 40k nodes; ACCEL's easy levels are the 2000 sources, which fill exactly
     the 2000 levels its buffer needs (a coupon collector: ~510 batches) - slow, but no misuse."""
     import warnings
 
-    from pathcl.overhead import explicit_overhead_dag
-
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
-        cur = make_curriculum(name, explicit_overhead_dag(), batch_size=32, seed=0, **preset("minigrid", name))
+        cur = make_curriculum(name, _large_family(), batch_size=32, seed=0, **preset("minigrid", name))
         trained = run_batches(cur, batches)
     assert curriculum_warnings(record) == []
     assert cur.replays > 0 and trained > 0
