@@ -9,7 +9,7 @@ mean return reaches ``eps_es`` the pointer advances to a successor (to a fresh s
 sink); else if ``c_i >= eps_p`` the path is terminated and restarted from a fresh source. Every move
 resets ``c_i <- 0, w_i <- 1``; ``n`` counts sink endings and patience restarts (as Algorithm 2 does).
 
-Choices where Algorithm 2 is ambiguous (each is tested in ``tests/test_curricula_path.py``):
+Choices where Algorithm 2 is ambiguous (each is tested in ``tests/test_curricula.py``):
 
 - *A pointer drawn twice in one batch* moves at most once: its occurrences are processed in batch order
   and, once it has moved, later occurrences (rollouts of the level it has left) are ignored.
@@ -86,16 +86,37 @@ from typing import Any
 
 import numpy as np
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number
-from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
+from pathcl.curricula.base import (
+    NOT_IN_BUFFER,
+    Batch,
+    Curriculum,
+    advance_levels,
+    check_choice,
+    check_number,
+    sample_sources,
+)
+from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
 __all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
 
 RANDOM, ACTIVE = "random", "active"
+_NEVER = np.iinfo(np.int64).max  # an insertion time later than any
 NEW_WEIGHT_RULES = ("parent", "constant")
 FRESH_BRANCHES = ("append", "rollout")
 MASTERED_POINTER = ("advance", "stay")
+
+
+def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, return_inverse=True)`` for a short int array, without its Python overhead (~10 us)."""
+    order = keys.argsort(kind="stable")
+    ordered = keys[order]
+    first = np.empty(len(keys), dtype=bool)
+    first[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return ordered[first], inverse
 
 
 class PathCurriculum(Curriculum):
@@ -151,13 +172,14 @@ class PathCurriculum(Curriculum):
         self.mastered_pointer = check_choice("mastered_pointer", mastered_pointer, MASTERED_POINTER)
 
         n = self.buffer_size
-        self.levels: list[Any] = [self.family.sample_source(self.rng) for _ in range(n)]
+        self.levels: list[Any] = sample_sources(self.family, self.rng, n)
         self.weights = np.ones(n, dtype=np.float64)
         self.counters = np.zeros(n, dtype=np.int64)
         self.last_sampled = np.zeros(n, dtype=np.int64)
         self.born = np.zeros(n, dtype=np.int64)  # insertion time: eviction tie-break, oldest first
         self.depth = np.zeros(n, dtype=np.int64)  # DAG steps from the entry's source (instrument)
         self.scored = np.zeros(n, dtype=bool)  # weight is a measured score, not a newcomer's (instrument)
+        self._rank_hint: dict = {}  # the last sort order of the weights: a speed hint, never changes a result
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -182,22 +204,22 @@ class PathCurriculum(Curriculum):
         if self.fresh_branch == "append" or self.rng.random() < self.replay_rate:
             p = replay_distribution(self.weights, self.last_sampled, self.clock,
                                     np.ones(self.buffer_size, dtype=bool), self.score_transform,
-                                    self.temperature, self.staleness)
-            slots = self.rng.choice(self.buffer_size, size=b, p=p)
+                                    self.temperature, self.staleness, self._rank_hint)
+            slots = draw(self.rng, p, b)  # = self.rng.choice(N, size=b, p=p), draw for draw
             self.last_sampled[slots] = self.clock
             self.replay_batches += 1
             self.instruments["replay_draws"] += b
             self.instruments["replay_to_unscored"] += int((~self.scored[slots]).sum())
-            return Batch([self.levels[i] for i in slots], slots, train=True, kind="replay")
+            return Batch([self.levels[i] for i in slots.tolist()], slots, train=True, kind="replay")
         self.fresh_batches += 1
-        levels = [self.family.sample_source(self.rng) for _ in range(b)]
+        levels = sample_sources(self.family, self.rng, b)
         return Batch(levels, np.full(b, NOT_IN_BUFFER), train=True, kind="fresh")
 
     def _append_sources(self) -> None:
         b = self.batch_size
         self.fresh_batches += 1
         self.instruments["appended_sources"] += b
-        levels = [self.family.sample_source(self.rng) for _ in range(b)]
+        levels = sample_sources(self.family, self.rng, b)
         w = self.new_weight if self.new_weight_rule == "constant" else float(np.median(self.weights))
         self._insert_and_evict(levels, np.full(b, w), np.zeros(b, dtype=np.int64))
 
@@ -253,14 +275,13 @@ class PathCurriculum(Curriculum):
         b = self.batch_size
         # entries rolled out in this batch: buffer slots (replay) or new sources (fresh)
         if batch.kind == "replay":
-            keys = batch.slots
-        else:
-            keys = np.arange(b)  # position in the fresh batch
-        uniq, inverse = np.unique(keys, return_inverse=True)
+            uniq, inverse = _unique_inverse(batch.slots)
+        else:  # position in the fresh batch
+            uniq = inverse = np.arange(b)
         score = np.bincount(inverse, weights=scores) / np.bincount(inverse)
         n_eps = np.bincount(inverse, weights=episodes)
         ret_sum = np.bincount(inverse, weights=returns * episodes)
-        mean_ret = np.divide(ret_sum, n_eps, out=np.zeros_like(ret_sum), where=n_eps > 0)
+        mean_ret = np.divide(ret_sum, n_eps, out=np.zeros(len(ret_sum)), where=n_eps > 0)
 
         new_levels: list[Any] = []
         new_weights: list[float] = []
@@ -268,32 +289,31 @@ class PathCurriculum(Curriculum):
         if batch.kind == "replay":
             self.weights[uniq] = score
             self.scored[uniq] = True
-            entry_levels = [self.levels[i] for i in uniq]
+            entry_levels = [self.levels[i] for i in uniq.tolist()]
             entry_depths = self.depth[uniq]
         else:
-            entry_levels = [batch.levels[i] for i in uniq]
+            entry_levels = list(batch.levels)  # uniq is 0..B-1
             entry_depths = np.zeros(len(uniq), dtype=np.int64)
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
             new_depths.extend([0] * len(uniq))
-        mastered = np.flatnonzero([self._mastered(r, e) for r, e in zip(mean_ret, n_eps, strict=True)])
+        mastered = self._mastered_mask(mean_ret, n_eps).nonzero()[0]
         if len(mastered):
             m = min(len(mastered), self.top_k)
-            top = mastered[np.argsort(-score[mastered], kind="stable")[:m]]
+            top = mastered[(-score[mastered]).argsort(kind="stable")[:m]]
             self.instruments["anchors"] += m
-            for j in range(b):  # L: the top entries cycled to length B
-                parent = top[j % m]
-                level = entry_levels[parent]
-                if self.family.is_sink(level):
-                    new_levels.append(self.family.sample_source(self.rng))
-                    new_depths.append(0)
-                else:
-                    new_levels.append(self.family.sample_successor(level, self.rng))
-                    new_depths.append(int(entry_depths[parent]) + 1)
-                    self.advances += 1
-                new_weights.append(self._child_weight(score[parent]))
-            if self.mastered_pointer == "advance":
-                self._advance_mastered(batch.kind, uniq, mastered, entry_levels, entry_depths, score,
+            parents = top[np.arange(b) % m]  # L: the top entries cycled to length B
+            movers = mastered if self.mastered_pointer == "advance" else mastered[:0]
+            # one pass over the family for L's children, then the advancing pointers: the order of the old loops
+            walkers = np.concatenate([parents, movers]).tolist()
+            nxt, at_sink = advance_levels(self.family, [entry_levels[j] for j in walkers], self.rng)
+            child_sink, mover_sink = at_sink[:b], at_sink[b:]
+            new_levels.extend(nxt[:b])
+            new_depths.extend(np.where(child_sink, 0, entry_depths[parents] + 1).tolist())
+            new_weights.extend(self._child_weights(score[parents]).tolist())
+            self.advances += int(b - child_sink.sum())
+            if len(movers):
+                self._advance_mastered(batch.kind, uniq, movers, nxt[b:], mover_sink, entry_depths, score,
                                        new_levels, new_weights, new_depths)
         self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64),
                                np.asarray(new_depths, dtype=np.int64),
@@ -301,26 +321,41 @@ class PathCurriculum(Curriculum):
         self.instruments["active_updates"] += 1
         self.steps += 1
 
+    def _mastered_mask(self, mean_return: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        """``_mastered`` over arrays."""
+        if self.eps_es is None:
+            return np.zeros(len(mean_return), dtype=bool)
+        return (episodes > 0) & (mean_return >= self.eps_es)
+
     def _child_weight(self, parent_score: float) -> float:
         return self.new_weight if self.new_weight_rule == "constant" else float(parent_score)
 
-    def _advance_mastered(self, kind, uniq, mastered, entry_levels, entry_depths, score,
+    def _child_weights(self, parent_scores: np.ndarray) -> np.ndarray:
+        """``_child_weight`` over an array."""
+        if self.new_weight_rule == "constant":
+            return np.full(len(parent_scores), self.new_weight)
+        return np.asarray(parent_scores, dtype=np.float64)
+
+    def _advance_mastered(self, kind, uniq, mastered, nxt, at_sink, entry_depths, score,
                           new_levels, new_weights, new_depths) -> None:
         """Section 3.2's "we advance by sampling an outgoing edge": every mastered pointer of the batch moves
-        to a successor (a source at a sink), in place, weighted as a child of the node it leaves."""
-        for j in mastered.tolist():
-            level = entry_levels[j]
-            if self.family.is_sink(level):
-                nxt, depth = self.family.sample_source(self.rng), 0
-            else:
-                nxt, depth = self.family.sample_successor(level, self.rng), int(entry_depths[j]) + 1
-                self.advances += 1
-            if kind == "replay":
-                slot = int(uniq[j])
-                self.levels[slot], self.depth[slot] = nxt, depth
-                self.weights[slot], self.scored[slot] = self._child_weight(score[j]), False
-            else:  # the fresh batch's entries are the first new entries
-                new_levels[j], new_depths[j], new_weights[j] = nxt, depth, self._child_weight(score[j])
+        to a successor (a source at a sink), in place, weighted as a child of the node it leaves.
+
+        ``nxt`` / ``at_sink``: the level each mastered pointer moves to and whether it left a sink (drawn by
+        :func:`~pathcl.curricula.base.advance_levels`)."""
+        depths = np.where(at_sink, 0, entry_depths[mastered] + 1)
+        weights = self._child_weights(score[mastered])
+        self.advances += int(len(mastered) - at_sink.sum())
+        if kind == "replay":
+            slots = uniq[mastered]
+            for slot, level in zip(slots.tolist(), nxt, strict=True):
+                self.levels[slot] = level
+            self.depth[slots] = depths
+            self.weights[slots] = weights
+            self.scored[slots] = False
+        else:  # the fresh batch's entries are the first new entries
+            for j, level, depth, weight in zip(mastered.tolist(), nxt, depths.tolist(), weights.tolist(), strict=True):
+                new_levels[j], new_depths[j], new_weights[j] = level, depth, weight
 
     def _insert_and_evict(self, levels: list[Any], weights: np.ndarray, depths: np.ndarray | None = None,
                           n_scored: int = 0) -> None:
@@ -331,17 +366,13 @@ class PathCurriculum(Curriculum):
         if m == 0:
             return
         depths = np.zeros(m, dtype=np.int64) if depths is None else depths
+        evict = self._eviction_set(weights)
         n = self.buffer_size
-        all_w = np.concatenate([self.weights, weights])
-        all_born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
-        # new entries are younger than old ones, and later new entries younger than earlier ones
-        all_order = np.concatenate([np.zeros(n, dtype=np.int64), np.arange(1, m + 1)])
-        # only entries with a weight up to the m-th smallest can be evicted: sort those alone (O(N) not O(N log N))
-        cut = np.partition(all_w, m - 1)[m - 1]
-        cand = np.flatnonzero(all_w <= cut)
-        evict = cand[np.lexsort((all_order[cand], all_born[cand], all_w[cand]))[:m]]
-        freed = np.sort(evict[evict < n])
-        kept_new = np.setdiff1d(np.arange(m), evict[evict >= n] - n, assume_unique=True)
+        freed = evict[evict < n]
+        freed.sort()
+        keep = np.ones(m, dtype=bool)
+        keep[evict[evict >= n] - n] = False
+        kept_new = keep.nonzero()[0]  # the new entries that stay, in batch order
         ins = self.instruments
         ins["evicted"] += len(freed)
         ins["evicted_scored"] += int(self.scored[freed].sum())
@@ -356,11 +387,36 @@ class PathCurriculum(Curriculum):
         self.last_sampled[freed] = self.clock
         self.counters[freed] = 0
 
+    def _eviction_set(self, weights: np.ndarray) -> np.ndarray:
+        """Positions (0..N-1: buffer slots, N..N+m-1: the m new entries) of the m entries to evict: the m smallest
+        by (weight, insertion time, position), which is "minimum weight first, oldest first" (new entries are the
+        youngest, and later new entries younger than earlier ones, so position breaks ties of insertion time the
+        way the batch order does).
+
+        O(N): the entries strictly below the m-th smallest weight are all evicted; among the entries *at* that
+        weight only the oldest few are, found with one ``partition`` of their insertion times. (A ``lexsort`` of the
+        tied entries, the earlier code, was O(N log N) and dominated PATH:Active's update whenever most weights
+        were tied - the constant new-entry weight 1 makes that the usual case.) The set is the same, so the
+        buffer is the same entry for entry.
+        """
+        m = len(weights)
+        all_w = np.concatenate([self.weights, weights])
+        cut = np.partition(all_w, m - 1)[m - 1]
+        evict = all_w < cut  # at most m - 1 entries: all go
+        need = m - np.count_nonzero(evict)  # >= 1 of the entries at weight `cut`, the oldest
+        born = np.concatenate([self.born, np.full(m, self.clock, dtype=np.int64)])
+        born[all_w != cut] = _NEVER  # only the entries at the cut compete on age
+        last = np.partition(born, need - 1)[need - 1]  # the need-th oldest insertion time among them
+        evict |= born < last
+        out = evict.nonzero()[0]
+        # then, of those inserted at time `last`, the lowest positions
+        return np.concatenate([out, (born == last).nonzero()[0][: m - len(out)]])
+
     def _update(self, batch, returns, scores, episodes) -> None:
         if batch.kind == "random":
             self._update_random(batch, returns, episodes)
         else:
-            self._update_active(batch, returns, np.clip(scores, 0.0, None), episodes)
+            self._update_active(batch, returns, np.maximum(scores, 0.0), episodes)  # = np.clip(scores, 0, None)
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:

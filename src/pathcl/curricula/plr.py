@@ -36,18 +36,89 @@ buffer is not duplicated: its score is updated instead.
 
 from __future__ import annotations
 
+import functools
+import math
+import os
+import sys
+import warnings
 from typing import Any
 
 import numpy as np
 
-from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, check_choice, check_number, level_key
-from pathcl.curricula.priority import SCORE_TRANSFORMS, replay_distribution
+from pathcl.curricula.base import (
+    NOT_IN_BUFFER,
+    Batch,
+    Curriculum,
+    CurriculumWarning,
+    check_choice,
+    check_number,
+    level_key,
+    sample_sources,
+    sample_uniforms,
+)
+from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
 __all__ = ["PLR", "RobustPLR", "ACCEL", "EVICTIONS", "EDIT_BASES"]
 
 EVICTIONS = ("replay_support", "score")
 EDIT_BASES = ("batch", "easy", "lowest-score")
+
+
+def _caller_stacklevel() -> int:
+    """The ``warnings.warn`` stacklevel of the first frame outside ``pathcl.curricula`` (the user's
+    ``make_curriculum`` / ``update`` call), however deep the curriculum's own calls are."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1  # frame 1: the caller of this function, i.e. warnings.warn's caller
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+class _SupportQueue:
+    """The eviction candidates of one batch under ``eviction="replay_support"``, in the order in which repeated
+    ``np.argmin(support)`` calls would return them when each inserted slot's value is then set to +inf (dcd's
+    rule as pathcl applies it: the distribution is computed once per batch, module docstring).
+
+    That order is ascending (value, slot), so the first ``k`` candidates (``k``: the most insertions the batch
+    can make) are found with one O(N) ``partition`` and a sort of ``k`` entries, instead of one O(N) ``argmin``
+    per new level; past them it falls back to ``argmin`` on the array itself.
+
+    ``compute()`` gives the distribution; it is called at the first ``peek``, i.e. only if some new level of the
+    batch is not already in the buffer (ACCEL's easy levels and small families: often none is). The caller makes
+    ``compute`` use the scores as they were when the queue was created (dup levels update scores before that
+    first peek; nothing else in the distribution changes until an insertion, which needs the peek first).
+    """
+
+    def __init__(self, compute: Any, k: int):
+        self._compute = compute
+        self._k = int(k)
+        self.support: np.ndarray | None = None
+        self._order: list[int] = []
+        self._next = 0
+
+    def _ready(self) -> np.ndarray:
+        if self.support is None:
+            support = self.support = self._compute()
+            k = min(max(self._k, 1), len(support))
+            cut = np.partition(support, k - 1)[k - 1]
+            below = (support < cut).nonzero()[0]
+            below = below[support[below].argsort(kind="stable")]  # ascending value, ties by slot
+            tied = (support == cut).nonzero()[0][: k - len(below)]  # lowest slots first, as argmin picks
+            self._order = np.concatenate([below, tied]).tolist()
+        return self.support
+
+    def peek(self) -> int:
+        """The slot ``np.argmin(support)`` returns now."""
+        support = self._ready()
+        if self._next < len(self._order):
+            return self._order[self._next]
+        return int(np.argmin(support))
+
+    def take(self, slot: int) -> None:
+        """``slot`` (the current candidate) got a new level: it is no candidate for the rest of the batch."""
+        self._ready()[slot] = np.inf
+        self._next += 1
 
 
 class PLR(Curriculum):
@@ -65,6 +136,21 @@ class PLR(Curriculum):
         min_fill: fraction of the buffer that must be filled before replay starts (dcd's
             ``level_replay_rho`` in the shipped configs, JaxUED's default: 0.5).
         eviction: ``"replay_support"`` (dcd's default) or ``"score"`` (module docstring).
+
+    Misuse warnings (:class:`~pathcl.curricula.CurriculumWarning`, at most one per curriculum). Replay needs
+    ``max(min(B, N), ceil(min_fill * N))`` distinct levels in the buffer (:meth:`replay_threshold`); a buffer
+    that never gets there never replays (PLR is then DR; Robust PLR and ACCEL never take a gradient step).
+
+    - At construction, when the family says how many distinct new levels it has (optional ``num_levels``,
+      :mod:`pathcl.dag`) and that is fewer than the threshold; the message gives the largest ``buffer_size``
+      (and ``min_fill``) that would work. ACCEL's new levels are the family's easy levels or sources unless
+      ``generator="uniform"``: its edits start only after the first replay, so they cannot fill the buffer.
+    - Robust PLR and ACCEL, while running: when ``stall_batches`` consecutive batches had ``train=False``.
+      ``stall_batches = max(100, 10 * (F + ceil(1 / replay_rate)))``, with F the expected number of batches
+      to fill the buffer to the threshold (threshold / B, or the coupon-collector expectation when the family
+      says how many distinct new levels it has): ten times the expected wait for a first replay, so a
+      working run practically never warns (paper settings: 650 batches). Not saved in ``state_dict``: a
+      resumed run counts from 0.
     """
 
     name = "plr"
@@ -87,39 +173,155 @@ class PLR(Curriculum):
         self.last_sampled = np.zeros(n, dtype=np.int64)
         self.valid = np.zeros(n, dtype=bool)
         self._index: dict[Any, int] = {}
+        self._n_valid = 0  # = valid.sum(), kept by _insert and _load_state (the per-insert "is it full?" test)
+        self._rank_hint: dict = {}  # the last sort order of the scores: a speed hint, never changes a result
         self.clock = 0  # batches sampled so far: the staleness time unit
         self.replays = 0
         self.evictions = 0
+        self._warned = False
+        self._untrained = 0  # consecutive batches with train=False (Robust PLR / ACCEL stall check)
+        self.stall_batches = self._stall_batches()
+        self._warn_if_unfillable()
+
+    # --- misuse warnings (class docstring) --------------------------------------------------------
+    def _new_level_kind(self) -> str:
+        """Which ``num_levels`` kind this curriculum's new levels come from."""
+        return "uniform"
+
+    def _distinct_new_levels(self) -> int | None:
+        """How many distinct new levels the family can give (its optional ``num_levels``), or None."""
+        count = getattr(self.family, "num_levels", None)
+        if count is None:
+            return None
+        try:
+            c = count(self._new_level_kind())
+        except (TypeError, ValueError):
+            return None
+        return None if c is None else int(c)
+
+    def _largest_buffer(self, levels: int) -> int:
+        """The largest ``buffer_size`` (<= the current one) whose replay threshold is at most ``levels``."""
+        lo, hi = 1, self.buffer_size  # the threshold of a 1-level buffer is 1; thresholds grow with the size
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if self.replay_threshold(mid) <= levels:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo
+
+    def _fill_fix(self, levels: int) -> str:
+        """What to set so that a buffer of ``levels`` distinct levels replays."""
+        levels = max(int(levels), 1)
+        n = self.buffer_size
+        fixes = [f"buffer_size <= {self._largest_buffer(levels)}"]
+        if min(self.batch_size, n) <= levels:
+            mf = math.floor(levels / n * 1000) / 1000  # 3 decimals, rounded down until the threshold fits
+            while mf > 0 and math.ceil(mf * n) > levels:
+                mf = round(mf - 0.001, 3)
+            fixes.append(f"min_fill <= {mf:g} (with buffer_size={n})")
+        if getattr(self, "generator", None) == "easy":
+            uniform = getattr(self.family, "num_levels", lambda kind: None)("uniform")
+            also = "" if uniform is None or uniform >= self.replay_threshold() else \
+                f" with buffer_size <= {self._largest_buffer(uniform)}"
+            fixes.append(f"generator='uniform'{also} (edits start only after the first replay, so until then the "
+                         "buffer gets only the easy levels)")
+        return " or ".join(fixes)
+
+    def _effect(self) -> str:
+        if self.train_on_new:
+            return "it never replays (every batch is new levels: PLR reduces to DR)"
+        return "it never replays and never takes a gradient step (every batch has train=False)"
+
+    def _warn(self, message: str) -> None:
+        self._warned = True
+        warnings.warn(message, CurriculumWarning, stacklevel=_caller_stacklevel())
+
+    def _warn_if_unfillable(self) -> None:
+        """The construction-time check (class docstring)."""
+        if not self.train_on_new and self.replay_rate == 0:
+            self._warn(f"{self.name}: replay_rate=0, so it never replays and never takes a gradient step (it "
+                       "trains only on replayed levels); set replay_rate > 0")
+            return
+        need, levels = self.replay_threshold(), self._distinct_new_levels()
+        if levels is None or levels >= need:
+            return
+        source = {"uniform": "family.sample_uniform", "source": "the family's sources",
+                  "easy": "family.sample_easy"}[self._new_level_kind()]
+        self._warn(f"{self.name}: the buffer must hold {need} distinct levels before it replays (buffer_size="
+                   f"{self.buffer_size}, min_fill={self.min_fill:g}, batch_size={self.batch_size}: max(min(batch_size, "
+                   f"buffer_size), ceil(min_fill * buffer_size))), but its new levels ({source}) are only {levels} "
+                   f"distinct level{'s' * (levels != 1)}, so {self._effect()}. Set {self._fill_fix(levels)}.")
+
+    def _stall_batches(self) -> int | None:
+        """Batches without training after which Robust PLR / ACCEL warn (class docstring); None for PLR."""
+        if self.train_on_new or self.replay_rate == 0:
+            return None
+        need, levels = self.replay_threshold(), self._distinct_new_levels()
+        draws = float(need)
+        if levels is not None and levels >= need:  # coupon collector: draws to see `need` of `levels` distinct
+            draws = levels * float(np.sum(1.0 / np.arange(levels - need + 1, levels + 1)))
+        return max(100, 10 * (math.ceil(draws / self.batch_size) + math.ceil(1.0 / self.replay_rate)))
+
+    def _check_stall(self, batch: Batch) -> None:
+        """The running check (class docstring), once per update."""
+        if self.stall_batches is None:
+            return
+        self._untrained = 0 if batch.train else self._untrained + 1
+        if self._untrained != self.stall_batches or self._warned:
+            return
+        head = f"{self.name}: no batch has trained (train=True) in the last {self.stall_batches} batches"
+        if self.can_replay():
+            self._warn(f"{head}, although the buffer can replay: replay_rate={self.replay_rate:g} is too low; set "
+                       "a larger replay_rate")
+        else:
+            self._warn(f"{head} (10x the expected wait for a first replay): the buffer holds {self.fill} distinct "
+                       f"levels and replays from {self.replay_threshold()} (buffer_size={self.buffer_size}, "
+                       f"min_fill={self.min_fill:g}), and the family's new levels keep repeating. Set "
+                       f"{self._fill_fix(self.fill)}.")
 
     # --- buffer -----------------------------------------------------------------------------------
     @property
     def fill(self) -> int:
-        return int(self.valid.sum())
+        """Levels in the buffer (0..buffer_size)."""
+        return self._n_valid
 
-    def can_replay(self) -> bool:
+    def replay_threshold(self, buffer_size: int | None = None) -> int:
+        """Distinct levels the buffer must hold before replay: ``max(min(B, N), ceil(min_fill * N))``.
+
+        ``buffer_size``: N (default: this curriculum's)."""
+        n = self.buffer_size if buffer_size is None else int(buffer_size)
         # draws are with replacement, so a buffer smaller than the batch (the paper's Leaper: 30 levels for 32
         # workers) replays once it is full
-        return self.fill >= max(min(self.batch_size, self.buffer_size), int(np.ceil(self.min_fill * self.buffer_size)))
+        return max(min(self.batch_size, n), math.ceil(self.min_fill * n))
+
+    def can_replay(self) -> bool:
+        return self.fill >= self.replay_threshold()
 
     def replay_probabilities(self) -> np.ndarray:
-        return replay_distribution(self.scores, self.last_sampled, self.clock, self.valid,
-                                   self.score_transform, self.temperature, self.staleness)
+        return self._support(self.scores)
 
-    def _insert(self, level: Any, score: float, support: np.ndarray | None = None) -> int:
+    def _support(self, scores: np.ndarray) -> np.ndarray:
+        """The replay distribution with these scores (and the buffer's current staleness)."""
+        return replay_distribution(scores, self.last_sampled, self.clock, self.valid,
+                                   self.score_transform, self.temperature, self.staleness, self._rank_hint)
+
+    def _insert(self, level: Any, score: float, support: _SupportQueue | None = None) -> int:
         """dcd's insertion rule (module docstring); returns the slot or NOT_IN_BUFFER.
 
-        ``support``: the replay distribution of this batch (``eviction="replay_support"``); the inserted
-        entry's value is set to +inf in place."""
+        ``support``: the replay distribution of this batch (``eviction="replay_support"``) as a
+        :class:`_SupportQueue`; the inserted entry leaves it (its value becomes +inf)."""
         key = level_key(self.family, level)
         slot = self._index.get(key)
         if slot is not None:
             self.scores[slot] = score
             return slot
-        if not self.valid.all():
-            slot = int(np.flatnonzero(~self.valid)[0])
+        if self._n_valid < self.buffer_size:
+            slot = int(np.argmin(self.valid))  # the first free slot
+            self._n_valid += 1
         else:
             if support is not None:
-                slot = int(np.argmin(support))
+                slot = support.peek()
             else:
                 low = self.scores.min()
                 candidates = np.flatnonzero(self.scores == low)
@@ -128,40 +330,44 @@ class PLR(Curriculum):
                 return NOT_IN_BUFFER
             del self._index[level_key(self.family, self.levels[slot])]
             self.evictions += 1
+            if support is not None:
+                support.take(slot)  # a level inserted in this batch is not evicted by the same batch
         self.levels[slot] = level
         self.scores[slot] = score
         self.last_sampled[slot] = self.clock
         self.valid[slot] = True
         self._index[key] = slot
-        if support is not None:
-            support[slot] = np.inf  # a level inserted in this batch is not evicted by the same batch
         return slot
 
     # --- sampling ---------------------------------------------------------------------------------
-    def _new_level(self) -> Any:
-        return self.family.sample_uniform(self.rng)
+    def _new_levels(self, k: int) -> list[Any]:
+        """``k`` new levels: uniform draws (DR)."""
+        return sample_uniforms(self.family, self.rng, k)
 
     def _sample(self) -> Batch:
         self.clock += 1
         if self.can_replay() and self.rng.random() < self.replay_rate:
-            slots = self.rng.choice(self.buffer_size, size=self.batch_size, p=self.replay_probabilities())
+            # = self.rng.choice(N, size=B, p=...), draw for draw
+            slots = draw(self.rng, self.replay_probabilities(), self.batch_size)
             self.last_sampled[slots] = self.clock
             self.replays += 1
-            return Batch([self.levels[s] for s in slots], slots, train=True, kind="replay")
-        levels = [self._new_level() for _ in range(self.batch_size)]
+            return Batch([self.levels[s] for s in slots.tolist()], slots, train=True, kind="replay")
+        levels = self._new_levels(self.batch_size)
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
 
     def _update(self, batch, returns, scores, episodes) -> None:
+        self._check_stall(batch)
         if batch.kind == "replay":
             # a slot drawn twice keeps the score of its last rollout in the batch
             self.scores[batch.slots] = scores
         else:
-            support = (self.replay_probabilities() if self.eviction == "replay_support" and self.valid.all()
-                       else None)
-            for level, score in zip(batch.levels, scores, strict=True):
-                if support is None and self.eviction == "replay_support" and self.valid.all():
-                    support = self.replay_probabilities()  # the buffer filled up inside this batch
-                self._insert(level, float(score), support)
+            replay_support = self.eviction == "replay_support"
+            support = None
+            for level, score in zip(batch.levels, scores.tolist(), strict=True):
+                if support is None and replay_support and self._n_valid == self.buffer_size:
+                    # once per batch (module docstring); also when the buffer filled up inside this batch
+                    support = _SupportQueue(functools.partial(self._support, self.scores.copy()), len(batch.levels))
+                self._insert(level, score, support)
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:
@@ -187,6 +393,7 @@ class PLR(Curriculum):
             self.levels[slot] = level
             self.valid[slot] = True
             self._index[level_key(self.family, level)] = slot
+        self._n_valid = int(self.valid.sum())
         self.scores = np.asarray(state["scores"], dtype=np.float64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
         self.clock = int(state["clock"])
@@ -233,21 +440,28 @@ class ACCEL(RobustPLR):
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, num_edits: int = 5,
                  edit_base: str = "batch", generator: str = "easy", replay_rate: float = 0.8, **kwargs: Any):
-        super().__init__(family, batch_size, seed, replay_rate=replay_rate, **kwargs)
+        # set before PLR.__init__, whose fill check (class docstring of PLR) depends on the generator
         self.num_edits = check_number("num_edits", num_edits, low=1, integer=True)
         self.edit_base = check_choice("edit_base", edit_base, EDIT_BASES)
         self.generator = check_choice("generator", generator, ("easy", "uniform"))
         self._to_edit: list[Any] = []
+        super().__init__(family, batch_size, seed, replay_rate=replay_rate, **kwargs)
 
-    def _new_level(self) -> Any:
+    def _new_level_kind(self) -> str:
         if self.generator == "uniform":
-            return self.family.sample_uniform(self.rng)
+            return "uniform"
+        return "easy" if getattr(self.family, "sample_easy", None) is not None else "source"
+
+    def _new_levels(self, k: int) -> list[Any]:
+        if self.generator == "uniform":
+            return sample_uniforms(self.family, self.rng, k)
         easy = getattr(self.family, "sample_easy", None)
-        return easy(self.rng) if easy is not None else self.family.sample_source(self.rng)
+        return [easy(self.rng) for _ in range(k)] if easy is not None else sample_sources(self.family, self.rng, k)
 
     def _edit(self, level: Any) -> Any:
+        mutate, rng = self.family.mutate, self.rng  # num_edits x B calls per edit batch: bind once
         for _ in range(self.num_edits):
-            level = self.family.mutate(level, self.rng)
+            level = mutate(level, rng)
         return level
 
     def _sample(self) -> Batch:
