@@ -13,7 +13,7 @@ from pathcl.curricula.presets import PRESETS
 from pathcl.dag import ExplicitDAG
 
 
-@pytest.mark.parametrize("env", ["minigrid", "maze", "bipedal", "leaper"])
+@pytest.mark.parametrize("env", ["minigrid", "bipedal", "leaper"])
 @pytest.mark.parametrize("curriculum", ["dr", "plr", "robust-plr", "accel", "path", "path-random", "path-active"])
 def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
     paper = PRESETS[env][curriculum]
@@ -25,7 +25,7 @@ def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
 
 
 def test_cpu_maze_budget_scales_buffers_switch_and_top_k():
-    hp = preset("minigrid", "path", batch_size=16, updates=1600)
+    hp = preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
     # f = 16 * 1600 / (32 * 20000) = 0.04
     assert budget_fraction("minigrid", 16, 1600) == pytest.approx(0.04)
     assert hp["buffer_size"] == 160 and hp["switch_after"] == 8 and hp["switch_check_interval"] == 80
@@ -39,15 +39,62 @@ def test_cpu_maze_budget_scales_buffers_switch_and_top_k():
 
 def test_invariants_equal_at_both_scales():
     paper = budget_invariants(preset("minigrid", "path"), batch_size=32, updates=20_000)
-    cpu = budget_invariants(preset("minigrid", "path", batch_size=16, updates=1600), batch_size=16, updates=1600)
+    cpu = budget_invariants(preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count"),
+                            batch_size=16, updates=1600)
     for key in ("draws_per_slot", "replays_per_slot", "switch_after_per_pointer", "switch_checks", "paths_per_anchor"):
         assert cpu[key] == pytest.approx(paper[key]), key
     assert paper["draws_per_slot"] == 160
 
 
+def test_the_switch_follows_the_papers_reported_point_by_default():
+    # maze: the paper's PATH never switched within 20k updates, so the scaled one never does either
+    hp = preset("minigrid", "path", batch_size=16, updates=1600)
+    assert hp["switch_after"] is None and hp["switch_rule"] == "fraction"
+    # walker: at 8k of 20k, Leaper: at 500 of 1000 - forced at that fraction of a shorter run
+    walker = preset("bipedal", "path", batch_size=16, updates=5000)
+    assert (walker["switch_after"], walker["switch_check_interval"]) == (0, 2000)
+    leaper = preset("leaper", "path", batch_size=32, updates=500, warn=False)
+    assert (leaper["switch_after"], leaper["switch_check_interval"]) == (0, 250)
+    # the count-based trigger stays available; at the paper's budget both give the paper's values
+    count = preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
+    assert (count["switch_after"], count["switch_check_interval"], count["switch_rule"]) == (8, 80, "count")
+    for rule in ("fraction", "count"):
+        paper = preset("minigrid", "path", batch_size=32, updates=20_000, switch_rule=rule)
+        assert paper == PRESETS["minigrid"]["path"]
+    assert "switch_rule" not in preset("minigrid", "robust-plr", batch_size=16, updates=1600)  # no switch to set
+    with pytest.raises(ValueError, match="switch_rule"):
+        preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="sometimes")
+
+
+def test_a_path_that_never_switches_stays_random_draw_for_draw():
+    g = chain(30)
+    never = make_curriculum("path", g, batch_size=4, seed=3, buffer_size=8, eps_p=2, switch_after=None,
+                            switch_check_interval=1)
+    rand = make_curriculum("path-random", g, batch_size=4, seed=3, buffer_size=8, eps_p=2)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a, b = never.sample(), rand.sample()
+        assert a.levels == b.levels and list(a.slots) == list(b.slots)
+        returns = rng.random(4)
+        for cur, batch in ((never, a), (rand, b)):
+            cur.update(batch, returns=returns, scores=returns, episodes=np.ones(4, dtype=int))
+    assert never.stats()["phase"] == "random" and never.stats()["terminated_paths"] > 0
+
+
+def test_the_run_config_takes_the_rule_from_set():
+    from pathcl.train.maze import TrainConfig
+
+    default = TrainConfig.from_preset("cpu", curriculum="path", updates=1600).resolved().curriculum_hparams
+    assert default["switch_after"] is None and default["switch_rule"] == "fraction"
+    count = TrainConfig.from_preset("cpu", curriculum="path", updates=1600,
+                                    curriculum_hparams={"switch_rule": "count"}).resolved().curriculum_hparams
+    assert (count["switch_after"], count["switch_rule"]) == (8, "count")
+
+
 def test_infeasible_budget_is_clamped_with_a_warning():
     with pytest.warns(BudgetWarning, match="smoke test"):
-        hp = preset("bipedal", "path", batch_size=8, updates=200)  # f = 1/200: 1000 * f = 5 < 4 batches
+        # f = 1/200: 1000 * f = 5 < 4 batches
+        hp = preset("bipedal", "path", batch_size=8, updates=200, switch_rule="count")
     assert hp["buffer_size"] == 32 and hp["switch_after"] == max(1, round(200 * 32 / 1000))
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -23,6 +23,15 @@ rollouts (one rollout = one worker on one level for one PPO update) that the run
 - ``top_k``: ``round(k * B / B_paper)``, at least 1, so each mastered anchor still dispatches B / k paths
   (the paper gives no k; pathcl's 8 of 32).
 
+**The switch** (``switch_rule``). Holding T_switch / N at the paper's value keeps *Algorithm 2's trigger*, but
+not where the paper's runs switched: at the cpu maze budget PATH then switches at 15-20% of the run, while the
+paper reports that its MiniGrid PATH never switched within 20k updates (Appendix "Two-Phase Validation"), its
+walker PATH switched at 8k of 20k and Leaper's at 500 of 1000. The default rule, ``"fraction"``, holds that
+reported point as a fraction of the run (:data:`PAPER_SWITCH_POINTS`): no switch on the maze (PATH runs as
+PATH:Random, as in the paper), a forced switch at 40% on the walker and at 50% on Leaper. ``"count"`` keeps the
+count-based trigger scaled as above (``--set switch_rule=count``). At the paper's budget both leave the paper's
+values as they are.
+
 **Clamping.** ``N'`` never goes below ``min(N, 4 * B)``: a buffer of a few batches would replay nearly all of
 itself every batch and PATH's B uniform draws would mostly repeat pointers. When the clamp binds, the run
 cannot hold draws per slot at the paper's value; :func:`scale_hparams` then warns (``BudgetWarning``) and the
@@ -42,9 +51,8 @@ import math
 import warnings
 from typing import Any
 
-__all__ = ["PAPER_BUDGETS", "BudgetWarning", "register_paper_budget", "budget_fraction", "scale_hparams",
-           "budget_invariants",
-           "MIN_BUFFER_BATCHES"]
+__all__ = ["PAPER_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning", "register_paper_budget",
+           "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
 
 #: (B workers, U PPO updates) of the paper's runs, per curriculum preset column.
 PAPER_BUDGETS: dict[str, tuple[int, int]] = {
@@ -52,6 +60,16 @@ PAPER_BUDGETS: dict[str, tuple[int, int]] = {
     "bipedal": (16, 20_000),  # Table "Hyperparameters": 16 workers; 20k updates
     "leaper": (32, 1_000),  # Appendix "Leaper": 32 workers, 1000 PPO updates
 }
+
+#: Where the paper's PATH runs switched to PATH:Active, as a fraction of the run; None: never within the run.
+PAPER_SWITCH_POINTS: dict[str, float | None] = {
+    "minigrid": None,  # Appendix "Two-Phase Validation on MiniGrid": "never switches ... within 20k updates"
+    "bipedal": 0.4,  # Section 4.3 / Appendix "Hyperparameter ablation": the switch at 8k of 20k updates
+    "leaper": 0.5,  # Appendix "Leaper": "a phase shift after 500 PPO updates" of 1000
+}
+
+#: how a budget below the paper's sets PATH's switch (module docstring, "The switch")
+SWITCH_RULES = ("fraction", "count")
 
 #: the smallest scaled buffer, in batches (see the module docstring, "Clamping")
 MIN_BUFFER_BATCHES = 4
@@ -91,13 +109,20 @@ def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> fl
 
 
 def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None = None,
-                  updates: int | None = None, warn: bool = True) -> dict[str, Any]:
+                  updates: int | None = None, warn: bool = True, switch_rule: str = "fraction") -> dict[str, Any]:
     """The paper's ``hparams`` for ``env`` scaled to a budget of ``batch_size`` x ``updates`` (module rule).
+
+    ``switch_rule`` (PATH's switch below the paper's budget, module docstring "The switch"): ``"fraction"``
+    (default) holds the paper's reported switch point (:data:`PAPER_SWITCH_POINTS`) as a fraction of the run;
+    ``"count"`` scales Algorithm 2's T_switch with the buffer. A column without a reported point uses ``"count"``.
+    The resolved rule is written into the result (``switch_rule``) for curricula that have a switch.
 
     Returns a new dict (keys the rule does not know unchanged). Warns with :class:`BudgetWarning` when the
     buffer floor binds (``warn=False``: silently); :func:`budget_invariants` gives the record of a run.
     """
     out = dict(hparams)
+    if switch_rule not in SWITCH_RULES:
+        raise ValueError(f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {switch_rule!r}")
     f = budget_fraction(env, batch_size, updates)
     if f >= 1.0:
         return out
@@ -119,6 +144,15 @@ def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None =
         out["switch_check_interval"] = max(1, round(out["switch_check_interval"] * updates / u0))
     if out.get("top_k") is not None:
         out["top_k"] = max(1, round(out["top_k"] * batch_size / b0))
+    if "switch_after" in out:
+        rule = switch_rule if env in PAPER_SWITCH_POINTS else "count"
+        if rule == "fraction":
+            point = PAPER_SWITCH_POINTS[env]
+            if point is None:  # the paper's runs never switched: neither does this one
+                out["switch_after"] = None
+            else:  # a forced switch at that fraction of the run: no terminated paths needed, first check there
+                out["switch_after"], out["switch_check_interval"] = 0, max(1, round(point * updates))
+        out["switch_rule"] = rule
     return out
 
 

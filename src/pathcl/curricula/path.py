@@ -95,6 +95,7 @@ from pathcl.curricula.base import (
     check_number,
     sample_sources,
 )
+from pathcl.curricula.budget import SWITCH_RULES
 from pathcl.curricula.priority import SCORE_TRANSFORMS, draw, replay_distribution
 from pathcl.dag import LevelFamily
 
@@ -129,8 +130,13 @@ class PathCurriculum(Curriculum):
         buffer_size: N pointers (4000; BipedalWalker 1000).
         eps_es: early-stop return (0.7; BipedalWalker 150), or None for no early stop.
         eps_p: sampling patience, samples per node (25; BipedalWalker 20).
-        switch_after: T_switch, terminated paths before the switch (200).
+        switch_after: T_switch, terminated paths before the switch (200); None: never switch.
         switch_check_interval: updates between switch checks (Algorithm 2: 1000).
+        switch_rule: how :func:`pathcl.curricula.preset` derived the two values above from a smaller budget,
+            ``"count"`` (Algorithm 2's T_switch, scaled with the buffer) or ``"fraction"`` (the paper's reported
+            switch point as a fraction of the run; :data:`pathcl.curricula.budget.PAPER_SWITCH_POINTS`). Recorded,
+            not read: the curriculum acts on ``switch_after`` and ``switch_check_interval`` alone. Default
+            ``"count"`` (Algorithm 2, the paper's values as given).
         replay_rate: p, probability of a replay batch in the active phase (0.8; BipedalWalker 0.9).
         top_k: k, mastered entries that spawn successors per batch (the paper gives no value; 8).
         temperature: beta of the score transform (0.3; BipedalWalker 0.1).
@@ -149,8 +155,9 @@ class PathCurriculum(Curriculum):
     can_switch = True
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
-                 eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int = 200,
-                 switch_check_interval: int = 1000, replay_rate: float = 0.8, top_k: int = 8,
+                 eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int | None = 200,
+                 switch_check_interval: int = 1000, switch_rule: str = "count", replay_rate: float = 0.8,
+                 top_k: int = 8,
                  temperature: float = 0.3, staleness: float = 0.3, score_transform: str = "rank",
                  new_weight: float = 1.0, new_weight_rule: str = "constant", fresh_branch: str = "append",
                  mastered_pointer: str = "advance"):
@@ -158,7 +165,10 @@ class PathCurriculum(Curriculum):
         self.buffer_size = check_number("buffer_size", buffer_size, low=1, integer=True)
         self.eps_es = check_number("eps_es", eps_es, allow_none=True)
         self.eps_p = check_number("eps_p", eps_p, low=1, integer=True)
-        self.switch_after = check_number("switch_after", switch_after, low=0, integer=True)
+        # None: never switch (the budget rule's "fraction" where the paper's runs never switched: the maze)
+        self.switch_after = check_number("switch_after", switch_after, low=0, integer=True, allow_none=True)
+        # how the budget rule derived switch_after / switch_check_interval (pathcl.curricula.budget); recorded only
+        self.switch_rule = check_choice("switch_rule", switch_rule, SWITCH_RULES)
         self.switch_check_interval = check_number("switch_check_interval", switch_check_interval, low=1,
                                                   integer=True)
         self.replay_rate = check_number("replay_rate", replay_rate, low=0.0, high=1.0)
@@ -257,7 +267,7 @@ class PathCurriculum(Curriculum):
             self.weights[i] = 1.0
             moved.add(i)
         self.steps += 1
-        if (self.can_switch and self.steps % self.switch_check_interval == 0
+        if (self.can_switch and self.switch_after is not None and self.steps % self.switch_check_interval == 0
                 and self.terminated_paths >= self.switch_after):
             self.switch_to_active()
 

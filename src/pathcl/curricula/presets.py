@@ -96,13 +96,15 @@ def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budg
 
 
 def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
-           warn: bool = True) -> dict[str, Any]:
+           warn: bool = True, switch_rule: str = "fraction") -> dict[str, Any]:
     """The paper's hyperparameters for ``curriculum`` in column ``env`` ("minigrid", "bipedal", "leaper", or one
     added by :func:`register_column`), scaled to a budget of ``batch_size`` workers x ``updates`` PPO updates.
 
     Without a budget, or at or above the paper's (maze 32 x 20k, walker 16 x 20k), exactly the paper's
     values; below it, the values of :func:`pathcl.curricula.budget.scale_hparams` (buffer size, T_switch,
-    switch check interval, top-k), with a ``BudgetWarning`` when a value had to be clamped.
+    switch check interval, top-k), with a ``BudgetWarning`` when a value had to be clamped; ``switch_rule``:
+    how PATH's switch follows the budget (``"fraction"``, the paper's reported switch point, or ``"count"``;
+    :mod:`pathcl.curricula.budget`).
     """
     if env not in PRESETS:
         raise ValueError(f"unknown curriculum column {env!r}; choose one of {', '.join(sorted(PRESETS))} (an "
@@ -110,4 +112,5 @@ def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates:
     table = PRESETS[env]
     if curriculum not in table:
         raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(table)}")
-    return scale_hparams(env, table[curriculum], batch_size=batch_size, updates=updates, warn=warn)
+    return scale_hparams(env, table[curriculum], batch_size=batch_size, updates=updates, warn=warn,
+                         switch_rule=switch_rule)

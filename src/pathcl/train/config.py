@@ -108,8 +108,9 @@ class RunConfig:
                 f"allowed: {', '.join(defaults) or 'none'}"
             )
         # the paper's column scaled to this run's budget (pathcl.curricula.budget), under the explicit values
+        rule = self.curriculum_hparams.get("switch_rule", "fraction")  # --set switch_rule=count: Algorithm 2's
         scaled = curriculum_preset(self.CURRICULUM_PRESET, self.curriculum, batch_size=self.ppo.num_workers,
-                                   updates=self.updates)
+                                   updates=self.updates, switch_rule=rule)
         hparams = {**defaults, **scaled, **self.curriculum_hparams}
         return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
 
