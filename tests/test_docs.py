@@ -63,6 +63,6 @@ def test_documents_are_named_by_their_repo_path(path):
 
 def test_the_design_document_is_in_the_repo():
     text = (ROOT / "docs" / "design.md").read_text()
-    for heading in ("## Layers", "## The training loop", "## The run directory", "Adding an environment:",
+    for heading in ("## Layers", "## The training loop", "## The run directory", "Adding an environment",
                     "Adding a curriculum:"):
         assert heading in text, heading
