@@ -348,7 +348,9 @@ def test_imports_point_one_way():
             assert not any(d.startswith("pathcl.experiments") for d in deps), (m, deps)
         if m.startswith(("pathcl.envs", "pathcl.curricula", "pathcl.dag")):
             assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
-    assert graph["pathcl.registry"] == {"pathcl.entrypoints"}  # only dotted paths, imported when used
+    # only dotted paths, imported when used; register_env reaches the curriculum core to add a column
+    assert graph["pathcl.registry"] <= {"pathcl.entrypoints", "pathcl.curricula", "pathcl.curricula.budget",
+                                        "pathcl.curricula.presets"}
     assert graph["pathcl.entrypoints"] == set()
     # the registry is the composition root: only the commands above it look environments up
     below = ("pathcl.train", "pathcl.evaluate", "pathcl.agents", "pathcl.envs", "pathcl.curricula", "pathcl.dag",

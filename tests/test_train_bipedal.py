@@ -29,7 +29,8 @@ TINY_PPO = {"num_workers": 2, "rollout_len": 64, "minibatches": 2, "epochs": 2}
 
 def tiny(curriculum="path", updates=4, **overrides):
     """2 workers x 64 steps, 2 epochs x 2 minibatches, the sync vector env: a few seconds per run."""
-    hparams = {"buffer_size": 8} if curriculum.startswith("path") else {}
+    # the count trigger: its scaled check interval is the same at 3 and 5 updates, so a run can be extended
+    hparams = {"buffer_size": 8, "switch_rule": "count"} if curriculum.startswith("path") else {}
     hparams.update(overrides.pop("curriculum_hparams", {}))
     fields = dict(updates=updates, log_interval=2, eval_interval=0, checkpoint_interval=2, vector="sync",
                   ppo=dict(TINY_PPO))

@@ -83,16 +83,16 @@ def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budg
             runs from it (:mod:`pathcl.curricula.budget`).
         replace: allow replacing an existing column (ValueError otherwise).
     """
-    from pathcl.curricula import CURRICULA
     from pathcl.curricula.budget import register_paper_budget
 
     if column in PRESETS and not replace:
         raise ValueError(f"curriculum column {column!r} already exists; pass replace=True to replace it")
-    unknown = sorted(set(table) - set(CURRICULA))
+    names = list(PRESETS["minigrid"])  # the paper's table has a row for every curriculum
+    unknown = sorted(set(table) - set(names))
     if unknown:
-        raise ValueError(f"column {column!r}: unknown curricula {', '.join(unknown)}; allowed: {', '.join(CURRICULA)}")
+        raise ValueError(f"column {column!r}: unknown curricula {', '.join(unknown)}; allowed: {', '.join(names)}")
     register_paper_budget(column, paper_budget, replace=replace)
-    PRESETS[column] = {name: dict(table.get(name, {})) for name in CURRICULA}
+    PRESETS[column] = {name: dict(table.get(name, {})) for name in names}
 
 
 def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
