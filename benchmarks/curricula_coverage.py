@@ -1,6 +1,6 @@
 """Coverage of the curriculum graph versus training budget, all seven curricula (paper Section 3.4).
 
-Runs :func:`pathcl.sim.coverage_benchmark` on the simulated-student testbed and prints the table (mean +-
+Runs :func:`pathcl.experiments.coverage.coverage_benchmark` on the simulated-student testbed and prints the table (mean +-
 standard error over seeds); writes the figure (default ``curricula_coverage.png``). Same options as
 ``pathcl bench curricula``; e.g.::
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pathcl.sim import add_bench_curricula_arguments, bench_curricula_main
+from pathcl.experiments.coverage import add_bench_curricula_arguments, bench_curricula_main
 
 
 def main(argv: list[str] | None = None) -> int:

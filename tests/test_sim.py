@@ -9,15 +9,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pathcl.dag import LevelFamily
+from pathcl.experiments.coverage import (
+    add_bench_curricula_arguments,
+    bench_curricula_main,
+    coverage_benchmark,
+    format_coverage_table,
+)
 from pathcl.sim import (
     CURRICULA,
     BlockGridDAG,
     LayeredDAG,
     SimulatedStudent,
-    add_bench_curricula_arguments,
-    bench_curricula_main,
-    coverage_benchmark,
-    format_coverage_table,
     make_graph,
     run_coverage,
 )

@@ -68,8 +68,8 @@ def _add_bench(sub) -> None:
     bench = sub.add_parser("bench", help="benchmarks: curricula coverage, curriculum overhead, "
                                          f"{', '.join(env_names())} throughput")
     which = bench.add_subparsers(dest="bench", required=True, parser_class=_Parser)
+    from pathcl.experiments.coverage import add_bench_curricula_arguments
     from pathcl.overhead import add_bench_overhead_arguments
-    from pathcl.sim import add_bench_curricula_arguments
 
     add_bench_curricula_arguments(which.add_parser(
         "curricula", help="simulated-student testbed: coverage vs budget for all seven curricula"))
@@ -178,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _run(args: argparse.Namespace) -> int:
     if args.command == "bench":
         if args.bench == "curricula":
-            from pathcl.sim import bench_curricula_main
+            from pathcl.experiments.coverage import bench_curricula_main
 
             return bench_curricula_main(args) or 0
         if args.bench == "overhead":
