@@ -185,3 +185,21 @@ def test_a_signal_swallowed_by_a_gc_callback_still_ends_the_command(capsys):
     assert err.value.signum == signal.SIGTERM
     assert pending() is None  # the record ends with the command
     assert "Exception ignored" not in capsys.readouterr().err
+
+
+def test_sigterm_ends_a_long_leaper_evaluation_within_seconds(tmp_path, monkeypatch):
+    """Issue 16 item 7: the scripted planner's evaluation runs for minutes in compiled chunks; SIGTERM used to wait
+    for the whole compiled loop. It now ends the command within a chunk, with exit 143 and nothing written."""
+    log = tmp_path / "eval.log"
+    env = {**os.environ, "PATHCL_LEAPER_PROGRESS_EVERY_S": "0"}  # a progress line after every chunk
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "pathcl.cli", "eval", "--env", "leaper", "--policy", "scripted",
+                                 "--json"], stdout=f, stderr=subprocess.STDOUT, env=env)
+    # a progress line: compiled, and inside the chunked loop (compilation itself holds off signals)
+    _wait_for(lambda: "leaper evaluation (scripted):" in log.read_text(), proc, "the first progress line")
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    code, text = _finish(proc, log)
+    assert code == 128 + signal.SIGTERM, text
+    assert time.monotonic() - sent < 20, "the evaluation did not stop within a chunk"
+    assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text

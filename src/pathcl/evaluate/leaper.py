@@ -18,9 +18,11 @@ The two parts of the registry protocol (:mod:`pathcl.registry`): ``"generalizati
 layouts`` of them, at most 300: how well the student plays the levels its curriculum drew from). Leaper has no
 hand-made robustness suite; the name only says which part of the protocol the training levels fill.
 
-Episodes run batched in one jitted ``while_loop`` over a pool of environment slots (:func:`play`): each slot plays
+Episodes run batched in a jitted ``while_loop`` over a pool of environment slots (:func:`play`): each slot plays
 one episode after another from a queue, so a long episode costs its own steps, not the whole batch's; the sampled
-and the argmax episodes of every level asked for share one compiled loop. Policies are :class:`LeaperPolicy`:
+and the argmax episodes of every level asked for share one compiled loop, run in chunks of :data:`CHUNK_STEPS`
+pool steps so that a signal ends a long evaluation within a chunk and progress lines can be printed (the
+results are those of one uninterrupted loop). Policies are :class:`LeaperPolicy`:
 ``act(params, key, obs, states, deterministic) -> actions`` over a batch (``deterministic``: bool per environment,
 argmax instead of sampling), with ``obs`` rendered only for policies that need it. Reference policies:
 :func:`random_policy` (uniform actions, the floor) and :func:`scripted_policy`
@@ -101,26 +103,43 @@ def trained_policy(network: Any, params: Any, env_params: LeaperParams) -> Leape
     return LeaperPolicy("trained", _trained_act(network), params, env_params, needs_obs=True)
 
 
-@partial(jax.jit, static_argnames=("act", "env_params", "slots", "needs_obs"))
-def _play(act, params, levels, level_idx, argmax, key, env_params: LeaperParams, slots: int, needs_obs: bool):
-    """Episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` (argmax actions where ``argmax[e]``) in a pool of
-    ``slots`` environments; (success, return, length) per episode."""
+#: pool steps per compiled chunk of an evaluation: between two chunks Python runs, so Ctrl-C / SIGTERM end a long
+#: evaluation within one chunk (a fraction of a second for a trained policy, a few seconds for the scripted
+#: planner), and progress can be shown
+CHUNK_STEPS = 64
+#: an evaluation running longer than this prints a progress line about this often (seconds; the environment
+#: variable PATHCL_LEAPER_PROGRESS_EVERY_S overrides it, 0: after every chunk)
+PROGRESS_EVERY_S = 10.0
+
+
+@partial(jax.jit, static_argnames=("slots",))
+def _play_start(levels, level_idx, key, slots: int):
+    """The pool's first state: slot ``i`` starts episode ``i`` (idle slots hold episode ``E``, none)."""
+    num_e = level_idx.shape[0]
+    ep = jnp.arange(slots)
+    ep = jnp.where(ep < num_e, ep, num_e)
+    states = jax.vmap(_start_state)(jax.tree.map(lambda a: a[level_idx[jnp.minimum(ep, num_e - 1)]], levels))
+    zeros_e = jnp.zeros(num_e, jnp.float32)
+    return (states, ep, jnp.asarray(min(slots, num_e), jnp.int32), jnp.zeros(slots, jnp.float32),
+            jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
+
+
+@partial(jax.jit, static_argnames=("act", "env_params", "needs_obs", "chunk"))
+def _play_chunk(act, params, levels, level_idx, argmax, carry, env_params: LeaperParams, needs_obs: bool,
+                chunk: int):
+    """Up to ``chunk`` steps of the pool: episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` (argmax actions
+    where ``argmax[e]``); the carry holds (success, return, length) per finished episode. The steps are those of
+    one loop run to the end, cut into chunks: the results do not depend on ``chunk``."""
     num_e = level_idx.shape[0]
 
     def level_of(ep):
         return jax.tree.map(lambda a: a[level_idx[jnp.minimum(ep, num_e - 1)]], levels)
 
-    ep = jnp.arange(slots)
-    ep = jnp.where(ep < num_e, ep, num_e)  # num_e: no episode (an idle slot)
-    states = jax.vmap(_start_state)(level_of(ep))
-    zeros_e = jnp.zeros(num_e, jnp.float32)
-    init = (states, ep, jnp.asarray(min(slots, num_e), jnp.int32), jnp.zeros(slots, jnp.float32),
-            jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
-
     def cond(c):
-        return jnp.any(c[1] < num_e)
+        return jnp.any(c[1][1] < num_e) & (c[0] < chunk)
 
-    def body(c):
+    def body(ic):
+        i, c = ic
         states, ep, nxt, ret, length, success, returns, lengths, key = c
         key, k = jax.random.split(key)
         obs = jax.vmap(observe, in_axes=(None, 0))(env_params, states) if needs_obs else None
@@ -143,16 +162,44 @@ def _play(act, params, levels, level_idx, argmax, key, env_params: LeaperParams,
                               fresh, s2)
         ret = jnp.where(fin, 0.0, ret)
         length = jnp.where(fin, 0, length)
-        return states, new_ep, nxt, ret, length, success, returns, lengths, key
+        return i + 1, (states, new_ep, nxt, ret, length, success, returns, lengths, key)
 
-    out = jax.lax.while_loop(cond, body, init)
-    return out[5], out[6], out[7]
+    return jax.lax.while_loop(cond, body, (jnp.asarray(0, jnp.int32), carry))[1]
+
+
+def _run_pool(policy: LeaperPolicy, arrays, level_idx, argmax, key, env_params: LeaperParams, slots: int,
+              chunk: int = CHUNK_STEPS, stream: Any = None):
+    """The pool run chunk by chunk (see :data:`CHUNK_STEPS`); one progress line about every
+    :data:`PROGRESS_EVERY_S` once it has run that long. Returns (success, returns, lengths) per episode."""
+    import os
+    import sys
+    import time
+
+    stream = sys.stderr if stream is None else stream
+    every = float(os.environ.get("PATHCL_LEAPER_PROGRESS_EVERY_S", PROGRESS_EVERY_S))
+    num_e = int(level_idx.shape[0])
+    carry = _play_start(arrays, level_idx, key, slots)
+    start = last = time.perf_counter()
+    while True:
+        carry = _play_chunk(policy.act, policy.params, arrays, level_idx, argmax, carry, env_params,
+                            policy.needs_obs, chunk)
+        ep, nxt = np.asarray(carry[1]), int(carry[2])  # waits for the chunk: a signal is handled here
+        if not (ep < num_e).any():
+            break
+        now = time.perf_counter()
+        if now - last >= every:
+            done = max(0, min(nxt, num_e) - int((ep < num_e).sum()))
+            print(f"leaper evaluation ({policy.name}): {done}/{num_e} episodes ({100 * done / num_e:.0f}%), "
+                  f"{now - start:.0f} s", file=stream, flush=True)
+            last = now
+    return carry[5], carry[6], carry[7]
 
 
 def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, max_steps: int | None = None,
          slots: int = DEFAULT_SLOTS) -> dict[str, np.ndarray]:
     """``episodes`` sampled episodes and one argmax episode on each of ``levels``
-    (:class:`~pathcl.envs.leaper.LeaperLevel`), all in one jitted loop. Numpy arrays ``success``, ``returns``,
+    (:class:`~pathcl.envs.leaper.LeaperLevel`), in one pool of environments compiled in chunks
+    (:data:`CHUNK_STEPS`: interruptible, with progress). Numpy arrays ``success``, ``returns``,
     ``lengths`` of shape ``(len(levels), episodes)`` (sampled) and ``argmax_success`` ``(len(levels),)``.
     ``max_steps``: the episode time limit (default: the policy's environment's, 1000)."""
     env_params = policy.env_params
@@ -163,8 +210,8 @@ def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, ma
     per = episodes + 1  # the last episode of each level is the argmax one
     level_idx = jnp.repeat(jnp.arange(n, dtype=jnp.int32), per)
     argmax = jnp.tile(jnp.arange(per) == episodes, n)
-    success, returns, lengths = _play(policy.act, policy.params, arrays, level_idx, argmax,
-                                      jax.random.PRNGKey(seed), env_params, min(slots, n * per), policy.needs_obs)
+    success, returns, lengths = _run_pool(policy, arrays, level_idx, argmax, jax.random.PRNGKey(seed), env_params,
+                                          min(slots, n * per))
     success, returns, lengths = (np.asarray(x).reshape(n, per) for x in (success, returns, lengths))
     return {"success": success[:, :episodes], "returns": returns[:, :episodes], "lengths": lengths[:, :episodes],
             "argmax_success": success[:, episodes]}
