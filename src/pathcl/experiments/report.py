@@ -598,11 +598,14 @@ def paper_comparison(groups: list[Group], at: int | None = None) -> Table | None
                  rows, cols, transposed, ours.digits, bold_rows=())
 
 
-def _mean_robustness_at(g: Group, fraction: float | None) -> Cell:
-    """Mean (over tasks) robustness of each run at ``fraction`` of its budget (None: last eval), over seeds."""
+def _mean_robustness_at(g: Group, fraction: float | None, update: int | None = None) -> Cell:
+    """Mean (over tasks) robustness of each run at ``fraction`` of its budget (None: last eval), or at PPO update
+    ``update`` when given, over seeds."""
     vals = []
     for r in g.runs:
         at = None if fraction is None else int(round(fraction * int(r.config.get("updates", 0))))
+        if update is not None:
+            at = update
         fe = final_eval(r, at)
         if fe is not None and (v := task_values(g.env, fe[1])):
             vals.append(float(np.mean(list(v.values()))))
@@ -623,9 +626,14 @@ def paper_summaries(groups: list[Group]) -> list[Table]:
             continue
         ref = table["values"]
         present = [g for g in groups if g.key in ref]
-        if not present or (table["suite"] == "robustness" and not any("[" in g.key for g in present)):
-            continue  # the ablation tables only for sweeps that ran their PATH variants
         keys = list(next(iter(ref.values())))
+        # a sweep at the paper's own update count (short-horizon-5k: 5000) is read at the paper's updates; others
+        # at the same fractions of their budget
+        ours = {int(r.config.get("updates", 0)) for g in present for r in g.runs}
+        absolute = table["suite"] == "robustness" and any(k.isdigit() and int(k) in ours for k in keys)
+        if not present or (table["suite"] == "robustness" and not absolute
+                           and not any("[" in g.key for g in present)):
+            continue  # the ablation tables only for sweeps that ran their PATH variants
         cols, rows = [], []
         for k in keys:
             cols += [f"{k} (ours)", f"{k} (paper)"]
@@ -636,11 +644,17 @@ def paper_summaries(groups: list[Group]) -> list[Table]:
                     vals = [float(fe[1]["generalization"][k]) for r in g.runs if (fe := final_eval(r)) is not None
                             and isinstance((fe[1].get("generalization") or {}).get(k), int | float)]
                     row.append(_cell(vals))
+                elif absolute:
+                    reached = k.isdigit() and int(k) <= min(ours)
+                    row.append(_mean_robustness_at(g, None, int(k)) if reached else None)
                 else:
                     row.append(_mean_robustness_at(g, None if k == "Mean" else int(k) / table["updates"]))
                 row.append((*ref[g.key][k], 5) if k in ref[g.key] else None)
             rows.append(row)
-        out.append(Table(label + ":vs-paper", f"Ours next to the paper's {label} (reference values, not results).",
+        when = (" Columns: PPO updates, ours read at the same update (the paper's own budget)." if absolute else
+                "")
+        out.append(Table(label + ":vs-paper", f"Ours next to the paper's {label} (reference values, not results)."
+                         + when,
                          "", [g.name for g in present], cols, rows, 3 if label == "tab:mg_solved_rates" else 2,
                          bold_rows=()))
     return out

@@ -86,8 +86,9 @@ def reproduce_main(args: Any) -> int:
         status = sweep.summarize(sweep.run_sweep(cfg, root, backend=args.backend, workers=args.workers,
                                                  address=args.address), root)
     wanted = {spec.name for spec in sweep.expand(cfg)}
-    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()) \
-        if root.is_dir() else []
+    # finished runs only: a run still training (or stopped) would be reported at whatever update it reached
+    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()
+                      and (d / sweep.DONE).is_file()) if root.is_dir() else []
     if not run_dirs:
         raise FileNotFoundError(f"no runs of preset {name!r} under {root}: run without --report-only first")
     out = results_dir(args.results, args.env, args.scale, name)
