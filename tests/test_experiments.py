@@ -607,6 +607,10 @@ def _toml(path: Path) -> dict:
 
 def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
     _maze_fixture(tmp_path / "root")
+    for d in (tmp_path / "root").iterdir():  # the runs finished (a sweep's done.json)
+        (d / "done.json").write_text(json.dumps({"updates": 10}))
+    _fixture_run(tmp_path / "root", "maze-accel-s0", "maze", "accel", 0, dict.fromkeys(LAYOUTS, 1.0), "",
+                 gen={"solved_rate": 1.0})  # still training (no done.json): not published, listed as missing
     parser = argparse.ArgumentParser()
     reproduce.add_reproduce_arguments(parser)
     args = parser.parse_args(["--env", "maze", "--scale", "cpu", "--out", str(tmp_path / "root"), "--report-only",
@@ -620,6 +624,10 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
     prov = json.loads((published / "provenance.json").read_text())
     # the preset's runs that exist are reported; the ones never trained are listed, not invented
     assert "maze-dr-s0" in prov["runs"] and "maze-robust-plr-s0" in prov["missing_runs"]
+    assert "maze-accel-s0" not in prov["runs"] and "maze-accel-s0" in prov["missing_runs"]
+    # every published run's small files beside the report, no checkpoints
+    assert sorted(p.name for p in (published / "runs" / "maze-dr-s0").iterdir()) == ["config.json", "done.json",
+                                                                                       "eval", "metrics.jsonl"]
     assert prov["command"].startswith("pathcl reproduce --env maze --scale cpu --preset main")
 
 

@@ -103,10 +103,12 @@ def trained_policy(network: Any, params: Any, env_params: LeaperParams) -> Leape
     return LeaperPolicy("trained", _trained_act(network), params, env_params, needs_obs=True)
 
 
-#: pool steps per compiled chunk of an evaluation: between two chunks Python runs, so Ctrl-C / SIGTERM end a long
-#: evaluation within one chunk (a fraction of a second for a trained policy, a few seconds for the scripted
-#: planner), and progress can be shown
-CHUNK_STEPS = 64
+#: pool steps of an evaluation's first compiled chunk; between two chunks Python runs, so Ctrl-C / SIGTERM end a
+#: long evaluation within one chunk, and progress can be shown. Later chunks are sized to take about
+#: :data:`CHUNK_TARGET_S` (the scripted planner costs ~50x a trained policy's step: a fixed size would be either
+#: slow to interrupt or slow to run); the size is an argument of one compilation, not a new program each time
+CHUNK_STEPS = 8
+CHUNK_TARGET_S = 0.5
 #: an evaluation running longer than this prints a progress line about this often (seconds; the environment
 #: variable PATHCL_LEAPER_PROGRESS_EVERY_S overrides it, 0: after every chunk)
 PROGRESS_EVERY_S = 10.0
@@ -124,9 +126,9 @@ def _play_start(levels, level_idx, key, slots: int):
             jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
 
 
-@partial(jax.jit, static_argnames=("act", "env_params", "needs_obs", "chunk"))
+@partial(jax.jit, static_argnames=("act", "env_params", "needs_obs"))
 def _play_chunk(act, params, levels, level_idx, argmax, carry, env_params: LeaperParams, needs_obs: bool,
-                chunk: int):
+                chunk: jax.Array):
     """Up to ``chunk`` steps of the pool: episodes ``e = 0..E-1`` on ``levels[level_idx[e]]`` (argmax actions
     where ``argmax[e]``); the carry holds (success, return, length) per finished episode. The steps are those of
     one loop run to the end, cut into chunks: the results do not depend on ``chunk``."""
@@ -181,12 +183,15 @@ def _run_pool(policy: LeaperPolicy, arrays, level_idx, argmax, key, env_params: 
     carry = _play_start(arrays, level_idx, key, slots)
     start = last = time.perf_counter()
     while True:
+        t0 = time.perf_counter()
         carry = _play_chunk(policy.act, policy.params, arrays, level_idx, argmax, carry, env_params,
-                            policy.needs_obs, chunk)
+                            policy.needs_obs, jnp.asarray(chunk, jnp.int32))
         ep, nxt = np.asarray(carry[1]), int(carry[2])  # waits for the chunk: a signal is handled here
         if not (ep < num_e).any():
             break
         now = time.perf_counter()
+        if now - t0 > 0:  # the next chunk sized to take about CHUNK_TARGET_S (the first includes compilation)
+            chunk = int(np.clip(chunk * CHUNK_TARGET_S / (now - t0), 1, 4 * chunk if chunk > 1 else 4))
         if now - last >= every:
             done = max(0, min(nxt, num_e) - int((ep < num_e).sum()))
             print(f"leaper evaluation ({policy.name}): {done}/{num_e} episodes ({100 * done / num_e:.0f}%), "
