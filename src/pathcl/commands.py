@@ -45,11 +45,10 @@ def run_config(env: str, curriculum: str, updates: int, seed: int, preset: str =
                overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
     """The resolved ``TrainConfig`` of a run of ``env`` (its trainer's, ``EnvSpec.trainer``); validates everything
     and raises ``ValueError`` naming the problem."""
-    from pathcl.curricula import CURRICULA
+    from pathcl.curricula import check_curriculum
 
     spec = get_env(env)
-    if curriculum not in CURRICULA:
-        raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(CURRICULA)}")
+    check_curriculum(curriculum)
     extra = dict(fields)
     if eval_interval is not None:
         extra["eval_interval"] = eval_interval

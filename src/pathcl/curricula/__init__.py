@@ -46,11 +46,15 @@ def hyperparameters(name: str) -> dict[str, Any]:
     return names
 
 
+def check_curriculum(name: Any) -> str:
+    """``name`` if it names a curriculum (:data:`CURRICULA`); else the one ValueError every layer raises for it."""
+    if not isinstance(name, str) or name not in CURRICULA:
+        raise ValueError(f"unknown curriculum {name!r}; choose one of {', '.join(CURRICULA)}")
+    return name
+
+
 def _lookup(name: str) -> type[Curriculum]:
-    try:
-        return CURRICULA[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown curriculum {name!r}; choose one of {', '.join(CURRICULA)}") from None
+    return CURRICULA[check_curriculum(name)]
 
 
 def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: int = 0,
@@ -72,5 +76,5 @@ def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: in
 __all__ = [
     "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization", "NOT_IN_BUFFER",
     "PRESETS", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
-    "make_curriculum", "preset", "register_column",
+    "make_curriculum", "preset", "register_column", "check_curriculum",
 ]
