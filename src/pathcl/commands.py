@@ -302,9 +302,11 @@ def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suit
 def run_env(run_dir: str | Path) -> str:
     """The ``env`` of a run directory's config (:data:`pathcl.registry.DEFAULT_ENV` when unreadable: that
     env's loader then reports why)."""
+    from pathcl.train.rundir import read_config
+
     try:
-        return str(json.loads((Path(run_dir) / "config.json").read_text())["config"].get("env", DEFAULT_ENV))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return str((read_config(run_dir, missing_ok=True) or {}).get("env", DEFAULT_ENV))
+    except ValueError:
         return DEFAULT_ENV
 
 
@@ -390,7 +392,7 @@ def resume_arguments(out: str | Path, given: dict[str, Any], overrides: dict[str
     ordinary resume then says why it cannot resume)."""
     from pathcl.train.rundir import read_config, resume_mismatch
 
-    saved = read_config(out)
+    saved = read_config(out, missing_ok=True)
     if saved is None:
         return None
     spec = get_env(str(saved.get("env", DEFAULT_ENV)))

@@ -74,14 +74,10 @@ def check_version(config: dict, where: Path) -> None:
 
 def read_config(run_dir: Path) -> dict:
     """The resolved configuration in ``config.json``, version-checked; FileNotFoundError names the directory."""
+    from pathcl.train.rundir import read_config_json
+
     run_dir = Path(run_dir)
-    path = run_dir / CONFIG
-    if not path.is_file():
-        what = "does not exist" if not run_dir.exists() else f"has no {CONFIG} (not a run directory)"
-        raise FileNotFoundError(f"run directory {run_dir} {what}")
-    outer = read_json(path)
-    if not isinstance(outer, dict):
-        raise ValueError(f"{path}: expected a JSON object")
+    outer = read_config_json(run_dir)
     check_version(outer, run_dir)
     # the trainer writes {"config": resolved, "pathcl_version", "git_commit", ...}; hand-made runs may be flat
     config = dict(outer["config"]) if isinstance(outer.get("config"), dict) else dict(outer)

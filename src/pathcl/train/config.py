@@ -124,18 +124,13 @@ class RunConfig:
         Raises:
             FileNotFoundError: no such directory, or no ``config.json`` in it; ValueError: a damaged one.
         """
-        import json
 
-        from pathcl.train.rundir import RunDir
+        from pathcl.train.rundir import RunDir, read_config
 
         run = RunDir(run_dir)
-        if not run.path.is_dir():
-            raise FileNotFoundError(f"run directory {run.path} does not exist")
-        if not run.config_path.exists():
-            raise FileNotFoundError(f"{run.path} is not a pathcl run directory: no config.json")
         try:
-            config = cls.from_dict(json.loads(run.config_path.read_text())["config"])
-        except (json.JSONDecodeError, KeyError, TypeError) as err:
+            config = cls.from_dict(read_config(run.path))
+        except TypeError as err:
             raise ValueError(f"{run.config_path} is not a valid run config ({err})") from None
         return run, config
 

@@ -148,18 +148,36 @@ def resume_mismatch(path: str | os.PathLike, diffs: Iterable[tuple[str, Any, Any
                       "only 'updates' may change on resume")
 
 
-def read_config(path: str | os.PathLike) -> dict[str, Any] | None:
-    """The saved configuration (``config.json``'s ``"config"``) of run directory ``path``; None when it has no
-    ``config.json``. Raises ``ValueError`` for a damaged one."""
-    config_path = Path(path) / "config.json"
+def read_config_json(path: str | os.PathLike) -> dict[str, Any]:
+    """The whole ``config.json`` of run directory ``path`` (the one reader of it: every command, the sweeps and the
+    reports call this). Raises ``FileNotFoundError`` naming the directory when it does not exist or has no
+    ``config.json``, and ``ValueError`` naming the file when it is not a JSON object."""
+    run_dir = Path(path)
+    config_path = run_dir / "config.json"
     if not config_path.is_file():
-        return None
+        what = "does not exist" if not run_dir.exists() else "has no config.json (not a pathcl run directory)"
+        raise FileNotFoundError(f"run directory {run_dir} {what}")
     try:
-        config = json.loads(config_path.read_text())["config"]
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"cannot resume: {config_path} is not a valid run config ({err})") from None
+        outer = json.loads(config_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{config_path} is not a valid run config ({err})") from None
+    if not isinstance(outer, dict):
+        raise ValueError(f"{config_path} is not a valid run config (expected a JSON object)")
+    return outer
+
+
+def read_config(path: str | os.PathLike, *, missing_ok: bool = False) -> dict[str, Any] | None:
+    """The saved configuration (``config.json``'s ``"config"``) of run directory ``path``
+    (:func:`read_config_json`'s errors; ``missing_ok``: None instead of the ``FileNotFoundError``)."""
+    try:
+        outer = read_config_json(path)
+    except FileNotFoundError:
+        if missing_ok:
+            return None
+        raise
+    config = outer.get("config")
     if not isinstance(config, dict):
-        raise ValueError(f"cannot resume: {config_path} is not a valid run config")
+        raise ValueError(f"{Path(path) / 'config.json'} is not a valid run config (no \"config\" object)")
     return config
 
 
