@@ -1,7 +1,7 @@
 """Coverage of the curriculum graph versus training budget, all seven curricula (paper Section 3.4).
 
-Runs :func:`pathcl.experiments.coverage.coverage_benchmark` on the simulated-student testbed and prints the table (mean +-
-standard error over seeds); writes the figure (default ``curricula_coverage.png``). Same options as
+Runs :func:`pathcl.experiments.coverage.coverage_benchmark` on the simulated-student testbed and prints the table
+(mean +- standard error over seeds); writes the figure (default ``curricula_coverage.png``). Same options as
 ``pathcl bench curricula``; e.g.::
 
     PYTHONPATH=src python3 benchmarks/curricula_coverage.py                      # defaults, ~1.5 min
