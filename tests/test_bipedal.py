@@ -219,6 +219,30 @@ def test_k_max_one(family):
         bw.BipedalFamily(k_max=0)
 
 
+def test_dr_params_fix_the_dr_terrain():
+    """``dr_params`` turns DR into one terrain with fresh seeds (the student check); other samplers keep
+    their laws; a bad vector is refused by the family and by the walker's config."""
+    v3_like = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    fixed = bw.BipedalFamily(dr_params=list(v3_like))
+    rng = np.random.default_rng(0)
+    levels = [fixed.sample_uniform(rng) for _ in range(50)]
+    assert {lv.params for lv in levels} == {v3_like}
+    assert len({lv.seed for lv in levels}) == 50
+    a, b = np.random.default_rng(1), np.random.default_rng(1)
+    assert fixed.sample_source(a) == bw.BipedalFamily().sample_source(b)
+    with pytest.raises(ValueError, match="stair_steps"):
+        bw.BipedalFamily(dr_params=(0, 0, 0, 0, 0, 0, 0, 12))
+
+    from pathcl.train import bipedal as trainer
+
+    config = trainer.TrainConfig.from_preset("cpu", curriculum="dr", walker={"dr_params": list(v3_like)})
+    assert config.walker.dr_params == v3_like
+    assert trainer.make_family(config).dr_params == v3_like
+    assert trainer.TrainConfig.from_dict(config.to_dict()).walker.dr_params == v3_like
+    with pytest.raises(ValueError, match="WalkerEnvConfig.dr_params"):
+        trainer.TrainConfig.from_preset("cpu", walker={"dr_params": [1, 2]})
+
+
 def test_dr_inside_full_ranges(family):
     rng = np.random.default_rng(4)
     levels = [family.sample_uniform(rng) for _ in range(2000)]

@@ -128,16 +128,29 @@ class WalkerEnvConfig:
     Attributes:
         max_episode_steps: the episode time limit, 2000 ("within the 2000 step horizon").
         k_max: a PATH DAG transition follows ``K ~ U{1..k_max}`` edges, 3.
+        dr_params: ``None`` (default) or 8 terrain parameters (order of
+            :data:`pathcl.envs.bipedal.PARAM_NAMES`) that every DR draw takes, with a fresh terrain seed: DR over
+            one terrain, for checking that the student learns (``--set walker.dr_params=[1,0,0,0,0,0,0,1]`` is
+            Gymnasium's ``BipedalWalker-v3`` grass; ``benchmarks/walker_learns.py``). Only DR reads it.
     """
 
     max_episode_steps: int = 2000
     k_max: int = 3
+    dr_params: tuple[float, ...] | None = None
 
     def __post_init__(self):
         for name in ("max_episode_steps", "k_max"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"WalkerEnvConfig.{name} must be an integer >= 1, got {value!r}")
+        if self.dr_params is not None:
+            from pathcl.envs.bipedal.terrain import validate_params
+
+            try:
+                params = validate_params(self.dr_params)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"WalkerEnvConfig.dr_params: {error}") from None
+            object.__setattr__(self, "dr_params", params)  # JSON gives a list
 
 
 @dataclass(frozen=True)
@@ -240,7 +253,7 @@ def make_family(config: TrainConfig):
     """:class:`~pathcl.envs.bipedal.BipedalFamily` (``k_max``), wrapped in a perturbation if ``p_perturb``."""
     from pathcl.envs.bipedal import BipedalFamily
 
-    family = BipedalFamily(k_max=config.walker.k_max)
+    family = BipedalFamily(k_max=config.walker.k_max, dr_params=config.walker.dr_params)
     if config.p_perturb > 0:
         from pathcl.dag import PerturbedFamily
 

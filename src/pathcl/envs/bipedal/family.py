@@ -131,6 +131,10 @@ class BipedalFamily:
 
     Args:
         k_max: a PATH transition follows ``K ~ U{1, ..., k_max}`` edges (Appendix B.2: ``K ~ Unif{1,2,3}``).
+        dr_params: ``None`` (default: DR draws the full ranges) or 8 terrain parameters that every DR draw
+            (:meth:`sample_uniform`) takes, with a fresh seed. It turns DR into training on one terrain:
+            the student check of the walker (``WalkerEnvConfig.dr_params``), e.g. ``(1, 0, 0, 0, 0, 0, 0, 1)``,
+            Gymnasium's ``BipedalWalker-v3`` grass without obstacles. The other samplers are unchanged.
 
     Sampling rules (each documented where the paper leaves a choice):
 
@@ -156,10 +160,11 @@ class BipedalFamily:
     param_min: tuple[float, ...] = PARAM_MIN
     param_max: tuple[float, ...] = PARAM_MAX
 
-    def __init__(self, k_max: int = 3):
+    def __init__(self, k_max: int = 3, dr_params: Sequence[float] | None = None):
         if isinstance(k_max, bool) or int(k_max) != k_max or k_max < 1:
             raise ValueError(f"k_max must be an integer >= 1, got {k_max!r}")
         self.k_max = int(k_max)
+        self.dr_params = None if dr_params is None else validate_params(dr_params)
 
     # --- helpers ------------------------------------------------------------------------------------
     @staticmethod
@@ -211,7 +216,10 @@ class BipedalFamily:
         return level
 
     def sample_uniform(self, rng: np.random.Generator) -> WalkerLevel:
-        """A DR level: uniform over the full ranges (pairs sorted, steps rounded), uniform seed."""
+        """A DR level: uniform over the full ranges (pairs sorted, steps rounded), uniform seed; with
+        ``dr_params``, those parameters and a uniform seed."""
+        if self.dr_params is not None:
+            return WalkerLevel(self.dr_params, self._seed(rng))
         values = rng.uniform(np.asarray(PARAM_MIN), np.asarray(PARAM_MAX))
         values[7] = np.rint(values[7])
         return _canonical(values.tolist(), self._seed(rng))
