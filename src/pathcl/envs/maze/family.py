@@ -14,6 +14,20 @@ goal on distinct free cells (paper Section 4.1, Appendix "Implementation Details
   with the ``walls_none_goal`` editor actions of ``MultiGrid-GoalLastEmptyAdversarialEnv-Edit-v0``);
   the curriculum calls it ``num_edits`` times (5 in ACCEL). See :meth:`~MazeFamily.mutate`.
 
+Start and goal, a reading of the paper. Appendix B.1 defines Theta with "a *fixed* agent start cell and a *fixed*
+goal cell chosen once at initialization and held constant thereafter", and the DAG's source as "the empty room
+with the random start/goal". We read "initialization" as the *level's*: each DR draw and each PATH source draws
+its own start, goal and direction, and every edit along its paths keeps them (edits only add blocks), so a
+path's levels differ only by blocks. The other reading - one start and goal for the whole run - would give
+every training level and the generalization test set (drawn from Theta) the same two cells while the
+robustness layouts keep their own, and would not be the baselines the paper compares with: dcd's DR
+(``AdversarialEnv.reset_random``), PLR and ACCEL draw start and goal per level, and the paper's "rejecting and
+resampling any placement that occupies the fixed start or goal" is that per-level rule
+(``tests/test_maze_family.py``: sources random, successors keep start and goal).
+
+The DR block count is the paper's ``U{0..60}``; dcd's ``GoalLastVariableBlocksAdversarialEnv`` draws
+``np.random.randint(0, 60)``, i.e. ``U{0..59}`` - a difference of one block count in 61, kept on the paper's side.
+
 All randomness comes from the ``numpy.random.Generator`` passed in; the family holds none.
 """
 
