@@ -7,6 +7,11 @@ All share one interface (:class:`~pathcl.curricula.base.Curriculum`)::
     ...                                        # roll out batch.levels, update the policy if batch.train
     cur.update(batch, returns=R, scores=S, episodes=K)   # per-slot numpy arrays of length B
 
+Workers that finish their levels at different times (per-episode switching in :mod:`pathcl.integrations`) use
+partial updates: ``cur.sample(overlap=True)`` while earlier batches still run, and ``cur.update(batch, ...,
+mask=M)`` for the slots where ``M`` is True (:class:`~pathcl.curricula.base.Curriculum` says what each curriculum
+does with them).
+
 This package imports numpy only: any trainer (JAX, PyTorch, SB3, RLlib) can drive it.
 """
 

@@ -137,16 +137,55 @@ def set_rng_state(rng: np.random.Generator, state: dict) -> None:
         raise ValueError(f"invalid random-generator state in curriculum state_dict: {err}") from None
 
 
+class _OpenBatch:
+    """A sampled batch whose slots have not all been updated, and the results its updated slots got."""
+
+    __slots__ = ("batch", "delivered", "returns", "scores", "episodes", "clean")
+
+    def __init__(self, batch: Batch):
+        b = len(batch.levels)
+        self.batch = batch
+        self.clean = True  # no update of any batch since this one was sampled: its slots cannot be stale
+        self.delivered = np.zeros(b, dtype=bool)
+        self.returns = np.zeros(b, dtype=np.float64)
+        self.scores = np.zeros(b, dtype=np.float64)
+        self.episodes = np.zeros(b, dtype=np.int64)
+
+
 class Curriculum(ABC):
     """Base class: ``sample()`` -> :class:`Batch`; ``update(batch, returns=, scores=, episodes=)``.
 
-    Subclasses implement ``_sample``, ``_update``, ``_state`` / ``_load_state`` and ``stats``.
-    ``update`` takes per-slot numpy arrays of length B:
+    Subclasses implement ``_sample``, ``_update``, ``_update_slots`` (and ``_complete``), ``_state`` /
+    ``_load_state`` and ``stats``. ``update`` takes per-slot numpy arrays of length B:
 
     - ``returns``: mean episodic return over the episodes completed on that level in the rollout;
     - ``scores``: the regret score of that level (e.g. positive value loss, :mod:`pathcl.scores`);
     - ``episodes``: how many episodes were completed (0: the return is meaningless and no early-stop
       decision is made for that slot).
+
+    **Partial updates** (for trainers whose workers finish their levels at different times: the per-episode
+    switching of :mod:`pathcl.integrations`). ``sample(overlap=True)`` returns the next batch although earlier
+    batches still have slots waiting for results, and ``update(batch, ..., mask=)`` delivers the results of the
+    slots where ``mask`` is True (the other entries of the arrays are ignored; those slots stay open for a later
+    ``update``). Each slot is updated exactly once; a batch is *complete* when all its slots are, and it counts
+    as one update (``num_updates``; PATH's ``s``, Robust PLR's stall check, ACCEL's edits) then. What a partial
+    update does, per curriculum:
+
+    - DR: nothing (as a full update);
+    - PLR, Robust PLR, ACCEL: each delivered replay slot gets its score, each delivered new level is offered to
+      the buffer, at once (dcd's rules, per level); ACCEL chooses the levels to edit when a replay batch is
+      complete (its ``edit_base`` rules need all B results), and edits them in a following ``sample()``;
+    - PATH:Random: each delivered pointer counts the sample and moves or restarts (Algorithm 2, per pointer);
+    - PATH:Active: the delivered entries are updated as a batch of their own: ``w <- S(theta)``, top-k of the
+      mastered ones, successors cycled to the *number of delivered entries* (so a batch delivered in pieces
+      spawns at most B successors in all, as one delivered whole does), evictions down to N.
+
+    While batches overlap, a buffer entry may change between the ``sample`` that drew it and the ``update`` that
+    reports it (evicted by another batch's insertions; a PATH pointer moved on by another result). Such a result
+    is *stale*: it describes a level the entry no longer holds, and it is ignored (counted in
+    ``stats()["stale_results"]``), which is PATH's rule for a pointer drawn twice in one batch. So are the results
+    of PATH:Random batches that arrive after the switch to the active phase. A full update of a batch that was
+    sampled without overlap, with no ``mask`` (every trainer of pathcl), is exactly the update it always was.
     """
 
     name = "base"
@@ -157,27 +196,59 @@ class Curriculum(ABC):
         self.seed = check_number("seed", seed, low=0, integer=True)
         self.rng = np.random.default_rng(self.seed)
         self._token = 0
-        self._pending: Batch | None = None
+        self._open: dict[int, _OpenBatch] = {}  # token -> a batch with slots awaiting update (sampling order)
+        self._overlap = False  # sample(overlap=True) or update(mask=) was used: state_dict holds the open batches
+        self.stale_results = 0  # partial updates: delivered slots ignored as stale (class docstring)
         self.num_updates = 0
         self._last_levels: list[Any] = []
 
     # --- public API -------------------------------------------------------------------------------
-    def sample(self) -> Batch:
-        """The next batch of B levels. Call ``update`` with this batch before sampling again."""
-        if self._pending is not None:
-            raise RuntimeError(f"{self.name}: sample() called twice without update(); give the last batch's "
-                               "feedback to update() first")
+    def sample(self, *, overlap: bool = False) -> Batch:
+        """The next batch of B levels. Call ``update`` with this batch before sampling again.
+
+        Args:
+            overlap: False (default): the previous batch must have been updated (every slot) first. True: sample
+                although earlier batches still have slots awaiting ``update`` (partial updates, class docstring).
+
+        Raises:
+            RuntimeError: ``overlap=False`` and a batch still awaits its update.
+        """
+        if self._open and not overlap:
+            if len(self._open) == 1 and not next(iter(self._open.values())).delivered.any():
+                raise RuntimeError(f"{self.name}: sample() called twice without update(); give the last batch's "
+                                   "feedback to update() first")
+            raise RuntimeError(f"{self.name}: sample() called while {len(self._open)} batch(es) still have slots "
+                               "awaiting update(); update them first, or sample(overlap=True)")
+        if overlap:
+            self._overlap = True
         batch = self._sample()
         self._token += 1
         batch.token = self._token
         batch.slots = np.asarray(batch.slots, dtype=np.int64)
-        self._pending = batch
+        self._open[batch.token] = _OpenBatch(batch)
         self._last_levels = batch.levels
         return batch
 
-    def update(self, batch: Batch, *, returns: Any, scores: Any, episodes: Any) -> None:
-        """Feed back the rollout results of ``batch`` (per-slot arrays of length B)."""
-        if self._pending is None or batch.token != self._pending.token:
+    def update(self, batch: Batch, *, returns: Any, scores: Any, episodes: Any, mask: Any = None) -> None:
+        """Feed back the rollout results of ``batch`` (per-slot arrays of length B).
+
+        Args:
+            batch: a batch from :meth:`sample` with slots still awaiting results (without overlap: the latest).
+            returns, scores, episodes: arrays of shape (B,) (class docstring); only the entries where ``mask``
+                is True are read (the others may be anything, NaN included).
+            mask: None (default): every slot, all at once. A bool array (B,): a partial update of those slots
+                only (class docstring); each slot of a batch is updated exactly once, in one call or several.
+
+        Raises:
+            RuntimeError: ``batch`` is not open (never sampled here, or already updated in full).
+            ValueError: an array of the wrong shape, a non-finite score or negative episode count at an updated
+                slot, or a slot that was already updated.
+        """
+        entry = self._open.get(batch.token)
+        if entry is None:
+            if self._overlap:
+                raise RuntimeError(f"{self.name}: update() got a batch that has no slots awaiting results (already "
+                                   "updated in full, or not sampled by this curriculum)")
             raise RuntimeError(f"{self.name}: update() must be given the batch returned by the latest sample()")
         b = len(batch.levels)
         returns = np.asarray(returns, dtype=np.float64).reshape(-1)
@@ -186,25 +257,88 @@ class Curriculum(ABC):
         for arr_name, arr in (("returns", returns), ("scores", scores), ("episodes", episodes)):
             if arr.shape != (b,):
                 raise ValueError(f"{arr_name} must have shape ({b},) (one value per slot), got {arr.shape}")
-        if not np.isfinite(scores).all():  # (the methods: np.all / np.any add ~2 us of dispatch each)
-            raise ValueError("scores must be finite")
-        if (episodes < 0).any():
+        if mask is None and entry.clean and not entry.delivered.any():  # the full update, as it always was
+            if not np.isfinite(scores).all():  # (the methods: np.all / np.any add ~2 us of dispatch each)
+                raise ValueError("scores must be finite")
+            if (episodes < 0).any():
+                raise ValueError("episodes must be >= 0")
+            del self._open[batch.token]
+            self._dirty()
+            self._update(batch, returns, scores, episodes.astype(np.int64))
+            if batch.train:
+                self.num_updates += 1
+            return
+        self._update_masked(entry, returns, scores, episodes, mask)
+
+    def _update_masked(self, entry: _OpenBatch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray,
+                       mask: Any) -> None:
+        """``update(..., mask=)``: deliver the masked slots, and complete the batch once all are delivered."""
+        batch, b = entry.batch, len(entry.batch.levels)
+        if mask is None:
+            mask = np.ones(b, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (b,) or mask.dtype != np.bool_:
+                raise ValueError(f"mask must be a bool array of shape ({b},) (True: update that slot now), got "
+                                 f"{mask.dtype} {mask.shape}")
+        idx = np.flatnonzero(mask)
+        again = idx[entry.delivered[idx]]
+        if len(again):
+            raise ValueError(f"slot(s) {again.tolist()} of batch {batch.token} were already updated; each slot is "
+                             "updated once (leave it out of mask)")
+        if not np.isfinite(scores[idx]).all():
+            raise ValueError("scores must be finite (at the slots that mask selects)")
+        if (episodes[idx] < 0).any():
             raise ValueError("episodes must be >= 0")
-        self._pending = None
-        self._update(batch, returns, scores, episodes.astype(np.int64))
-        if batch.train:
-            self.num_updates += 1
+        self._overlap = True
+        if len(idx):
+            self._dirty()
+        eps = episodes[idx].astype(np.int64)
+        entry.delivered[idx] = True
+        entry.returns[idx], entry.scores[idx], entry.episodes[idx] = returns[idx], scores[idx], eps
+        if len(idx):
+            self._update_slots(batch, idx, returns[idx], scores[idx], eps)
+        if entry.delivered.all():
+            del self._open[batch.token]
+            self._complete(batch, entry.returns, entry.scores, entry.episodes)
+            if batch.train:
+                self.num_updates += 1
+
+    def _dirty(self) -> None:
+        """An update is applied: the buffer entries every open batch drew may change (stale results)."""
+        for other in self._open.values():
+            other.clean = False
+
+    @property
+    def open_batches(self) -> dict[int, Batch]:
+        """The sampled batches with slots still awaiting ``update``, by token, oldest first (a new dict)."""
+        return {token: entry.batch for token, entry in self._open.items()}
+
+    def awaiting(self, batch: Batch) -> np.ndarray:
+        """Bool (B,): the slots of ``batch`` still awaiting ``update`` (all False once it is updated in full)."""
+        entry = self._open.get(batch.token)
+        return np.zeros(len(batch.levels), dtype=bool) if entry is None else ~entry.delivered
 
     def state_dict(self) -> dict:
-        """JSON-safe state; ``load_state_dict`` of it makes the next samples identical."""
-        return {
+        """JSON-safe state; ``load_state_dict`` of it makes the next samples identical.
+
+        With partial updates in use (class docstring) it also holds every open batch and the results its updated
+        slots got (key ``"open"``), and ``stale_results``."""
+        latest = self._open.get(self._token)
+        state = {
             "curriculum": self.name,
             "rng": rng_state(self.rng),
             "token": self._token,
             "num_updates": self.num_updates,
-            "pending": None if self._pending is None else self._encode_batch(self._pending),
+            "pending": None if latest is None or self._overlap else self._encode_batch(latest.batch),
             "state": self._state(),
         }
+        if self._overlap:
+            state["open"] = [{"batch": self._encode_batch(e.batch), "delivered": e.delivered.tolist(),
+                              "returns": e.returns.tolist(), "scores": e.scores.tolist(),
+                              "episodes": e.episodes.tolist(), "clean": e.clean} for e in self._open.values()]
+            state["stale_results"] = self.stale_results
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         try:
@@ -213,7 +347,21 @@ class Curriculum(ABC):
             set_rng_state(self.rng, state["rng"])
             self._token = int(state["token"])
             self.num_updates = int(state["num_updates"])
-            self._pending = None if state["pending"] is None else self._decode_batch(state["pending"])
+            self._open = {}
+            self._overlap = "open" in state
+            self.stale_results = int(state.get("stale_results", 0))
+            if self._overlap:
+                for data in state["open"]:
+                    entry = _OpenBatch(self._decode_batch(data["batch"]))
+                    entry.delivered = np.asarray(data["delivered"], dtype=bool)
+                    entry.returns = np.asarray(data["returns"], dtype=np.float64)
+                    entry.scores = np.asarray(data["scores"], dtype=np.float64)
+                    entry.episodes = np.asarray(data["episodes"], dtype=np.int64)
+                    entry.clean = bool(data["clean"])
+                    self._open[entry.batch.token] = entry
+            elif state["pending"] is not None:
+                batch = self._decode_batch(state["pending"])
+                self._open[batch.token] = _OpenBatch(batch)
             self._load_state(state["state"])
         except (KeyError, TypeError, IndexError) as err:
             raise ValueError(f"malformed {self.name} curriculum state_dict: missing or bad field {err}") from None
@@ -221,6 +369,8 @@ class Curriculum(ABC):
     def stats(self) -> dict[str, Any]:
         """Numbers for logging. Subclasses add their own; the complexity of the latest batch is common."""
         out: dict[str, Any] = {"curriculum": self.name, "num_updates": self.num_updates}
+        if self._overlap:
+            out["stale_results"] = self.stale_results
         out.update(self._complexity_summary(self._last_levels))
         return out
 
@@ -263,7 +413,28 @@ class Curriculum(ABC):
     def _sample(self) -> Batch: ...
 
     @abstractmethod
-    def _update(self, batch: Batch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray) -> None: ...
+    def _update(self, batch: Batch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray) -> None:
+        """The full update of ``batch`` (every slot at once)."""
+
+    def _update_slots(self, batch: Batch, idx: np.ndarray, returns: np.ndarray, scores: np.ndarray,
+                      episodes: np.ndarray) -> None:
+        """A partial update: the results of slots ``idx`` (ascending) of ``batch``; the arrays are theirs, in that
+        order. Subclasses that support partial updates override it (and ``_complete``)."""
+        raise NotImplementedError(f"{self.name} does not support partial updates (update(..., mask=))")
+
+    def _complete(self, batch: Batch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray) -> None:
+        """``batch``'s last slot was delivered by a partial update; the arrays hold all B slots' results."""
+        return None
+
+    def _held(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
+        """Bool over ``idx``: whether the buffer entries ``held`` (what ``batch.slots[idx]`` hold now) are still the
+        levels ``batch`` drew there (class docstring: stale results); counts the stale ones."""
+        fam = self.family
+        now = np.fromiter(((h is lv) or level_key(fam, h) == level_key(fam, lv)
+                           for h, lv in zip(held, (batch.levels[j] for j in idx.tolist()), strict=True)),
+                          dtype=bool, count=len(idx))
+        self.stale_results += int(len(idx) - now.sum())
+        return now
 
     def _state(self) -> dict:
         return {}

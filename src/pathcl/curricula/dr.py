@@ -23,5 +23,8 @@ class DomainRandomization(Curriculum):
     def _update(self, batch, returns, scores, episodes) -> None:
         return None
 
+    def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
+        return None
+
     def stats(self) -> dict:
         return {**super().stats(), "phase": "random", "terminated_paths": 0}

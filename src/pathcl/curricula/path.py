@@ -72,6 +72,15 @@ coefficient, so by default the replay distribution is PLR's: rank transform with
 ``temperature`` (beta) mixed with staleness ``staleness`` (rho). ``score_transform="proportional",
 staleness=0`` gives Algorithm 2's literal ``p(i) = w_i / sum_j w_j``.
 
+*Partial updates* (``sample(overlap=True)``, ``update(..., mask=)``; :class:`~pathcl.curricula.base.Curriculum`,
+for trainers whose workers finish their levels at different times). Random phase: each delivered pointer follows
+the rule above; a result for a pointer that has left the level it was drawn at (moved by another result) is stale
+and ignored - the "drawn twice" rule across batches - and so are random-phase results that arrive after the
+switch. Active phase: the delivered entries are updated as a batch of their own (weights, E, top-k, L cycled to
+the number of delivered entries, so a batch delivered in pieces spawns at most B successors in all), and a replay
+result for an entry evicted or moved since its draw is stale. ``s`` (and the switch check) counts complete
+batches.
+
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
 (replayed since insertion); ``replay_to_unscored`` - share of the active phase's replay draws that went to
@@ -243,8 +252,13 @@ class PathCurriculum(Curriculum):
         self.terminated_paths += int(terminated)
 
     def _update_random(self, batch: Batch, returns, episodes) -> None:
+        self._random_moves(batch.slots, returns, episodes)
+        self._end_random()
+
+    def _random_moves(self, slots: np.ndarray, returns: np.ndarray, episodes: np.ndarray) -> None:
+        """Algorithm 2's random-phase rule for each drawn pointer, in order (module docstring)."""
         moved: set[int] = set()
-        for i, ret, eps in zip(batch.slots.tolist(), returns.tolist(), episodes.tolist(), strict=True):
+        for i, ret, eps in zip(slots.tolist(), returns.tolist(), episodes.tolist(), strict=True):
             if i in moved:
                 continue
             self.counters[i] += 1
@@ -266,9 +280,12 @@ class PathCurriculum(Curriculum):
             self.counters[i] = 0
             self.weights[i] = 1.0
             moved.add(i)
+
+    def _end_random(self) -> None:
+        """One random-phase update done: ``s += 1`` and, at a check, the switch."""
         self.steps += 1
         if (self.can_switch and self.switch_after is not None and self.steps % self.switch_check_interval == 0
-                and self.terminated_paths >= self.switch_after):
+                and self.terminated_paths >= self.switch_after and self.phase == RANDOM):
             self.switch_to_active()
 
     def switch_to_active(self) -> None:
@@ -282,10 +299,18 @@ class PathCurriculum(Curriculum):
 
     # --- active phase -----------------------------------------------------------------------------
     def _update_active(self, batch: Batch, returns, scores, episodes) -> None:
-        b = self.batch_size
+        self._active_entries(batch.kind, batch.slots, batch.levels, returns, scores, episodes)
+        self._end_active()
+
+    def _active_entries(self, kind: str, slots: np.ndarray, levels: list[Any], returns: np.ndarray,
+                        scores: np.ndarray, episodes: np.ndarray) -> None:
+        """Algorithm 2's active-phase update of the rolled-out entries ``slots`` / ``levels`` (a whole batch, or the
+        entries of a partial update): weights, mastered entries, successors (L has one entry per rolled-out
+        entry: B for a whole batch), evictions."""
+        b = len(slots)
         # entries rolled out in this batch: buffer slots (replay) or new sources (fresh)
-        if batch.kind == "replay":
-            uniq, inverse = _unique_inverse(batch.slots)
+        if kind == "replay":
+            uniq, inverse = _unique_inverse(slots)
         else:  # position in the fresh batch
             uniq = inverse = np.arange(b)
         score = np.bincount(inverse, weights=scores) / np.bincount(inverse)
@@ -296,13 +321,13 @@ class PathCurriculum(Curriculum):
         new_levels: list[Any] = []
         new_weights: list[float] = []
         new_depths: list[int] = []
-        if batch.kind == "replay":
+        if kind == "replay":
             self.weights[uniq] = score
             self.scored[uniq] = True
             entry_levels = [self.levels[i] for i in uniq.tolist()]
             entry_depths = self.depth[uniq]
         else:
-            entry_levels = list(batch.levels)  # uniq is 0..B-1
+            entry_levels = list(levels)  # uniq is 0..B-1
             entry_depths = np.zeros(len(uniq), dtype=np.int64)
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
@@ -323,11 +348,14 @@ class PathCurriculum(Curriculum):
             new_weights.extend(self._child_weights(score[parents]).tolist())
             self.advances += int(b - child_sink.sum())
             if len(movers):
-                self._advance_mastered(batch.kind, uniq, movers, nxt[b:], mover_sink, entry_depths, score,
+                self._advance_mastered(kind, uniq, movers, nxt[b:], mover_sink, entry_depths, score,
                                        new_levels, new_weights, new_depths)
         self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64),
                                np.asarray(new_depths, dtype=np.int64),
-                               n_scored=len(uniq) if batch.kind == "fresh" else 0)
+                               n_scored=len(uniq) if kind == "fresh" else 0)
+
+    def _end_active(self) -> None:
+        """One active-phase update done."""
         self.instruments["active_updates"] += 1
         self.steps += 1
 
@@ -427,6 +455,34 @@ class PathCurriculum(Curriculum):
             self._update_random(batch, returns, episodes)
         else:
             self._update_active(batch, returns, np.maximum(scores, 0.0), episodes)  # = np.clip(scores, 0, None)
+
+    def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
+        """A partial update (:class:`~pathcl.curricula.base.Curriculum`): the random phase's rule per pointer, the
+        active phase's on the delivered entries as a batch of their own. A buffer entry that no longer holds the
+        level drawn there is stale (ignored), and so are random-phase results that arrive after the switch."""
+        if batch.kind == "random" and self.phase == ACTIVE:
+            self.stale_results += len(idx)
+            return
+        slots = batch.slots[idx]
+        levels = [batch.levels[j] for j in idx.tolist()]
+        if batch.kind in ("random", "replay"):  # buffer entries (fresh sources are not in the buffer yet)
+            now = self._held(batch, idx, [self.levels[i] for i in slots.tolist()])
+            if not now.all():
+                slots, returns, scores, episodes = slots[now], returns[now], scores[now], episodes[now]
+                levels = [lv for lv, keep in zip(levels, now.tolist(), strict=True) if keep]
+        if not len(slots):
+            return
+        if batch.kind == "random":
+            self._random_moves(slots, returns, episodes)
+        else:
+            self._active_entries(batch.kind, slots, levels, returns, np.maximum(scores, 0.0), episodes)
+
+    def _complete(self, batch, returns, scores, episodes) -> None:
+        """The batch's last result is in: it counts as one update (``s``, the switch check)."""
+        if batch.kind == "random":
+            self._end_random()
+        else:
+            self._end_active()
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:

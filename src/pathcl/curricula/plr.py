@@ -32,6 +32,12 @@ candidate slot is chosen by ``eviction``:
 
 The new level replaces the candidate only if its score is at least the candidate's. A level already in the
 buffer is not duplicated: its score is updated instead.
+
+Partial updates (``update(..., mask=)``, :class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered
+level and at once (the eviction candidates are computed once per update call); a replay result for an entry
+evicted since its draw is stale and ignored. A batch's ``train`` stays its own (Robust PLR: replay batches only),
+the stall check runs once per complete batch, and ACCEL chooses the levels to edit when a replay batch's last
+result is in; when several replay batches complete before the next sample, their edits come out B at a time.
 """
 
 from __future__ import annotations
@@ -357,17 +363,34 @@ class PLR(Curriculum):
 
     def _update(self, batch, returns, scores, episodes) -> None:
         self._check_stall(batch)
-        if batch.kind == "replay":
+        self._score(batch.kind, batch.levels, batch.slots, scores)
+
+    def _score(self, kind: str, levels: list[Any], slots: np.ndarray, scores: np.ndarray) -> None:
+        """The scores of one update's levels: replayed entries get theirs, new levels are offered to the buffer."""
+        if kind == "replay":
             # a slot drawn twice keeps the score of its last rollout in the batch
-            self.scores[batch.slots] = scores
+            self.scores[slots] = scores
         else:
             replay_support = self.eviction == "replay_support"
             support = None
-            for level, score in zip(batch.levels, scores.tolist(), strict=True):
+            for level, score in zip(levels, scores.tolist(), strict=True):
                 if support is None and replay_support and self._n_valid == self.buffer_size:
-                    # once per batch (module docstring); also when the buffer filled up inside this batch
-                    support = _SupportQueue(functools.partial(self._support, self.scores.copy()), len(batch.levels))
+                    # once per update (module docstring); also when the buffer filled up inside this update
+                    support = _SupportQueue(functools.partial(self._support, self.scores.copy()), len(levels))
                 self._insert(level, score, support)
+
+    def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
+        """A partial update (:class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered level; a
+        replayed entry evicted since it was drawn is stale (its result is ignored)."""
+        slots = batch.slots[idx]
+        if batch.kind == "replay":
+            now = self._held(batch, idx, [self.levels[s] for s in slots.tolist()])
+            self._score("replay", [], slots[now], scores[now])
+        else:
+            self._score(batch.kind, [batch.levels[j] for j in idx.tolist()], slots, scores)
+
+    def _complete(self, batch, returns, scores, episodes) -> None:
+        self._check_stall(batch)  # once per batch, as in a full update
 
     # --- state ------------------------------------------------------------------------------------
     def _state(self) -> dict:
@@ -467,8 +490,10 @@ class ACCEL(RobustPLR):
     def _sample(self) -> Batch:
         if self._to_edit:
             self.clock += 1
-            children = [self._edit(level) for level in self._to_edit]
-            self._to_edit = []
+            # at most B levels wait here, except with partial updates, when several replay batches can complete
+            # before the next sample: their edits then come out B at a time, in the order the batches completed
+            children = [self._edit(level) for level in self._to_edit[:self.batch_size]]
+            self._to_edit = self._to_edit[self.batch_size:]
             return Batch(children, np.full(len(children), NOT_IN_BUFFER), train=False, kind="edit")
         return super()._sample()
 
@@ -476,6 +501,12 @@ class ACCEL(RobustPLR):
         super()._update(batch, returns, scores, episodes)
         if batch.kind == "replay":
             self._to_edit = self._edit_bases(batch, np.asarray(returns, np.float64), np.asarray(scores, np.float64))
+
+    def _complete(self, batch, returns, scores, episodes) -> None:
+        """A replay batch delivered in pieces is edited once its last result is in (``edit_base`` needs all B)."""
+        super()._complete(batch, returns, scores, episodes)
+        if batch.kind == "replay":
+            self._to_edit.extend(self._edit_bases(batch, returns, scores))
 
     def _edit_bases(self, batch: Batch, returns: np.ndarray, scores: np.ndarray) -> list[Any]:
         """The B levels to edit after replay batch ``batch`` (``edit_base``, module docstring)."""
