@@ -16,7 +16,8 @@ seed and keeps the level across autoresets), with a factory that flattens MiniGr
 The student is a linear softmax policy and a linear critic on the 7x7x3 egocentric view, trained with GAE
 advantages (``pathcl.scores.gae``) by plain policy-gradient steps: a stand-in for your network, small enough for
 a laptop. What pathcl adds to the loop is the same four lines as ``examples/cleanrl_path.py``: wrap the vector
-env, ``start_rollout()``, ``end_rollout(values, last_value)``, and ``if envs.batch.train``.
+env, ``start_rollout()``, ``end_rollout(values, last_value)``, and ``if envs.train`` (the gradient step on the
+steps of ``envs.train_mask``).
 
 ``--switch episode`` is the mode for episodes longer than a rollout (DoorKey-8x8 allows 640 steps; with 128-step
 rollouts per-rollout switching would cut most episodes before they end, and the curriculum would get levels
@@ -27,12 +28,15 @@ a training sweep, load average ~6.5, so wall times are ~2x the CPU times):
 
 - ``--switch rollout``: 10.0 CPU-s (16 s wall); 50 curriculum updates, 210 episodes completed (the resets at each
   rollout start cut the rest), PATH advances 49, mean return of the last update 0.65;
-- ``--switch episode``: 10.3 CPU-s (17 s wall); 20 curriculum updates (one per batch whose every slot completed an
-  episode), 578 episodes completed, of which 152 dropped (in flight on an old level when its batch was updated),
-  advances 16, mean return of the last update 0.29.
+- ``--switch episode`` (re-measured after issue 14's at-once switching, same machine and load): 11.9 CPU-s (19 s
+  wall); 326 episodes completed, every one delivered to its own slot (no episode is dropped or waits), 40 batches
+  complete, PATH advances 41, mean return of the last rollout's episodes 0.03. (The earlier rule, where a batch
+  waited for its slowest slot and replayed the others' levels meanwhile, completed 578 mostly short episodes on
+  20 batches, 16 advances.)
 
-Per-episode switching plays every episode to its end (2.8x as many completed episodes here) but updates the
-curriculum less often, since a batch waits for its slowest slot.
+Per-episode switching plays every episode to its end and hands each sub-env its next level the moment its
+episode ends. Fewer episodes end in the same 51,200 steps than under the earlier rule, whose extra episodes were
+replays of levels whose slot had already been scored, while PATH's pointers advance more often (41 against 16).
 """
 
 from __future__ import annotations
@@ -149,7 +153,7 @@ def train(args: Args, envs: CurriculumVectorEnv | None = None, curriculum: Curri
     n_act = envs.single_action_space.n
     w_pi, w_v = np.zeros((dim, n_act)), np.zeros(dim)
     num_iterations = max(1, args.total_timesteps // (b * t_len))
-    start, mean_return, updates = time.process_time(), float("nan"), 0
+    start, mean_return, updates, delivered = time.process_time(), float("nan"), 0, 0
 
     def features(obs):
         return np.concatenate([obs.astype(np.float64) / 10.0, np.ones((len(obs), 1))], axis=1)
@@ -171,27 +175,30 @@ def train(args: Args, envs: CurriculumVectorEnv | None = None, curriculum: Curri
             dones.append(terminated | truncated)
         values, last_value = np.stack(vals), features(obs) @ w_v
         result = envs.end_rollout(values=values, last_value=last_value)  # 3. scores -> curriculum.update
-        if result is not None:
+        done_eps = result.episodes.sum()
+        if done_eps or args.switch == "rollout":  # per episode: no episode ended, nothing for the curriculum
             updates += 1
-            done_eps = result.episodes.sum()
-            if done_eps:
-                mean_return = float((result.returns * result.episodes).sum() / done_eps)
+        if done_eps:
+            delivered += int(done_eps)
+            mean_return = float((result.returns * result.episodes).sum() / done_eps)
         if on_rollout_end is not None:
             on_rollout_end(iteration, result)
-        if envs.batch.train:  # 4. the policy-gradient step (exploratory batches: none)
+        if envs.train:  # 4. the policy-gradient step, on the steps of training levels (exploratory ones: none)
             adv = gae(np.stack(rews), values, np.stack(dones), last_value, args.gamma, args.gae_lambda)
             target = adv + values
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-            x = np.concatenate(xs)
+            keep = envs.train_mask.reshape(-1)  # (T, B) -> the rows of the flattened rollout
+            x = np.concatenate(xs)[keep]
+            adv, target = adv.reshape(-1)[keep], target.reshape(-1)[keep]
             logits = x @ w_pi
             p = np.exp(logits - logits.max(axis=1, keepdims=True))
             p /= p.sum(axis=1, keepdims=True)
-            onehot = np.eye(n_act)[np.concatenate(acts)]
+            onehot = np.eye(n_act)[np.concatenate(acts)[keep]]
             w_pi += args.learning_rate * x.T @ ((onehot - p) * adv.reshape(-1, 1)) / len(x)
-            w_v += args.learning_rate * x.T @ (target.reshape(-1) - x @ w_v) / len(x)
+            w_v += args.learning_rate * x.T @ (target - x @ w_v) / len(x)
     stats = curriculum.stats()
     return {"env_steps": num_iterations * b * t_len, "cpu_s": time.process_time() - start, "updates": updates,
-            "mean_return": mean_return, "dropped_episodes": envs.feedback.dropped_episodes,
+            "mean_return": mean_return, "episodes_delivered": delivered,
             "advances": stats.get("advances"), "terminated_paths": stats.get("terminated_paths"),
             "phase": stats.get("phase")}
 

@@ -18,9 +18,10 @@ machine whose cores were both busy with a training sweep, load average ~6):
 
 - ``--switch rollout``: 14.9 CPU-s (22 s wall); 40 curriculum updates, PATH advances 138 and its switch to the
   active phase, mean return of the last update 0.95;
-- ``--switch episode``: 14.7 CPU-s (22 s wall); 13 curriculum updates (a batch waits until each of its slots has
-  completed an episode), advances 55, 102 episodes dropped (in flight on an old level when their batch was
-  updated), mean return of the last update 0.94.
+- ``--switch episode`` (re-measured after issue 14's at-once switching, same machine and load): 13.8 CPU-s (21 s
+  wall); 33 batches complete (each sub-env takes its next level the moment its episode ends, and every episode
+  reaches its own slot), advances 94, mean return of the last rollout's episodes 0.60. (The earlier rule, where a
+  batch waited for its slowest slot, gave 13 updates and 55 advances, with 102 episodes dropped.)
 
 With two torch threads on that loaded machine the same run took 141 CPU-s: keep ``--torch-threads 1`` for an MLP
 this small.
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = {"env_steps": model.num_timesteps, "cpu_s": round(time.process_time() - start, 1),
            "wall_s": round(time.time() - wall, 1), "curriculum_updates": curriculum.num_updates,
            "advances": stats.get("advances"), "phase": stats.get("phase"),
-           "dropped_episodes": feedback.dropped_episodes,
+           "restarted_episodes": feedback.restarted_episodes,
            "last_mean_return": None if last is None or not last.episodes.sum()
            else round(float((last.returns * last.episodes).sum() / last.episodes.sum()), 3)}
     print(out)

@@ -67,14 +67,15 @@ def chain(n=6):
 
 
 def spy(curriculum):
-    """Record every ``update`` the curriculum gets (the batch and the per-slot arrays)."""
+    """Record every ``update`` the curriculum gets (the batch, the per-slot arrays and the mask, None: all)."""
     calls = []
     update = curriculum.update
 
-    def recording_update(batch, *, returns, scores, episodes):
+    def recording_update(batch, *, returns, scores, episodes, mask=None):
         calls.append({"levels": list(batch.levels), "train": batch.train, "returns": np.array(returns),
-                      "scores": np.array(scores), "episodes": np.array(episodes)})
-        update(batch, returns=returns, scores=scores, episodes=episodes)
+                      "scores": np.array(scores), "episodes": np.array(episodes), "token": batch.token,
+                      "mask": None if mask is None else np.array(mask)})
+        update(batch, returns=returns, scores=scores, episodes=episodes, mask=mask)
 
     curriculum.update = recording_update
     return calls
@@ -353,7 +354,7 @@ def _loop_namespace(b, curriculum, seed=0):
 
     return {"gymnasium": gymnasium, "np": np, "CurriculumVectorEnv": CurriculumVectorEnv, "B": b, "T": 7,
             "num_iterations": 3, "curriculum": curriculum, "make_env": lambda: StickyLevel(Steps()),
-            "policy": policy, "ppo_update": lambda: trained.append(True)}, trained
+            "policy": policy, "ppo_update": lambda mask: trained.append(mask)}, trained
 
 
 @pytest.mark.parametrize("where", ["vector.py docstring", "README"])
@@ -367,6 +368,7 @@ def test_the_documented_loop_runs_as_written(where):
         namespace, trained = _loop_namespace(3, cur)
         exec(compile(code, where, "exec"), namespace)
         assert len(calls) == 3 and len(trained) == sum(c["train"] for c in calls)
+        assert all(mask.shape == (7, 3) and mask.all() for mask in trained)  # per rollout: train on every step
         assert namespace["envs"].batch.levels == calls[-1]["levels"]  # the batch is readable after end_rollout
 
 
@@ -516,55 +518,113 @@ def long_dag():
     return ExplicitDAG([(5, 6), (6, 7), (7, 8), (8, 9)])  # episodes of 5-9 steps
 
 
+def spy_samples(curriculum):
+    """Record every batch the curriculum samples, by token."""
+    batches = {}
+    sample = curriculum.sample
+
+    def recording_sample(**kwargs):
+        batch = sample(**kwargs)
+        batches[batch.token] = batch
+        return batch
+
+    curriculum.sample = recording_sample
+    return batches
+
+
+ALL_CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+
+
+def _hparams(name):
+    if name == "dr":
+        return {}
+    hp = {**preset("minigrid", name), "buffer_size": 4}
+    if name == "path":
+        hp.update(switch_after=0, switch_check_interval=4)  # switches while batches overlap
+    if name == "accel":
+        hp["generator"] = "uniform"  # long_dag has one source: easy levels alone never fill the buffer
+    return hp
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP])
-@pytest.mark.parametrize("name", ["dr", "path", "plr"])
-def test_per_episode_switching_with_episodes_longer_than_the_rollout(mode, name):
-    b, horizon = 3, 4  # every episode (5 to 9 steps) spans two or more rollouts
-    hparams = {} if name == "dr" else {**preset("minigrid", name), "buffer_size": 4}
-    cur = make_curriculum(name, long_dag(), batch_size=b, seed=3, **hparams)
-    calls = spy(cur)
+@pytest.mark.parametrize("name", ALL_CURRICULA)
+def test_at_once_switching_with_episodes_longer_than_the_rollout(mode, name):
+    """switch="episode": every episode (5 to 9 steps) spans rollouts of 4 steps; each sub-env takes a new level
+    the moment its episode ends, and each level's one episode reaches its slot exactly once, with its return."""
+    b, horizon, rollouts = 3, 4, 40
+    cur = make_curriculum(name, long_dag(), batch_size=b, seed=3, **_hparams(name))
+    calls, sampled = spy(cur), spy_samples(cur)
     envs = CurriculumVectorEnv(SyncVectorEnv([lambda: StickyLevel(Logged()) for _ in range(b)], autoreset_mode=mode),
                                cur, switch="episode", gamma=0.9, gae_lambda=0.8)
     subs = [e.env for e in envs.unwrapped.envs]
     rng = np.random.default_rng(0)
-    marks = None  # per sub-env: the index of the first reset on the pending batch's level
-    levels = None
-    updates, resets = [], []
-    for it in range(30):
-        obs, _ = envs.start_rollout()
-        if it == 0:
-            marks, levels = [len(s.reset_levels) - 1 for s in subs], list(envs.batch.levels)
-        else:
-            assert [len(s.reset_levels) for s in subs] == resets[-1]  # no reset between rollouts
+    delivered = []  # EpisodeScores of every rollout
+    masks, dones_all = [], []
+    for it in range(rollouts):
+        envs.start_rollout()
+        if it:  # no reset between rollouts: each sub-env's resets are its autoresets, one per finished episode
+            for i, s in enumerate(subs):
+                pending = mode == AutoresetMode.NEXT_STEP and envs._resetting[i]
+                assert len(s.reset_levels) == 1 + len(s.finished) - pending
+        dones = []
         for _ in range(horizon):
-            _, _, _, _, info = envs.step(rng.integers(0, 2, size=b))
+            _, _, term, trunc, info = envs.step(rng.integers(0, 2, size=b))
+            dones.append(term | trunc)
             for i, s in enumerate(subs):  # info["level"]: the level of the episode the step belongs to
-                assert info["level"][i] == s.reset_levels[-1] or (s.t == 0 and mode == AutoresetMode.SAME_STEP)
-        resets.append([len(s.reset_levels) for s in subs])
-        dropped_before = envs.feedback.dropped_episodes
-        got = envs.end_rollout(values=np.zeros((horizon, b)), last_value=np.zeros(b))
-        if got is None:
-            assert np.any([not any(e[2] >= m for e in s.finished) for s, m in zip(subs, marks, strict=True)])
-            continue
-        call = calls[-1]
-        assert call["levels"] == levels
-        for i, s in enumerate(subs):
-            mine = [(lv, ret) for lv, ret, start in s.finished if start >= marks[i]]
-            assert mine and {lv for lv, _ in mine} == {levels[i]}  # every credited episode was on the slot's level
-            assert set(s.reset_levels[marks[i]:]) == {levels[i]}  # sticky: each reset since the mark replayed it
-            assert call["episodes"][i] == len(mine)
-            assert call["returns"][i] == pytest.approx(np.mean([ret for _, ret in mine]))
-        updates.append(it)
-        # the next batch: each sub-env's next reset (SAME_STEP: the one after a reset already made) is onto it
-        levels = list(envs.batch.levels)
-        assert envs.unwrapped.get_attr("level") == tuple(levels)
-        marks = [len(s.reset_levels) for s in subs]
-        assert envs.feedback.dropped_episodes >= dropped_before
-    assert len(updates) >= 3 and len(calls) == len(updates)
-    finished = sum(len(s.finished) for s in subs)
-    credited = sum(int(c["episodes"].sum()) for c in calls)
-    in_pending = int(envs.feedback._s_eps.sum())
-    assert finished == credited + in_pending + envs.feedback.dropped_episodes
+                if not (term[i] or trunc[i]) and not (mode == AutoresetMode.NEXT_STEP and s.t == 0):
+                    assert info["level"][i] == s.k
+        got = envs.end_rollout(values=rng.normal(size=(horizon, b)), last_value=rng.normal(size=b))
+        delivered.append(got)
+        masks.append(envs.train_mask)
+        dones_all.append(np.array(dones))
+        assert envs.train_mask.shape == (horizon, b)
+        assert len(got) == int(np.array(dones).sum())  # every episode that ended in the rollout, none other
+    # each sub-env's finished episodes, in order, are the ones delivered for it: level, return, length
+    for i, s in enumerate(subs):
+        mine = [(lv, r, n) for got in delivered for lv, e, r, n in
+                zip(got.levels, got.envs, got.returns, got.lengths, strict=True) if e == i]
+        assert [(lv, r) for lv, r, _ in mine] == [(lv, r) for lv, r, _ in s.finished]
+        assert all(n == lv for lv, _, n in mine)  # level k: k steps, the whole episode across rollouts
+        assert len(s.finished) >= 10
+    # levels are dealt in order, one per episode: every (batch, slot) played once, and the levels are the batches'
+    refs = [(int(k), int(j)) for got in delivered for k, j in zip(got.tokens, got.index, strict=True)]
+    assert len(refs) == len(set(refs))
+    for got in delivered:
+        for lv, k, j in zip(got.levels, got.tokens, got.index, strict=True):
+            assert sampled[int(k)].levels[int(j)] == lv
+    # no slot waits: the batches are sampled as fast as episodes end (B first levels, with SAME_STEP B more ahead)
+    ahead = b if mode == AutoresetMode.SAME_STEP else 0
+    dealt = b + ahead + len(refs)
+    assert sum(len(bt.levels) for bt in sampled.values()) - dealt in range(0, b)
+    # the curriculum got each episode once, at its slot, with episodes = 1 and the episode's return and score
+    got_all = [(int(k), int(j), r, sc) for got in delivered
+               for k, j, r, sc in zip(got.tokens, got.index, got.returns, got.scores, strict=True)]
+    from_calls = []
+    for c in calls:
+        assert c["mask"] is not None and c["mask"].any()
+        assert np.all(c["episodes"] == c["mask"])
+        for j in np.flatnonzero(c["mask"]):
+            from_calls.append((c["token"], int(j), c["returns"][j], c["scores"][j]))
+    assert sorted(from_calls) == sorted(got_all)
+    complete = [k for k, bt in sampled.items() if not cur.awaiting(bt).any()]
+    assert len(complete) >= 5
+    assert cur.num_updates == sum(sampled[k].train for k in complete)
+    if name.startswith("path"):
+        assert cur.stats()["advances"] > 0 and cur.steps == len(complete)  # pointers advance; s counts batches
+    # train_mask: per level - each episode's steps carry its batch's train flag
+    mask, done = np.concatenate(masks), np.concatenate(dones_all)
+    ends = {i: [] for i in range(b)}
+    for got in delivered:
+        for e, f in zip(got.envs.tolist(), got.train.tolist(), strict=True):
+            ends[e].append(f)
+    for i in range(b):
+        starts = [0] + (np.flatnonzero(done[:, i]) + 1).tolist()
+        for start, stop, flag in zip(starts, np.flatnonzero(done[:, i]).tolist(), ends[i], strict=False):
+            assert np.all(mask[start:stop + 1, i] == flag)
+    if name in ("robust-plr", "accel"):
+        assert mask.any() and not mask.all()  # replayed levels train, new levels (and edits) do not
+    else:
+        assert mask.all()
 
 
 def test_per_episode_scores_accumulate_the_clipped_advantages_of_every_rollout_an_episode_spans():
@@ -581,19 +641,58 @@ def test_per_episode_scores_accumulate_the_clipped_advantages_of_every_rollout_a
         v, last = rng.normal(size=(t_len, 1)), rng.normal(size=1)
         dones = np.zeros(t_len, dtype=bool)
         dones[-1] = t_len == 2
+        # each rollout's GAE, bootstrapped at its cut with its last_value
         pieces.append(positive_value_loss(np.full(t_len, 6.0), v[:, 0], dones, last[0], gamma, lam))
         got = envs.end_rollout(values=v, last_value=last)
-    assert got is not None and len(calls) == 1
+        assert len(got) == (t_len == 2)
+    assert len(calls) == 1 and calls[0]["mask"].tolist() == [True]
     assert calls[0]["episodes"][0] == 1 and calls[0]["returns"][0] == pytest.approx(30.0)
     assert calls[0]["scores"][0] == pytest.approx(np.concatenate(pieces).mean())
+    assert got.lengths[0] == 5 and got.returns[0] == pytest.approx(30.0)
 
 
-def test_per_episode_switching_refuses_exploratory_curricula():
-    cur = make_curriculum("robust-plr", chain(), batch_size=2, seed=0)
-    with pytest.raises(ValueError, match='switch="rollout"'):
-        CurriculumVectorEnv(steps_envs(2), cur, switch="episode")
-    with pytest.raises(ValueError, match="switch must be one of"):
-        CurriculumVectorEnv(steps_envs(2), make_curriculum("dr", chain(), batch_size=2, seed=0), switch="step")
+def test_per_episode_maxmc_and_the_fallback_use_the_levels_best_return():
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=[2]), batch_size=1, seed=0)
+    calls = spy(cur)
+    envs = CurriculumVectorEnv(steps_envs(1), cur, switch="episode")
+    envs.start_rollout()
+    for action in (1, 1, 0, 0):  # two episodes of level 2: returns 6, then 4 (the best so far: 6)
+        envs.step(np.array([action]))
+    got = envs.end_rollout()
+    np.testing.assert_allclose(got.returns, [6.0, 4.0])
+    np.testing.assert_allclose(got.scores, [0.0, 2.0])  # R_max - R
+    assert [c["returns"][0] for c in calls] == [6.0, 4.0]  # one level per episode: two batches of one slot
+    cur = make_curriculum("dr", ExplicitDAG([], nodes=[2]), batch_size=1, seed=0)
+    envs = CurriculumVectorEnv(steps_envs(1), cur, switch="episode", score="maxmc")
+    envs.start_rollout()
+    for action in (1, 1, 0, 0):
+        envs.step(np.array([action]))
+    got = envs.end_rollout(values=np.array([[1.0], [2.0], [3.0], [5.0]]))
+    np.testing.assert_allclose(got.scores, [6.0 - 1.5, 6.0 - 4.0])  # R_max - mean V over the episode
+
+
+@pytest.mark.parametrize("name", ["robust-plr", "accel"])
+def test_exploratory_levels_are_rolled_out_and_scored_but_masked_from_training(name):
+    b, horizon = 3, 4
+    cur = make_curriculum(name, long_dag(), batch_size=b, seed=1, **_hparams(name))
+    sampled = spy_samples(cur)
+    envs = CurriculumVectorEnv(steps_envs(b), cur, switch="episode")
+    rng = np.random.default_rng(2)
+    trains, scored_untrained = [], 0
+    for _ in range(30):
+        envs.start_rollout()
+        for _ in range(horizon):
+            envs.step(rng.integers(0, 2, size=b))
+        got = envs.end_rollout(values=np.zeros((horizon, b)), last_value=np.zeros(b))
+        trains.append(envs.train)
+        assert envs.train == bool(envs.train_mask.any())
+        scored_untrained += int((~got.train).sum())
+        assert all(sampled[int(k)].train == f for k, f in zip(got.tokens, got.train, strict=True))
+    assert scored_untrained > 0  # exploratory levels' episodes reach the curriculum
+    assert not trains[0]  # Robust PLR / ACCEL start with new levels only: nothing to train on
+    assert any(trains)  # once the buffer replays
+    kinds = {bt.kind for bt in sampled.values()}
+    assert "replay" in kinds and ("edit" in kinds) == (name == "accel")
 
 
 def test_per_episode_reset_and_mixed_values_are_errors():
@@ -605,27 +704,53 @@ def test_per_episode_reset_and_mixed_values_are_errors():
     envs.end_rollout(values=np.zeros((1, 2)), last_value=np.zeros(2))
     with pytest.raises(RuntimeError, match="cut the episodes"):
         envs.reset()
+    with pytest.raises(RuntimeError, match="start_rollout"):
+        envs.step(np.zeros(2, dtype=int))  # outside a rollout: an episode that ends would get no level
     envs.start_rollout()
     envs.step(np.zeros(2, dtype=int))
     with pytest.raises(ValueError, match="every finish"):
         envs.end_rollout()
+    with pytest.raises(ValueError, match="switch must be one of"):
+        CurriculumVectorEnv(steps_envs(2), make_curriculum("dr", chain(), batch_size=2, seed=0), switch="step")
+
+
+def test_a_discarded_rollouts_levels_are_dealt_again():
+    cur = make_curriculum("dr", long_dag(), batch_size=2, seed=0)
+    calls = spy(cur)
+    fb = RolloutFeedback(cur, switch="episode")
+    fb.begin()
+    fb.record(np.ones(2), np.array([True, False]))  # sub-env 0 ends an episode on its first level
+    ended_ref = fb._ended[0][2:]
+    fb.discard()  # e.g. the trainer stopped mid-rollout: that episode is not scored ...
+    assert fb.restarted_episodes == 1 and fb._requeue == [ended_ref]  # ... sub-env 1's episode restarts
+    fb.begin()
+    assert fb.reset_required
+    fb.record(np.ones(2), np.array([False, True]))  # sub-env 1 ends: it is dealt the level that was dropped
+    assert (int(fb._next_tok[1]), int(fb._next_pos[1])) == ended_ref
+    fb.finish()
+    assert len(calls) == 1 and calls[0]["mask"].sum() == 1
 
 
 # --- checkpoints --------------------------------------------------------------------------------------------
 
 
 def _run(envs, iterations, horizon=6, seed=0):
-    """Deterministic rollouts (actions from a seeded generator); the batches' levels of each."""
+    """Deterministic rollouts (actions from a seeded generator); per rollout, the batch's levels (switch="rollout")
+    or the episodes delivered (switch="episode": level, sub-env, batch token, slot, return, score)."""
     rng = np.random.default_rng(seed)
     seen = []
     for _ in range(iterations):
         envs.start_rollout(seed=0)
-        seen.append(list(envs.batch.levels))
+        if envs.switch == "rollout":
+            seen.append(list(envs.batch.levels))
         values = []
         for _ in range(horizon):
             values.append(rng.normal(size=envs.num_envs))
             envs.step(rng.integers(0, 2, size=envs.num_envs))
-        envs.end_rollout(values=np.stack(values), last_value=np.zeros(envs.num_envs))
+        got = envs.end_rollout(values=np.stack(values), last_value=np.zeros(envs.num_envs))
+        if envs.switch == "episode":
+            seen.append([got.levels, got.envs.tolist(), got.tokens.tolist(), got.index.tolist(),
+                         got.returns.tolist(), got.scores.tolist(), envs.train_mask.tolist()])
     return seen
 
 
@@ -634,25 +759,38 @@ def test_state_dict_resumes_with_identical_batches(switch):
     hparams = {**preset("minigrid", "path"), "buffer_size": 6, "switch_after": 2, "switch_check_interval": 3,
                "eps_p": 2, "eps_es": 8.0}
 
-    def make():
-        cur = make_curriculum("path", chain(), batch_size=3, seed=5, **hparams)
+    def make(dag):
+        cur = make_curriculum("path", dag, batch_size=3, seed=5, **hparams)
         return CurriculumVectorEnv(steps_envs(3), cur, switch=switch)
 
-    a = make()
+    dag = chain() if switch == "rollout" else long_dag()  # per episode: episodes (5-9 steps) outlast the rollouts
+    a = make(dag)
     _run(a, 8)
+    for _ in range(20):  # per episode: save while a batch has some slots delivered and others running
+        if switch == "rollout" or any(any(o["delivered"]) for o in a.curriculum.state_dict()["open"]):
+            break
+        _run(a, 1)
     state = json.loads(json.dumps(a.state_dict()))  # JSON-safe (also pickle / torch.save)
-    b = make()
+    b = make(dag)
     b.load_state_dict(state)
     assert b.curriculum.state_dict() == a.curriculum.state_dict()
     if switch == "rollout":
         assert _run(a, 10, seed=1) == _run(b, 10, seed=1)
-    else:  # the pending batch and its completed episodes come back; the sub-envs restart on it
-        assert a.batch.levels == b.batch.levels and a.batch.token == b.batch.token
-        np.testing.assert_array_equal(a.feedback._s_eps, b.feedback._s_eps)
-        b.start_rollout()
-        assert list(b.unwrapped.get_attr("level")) == list(a.batch.levels)
+    else:
+        # the open batches, with the results their finished slots got, are in the curriculum's state; the dealer's
+        # state (each sub-env's level and next level, the batch being dealt) in the feedback's
+        assert state["curriculum"]["open"] and any(any(o["delivered"]) for o in state["curriculum"]["open"])
+        playing, assigned = a.feedback.levels, a.feedback.assigned
+        c = make(dag)
+        c.load_state_dict(state)
+        c.start_rollout()  # every sub-env restarts the episode of the level it was playing
+        assert [e.env.k for e in c.unwrapped.envs] == playing
+        assert list(c.unwrapped.get_attr("level")) == assigned  # SAME_STEP: the next episode's level
+        a.load_state_dict(state)  # the saved run resumed from the same state: both go on identically
+        assert _run(a, 12, seed=1) == _run(b, 12, seed=1)
+        assert a.curriculum.state_dict() == b.curriculum.state_dict()
     with pytest.raises(ValueError, match="switch"):
-        other = CurriculumVectorEnv(steps_envs(3), make_curriculum("path", chain(), batch_size=3, seed=5, **hparams),
+        other = CurriculumVectorEnv(steps_envs(3), make_curriculum("path", dag, batch_size=3, seed=5, **hparams),
                                     switch="episode" if switch == "rollout" else "rollout")
         other.load_state_dict(state)
     a.start_rollout()

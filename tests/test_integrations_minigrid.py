@@ -2,9 +2,11 @@
 ``pathcl.integrations.CurriculumVectorEnv`` over ``KwargsLevels`` sub-envs, in both switching modes
 (``examples/cleanrl_minigrid.py``).
 
-Asserted: each sub-env's resets are onto its slot's level (levels stick across autoresets), PATH's pointers
-advance, and every ``curriculum.update`` gets, per slot, the mean return and count of exactly the episodes
-that slot's env completed on that level. A few seconds of CPU; skipped without ``minigrid``.
+Asserted: PATH's pointers advance; per rollout, each sub-env's resets are onto its slot's level (levels stick
+across autoresets) and every ``curriculum.update`` gets, per slot, the mean return and count of exactly the
+episodes that slot's env completed on that level; per episode, every episode a sub-env finishes was played on the
+level dealt to it and reaches the curriculum once, at its own slot, with its return. A few seconds of CPU;
+skipped without ``minigrid``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def test_path_on_minigrid_from_a_cleanrl_style_loop(switch):
     ex = _example()
     # per-rollout: rollouts long enough for episodes to end in them; per-episode: far shorter than an episode
     steps = 64 if switch == "rollout" else 16
-    args = ex.Args(num_envs=4, num_steps=steps, total_timesteps=4 * steps * (12 if switch == "rollout" else 160),
+    args = ex.Args(num_envs=4, num_steps=steps, total_timesteps=4 * steps * (12 if switch == "rollout" else 100),
                    switch=switch, eps_es=0.05)
     envs, cur = ex.make_envs(args)
     calls = spy(cur)
@@ -44,31 +46,44 @@ def test_path_on_minigrid_from_a_cleanrl_style_loop(switch):
     # per update: the first reset index of each sub-env on the batch's levels
     marks = [[0] * args.num_envs]
     seen_levels: list[list] = []
+    seen_finished = [0] * args.num_envs
+    refs = []
 
     def check(iteration, result):
-        if result is None:  # switch="episode": a slot has not completed an episode yet
-            assert switch == "episode"
+        if switch == "episode":
+            # each episode that ended reached the curriculum at once, at its own slot, with its return, and every
+            # sub-env's episodes since the last rollout are exactly those: none waited, none was dropped
+            for i, sub in enumerate(subs):
+                mine = [(lv, r) for lv, e, r in zip(result.levels, result.envs, result.returns, strict=True) if e == i]
+                new = sub.finished[seen_finished[i]:]
+                seen_finished[i] = len(sub.finished)
+                assert [lv for lv, _ in mine] == [lv for lv, _, _ in new]
+                assert [r for _, r in mine] == pytest.approx([r for _, r, _ in new])
+                assert all(sub.resets[start] == lv for lv, _, start in new)  # played on the level it was dealt
+            refs.extend(zip(result.tokens.tolist(), result.index.tolist(), strict=True))
+            seen_levels.append(list(result.levels))
             return
         call = calls[-1]
         for i, sub in enumerate(subs):
-            # rollout: the episodes begun in this rollout; episode: those begun on the level since it was assigned
+            # the episodes begun in this rollout
             mine = [(lv, ret) for lv, ret, start in sub.finished if start >= marks[-1][i]]
             assert set(sub.resets[marks[-1][i]:]) == {call["levels"][i]}  # every reset since: the slot's level
             assert {lv for lv, _ in mine} <= {call["levels"][i]}
             assert call["episodes"][i] == len(mine)
             assert call["returns"][i] == pytest.approx(np.mean([r for _, r in mine]) if mine else 0.0)
         seen_levels.append(call["levels"])
-        # the next rollout's (rollout) or next episode's (episode) reset begins the next batch's levels
+        # the next rollout's reset begins the next batch's levels
         marks.append([len(sub.resets) for sub in subs])
 
     result = ex.train(args, envs=envs, curriculum=cur, on_rollout_end=check)
-    assert len(calls) == result["updates"] >= 3
     assert cur.stats()["advances"] > 0  # pointers moved on from the sources
     assert len({lv for levels in seen_levels for lv in levels}) > args.num_envs  # and new levels were played
     assert all(np.all(np.isfinite(c["scores"])) and np.all(c["scores"] >= 0) for c in calls)
     assert sum(int(c["episodes"].sum()) for c in calls) > 0
-    if switch == "episode":
-        assert all(np.all(c["episodes"] >= 1) for c in calls)  # every update: a completed episode per slot
+    if switch == "rollout":
+        assert len(calls) == result["updates"] >= 3
+    else:
         finished = sum(len(s.finished) for s in subs)
-        pending = int(envs.feedback._s_eps.sum())
-        assert finished == sum(int(c["episodes"].sum()) for c in calls) + pending + envs.feedback.dropped_episodes
+        assert finished == len(refs) == len(set(refs)) == sum(int(c["mask"].sum()) for c in calls) >= 10
+        assert result["episodes_delivered"] == finished
+        assert cur.num_updates >= 3  # batches whose every slot is in

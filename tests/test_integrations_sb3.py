@@ -212,31 +212,72 @@ def test_per_episode_switching_in_sb3_with_episodes_longer_than_n_steps():
     vec = DummyVecEnv([lambda: StickyLevel(Logged()) for _ in range(N_ENVS)])
     subs = [e.env for e in vec.envs]
     callback = CurriculumCallback(cur, switch="episode")
-    # per update: (first reset index on the batch's levels, episodes finished so far) of each sub-env
-    marks = [([1] * N_ENVS, None)]  # reset 0 is SB3's own at learn(), reset 1 the callback's onto the first batch
+    delivered = []
     original = callback._on_rollout_end
 
-    def marked_end():
-        n = len(calls)
+    def kept_end():
         original()
-        if len(calls) > n:
-            marks[-1] = (marks[-1][0], [len(s.finished) for s in subs])
-            marks.append(([len(s.reset_levels) for s in subs], None))
+        delivered.append(callback.feedback.last)
 
-    callback._on_rollout_end = marked_end
+    callback._on_rollout_end = kept_end
     model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=16, n_epochs=1, seed=0, device="cpu")
     model.learn(N_ENVS * n_steps * 30, callback=callback)
-    assert len(calls) >= 3
-    assert all(len(s.reset_levels) == 2 + len(s.finished) for s in subs)  # no resets between rollouts
-    for call, (first_reset, finished) in zip(calls, marks, strict=False):
-        for i, s in enumerate(subs):
-            mine = [(lv, ret) for lv, ret, start in s.finished[:finished[i]] if start >= first_reset[i]]
-            assert mine and {lv for lv, _ in mine} == {call["levels"][i]}  # credited episodes: the slot's level
-            assert call["episodes"][i] == len(mine)
-            assert call["returns"][i] == pytest.approx(np.mean([ret for _, ret in mine]))
-    credited = sum(int(c["episodes"].sum()) for c in calls)
-    finished = sum(len(s.finished) for s in subs)
-    assert finished == credited + int(callback.feedback._s_eps.sum()) + callback.feedback.dropped_episodes
+    # resets: SB3's own at learn(), the callback's onto the first levels, then one autoreset per finished episode
+    assert all(len(s.reset_levels) == 2 + len(s.finished) for s in subs)
+    for i, s in enumerate(subs):  # each finished episode reached the curriculum once, in order, with its return
+        mine = [(lv, r) for got in delivered for lv, e, r in zip(got.levels, got.envs, got.returns, strict=True)
+                if e == i]
+        assert mine == [(lv, pytest.approx(r)) for lv, r, _ in s.finished] and len(mine) >= 10
+        assert all(s.reset_levels[start] == lv for lv, _, start in s.finished)  # each played on its dealt level
+    refs = [(k, j) for got in delivered for k, j in zip(got.tokens.tolist(), got.index.tolist(), strict=True)]
+    assert len(refs) == len(set(refs)) == sum(int(c["mask"].sum()) for c in calls)
+    assert cur.stats()["advances"] > 0 and cur.num_updates >= 3
+    assert callback.skipped_updates == 0 and callback.untrained_steps == 0
+
+
+def test_per_episode_exploratory_levels_are_left_out_of_sb3s_minibatches(monkeypatch):
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from test_integrations import long_dag
+
+    n_steps = 4
+    cur = make_curriculum("robust-plr", long_dag(), batch_size=N_ENVS, seed=0,
+                          **{**preset("minigrid", "robust-plr"), "buffer_size": 4})
+    vec = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    callback = CurriculumCallback(cur, switch="episode")
+    masks, drawn = [], []
+    original_end, original_samples = callback._on_rollout_end, RolloutBuffer._get_samples
+
+    def kept_end():
+        original_end()
+        masks.append(callback.feedback.train_mask)
+        drawn.append([])
+
+    def recording_samples(buf, batch_inds, env=None):
+        drawn[-1].append(np.asarray(batch_inds))
+        return original_samples(buf, batch_inds, env)
+
+    callback._on_rollout_end = kept_end
+    monkeypatch.setattr(RolloutBuffer, "_get_samples", recording_samples)
+    model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=8, n_epochs=2, seed=0, device="cpu")
+    model.learn(N_ENVS * n_steps * 40, callback=callback)
+    mixed = trained = 0
+    for mask, rows in zip(masks, drawn, strict=True):
+        keep = set(np.flatnonzero(mask.T).tolist())  # SB3's flattened rows: env * n_steps + t
+        if not mask.any():
+            assert rows == []  # train() skipped
+            continue
+        trained += 1
+        if not mask.all():
+            rows = rows[1:]  # the size-1 draw that makes SB3 flatten its buffer first
+        per_epoch = np.concatenate(rows)
+        assert set(per_epoch.tolist()) == keep  # every training step, and only those, each epoch
+        assert len(per_epoch) == 2 * len(keep)  # n_epochs
+        mixed += not mask.all()
+    assert mixed >= 1 and trained >= 1
+    assert callback.skipped_updates == sum(not m.any() for m in masks) >= 1
+    assert callback.untrained_steps == sum(int(m.size - m.sum()) for m in masks)
+    assert "get" not in model.rollout_buffer.__dict__  # the shadowing of get() ends with each train()
 
 
 def test_the_sb3_minigrid_example_runs_and_pairs_its_checkpoints(tmp_path):

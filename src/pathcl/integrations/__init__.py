@@ -17,7 +17,7 @@ This package needs numpy and Gymnasium only (no JAX). Gymnasium ids: ``import pa
 See ``examples/cleanrl_path.py`` for a whole single-file PPO loop.
 """
 
-from pathcl.integrations.feedback import SCORES, RolloutFeedback
+from pathcl.integrations.feedback import SCORES, EpisodeScores, RolloutFeedback
 from pathcl.integrations.levels import (
     LEVEL_ATTR,
     LEVEL_OPTION_FLAG,
@@ -32,6 +32,7 @@ from pathcl.integrations.vector import CurriculumVectorEnv
 
 __all__ = [
     "CurriculumVectorEnv",
+    "EpisodeScores",
     "KwargsLevels",
     "LEVEL_ATTR",
     "LEVEL_OPTION_FLAG",

@@ -9,37 +9,53 @@ wrapper (:mod:`pathcl.integrations.vector`) and the SB3 callback (:mod:`pathcl.i
         feedback.record(rewards_t, dones_t)      # (B,) each; dones = terminated | truncated
     feedback.finish(values=V, last_value=v_T)    # V: (T, B) critic values; calls curriculum.update
 
-Slot ``b`` is sub-env ``b``. Two ways of switching levels (``switch=``):
+Two ways of switching levels (``switch=``):
 
-- ``"rollout"`` (default; pathcl's own trainers and the paper's): every rollout starts with ``curriculum.sample()``
-  and a reset of every sub-env onto its slot's level (:attr:`reset_required` is True at every :meth:`begin`);
-  autoresets replay the level, so everything slot ``b`` records in the rollout belongs to ``batch.levels[b]``. An
-  episode the rollout cuts off is not continued; :meth:`finish` updates the curriculum every rollout.
+- ``"rollout"`` (default; pathcl's own trainers and the paper's): slot ``b`` is sub-env ``b``; every rollout starts
+  with ``curriculum.sample()`` and a reset of every sub-env onto its slot's level (:attr:`reset_required` is True
+  at every :meth:`begin`); autoresets replay the level, so everything slot ``b`` records in the rollout belongs to
+  ``batch.levels[b]``. An episode the rollout cuts off is not continued; :meth:`finish` updates the curriculum
+  every rollout.
 - ``"episode"`` (Syllabus-style; for environments whose episodes are longer than a rollout): no reset between
-  rollouts, episodes run across them, and a sub-env changes level only when an episode ends. The rule, chosen
-  so that it works with every curriculum's ``sample()`` / ``update()`` as they are (a curriculum samples B levels
-  at once and must be updated before it samples again, and ``episodes=0`` is *not* ignored by them: PATH counts
-  it towards patience, PLR overwrites the level's score):
+  rollouts, episodes run across them, and a sub-env takes its next level from the curriculum **the moment its
+  episode ends**: no sub-env waits for another, and each level is played for one episode.
 
-  * a batch is *pending* until every slot has completed at least one episode on its level; meanwhile a sub-env
-    whose episode ends plays its slot's level again (sticky levels), and each further completed episode counts
-    for that slot too;
-  * at the first :meth:`finish` at which every slot has a completed episode, the curriculum gets them
-    (``update``: per-slot mean return, episode count and score of the *completed* episodes only), the next
-    batch is sampled at once and ``batch.levels[b]`` goes on sub-env ``b`` from its next episode on
-    (:attr:`new_levels`; the caller assigns them without a reset);
-  * the episode in flight on the old level at that moment is played to its end and credited to nothing
-    (:attr:`dropped_episodes` counts them); with ``autoreset="next-step"`` a sub-env whose last step ended an
-    episode starts the new level at its next (reset) step and loses nothing.
-
-  The score of an episode that spans rollouts: each :meth:`finish` computes GAE over its own T steps with the
-  values the trainer passes, bootstrapped at the rollout cut with ``last_value`` (the truncated GAE the trainer
-  itself trains on), and each episode accumulates its per-step ``max(A_t, 0)`` (MaxMC: its ``V_t``) and step
-  count across the rollouts it spans; when it ends, those sums are its share of the slot's score:
-  ``aggregate="steps"``: sum over the slot's completed episodes / their steps; ``"episodes"``: mean of the
-  per-episode means. This is dcd's running mean over the pieces of one episode (``_partial_update_seed_score``).
-  Exploratory batches (Robust PLR, ACCEL: ``train=False``) cannot be honoured when one rollout mixes levels of
-  two batches, so those curricula are rejected in this mode: use ``switch="rollout"``.
+  * Dealing. Levels are dealt one at a time, in slot order, from the latest ``curriculum.sample(overlap=True)``;
+    when a batch is all dealt the next is sampled at once, while the earlier ones still have episodes running
+    (:class:`~pathcl.curricula.base.Curriculum`, partial updates). So one rollout plays levels of several
+    batches, and a batch's slots end at different times. :meth:`record` notes each episode that ends (which
+    sub-env, which level) and deals that sub-env a level; it returns the sub-envs whose level attribute must
+    be set now (to :attr:`assigned`). With ``autoreset="same-step"`` a sub-env has already reset when the step
+    that ended its episode returns, so each sub-env is dealt one episode ahead: its level attribute always holds
+    the level of its *next* episode, and the episode that starts at a done is the one dealt at the previous
+    done. With ``"next-step"`` the level is dealt at the done and the following (reset) step starts it.
+  * Delivery. At :meth:`finish` every episode that ended in the rollout is scored and delivered to its batch:
+    ``curriculum.update(batch, returns=, scores=, episodes=, mask=)``, ``mask`` its slots, once per batch with
+    an ended episode, oldest batch first. Each slot gets exactly one episode (``episodes = 1``, ``returns``: its
+    return); a batch counts as one curriculum update when its last slot is in (the curriculum ignores a result
+    whose buffer entry has changed since the draw as stale: :class:`~pathcl.curricula.base.Curriculum`). The
+    curriculum learns of an episode at the end of the rollout in which it ended, and the levels dealt meanwhile
+    come from its state before that. :meth:`finish` returns the delivered episodes as :class:`EpisodeScores`.
+  * What is scored when an episode spans rollouts. Its return is the raw return of the whole episode. Its score
+    uses the values of every rollout it spans: each :meth:`finish` computes GAE over its own T steps with the
+    values the trainer passes, bootstrapped at the rollout cut with ``last_value`` (the truncated GAE the
+    trainer itself trains on); the episode accumulates its per-step ``max(A_t, 0)`` (MaxMC: ``V_t``) and its
+    step count over those rollouts, and when it ends, PVL is the mean of its clipped advantages over all its
+    steps (MaxMC: ``R_max`` minus the mean ``V_t``, ``R_max`` the level's best return so far, this episode's
+    included; without values: ``R_max - R``). This is dcd's running mean over the pieces of one episode
+    (``_partial_update_seed_score``). ``aggregate`` has no effect here: each result is one episode.
+  * Exploratory batches (Robust PLR's new levels, ACCEL's edits: ``batch.train`` False) are handled per level:
+    each dealt level carries its batch's ``train``, and :attr:`train_mask` ((T, B) bool) marks the steps of
+    the last rollout that were played on training levels. The trainer takes its gradient step on those steps
+    only (it masks its losses, or draws its minibatches from them, as the SB3 callback does), so an exploratory
+    level is rolled out and scored but moves nothing - Robust PLR's rule, applied per level instead of per
+    batch. Levels change only at episode ends, where GAE stops, so the advantages of the kept steps do not
+    depend on the left-out ones. :attr:`train` is False when no step of the rollout is on a training level.
+  * Resets. After :meth:`discard` (a rollout cut short; SB3: each new ``learn()``) or :meth:`load_state_dict`
+    the next :meth:`begin` needs every sub-env reset onto the level it was playing (:attr:`levels`): those
+    episodes restart from their first step (:attr:`restarted_episodes` counts the ones :meth:`discard` cut), and
+    the episodes that ended in a discarded rollout are dealt again before any new level, so that every dealt
+    level is delivered exactly once.
 
 Scores (``score=``), from the values the trainer passes to :meth:`finish`:
 
@@ -75,6 +91,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -82,14 +99,58 @@ import numpy as np
 from pathcl.curricula.base import Batch, Curriculum, check_choice, check_number, level_key
 from pathcl.scores import AGGREGATES, SlotScores, episode_segments, gae_vectorised, masked_slot_scores
 
-__all__ = ["AUTORESETS", "RolloutFeedback", "SCORES", "SWITCHES"]
+__all__ = ["AUTORESETS", "EpisodeScores", "RolloutFeedback", "SCORES", "SWITCHES"]
 
 SCORES = ("pvl", "maxmc")
 #: ``switch=``: a new batch every rollout (default), or a new level per sub-env when its episode ends.
 SWITCHES = ("rollout", "episode")
 #: ``autoreset=``: where a sub-env's next episode starts after a done (Gymnasium's ``SAME_STEP``/``NEXT_STEP``).
 AUTORESETS = ("same-step", "next-step")
-_STATE_VERSION = 1
+_STATE_VERSION = 2  # 2: switch="episode" deals levels per episode (1: rollout-mode states still load)
+
+
+@dataclass(frozen=True)
+class EpisodeScores:
+    """``switch="episode"``: the episodes that ended in one rollout, one entry each, in the order they ended
+    (step, then sub-env), with what the curriculum got for each (module docstring).
+
+    Attributes:
+        levels: the level of each episode.
+        envs: int64, the sub-env that played it.
+        tokens: int64, ``batch.token`` of the batch the level was dealt from.
+        index: int64, the level's position in that batch (the slot its result went to).
+        returns: float64, the episode's raw return, over every rollout it spans.
+        scores: float64, its score (PVL, MaxMC, or the fallback without values).
+        lengths: int64, its steps (reset steps left out), over every rollout it spans.
+        train: bool, its batch's ``train``.
+    """
+
+    levels: list[Any]
+    envs: np.ndarray
+    tokens: np.ndarray
+    index: np.ndarray
+    returns: np.ndarray
+    scores: np.ndarray
+    lengths: np.ndarray
+    train: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.levels)
+
+    @property
+    def episodes(self) -> np.ndarray:
+        """Ones: each entry is one episode (``SlotScores``' name, for code that reads either)."""
+        return np.ones(len(self.levels), dtype=np.int64)
+
+    @property
+    def mean_return(self) -> np.ndarray:
+        """``returns`` (``SlotScores``' name)."""
+        return self.returns
+
+    @classmethod
+    def empty(cls) -> EpisodeScores:
+        i, f = np.zeros(0, dtype=np.int64), np.zeros(0)
+        return cls([], i, i, i, f, f, i, np.zeros(0, dtype=bool))
 
 
 class RolloutFeedback:
@@ -102,17 +163,18 @@ class RolloutFeedback:
             trainer's.
         gae_lambda: GAE lambda, default 0.95 (same defaults).
         aggregate: per-slot average of the per-step score, ``"steps"`` (default) or ``"episodes"``
-            (:func:`pathcl.scores.aggregate_per_slot`).
+            (:func:`pathcl.scores.aggregate_per_slot`); no effect with ``switch="episode"`` (one episode per
+            result).
         max_history: how many levels' best returns are remembered for MaxMC and the fallback, default
             10000 (least recently seen are forgotten first, so an endless stream of DR levels stays bounded).
         switch: ``"rollout"`` (default) or ``"episode"`` (module docstring).
         autoreset: ``"same-step"`` (default; SB3, Gymnasium ``SAME_STEP``) or ``"next-step"`` (Gymnasium's default
             ``NEXT_STEP``, whose reset steps the caller marks with ``record(skip=)``): when a sub-env's next
             episode begins, which decides the truncation bootstrap and, with ``switch="episode"``, whether a
-            new level can still start right after a done.
+            sub-env is dealt its levels one episode ahead (module docstring).
 
     Raises:
-        ValueError: a bad argument, or ``switch="episode"`` with a curriculum that has exploratory batches.
+        ValueError: a bad argument.
     """
 
     def __init__(self, curriculum: Curriculum, *, score: str = "pvl", gamma: float = 0.99, gae_lambda: float = 0.95,
@@ -129,10 +191,7 @@ class RolloutFeedback:
         self.max_history = check_number("max_history", max_history, low=0, integer=True)
         self.switch = check_choice("switch", switch, SWITCHES)
         self.autoreset = check_choice("autoreset", autoreset, AUTORESETS)
-        if self.switch == "episode" and getattr(curriculum, "train_on_new", True) is False:
-            raise ValueError(f'switch="episode" cannot skip the gradient step of {curriculum.name}\'s exploratory '
-                             'batches (one rollout mixes the levels of two batches); use switch="rollout" with '
-                             "Robust PLR and ACCEL")
+        self._episode = self.switch == "episode"
         self._best: OrderedDict[Any, tuple[Any, float]] = OrderedDict()  # key -> (level, best return)
         self._batch: Batch | None = None
         self._active = False
@@ -143,24 +202,35 @@ class RolloutFeedback:
         self._buf_d = np.zeros((0, self.num_envs), dtype=bool)
         self._buf_s = np.zeros((0, self.num_envs), dtype=bool)
         self._buf_tr = np.zeros((0, self.num_envs), dtype=bool)
+        self._buf_train = np.zeros((0, self.num_envs), dtype=bool)  # switch="episode": steps on training levels
+        self._buf_term = np.zeros((0, self.num_envs), dtype=bool)  # _record_step: terminations (dones at finish)
+        self._step_rows = False  # this rollout was recorded by _record_step
         self._uses_values: bool | None = None
         self._keep_batch = False  # discard(): the next begin() re-uses the (still pending) batch
+        self._train_mask: np.ndarray | None = None
         b = self.num_envs
-        # switch="episode": the episode in flight on each sub-env (raw return, score sum, kept steps) ...
+        # switch="episode" (module docstring): the levels are references (batch token, position in the batch)
+        self._batches: dict[int, Batch] = {}  # token -> a batch with slots dealt or to deal and not all delivered
+        self._delivered: dict[int, int] = {}  # token -> slots of that batch delivered so far
+        self._deck = (0, 0)  # (token of the batch being dealt, its next position); token 0: none yet
+        self._requeue: list[tuple[int, int]] = []  # ended in a discarded rollout: dealt again first
+        self._dealt = False  # the sub-envs have their first levels
+        self._play_tok, self._play_pos = np.zeros(b, dtype=np.int64), np.zeros(b, dtype=np.int64)  # this episode's
+        self._next_tok, self._next_pos = np.zeros(b, dtype=np.int64), np.zeros(b, dtype=np.int64)  # the attribute's
+        self._ended: list[tuple[int, int, int, int]] = []  # (step, sub-env, token, position) of the rollout's ends
+        self._train_now = np.ones(b, dtype=bool)  # each sub-env's episode is on a training level
+        self._mixed = False  # a level with train=False has been dealt: record the train flags step by step
+        # the episode in flight on each sub-env: raw return, score sum, kept steps, over the rollouts before this one
         self._c_ret, self._c_q, self._c_len = np.zeros(b), np.zeros(b), np.zeros(b)
-        self._c_credit = np.ones(b, dtype=bool)  # ... is credited to the pending batch's slot b
-        self._last_done = np.zeros(b, dtype=bool)  # the last recorded step ended an episode
-        self._clear_slots()
-        #: switch="episode": completed episodes credited to no batch (they began before their batch's update)
-        self.dropped_episodes = 0
-        #: True when the caller must put ``batch.levels`` on the sub-envs and reset them all before stepping (set by
-        #: :meth:`begin`; cleared by the first :meth:`record`)
+        #: switch="episode": episodes in flight cut by :meth:`discard` and restarted on their level
+        self.restarted_episodes = 0
+        #: True when the caller must put :attr:`levels` on the sub-envs and reset them all before stepping (set by
+        #: :meth:`begin`; cleared by the first :meth:`record`); with switch="episode" then also set the level
+        #: attributes to :attr:`assigned`
         self.reset_required = True
-        #: switch="episode": the levels of a batch sampled by the last :meth:`finish`, for the caller to assign
-        #: to the sub-envs without a reset (they take effect at each sub-env's next episode); else None
-        self.new_levels: list[Any] | None = None
-        #: the numbers of the last ``curriculum.update`` (what it got), or None
-        self.last: SlotScores | None = None
+        #: the numbers of the last ``curriculum.update`` (:class:`~pathcl.scores.SlotScores`; switch="episode":
+        #: the :class:`EpisodeScores` of the last :meth:`finish`), or None
+        self.last: SlotScores | EpisodeScores | None = None
 
     # --- state ---------------------------------------------------------------------------------------
     @property
@@ -170,12 +240,11 @@ class RolloutFeedback:
 
     @property
     def batch(self) -> Batch | None:
-        """The batch whose levels the sub-envs play (``batch.train``: take a gradient step on the rollout).
-
-        It stays readable after :meth:`finish` until the next :meth:`begin`, so ``if feedback.batch.train:``
-        works after the rollout is scored; with ``switch="episode"`` it is the pending batch (after a
-        :meth:`finish` that updated the curriculum, the new one). None before the first :meth:`begin`.
-        """
+        """``switch="rollout"``: the batch whose levels the sub-envs play (``batch.train``: take a gradient step on
+        the rollout). It stays readable after :meth:`finish` until the next :meth:`begin`, so ``if
+        feedback.batch.train:`` works after the rollout is scored. ``switch="episode"``: the batch sampled last
+        (a rollout plays levels of several batches: use :attr:`train_mask`). None before the first
+        :meth:`begin`."""
         return self._batch
 
     @property
@@ -183,27 +252,88 @@ class RolloutFeedback:
         """Vector steps recorded in the rollout under way."""
         return self._t
 
+    @property
+    def levels(self) -> list[Any]:
+        """The level of each sub-env's current episode (the levels to reset onto when :attr:`reset_required`)."""
+        if not self._episode:
+            return [] if self._batch is None else list(self._batch.levels)
+        return [self._level(k, p) for k, p in zip(self._play_tok.tolist(), self._play_pos.tolist(), strict=True)]
+
+    @property
+    def assigned(self) -> list[Any]:
+        """What each sub-env's level attribute must hold: the level its next reset plays (``switch="rollout"``:
+        :attr:`levels`; ``switch="episode"`` with ``"same-step"`` autoresets: the level dealt for its next
+        episode, module docstring)."""
+        if not self._episode:
+            return self.levels
+        return [self._level(k, p) for k, p in zip(self._next_tok.tolist(), self._next_pos.tolist(), strict=True)]
+
+    def level_of(self, i: int) -> Any:
+        """``levels[i]``, without building the list."""
+        if not self._episode:
+            return self._batch.levels[i]
+        return self._level(int(self._play_tok[i]), int(self._play_pos[i]))
+
+    def assigned_of(self, i: int) -> Any:
+        """``assigned[i]``, without building the list."""
+        if not self._episode:
+            return self._batch.levels[i]
+        return self._level(int(self._next_tok[i]), int(self._next_pos[i]))
+
+    @property
+    def train_mask(self) -> np.ndarray:
+        """(T, B) bool for the rollout :meth:`finish` scored last: True where the step was played on a level of a
+        training batch (``batch.train``), i.e. where the trainer takes its gradient step. ``switch="rollout"``:
+        ``batch.train`` everywhere; ``switch="episode"``: per level (module docstring). A new array each
+        :meth:`finish`.
+
+        Raises:
+            RuntimeError: before the first :meth:`finish`.
+        """
+        if self._train_mask is None:
+            raise RuntimeError("train_mask before the first finish(); it describes the rollout finish() scored")
+        return self._train_mask
+
+    @property
+    def train(self) -> bool:
+        """Whether the rollout :meth:`finish` scored last has steps to train on (``train_mask.any()``;
+        ``switch="rollout"``: ``batch.train``)."""
+        return bool(self.train_mask.any())
+
     # --- the rollout -----------------------------------------------------------------------------------
     def begin(self) -> Batch:
         """Start a rollout and return the batch the sub-envs play.
 
         ``switch="rollout"``: ``curriculum.sample()``; the caller puts ``batch.levels[b]`` on sub-env ``b`` and
-        resets them all (:attr:`reset_required` is True). ``switch="episode"``: the first call (and the first
-        after :meth:`load_state_dict`) samples and needs that reset; later calls return the pending batch and
-        the sub-envs go on where they are (:attr:`reset_required` False).
+        resets them all (:attr:`reset_required` is True). ``switch="episode"``: the first call deals every sub-env
+        its first level (and, with ``"same-step"``, its next one) and needs that reset; so does the first call after
+        :meth:`discard` or :meth:`load_state_dict` (onto the levels being played: their episodes restart); later
+        calls return at once and the sub-envs go on where they are (:attr:`reset_required` False). Returns the
+        batch sampled last.
         """
         if self._active:
             raise RuntimeError("begin() called during a rollout; call finish() first (the curriculum needs the "
                                "feedback of every batch it samples)")
-        if self.switch == "rollout" or self._batch is None or self.reset_required:
-            if self._batch is None or (self.switch == "rollout" and not self._keep_batch):
+        if not self._episode:
+            if self._batch is None or not self._keep_batch:
                 self._batch = self.curriculum.sample()
             self._keep_batch = False
             self.reset_required = True
-            self._c_ret[:], self._c_q[:], self._c_len[:] = 0.0, 0.0, 0.0
-            self._c_credit[:] = True
-            self._last_done[:] = False
-        self.new_levels = None
+        else:
+            if not self._dealt:
+                for i in range(self.num_envs):
+                    self._play_tok[i], self._play_pos[i] = self._deal()
+                if self.autoreset == "same-step":
+                    for i in range(self.num_envs):
+                        self._next_tok[i], self._next_pos[i] = self._deal()
+                else:
+                    self._next_tok[:], self._next_pos[:] = self._play_tok, self._play_pos
+                self._train_now[:] = [self._batches[k].train for k in self._play_tok.tolist()]
+                self._dealt = True
+                self.reset_required = True
+            if self.reset_required:  # the episodes in flight restart: nothing of them is carried over
+                self._c_ret[:], self._c_q[:], self._c_len[:] = 0.0, 0.0, 0.0
+            self._ended = []
         self._active = True
         self._clear_steps()
         return self._batch
@@ -212,13 +342,27 @@ class RolloutFeedback:
         """Drop the rollout under way without scoring it (e.g. the trainer stopped mid-rollout, or reset the
         sub-envs itself); the episodes in flight are dropped and the next :meth:`begin` requires a reset.
         With ``switch="rollout"`` its batch is still pending in the curriculum, so the next :meth:`begin`
-        re-uses it; with ``switch="episode"`` the pending batch keeps the episodes its slots have completed."""
+        re-uses it; with ``switch="episode"`` the episodes in flight restart on their levels at that reset, and the
+        levels whose episodes ended in the dropped rollout are dealt again (module docstring, "Resets")."""
+        if self._episode:
+            t = self._t
+            if t:
+                done, kept = self._buf_d[:t], (~self._buf_s[:t]).astype(np.float64)
+                tail = episode_segments(kept, done)[2]
+                in_flight = np.where(done.any(axis=0), tail, self._c_len + tail) > 0
+            else:
+                in_flight = self._c_len > 0
+            if self._dealt:
+                self.restarted_episodes += int(in_flight.sum())
+            self._requeue.extend((tok, pos) for _, _, tok, pos in self._ended)
+            self._ended = []
+            self._c_ret[:], self._c_q[:], self._c_len[:] = 0.0, 0.0, 0.0
         self._active = False
         self._clear_steps()
         self.reset_required = True
         self._keep_batch = True
 
-    def record(self, rewards: Any, dones: Any, skip: Any = None, truncated: Any = None) -> None:
+    def record(self, rewards: Any, dones: Any, skip: Any = None, truncated: Any = None) -> np.ndarray | None:
         """Record one vector step.
 
         Args:
@@ -228,6 +372,11 @@ class RolloutFeedback:
                 ``NEXT_STEP`` autoreset, whose action is ignored); such steps are left out of returns and scores.
             truncated: optional (B,) bool: which of the ``dones`` were time limits (bootstrapped in the score,
                 module docstring); default: none.
+
+        Returns:
+            ``switch="episode"``: the int64 indices of the sub-envs whose episode ended at this step, each dealt a
+            level that its level attribute must now be set to (:meth:`assigned_of`), or None when none ended.
+            ``switch="rollout"``: None.
         """
         if not self._active:
             raise RuntimeError("record() outside a rollout; call begin() first")
@@ -244,6 +393,63 @@ class RolloutFeedback:
                                else self._as_row("truncated", truncated))
         self._t = t + 1
         self.reset_required = False  # the caller has stepped, so it has reset the sub-envs onto the batch
+        if self._episode:
+            return self._record_episode(t)
+        return None
+
+    def _record_step(self, rewards: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> None:
+        """:meth:`record` for :class:`~pathcl.integrations.CurriculumVectorEnv` with ``switch="rollout"``: the vector
+        env's own (B,) arrays, stored as they are; the dones (``terminated | truncated``) and, with
+        ``"next-step"``, the reset steps (a step right after a done: the rollout began with a reset) are made once
+        for the whole rollout in :meth:`finish`, instead of once per step."""
+        t = self._t
+        if t == len(self._buf_r):
+            self._grow()
+        self._buf_r[t] = rewards
+        self._buf_term[t] = terminated
+        self._buf_tr[t] = truncated
+        self._t = t + 1
+        self.reset_required = False
+        self._step_rows = True
+
+    def _record_episode(self, t: int) -> np.ndarray | None:
+        """``switch="episode"``: the train flags of step ``t`` and the episodes that ended at it."""
+        if self._mixed:
+            self._buf_train[t] = self._train_now  # the step belongs to the episode it ends, if it ends one
+        ended = self._buf_d[t].nonzero()[0]
+        if not len(ended):
+            return None
+        same_step = self.autoreset == "same-step"
+        for i in ended.tolist():
+            self._ended.append((t, i, int(self._play_tok[i]), int(self._play_pos[i])))
+            if same_step:  # it has reset onto the level dealt at its previous done: deal the one after
+                self._play_tok[i], self._play_pos[i] = self._next_tok[i], self._next_pos[i]
+                self._next_tok[i], self._next_pos[i] = self._deal()
+            else:  # it resets at its next step, onto the level dealt now
+                self._next_tok[i], self._next_pos[i] = self._play_tok[i], self._play_pos[i] = self._deal()
+            self._train_now[i] = self._batches[int(self._play_tok[i])].train
+        return ended
+
+    def _deal(self) -> tuple[int, int]:
+        """The next level, as (token, position): a re-dealt one, else the next slot of the batch being dealt, else
+        slot 0 of a newly sampled batch (sampled with ``overlap=True``: earlier batches are still running)."""
+        if self._requeue:
+            return self._requeue.pop(0)
+        tok, pos = self._deck
+        batch = self._batches.get(tok)
+        if batch is None or pos >= len(batch.levels):
+            batch = self.curriculum.sample(overlap=True)
+            tok, pos = batch.token, 0
+            self._batches[tok], self._delivered[tok] = batch, 0
+            self._batch = batch
+            if not batch.train and not self._mixed:  # from now on some steps are not for training
+                self._mixed = True
+                self._buf_train[:self._t] = True  # every level dealt so far was a training level
+        self._deck = (tok, pos + 1)
+        return tok, pos
+
+    def _level(self, tok: int, pos: int) -> Any:
+        return self._batches[tok].levels[pos]
 
     def _as_row(self, name: str, value: Any) -> np.ndarray:
         arr = np.asarray(value).reshape(-1)
@@ -254,7 +460,7 @@ class RolloutFeedback:
 
     def _grow(self) -> None:
         cap = max(64, 2 * len(self._buf_r))
-        for name in ("_buf_r", "_buf_d", "_buf_s", "_buf_tr"):
+        for name in ("_buf_r", "_buf_d", "_buf_s", "_buf_tr", "_buf_train", "_buf_term"):
             old = getattr(self, name)
             new = np.zeros((cap, self.num_envs), dtype=old.dtype)
             new[:len(old)] = old
@@ -265,10 +471,12 @@ class RolloutFeedback:
         self._buf_s[:t] = False
         self._buf_tr[:t] = False
         self._t = 0
+        self._step_rows = False
 
     def finish(self, values: Any = None, last_value: Any = None, rewards: Any = None,
-               final_values: Any = None) -> SlotScores | None:
-        """End the rollout: score it and (``switch="rollout"``: always) call ``curriculum.update``.
+               final_values: Any = None) -> SlotScores | EpisodeScores:
+        """End the rollout: score it and call ``curriculum.update`` (``switch="episode"``: once per batch with an
+        episode that ended in the rollout, each of those slots by ``mask=``).
 
         Args:
             values: (T, B) critic values ``V(s_t)`` of the recorded steps (T = :attr:`num_steps`), or None for
@@ -281,8 +489,9 @@ class RolloutFeedback:
                 ``record(truncated=)`` was True); module docstring for the default.
 
         Returns:
-            The :class:`~pathcl.scores.SlotScores` given to the curriculum (also kept as :attr:`last`), or None
-            when ``switch="episode"`` and the pending batch still has a slot without a completed episode.
+            What the curriculum got (also kept as :attr:`last`): ``switch="rollout"``, the per-slot
+            :class:`~pathcl.scores.SlotScores`; ``switch="episode"``, the :class:`EpisodeScores` of the episodes
+            that ended in the rollout (empty when none did: then the curriculum got nothing).
         """
         if not self._active:
             raise RuntimeError("finish() outside a rollout; call begin() first")
@@ -291,6 +500,10 @@ class RolloutFeedback:
             raise RuntimeError("finish() before any step was recorded; step the environments first")
         raw, dones = self._buf_r[:num_t], self._buf_d[:num_t]  # views: finish() hands out no array of them
         skip = self._buf_s[:num_t]
+        if self._step_rows:  # _record_step: the dones and reset steps of the whole rollout at once
+            np.logical_or(self._buf_term[:num_t], self._buf_tr[:num_t], out=dones)
+            if self.autoreset == "next-step":
+                skip[1:] = dones[:-1]
         trunc = self._buf_tr[:num_t] & dones
 
         if values is None:
@@ -317,7 +530,9 @@ class RolloutFeedback:
             self._uses_values = uses
         self._active = False
         if self.switch == "rollout":
+            self._train_mask = np.full((num_t, b), bool(self._batch.train))
             return self._finish_rollout(raw, dones, skip, score_rewards, values, last)
+        self._train_mask = self._buf_train[:num_t].copy() if self._mixed else np.ones((num_t, b), dtype=bool)
         return self._finish_episodes(raw, dones, skip, score_rewards, values, last)
 
     # --- switch="rollout" ------------------------------------------------------------------------------
@@ -342,7 +557,7 @@ class RolloutFeedback:
         return self._update(got, keys, self._batch.levels)
 
     # --- switch="episode" ------------------------------------------------------------------------------
-    def _finish_episodes(self, raw, dones, skip, score_rewards, values, last) -> SlotScores | None:
+    def _finish_episodes(self, raw, dones, skip, score_rewards, values, last) -> EpisodeScores:
         keep = (~skip).astype(np.float64)
         if values is None:
             q = np.zeros_like(raw)
@@ -357,53 +572,43 @@ class RolloutFeedback:
             at_done, first, tail = episode_segments(x, dones)
             sums[name] = at_done + np.where(first, carry[None, :], 0.0)  # the episode begun before this rollout
             carry[:] = np.where(any_done, tail, carry + tail)
-        first = episode_segments(keep, dones)[1]
-        credited = dones & ~(first & ~self._c_credit[None, :])
-        self.dropped_episodes += int((dones & ~credited).sum())
-        self._c_credit[any_done] = True  # after a done, sub-env b plays the pending batch's slot b
-        self._last_done = dones[-1].copy()
-        ep_ret = np.where(credited, sums["ret"], 0.0)
-        self._s_eps += credited.sum(axis=0)
-        self._s_ret += ep_ret.sum(axis=0)
-        self._s_best = np.maximum(self._s_best, np.where(credited, sums["ret"], -np.inf).max(axis=0))
-        self._s_q += np.where(credited, sums["q"], 0.0).sum(axis=0)
-        self._s_len += np.where(credited, sums["len"], 0.0).sum(axis=0)
-        self._s_epmean += np.where(credited, sums["q"] / np.maximum(sums["len"], 1.0), 0.0).sum(axis=0)
-        if not np.all(self._s_eps > 0):
-            return None
-
-        batch = self._batch
-        keys = [level_key(self.curriculum.family, lv) for lv in batch.levels]
-        best_before = np.array([self._best[k][1] if k in self._best else -np.inf for k in keys])
-        eps = self._s_eps.copy()
-        mean_return = self._s_ret / eps
+        ended, self._ended = self._ended, []
+        if not ended:
+            self.last = EpisodeScores.empty()
+            return self.last
+        t_idx, envs, toks, pos = np.array(ended, dtype=np.int64).T
+        ret, q_sum, length = sums["ret"][t_idx, envs], sums["q"][t_idx, envs], sums["len"][t_idx, envs]
+        levels = [self._level(k, p) for k, p in zip(toks.tolist(), pos.tolist(), strict=True)]
+        train = np.array([self._batches[k].train for k in toks.tolist()], dtype=bool)
+        fam = self.curriculum.family
+        keys = [level_key(fam, lv) for lv in levels]
+        r_max = np.empty(len(keys))  # the level's best return so far: earlier episodes' (in order) and this one's
+        so_far: dict[Any, float] = {}
+        for j, (k, r) in enumerate(zip(keys, ret.tolist(), strict=True)):
+            before = so_far.get(k, self._best[k][1] if k in self._best else -math.inf)
+            r_max[j] = so_far[k] = max(before, r)
         if self._uses_values is False:
-            scores = np.fmax(best_before, self._s_best) - mean_return
+            scores = r_max - ret
         else:
-            if self.aggregate == "steps":
-                per_slot = self._s_q / np.maximum(self._s_len, 1.0)
-            else:
-                per_slot = self._s_epmean / eps
-            if self.score == "pvl":
-                scores = per_slot
-            else:
-                r_max = np.fmax(best_before, self._s_best)
-                scores = np.where(np.isfinite(r_max), r_max, 0.0) - per_slot
-        got = self._update(SlotScores(scores, mean_return, eps, self._s_best.copy()), keys, batch.levels)
-        self._batch = self.curriculum.sample()
-        self.new_levels = list(self._batch.levels)
-        self._clear_slots()
-        # the episodes in flight began on the old levels: credited to nothing; with "next-step" a sub-env whose last
-        # step was a done has not begun its next episode, which will be on the new level
-        fresh = self._last_done if self.autoreset == "next-step" else np.zeros(self.num_envs, dtype=bool)
-        self._c_credit[:] = fresh
-        return got
-
-    def _clear_slots(self) -> None:
-        b = self.num_envs
-        self._s_eps = np.zeros(b, dtype=np.int64)
-        self._s_ret, self._s_q, self._s_len, self._s_epmean = np.zeros(b), np.zeros(b), np.zeros(b), np.zeros(b)
-        self._s_best = np.full(b, -np.inf)
+            per_step = q_sum / np.maximum(length, 1.0)
+            scores = per_step if self.score == "pvl" else r_max - per_step
+        for tok in np.unique(toks).tolist():  # oldest batch first
+            sel = toks == tok
+            batch = self._batches[tok]
+            n, at = len(batch.levels), pos[sel]
+            mask = np.zeros(n, dtype=bool)
+            mask[at] = True
+            r, sc = np.zeros(n), np.zeros(n)
+            r[at], sc[at] = ret[sel], scores[sel]
+            self.curriculum.update(batch, returns=r, scores=sc, episodes=mask.astype(np.int64), mask=mask)
+            self._delivered[tok] += len(at)
+            if self._delivered[tok] == n:  # the batch is complete in the curriculum too
+                del self._batches[tok], self._delivered[tok]
+        if self.max_history:
+            for k, lv, r in zip(keys, levels, ret.tolist(), strict=True):
+                self._remember(k, lv, r)
+        self.last = EpisodeScores(levels, envs, toks, pos, ret, scores, length.astype(np.int64), train)
+        return self.last
 
     # --- shared ----------------------------------------------------------------------------------------
     def _update(self, got: SlotScores, keys: list[Any], levels: list[Any]) -> SlotScores:
@@ -429,13 +634,15 @@ class RolloutFeedback:
 
     # --- checkpoints -----------------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        """JSON-safe state: the curriculum's ``state_dict()``, the levels' best returns and, with
-        ``switch="episode"``, the pending batch and its slots' completed episodes. Between rollouts only.
+        """JSON-safe state: the curriculum's ``state_dict()`` (with ``switch="episode"``, its open batches and the
+        results of their delivered slots), the levels' best returns and, with ``switch="episode"``, the dealer:
+        each sub-env's level (and next level), the batch being dealt, the levels to deal again. Between rollouts
+        only.
 
         Saved with ``json``, ``pickle`` or ``torch.save``; :meth:`load_state_dict` of it on a feedback over a
         curriculum built with the same arguments makes the next batches identical. Episodes in flight are not
-        saved (the environments are not): after a load the next :meth:`begin` resets every sub-env onto the
-        pending batch (``switch="episode"``), whose slots keep the episodes they had completed.
+        saved (the environments are not): after a load the next :meth:`begin` resets every sub-env onto the level
+        it was playing, whose episode restarts.
         """
         if self._active:
             raise RuntimeError("state_dict() during a rollout; call it after finish() (or end_rollout())")
@@ -445,18 +652,15 @@ class RolloutFeedback:
             "switch": self.switch,
             "curriculum": self.curriculum.state_dict(),
             "best": [[fam.encode(lv), best] for lv, best in self._best.values()],
-            "dropped_episodes": self.dropped_episodes,
             "uses_values": self._uses_values,
-            "batch": None,
+            "restarted_episodes": self.restarted_episodes,
         }
-        if self.switch == "episode" and self._batch is not None:
-            bt = self._batch
-            state["batch"] = {"levels": [fam.encode(lv) for lv in bt.levels], "slots": bt.slots.tolist(),
-                              "train": bt.train, "kind": bt.kind, "token": bt.token,
-                              "parents": None if bt.parents is None else bt.parents.tolist()}
-            state["slots"] = {"eps": self._s_eps.tolist(), "ret": self._s_ret.tolist(), "q": self._s_q.tolist(),
-                              "len": self._s_len.tolist(), "epmean": self._s_epmean.tolist(),
-                              "best": self._s_best.tolist()}
+        if self._episode:
+            state["dealer"] = {
+                "dealt": self._dealt, "deck": list(self._deck), "requeue": [list(r) for r in self._requeue],
+                "play": [self._play_tok.tolist(), self._play_pos.tolist()],
+                "next": [self._next_tok.tolist(), self._next_pos.tolist()], "mixed": self._mixed,
+            }
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -464,8 +668,10 @@ class RolloutFeedback:
         if self._active:
             raise RuntimeError("load_state_dict() during a rollout; call it between rollouts")
         try:
-            if state["version"] != _STATE_VERSION:
-                raise ValueError(f"feedback state_dict version {state['version']}, this pathcl reads {_STATE_VERSION}")
+            version = state["version"]
+            if version != _STATE_VERSION and not (version == 1 and self.switch == "rollout"):
+                raise ValueError(f"feedback state_dict version {version}, this pathcl reads {_STATE_VERSION} (and 1 "
+                                 'with switch="rollout")')
             if state["switch"] != self.switch:
                 raise ValueError(f"state_dict was saved with switch={state['switch']!r}, this feedback has "
                                  f"switch={self.switch!r}; build it with the same switch")
@@ -475,24 +681,38 @@ class RolloutFeedback:
             for data, best in state["best"]:
                 lv = fam.decode(data)
                 self._best[level_key(fam, lv)] = (lv, float(best))
-            self.dropped_episodes = int(state["dropped_episodes"])
             self._uses_values = state["uses_values"]
-            self._batch = None
-            self._clear_slots()
-            if state["batch"] is not None:
-                bt = state["batch"]
-                self._batch = Batch([fam.decode(x) for x in bt["levels"]], np.asarray(bt["slots"], dtype=np.int64),
-                                    train=bool(bt["train"]), kind=str(bt["kind"]), token=int(bt["token"]),
-                                    parents=None if bt["parents"] is None else np.asarray(bt["parents"], np.int64))
-                sl = state["slots"]
-                self._s_eps = np.asarray(sl["eps"], dtype=np.int64)
-                self._s_ret, self._s_q = np.asarray(sl["ret"], float), np.asarray(sl["q"], float)
-                self._s_len, self._s_epmean = np.asarray(sl["len"], float), np.asarray(sl["epmean"], float)
-                self._s_best = np.asarray(sl["best"], float)
-        except (KeyError, TypeError) as err:
+            self.restarted_episodes = int(state.get("restarted_episodes", 0))
+            if self._episode:
+                self._load_dealer(state["dealer"])
+            else:
+                self._batch = None
+        except (KeyError, TypeError, IndexError) as err:
             raise ValueError(f"malformed RolloutFeedback state_dict: missing or bad field {err}") from None
         self.reset_required = True
-        self.new_levels = None
+        self._ended = []
+        self._c_ret[:], self._c_q[:], self._c_len[:] = 0.0, 0.0, 0.0
+
+    def _load_dealer(self, dealer: dict) -> None:
+        cur = self.curriculum
+        self._batches = cur.open_batches  # every open batch of the curriculum was sampled by this dealer
+        self._delivered = {tok: int((~cur.awaiting(bt)).sum()) for tok, bt in self._batches.items()}
+        self._dealt = bool(dealer["dealt"])
+        self._deck = (int(dealer["deck"][0]), int(dealer["deck"][1]))
+        self._requeue = [(int(k), int(p)) for k, p in dealer["requeue"]]
+        self._play_tok, self._play_pos = (np.asarray(x, dtype=np.int64) for x in dealer["play"])
+        self._next_tok, self._next_pos = (np.asarray(x, dtype=np.int64) for x in dealer["next"])
+        self._mixed = bool(dealer["mixed"])
+        refs = list(zip(self._play_tok.tolist(), self._play_pos.tolist(), strict=True))
+        refs += list(zip(self._next_tok.tolist(), self._next_pos.tolist(), strict=True)) + self._requeue
+        if self._dealt:
+            for tok, pos in refs:
+                if tok not in self._batches or not 0 <= pos < len(self._batches[tok].levels):
+                    raise ValueError(f"RolloutFeedback state_dict deals slot {pos} of batch {tok}, which its "
+                                     "curriculum state does not hold open; save and load the feedback's state as one")
+        self._train_now = np.array([self._batches[k].train if self._dealt else True
+                                    for k in self._play_tok.tolist()], dtype=bool)
+        self._batch = self._batches[max(self._batches)] if self._batches else None
 
     # --- helpers ---------------------------------------------------------------------------------------
     @staticmethod
@@ -502,7 +722,7 @@ class RolloutFeedback:
             arr = arr[..., 0]  # a trailing unit axis, e.g. SB3's (B, 1) values
         if arr.shape != shape:
             raise ValueError(f"{name} must have shape {shape} (steps x sub-environments), got {np.shape(value)}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():  # (the method: np.all adds ~2 us of dispatch)
             raise ValueError(f"{name} must be finite")
         return arr
 

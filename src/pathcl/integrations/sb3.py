@@ -32,19 +32,25 @@ truncation is scored as SB3 trains on it. Under ``VecNormalize`` the returns are
 score uses the normalized ones the critic learns.
 
 ``switch="episode"`` (per-episode levels, for episodes longer than ``n_steps``: BipedalWalker, MiniGrid
-DoorKey-8x8's 640-step limit against ``n_steps=128``): no reset between rollouts; a sub-env takes its slot's
-next level when its episode ends (``set_wrapper_attr("level", ...)``), and the curriculum is updated at the first
-rollout end at which every slot has completed an episode (rule and scoring of episodes that span rollouts:
-:mod:`pathcl.integrations.feedback`). Each ``learn()`` call starts with a reset onto the pending batch.
+DoorKey-8x8's 640-step limit against ``n_steps=128``): no reset between rollouts; a sub-env whose episode ends
+takes its next level from the curriculum at once (``set_wrapper_attr("level", ...)``; SB3 resets a sub-env inside
+the step that ends its episode, so each sub-env's ``level`` is dealt one episode ahead), and at each rollout end
+the episodes that ended in it are delivered to their levels' slots (``curriculum.update(..., mask=)``; the rules,
+and how an episode that spans rollouts is scored: :mod:`pathcl.integrations.feedback`). Each ``learn()`` call
+starts with a reset onto the levels being played (those episodes restart).
 
-Exploratory batches (``batch.train`` False: Robust PLR's new levels, ACCEL's edits) are scored but not trained on:
-the callback skips the algorithm's next ``train()`` call (SB3 has no hook for it, so it shadows ``model.train``
-for the duration of ``learn``). Their steps still count towards ``total_timesteps``.
+Exploratory levels (``batch.train`` False: Robust PLR's new levels, ACCEL's edits) are scored but not trained on:
+with ``switch="rollout"`` a whole rollout is exploratory and the callback skips the algorithm's next ``train()``
+call (SB3 has no hook for it, so it shadows ``model.train`` for the duration of ``learn``); with
+``switch="episode"`` a rollout mixes levels, and ``train()`` draws its minibatches from the steps on training
+levels only (``feedback.train_mask``; the callback shadows ``rollout_buffer.get`` for that call), or is skipped
+when there are none. Their steps still count towards ``total_timesteps``.
 
 Logged to SB3's logger after every curriculum update: ``curriculum/phase`` (0 random phase, 1 active phase:
 PATH's switch, PLR's first replay), ``curriculum/mean_return`` (episode-weighted over the batch's completed
-episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``, ``curriculum/dropped_episodes``;
-``verbose=1`` adds every numeric entry of ``curriculum.stats()``.
+episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``; with ``switch="episode"``
+(after each rollout in which an episode ended) also ``curriculum/restarted_episodes`` and
+``curriculum/untrained_steps``; ``verbose=1`` adds every numeric entry of ``curriculum.stats()``.
 
 Checkpoints: ``CurriculumCallback(..., save_freq=F, save_path=DIR, name_prefix=P)`` writes
 ``DIR/P_curriculum_<num_timesteps>_steps.json`` at the calls where SB3's ``CheckpointCallback`` with the same
@@ -56,6 +62,7 @@ batches are the ones the saved run would have sampled. ``callback.save(path)`` w
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Callable
@@ -102,7 +109,9 @@ class CurriculumCallback(BaseCallback):
     Attributes:
         feedback: the :class:`RolloutFeedback`, created when training starts (``feedback.last``: what the
             curriculum got last).
-        skipped_updates: rollouts not trained on (exploratory batches).
+        skipped_updates: rollouts not trained on (exploratory batches; ``switch="episode"``: rollouts with no step
+            on a training level).
+        untrained_steps: vector-env steps (one per sub-env and step) left out of training as exploratory.
     """
 
     def __init__(self, curriculum: Curriculum, *, to_env: Callable[[Any], Any] | None = None, switch: str = "rollout",
@@ -127,7 +136,9 @@ class CurriculumCallback(BaseCallback):
         self.save_path, self.name_prefix = save_path, name_prefix
         self.feedback: RolloutFeedback | None = None
         self.skipped_updates = 0
+        self.untrained_steps = 0
         self._skip_train = False
+        self._train_index: np.ndarray | None = None  # switch="episode": the buffer rows train() may draw
         self._assigned: list[Any] = []
         self._to_load: dict | None = None
         self._snapshot: dict | None = None
@@ -194,11 +205,20 @@ class CurriculumCallback(BaseCallback):
                 self._skip_train = False
                 self.skipped_updates += 1
                 return
-            original()
+            keep, self._train_index = self._train_index, None
+            if keep is None:
+                original()
+                return
+            buf = self.model.rollout_buffer
+            buf.get = functools.partial(_rows_of, buf, keep)  # an instance attribute: shadows the class's get
+            try:
+                original()
+            finally:
+                del buf.__dict__["get"]
 
         self.model.train = train
         if self.feedback.switch == "episode" and not self.feedback.active:
-            self.feedback.discard()  # learn() may have reset the envs: restart the episodes on the pending batch
+            self.feedback.discard()  # learn() may have reset the envs: restart the episodes on their levels
         if self.save_freq and not self.feedback.active:
             self._snapshot = self.feedback.state_dict()
 
@@ -213,19 +233,26 @@ class CurriculumCallback(BaseCallback):
                 self.feedback.finish()
             else:
                 self.feedback.discard()
-        batch = self.feedback.begin()
-        if self.feedback.reset_required:
+        feedback = self.feedback
+        feedback.begin()
+        if feedback.reset_required:
             env = self.training_env
-            self._assigned = [self.to_env(level) for level in batch.levels]
+            self._assigned = [self.to_env(level) for level in feedback.levels]
             env.set_options([{LEVEL_ATTR: value} for value in self._assigned])
             self.model._last_obs = env.reset()  # every env starts on its level
             self.model._last_episode_starts = np.ones(env.num_envs, dtype=bool)
+            if feedback.switch == "episode":  # SB3 autoresets inside step(): the attribute is the next episode's
+                for i, level in enumerate(feedback.assigned):
+                    self._set_level(i, level)
 
     def _on_step(self) -> bool:
         rewards = self._original_reward()
         if rewards is None:
             rewards = self.locals["rewards"]  # copied by record(): SB3 adds time-limit bootstraps afterwards
-        self.feedback.record(rewards, self.locals["dones"])
+        ended = self.feedback.record(rewards, self.locals["dones"])
+        if ended is not None:  # switch="episode": those envs were dealt their next levels
+            for i in ended.tolist():
+                self._set_level(i, self.feedback.assigned_of(i))
         if self.save_freq and self.n_calls % self.save_freq == 0 and self._snapshot is not None:
             path = os.path.join(self.save_path, f"{self.name_prefix}_curriculum_{self.num_timesteps}_steps.json")
             with open(path, "w") as f:
@@ -247,19 +274,28 @@ class CurriculumCallback(BaseCallback):
                         f"environment {i} holds level {held!r} but was given {want!r}: something reassigned its "
                         f"{LEVEL_ATTR!r} (a set_attr, a wrapper, a reset with other options); levels must come "
                         "from the CurriculumCallback only")
-        if self.feedback.new_levels is not None:  # switch="episode": from each env's next episode on
-            self._assigned = [self.to_env(level) for level in self.feedback.new_levels]
-            for i, value in enumerate(self._assigned):
-                env.env_method("set_wrapper_attr", LEVEL_ATTR, value, indices=[i])
-            self.feedback.new_levels = None
         if self.feedback.switch == "rollout":
             self._skip_train = not batch.train and not self.train_exploratory
-        if got is not None:
             self._log(got)
+        else:
+            mask = self.feedback.train_mask
+            if not self.train_exploratory and not mask.all():
+                self.untrained_steps += int(mask.size - mask.sum())
+                if mask.any():  # SB3 flattens its buffer env-major: row env * n_steps + t
+                    self._train_index = np.flatnonzero(mask.T)
+                else:
+                    self._skip_train = True
+            if len(got):
+                self._log(got)
         if self.save_freq:
             self._snapshot = self.feedback.state_dict()
 
     # --- helpers -----------------------------------------------------------------------------------------
+    def _set_level(self, i: int, level: Any) -> None:
+        """Give env ``i`` the level of its next reset (``set_wrapper_attr``: through Monitor and other wrappers)."""
+        value = self._assigned[i] = self.to_env(level)
+        self.training_env.env_method("set_wrapper_attr", LEVEL_ATTR, value, indices=[i])
+
     def _log(self, got) -> None:
         stats = self.curriculum.stats()
         eps = got.episodes
@@ -269,7 +305,9 @@ class CurriculumCallback(BaseCallback):
         self.logger.record("curriculum/mean_score", float(np.mean(got.scores)))
         self.logger.record("curriculum/episodes", n)
         self.logger.record("curriculum/updates", self.curriculum.num_updates)
-        self.logger.record("curriculum/dropped_episodes", self.feedback.dropped_episodes)
+        if self.feedback.switch == "episode":
+            self.logger.record("curriculum/restarted_episodes", self.feedback.restarted_episodes)
+            self.logger.record("curriculum/untrained_steps", self.untrained_steps)
         if self.verbose >= 1:
             for k, v in stats.items():
                 if isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool):
@@ -283,6 +321,19 @@ class CurriculumCallback(BaseCallback):
                 return env.get_original_reward()
             env = getattr(env, "venv", None)
         return None
+
+
+def _rows_of(buf: Any, rows: np.ndarray, batch_size: int | None = None):
+    """``RolloutBuffer.get`` over the flattened buffer's ``rows`` only: minibatches of a random permutation of them.
+
+    SB3's own ``get`` flattens the buffer's arrays (env-major) before its first minibatch; one draw of a size-1
+    minibatch from it does that, whatever the buffer class (``RolloutBuffer``, ``DictRolloutBuffer``)."""
+    if not buf.generator_ready:
+        next(type(buf).get(buf, 1))
+    order = np.random.permutation(rows)  # numpy's global generator, as SB3's get
+    size = len(order) if batch_size is None else batch_size
+    for start in range(0, len(order), size):
+        yield buf._get_samples(order[start:start + size])
 
 
 def _numpy(x: Any) -> np.ndarray:

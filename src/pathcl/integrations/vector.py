@@ -12,10 +12,12 @@ The loop (``tests/test_integrations.py`` runs this very code with a stand-in pol
             obs, reward, terminated, truncated, info = envs.step(action)   # info["level"]: each sub-env's level
         last_value = policy(obs)[1]
         envs.end_rollout(values=np.stack(values), last_value=last_value)  # regret score -> curriculum.update
-        if envs.batch.train:                         # Robust PLR / ACCEL exploratory batches: no gradient step
-            ppo_update()
+        if envs.train:                               # Robust PLR / ACCEL exploratory batches: no gradient step
+            ppo_update(mask=envs.train_mask)         # (T, B) bool: the steps to train on (all, or per level)
 
-``envs.batch`` is the rollout's batch until the next ``start_rollout()``, so it can be read after ``end_rollout``.
+``envs.batch`` is the rollout's batch until the next ``start_rollout()``, so it can be read after ``end_rollout``;
+``envs.train`` is ``envs.batch.train`` and ``envs.train_mask`` that value at every step (``switch="rollout"``), or
+per level (``switch="episode"``, below).
 
 The sub-envs follow :mod:`pathcl.integrations.levels`: a ``level`` attribute, kept across autoresets (the walker
 does natively; wrap any env whose ``reset`` takes ``options={"level": ...}`` in
@@ -27,13 +29,20 @@ Switching (``switch=``, :class:`~pathcl.integrations.feedback.RolloutFeedback` h
 - ``"rollout"`` (default, as pathcl's own trainers and the paper): each rollout starts with a reset of every
   sub-env onto a new batch, so each slot's numbers belong to its level only; an episode the previous rollout cut
   off is not continued. Use it when episodes are shorter than a rollout (the maze: 250 steps per episode at most,
-  256-step rollouts), and with Robust PLR and ACCEL (only this mode can skip their exploratory batches).
-- ``"episode"``: no reset between rollouts (``start_rollout()`` returns the last step's observations); a sub-env
-  takes its slot's next level when its episode ends, episodes run across rollouts, and the curriculum is updated
-  at the first ``end_rollout`` at which every slot of its batch has completed an episode (``end_rollout``
-  returns None until then). Use it when an episode can outlast a rollout: BipedalWalker's 2000-step episodes,
-  MiniGrid DoorKey-8x8's 640 steps against SB3's ``n_steps=128``; per-rollout switching would cut every such
-  episode, so its levels would be scored without a single completed episode.
+  256-step rollouts). Robust PLR's and ACCEL's exploratory batches are whole rollouts here (``envs.train`` False).
+- ``"episode"``: no reset between rollouts (``start_rollout()`` returns the last step's observations), episodes
+  run across rollouts, and a sub-env whose episode ends takes its next level from the curriculum at once: no
+  sub-env waits for another, each level is played for one episode, and a rollout plays levels of several batches
+  (sampled with ``overlap=True``, one as soon as the last is all dealt). ``end_rollout`` delivers each episode
+  that ended in the rollout to its level's slot (``curriculum.update(..., mask=)``) and returns them
+  (:class:`~pathcl.integrations.feedback.EpisodeScores`). Robust PLR's and ACCEL's exploratory levels are marked
+  per step in ``envs.train_mask``; train on the True steps only. Use it when an episode can outlast a rollout:
+  BipedalWalker's 2000-step episodes, MiniGrid DoorKey-8x8's 640 steps against SB3's ``n_steps=128``;
+  per-rollout switching would cut every such episode, so its levels would be scored without a single completed
+  episode. With ``SAME_STEP`` autoresets each sub-env's ``level`` attribute holds the level of its *next* episode
+  (dealt one episode ahead, since the sub-env resets inside the step that ends an episode); ``info["level"]`` and
+  :attr:`CurriculumVectorEnv.levels` name the level being played. The rules, and how an episode that spans
+  rollouts is scored: :mod:`pathcl.integrations.feedback`.
 
 Per-slot returns, episode counts and the score are :class:`~pathcl.integrations.feedback.RolloutFeedback`'s; the
 score comes from the values the trainer passes to :meth:`CurriculumVectorEnv.end_rollout` (positive value loss or
@@ -49,7 +58,9 @@ left out of returns and scores). ``DISABLED`` is rejected: the wrapper cannot kn
 
 Checkpoints: ``envs.state_dict()`` (JSON-safe: ``json.dump``, ``pickle`` or ``torch.save`` it beside the model)
 and ``envs.load_state_dict(state)`` on a wrapper over a curriculum built with the same arguments; the next
-batches are then the ones the saved run would have sampled.
+batches are then the ones the saved run would have sampled. With ``switch="episode"`` the next ``start_rollout``
+resets every sub-env onto the level it was playing (that episode restarts) and the levels are dealt on from
+where they were.
 """
 
 from __future__ import annotations
@@ -58,10 +69,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv, VectorWrapper
 
 from pathcl.curricula.base import Batch, Curriculum
-from pathcl.integrations.feedback import RolloutFeedback
+from pathcl.integrations.feedback import EpisodeScores, RolloutFeedback
 from pathcl.integrations.levels import LEVEL_ATTR, check_level_attribute, set_levels
 from pathcl.scores import SlotScores
 
@@ -97,7 +108,7 @@ class CurriculumVectorEnv(VectorWrapper):
 
     Attributes:
         feedback: the :class:`RolloutFeedback` (``feedback.last``: what the curriculum got last;
-            ``feedback.dropped_episodes``: ``switch="episode"`` episodes credited to no batch).
+            ``feedback.restarted_episodes``: ``switch="episode"`` episodes cut by a reset and replayed).
 
     Raises:
         ValueError: the sizes differ, the autoreset mode is ``DISABLED``, or the sub-envs have no ``level``.
@@ -124,12 +135,14 @@ class CurriculumVectorEnv(VectorWrapper):
         self.to_env = to_env if to_env is not None else (lambda level: level)
         self.check_levels = bool(check_levels)
         self._resetting = np.zeros(env.num_envs, dtype=bool)  # NEXT_STEP: the next step of these only resets
-        self._assigned: list[Any] = []  # the curriculum level each sub-env's next reset uses
-        self._assigned_env: list[Any] = []  # the same, as given to the sub-env (to_env)
+        self._assigned_env: list[Any] = []  # what each sub-env's level attribute was given (to_env of the level)
         self._playing: list[Any] = []  # the level of each sub-env's current episode
         self._level_info: np.ndarray | None = None
         self._level_mask = np.ones(env.num_envs, dtype=bool)
         self._last: tuple[Any, dict] | None = None
+        base = env.unwrapped
+        # per-sub-env level setting: a SyncVectorEnv's sub-envs directly, else one set_attr of all B levels
+        self._subs = base.envs if isinstance(base, SyncVectorEnv) else None
 
     @property
     def curriculum(self) -> Curriculum:
@@ -143,8 +156,21 @@ class CurriculumVectorEnv(VectorWrapper):
     @property
     def batch(self) -> Batch | None:
         """The batch of the rollout under way or just ended (``batch.train``, ``batch.levels``): readable after
-        :meth:`end_rollout` until the next :meth:`start_rollout`; with ``switch="episode"``, the pending batch."""
+        :meth:`end_rollout` until the next :meth:`start_rollout`; with ``switch="episode"``, the batch sampled
+        last (a rollout plays levels of several: use :attr:`train_mask`)."""
         return self.feedback.batch
+
+    @property
+    def train(self) -> bool:
+        """Whether to take a gradient step on the rollout just ended: ``batch.train`` (``switch="rollout"``), or
+        whether any of its steps is on a training level (``switch="episode"``)."""
+        return self.feedback.train
+
+    @property
+    def train_mask(self) -> np.ndarray:
+        """(T, B) bool of the rollout just ended: the steps to train on (module docstring; a new array each
+        :meth:`end_rollout`)."""
+        return self.feedback.train_mask
 
     @property
     def levels(self) -> list[Any]:
@@ -169,8 +195,8 @@ class CurriculumVectorEnv(VectorWrapper):
         if options is not None and LEVEL_ATTR in options:
             options = dict(options)
             levels = list(options.pop(LEVEL_ATTR))
-            set_levels(self.env, [self.to_env(lv) for lv in levels])
-            self._set_assigned(levels)
+            self._assigned_env = [self.to_env(lv) for lv in levels]
+            set_levels(self.env, self._assigned_env)
             self._playing = list(levels)
             self._level_info = None
         return self._reset(seed, options or None)
@@ -179,21 +205,26 @@ class CurriculumVectorEnv(VectorWrapper):
         """Begin a rollout; returns ``(obs, info)`` to act on.
 
         ``switch="rollout"``: ``curriculum.sample()``, ``batch.levels[b]`` on sub-env ``b``, reset all.
-        ``switch="episode"``: the same on the first call (and the first after :meth:`load_state_dict`); later
-        calls reset nothing and return the last step's ``(obs, info)``. ``seed`` / ``options`` go to the vector
-        env's ``reset`` when there is one (options must not hold ``"level"``).
+        ``switch="episode"``: the first call (and the first after :meth:`load_state_dict`) deals each sub-env a
+        level and resets all onto them; later calls reset nothing and return the last step's ``(obs, info)``.
+        ``seed`` / ``options`` go to the vector env's ``reset`` when there is one (options must not hold
+        ``"level"``).
         """
         if options is not None and LEVEL_ATTR in options:
             raise ValueError('start_rollout() takes its levels from the curriculum; options must not hold "level"')
-        batch = self.feedback.begin()
-        if not self.feedback.reset_required and self._last is not None:
+        feedback = self.feedback
+        feedback.begin()
+        if not feedback.reset_required and self._last is not None:
             return self._last
-        levels = list(batch.levels)
-        set_levels(self.env, [self.to_env(lv) for lv in levels])
-        self._set_assigned(levels)
-        self._playing = list(levels)
+        self._playing = feedback.levels
+        self._assigned_env = [self.to_env(lv) for lv in self._playing]
+        set_levels(self.env, self._assigned_env)
         self._level_info = None
-        return self._reset(seed, options)
+        out = self._reset(seed, options)
+        if self._per_episode and not self._next_step:  # SAME_STEP: each attribute holds the next episode's level
+            self._assigned_env = [self.to_env(lv) for lv in feedback.assigned]
+            set_levels(self.env, self._assigned_env)
+        return out
 
     def step(self, actions: Any):
         """The vector env's ``step``, recorded for the curriculum (during a rollout).
@@ -202,29 +233,39 @@ class CurriculumVectorEnv(VectorWrapper):
         curriculum level, the level of the episode this step's reward belongs to (so at a done, the level that
         ended; a ``NEXT_STEP`` reset step already shows the next one). The array is shared between steps until a
         level changes: copy it to keep it.
+
+        Raises:
+            RuntimeError: ``switch="episode"`` outside a rollout (the episodes that end must be dealt new levels).
         """
         obs, rewards, terminated, truncated, info = self.env.step(actions)
-        dones = terminated | truncated
         feedback = self.feedback
-        if feedback._active:
-            feedback.record(rewards, dones, self._resetting if self._next_step else None, truncated)
-        if self._playing:
-            if self._level_info is None:
-                self._level_info = np.empty(self.num_envs, dtype=object)
-                for i, lv in enumerate(self._playing):
-                    self._level_info[i] = lv
-            info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask  # a fresh dict per step
-            if self._per_episode and dones.any():
-                for i in np.flatnonzero(dones):  # its next episode plays the level assigned to it now
-                    self._playing[i] = self._assigned[i]
-                self._level_info = None
+        if not self._per_episode:
+            # the per-step path of every rollout: three row copies; the dones and NEXT_STEP's reset steps are made
+            # for the whole rollout at end_rollout (a rollout begins with a reset, so nothing carries over)
+            if feedback._active:
+                feedback._record_step(rewards, terminated, truncated)
+            if self._playing:
+                if self._level_info is None:
+                    self._level_info = self._level_array()
+                info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask  # a fresh dict
+            return obs, rewards, terminated, truncated, info
+        if not feedback._active:
+            raise RuntimeError('step() outside a rollout with switch="episode": the episodes that end would get no '
+                               "new level; call start_rollout() before stepping")
+        dones = terminated | truncated
+        ended = feedback.record(rewards, dones, self._resetting if self._next_step else None, truncated)
+        if self._level_info is None:
+            self._level_info = self._level_array()
+        info[LEVEL_ATTR], info["_" + LEVEL_ATTR] = self._level_info, self._level_mask  # a fresh dict per step
+        if ended is not None:  # they were dealt new levels
+            self._deal_to(ended)
         if self._next_step:
             self._resetting = dones
         self._last = (obs, info)
         return obs, rewards, terminated, truncated, info
 
     def end_rollout(self, values: Any = None, last_value: Any = None, rewards: Any = None,
-                    final_values: Any = None) -> SlotScores | None:
+                    final_values: Any = None) -> SlotScores | EpisodeScores:
         """Score the rollout and call ``curriculum.update`` (:meth:`RolloutFeedback.finish`, same arguments).
 
         ``values``: (T, B) critic values of the T steps since :meth:`start_rollout`; ``last_value``: (B,) values of
@@ -232,8 +273,9 @@ class CurriculumVectorEnv(VectorWrapper):
         ``final_values``: optional (T, B) values of the final observations of truncated steps (``SAME_STEP``).
 
         Returns:
-            What ``curriculum.update`` got (:class:`~pathcl.scores.SlotScores`: ``.returns``, ``.scores``,
-            ``.episodes``), or None with ``switch="episode"`` when the batch is still waiting for an episode.
+            What the curriculum got: :class:`~pathcl.scores.SlotScores` (``.returns``, ``.scores``, ``.episodes``
+            per slot), or with ``switch="episode"`` the episodes that ended in the rollout
+            (:class:`~pathcl.integrations.feedback.EpisodeScores`, empty when none did).
 
         Raises:
             RuntimeError: a sub-env's ``level`` is no longer the one it was given (``check_levels``).
@@ -241,15 +283,6 @@ class CurriculumVectorEnv(VectorWrapper):
         out = self.feedback.finish(values=values, last_value=last_value, rewards=rewards, final_values=final_values)
         if self.check_levels:
             self._verify_levels()
-        if self.feedback.new_levels is not None:  # switch="episode": from each sub-env's next episode on
-            levels = self.feedback.new_levels
-            set_levels(self.env, [self.to_env(lv) for lv in levels])
-            self._set_assigned(levels)
-            self.feedback.new_levels = None
-            if self._next_step:  # a sub-env whose last step was a done resets onto the new level next step
-                for i in np.flatnonzero(self._resetting):
-                    self._playing[i] = levels[i]
-                self._level_info = None
         return out
 
     def state_dict(self) -> dict:
@@ -262,9 +295,25 @@ class CurriculumVectorEnv(VectorWrapper):
         self._last = None
 
     # --- helpers -------------------------------------------------------------------------------------------
-    def _set_assigned(self, levels: list[Any]) -> None:
-        self._assigned = list(levels)
-        self._assigned_env = [self.to_env(lv) for lv in levels]
+    def _level_array(self) -> np.ndarray:
+        """``info["level"]``: the levels being played as a 1-D object array (element by element: levels that are
+        tuples or arrays stay single elements)."""
+        out = np.empty(self.num_envs, dtype=object)
+        for i, lv in enumerate(self._playing):
+            out[i] = lv
+        return out
+
+    def _deal_to(self, ended: np.ndarray) -> None:
+        """Sub-envs ``ended`` finished an episode: their level attributes take the levels just dealt them."""
+        feedback, to_env = self.feedback, self.to_env
+        for i in ended.tolist():
+            self._playing[i] = feedback.level_of(i)
+            value = self._assigned_env[i] = to_env(feedback.assigned_of(i))
+            if self._subs is not None:
+                self._subs[i].set_wrapper_attr(LEVEL_ATTR, value)
+        if self._subs is None:  # e.g. AsyncVectorEnv: one round trip for the step's ends
+            self.env.unwrapped.set_attr(LEVEL_ATTR, list(self._assigned_env))
+        self._level_info = None
 
     def _verify_levels(self) -> None:
         if not self._assigned_env:
