@@ -30,6 +30,19 @@ this benchmark niced; ratios are of CPU-seconds, so the load shifts them less th
   history), of which the score itself is 0.09 ms.
 - Scoring one rollout: B=8, T=128: 7.6 ms per-slot vs 0.09 ms vectorised; B=32, T=128: 31 vs 0.19; B=8, T=512:
   35 vs 0.25; B=64, T=256: 125 vs 0.77.
+
+Re-measured after issue 14's at-once per-episode switching (same machine, load average 5.6-6.3, niced):
+
+- ``switch="rollout"`` records three rows per step and makes the rollout's dones and ``NEXT_STEP`` reset steps
+  once, in ``end_rollout``: trivial env, B=8, T=128, 0.773 in the full run (interleaved A/B runs of the rollout
+  row alone: 0.74-0.75 before, 0.76-0.80 after); T=512: 0.838; B=32: 0.78-0.87; B=1: 0.64-0.79. MiniGrid: 0.991.
+- ``switch="episode"`` now deals each sub-env a new level at every episode end and delivers each episode to its
+  own slot (a ``curriculum.update(..., mask=)`` per batch with an ended episode): on the trivial env, whose
+  episodes last 5-14 steps (~0.8 episode ends per vector step at B=8), 0.536; on MiniGrid 1.000. The cost is per
+  episode, so it shrinks with the long episodes this mode is for.
+- Inside the loop ``end_rollout``'s scoring takes 0.3-0.6 ms instead of the 0.09-0.1 ms it takes in isolation
+  (the env's steps leave numpy's code and data cold, and the other jobs share the caches): the per-rollout part of
+  the overhead is mostly that.
 """
 
 from __future__ import annotations
