@@ -138,18 +138,29 @@ def set_rng_state(rng: np.random.Generator, state: dict) -> None:
 
 
 class _OpenBatch:
-    """A sampled batch whose slots have not all been updated, and the results its updated slots got."""
+    """A sampled batch whose slots have not all been updated, and the results its updated slots got (the arrays
+    are made at the first partial update: a batch updated in full, every pathcl trainer's, never needs them)."""
 
-    __slots__ = ("batch", "delivered", "returns", "scores", "episodes", "clean")
+    __slots__ = ("batch", "_delivered", "returns", "scores", "episodes", "clean")
 
     def __init__(self, batch: Batch):
-        b = len(batch.levels)
         self.batch = batch
         self.clean = True  # no update of any batch since this one was sampled: its slots cannot be stale
-        self.delivered = np.zeros(b, dtype=bool)
-        self.returns = np.zeros(b, dtype=np.float64)
-        self.scores = np.zeros(b, dtype=np.float64)
-        self.episodes = np.zeros(b, dtype=np.int64)
+        self._delivered: np.ndarray | None = None
+
+    @property
+    def partial(self) -> bool:
+        """Some slot has been updated."""
+        return self._delivered is not None and bool(self._delivered.any())
+
+    @property
+    def delivered(self) -> np.ndarray:
+        if self._delivered is None:
+            b = len(self.batch.levels)
+            self._delivered = np.zeros(b, dtype=bool)
+            self.returns, self.scores = np.zeros(b, dtype=np.float64), np.zeros(b, dtype=np.float64)
+            self.episodes = np.zeros(b, dtype=np.int64)
+        return self._delivered
 
 
 class Curriculum(ABC):
@@ -214,7 +225,7 @@ class Curriculum(ABC):
             RuntimeError: ``overlap=False`` and a batch still awaits its update.
         """
         if self._open and not overlap:
-            if len(self._open) == 1 and not next(iter(self._open.values())).delivered.any():
+            if len(self._open) == 1 and not next(iter(self._open.values())).partial:
                 raise RuntimeError(f"{self.name}: sample() called twice without update(); give the last batch's "
                                    "feedback to update() first")
             raise RuntimeError(f"{self.name}: sample() called while {len(self._open)} batch(es) still have slots "
@@ -257,7 +268,7 @@ class Curriculum(ABC):
         for arr_name, arr in (("returns", returns), ("scores", scores), ("episodes", episodes)):
             if arr.shape != (b,):
                 raise ValueError(f"{arr_name} must have shape ({b},) (one value per slot), got {arr.shape}")
-        if mask is None and entry.clean and not entry.delivered.any():  # the full update, as it always was
+        if mask is None and entry.clean and not entry.partial:  # the full update, as it always was
             if not np.isfinite(scores).all():  # (the methods: np.all / np.any add ~2 us of dispatch each)
                 raise ValueError("scores must be finite")
             if (episodes < 0).any():
@@ -353,7 +364,7 @@ class Curriculum(ABC):
             if self._overlap:
                 for data in state["open"]:
                     entry = _OpenBatch(self._decode_batch(data["batch"]))
-                    entry.delivered = np.asarray(data["delivered"], dtype=bool)
+                    entry._delivered = np.asarray(data["delivered"], dtype=bool)
                     entry.returns = np.asarray(data["returns"], dtype=np.float64)
                     entry.scores = np.asarray(data["scores"], dtype=np.float64)
                     entry.episodes = np.asarray(data["episodes"], dtype=np.int64)
