@@ -233,6 +233,8 @@ class CurriculumCallback(BaseCallback):
                 self.feedback.finish()
             else:
                 self.feedback.discard()
+        # what the last rollout end decided for train() is void if train() never ran (learn() stopped after it)
+        self._skip_train, self._train_index = False, None
         feedback = self.feedback
         feedback.begin()
         if feedback.reset_required:
