@@ -4,6 +4,7 @@ Run (resumable: run the same command again after Ctrl-C or a kill; it continues 
 
     python benchmarks/walker_learns.py --out runs/walker-learns          # 5M env steps, seed 0
     python benchmarks/walker_learns.py --out runs/walker-learns --json   # also print the figures as JSON
+    python benchmarks/walker_learns.py --out runs/wl-b --set ppo.epochs=10 --set ppo.minibatches=64
 
 What it runs: ``pathcl.train.bipedal`` with the ``cpu`` preset (8 workers x 2000 steps = 16,000 env steps per
 PPO update; the rest of Table ``tab:hyperparams``' BipedalWalker column) and ``curriculum="dr"`` with
@@ -78,20 +79,34 @@ def main(argv: list[str] | None = None) -> int:
                         help="the one terrain's 8 parameters (default: BipedalWalker-v3's grass, no obstacles)")
     parser.add_argument("--eval-every", type=int, default=50, help="PPO updates between evaluations, 50")
     parser.add_argument("--eval-episodes", type=int, default=16, help="episodes per evaluated env, 16")
+    parser.add_argument("--set", action="append", default=[], metavar="SUB.FIELD=VALUE",
+                        help="override a sub-config field of the cpu preset, e.g. --set ppo.epochs=10 (JSON values)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
+    overrides: dict[str, dict] = {}
+    for item in args.set:
+        key, sep, text = item.partition("=")
+        head, dot, name = key.partition(".")
+        if not sep or not dot or head not in ("ppo", "network"):
+            print(f"walker_learns: --set expects ppo.FIELD=VALUE or network.FIELD=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        overrides.setdefault(head, {})[name] = value
 
     from pathcl.train import bipedal
 
-    base = bipedal.TrainConfig.from_preset("cpu")
-    steps_per_update = base.ppo.num_workers * base.ppo.rollout_len
-    updates = math.ceil(args.env_steps / steps_per_update)
     try:
+        base = bipedal.TrainConfig.from_preset("cpu", **overrides)
+        steps_per_update = base.ppo.num_workers * base.ppo.rollout_len
+        updates = math.ceil(args.env_steps / steps_per_update)
         config = bipedal.TrainConfig.from_preset(
             "cpu", curriculum="dr", seed=args.seed, updates=updates, eval_interval=args.eval_every,
-            walker={"dr_params": tuple(args.dr_params)},
+            walker={"dr_params": tuple(args.dr_params)}, **overrides,
         )
-    except ValueError as error:
+    except (TypeError, ValueError) as error:
         print(f"walker_learns: {error}", file=sys.stderr)
         return 2
     hidden = tuple(config.network.hidden)
