@@ -651,7 +651,7 @@ def test_walker_generalization_table_has_the_solvable_subspace_rows(tmp_path):
         ev = json.loads(path.read_text())
         ev["generalization-solvable"] = {"mean_return": 150.0 + seed, "solved_rate": crop}
         path.write_text(json.dumps(ev))
-    groups = report.group_runs(report.load_runs([tmp_path / "runs"]))
+    groups = report.group_runs(report.read_runs([tmp_path / "runs"]))
     t = report.generalization_table(groups)
     assert t.rows == ["Solved rate", "Test return", "Solved rate (solvable subspace)",
                       "Test return (solvable subspace)"]

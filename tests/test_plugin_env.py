@@ -114,7 +114,7 @@ class _StackingDAG(ExplicitDAG):
         return jnp.asarray(_level_index(levels))
 
 
-def load_run(run_dir):
+def load_policy(run_dir):
     from pathcl.train.checkpoint import load_checkpoint
 
     run, config = TrainConfig.from_run_dir(run_dir)
@@ -167,7 +167,7 @@ def test_the_trainer_satisfies_the_protocol(toyrooms):
 
     assert isinstance(test_plugin_env, registry.TrainerModule)
     assert registry.check_trainer(test_plugin_env, toyrooms) == []
-    assert "missing load_run" in registry.check_trainer(json)  # any module: says what it lacks
+    assert "missing load_policy" in registry.check_trainer(json)  # any module: says what it lacks
 
 
 @pytest.mark.parametrize("name", registry.env_names())

@@ -73,7 +73,7 @@ def test_every_field_is_given_and_well_formed(name):
 def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     spec = get_env(name)
     trainer = _resolve_or_skip(spec.trainer)
-    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_run"):
+    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_policy"):
         assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
     assert trainer.TrainConfig.ENV == name
     assert trainer.TrainConfig.CURRICULUM_PRESET == spec.curriculum_column
@@ -158,7 +158,7 @@ def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
     raise NotImplementedError("the fake env is never trained")
 
 
-def load_run(run_dir):
+def load_policy(run_dir):
     raise FileNotFoundError(f"run directory {run_dir} has no checkpoint")
 
 
@@ -237,7 +237,7 @@ def test_fake_env_report_groups_and_labels(toy, tmp_path):
         (d / "eval" / "update_10.json").write_text(json.dumps(
             {"update": 10, "robustness": {"score": {"A": 1.0, "B": 0.5 + 0.1 * seed}},
              "generalization": {"solved_rate": 0.25}}))
-    groups = report.group_runs(report.load_runs([tmp_path / "runs"]))
+    groups = report.group_runs(report.read_runs([tmp_path / "runs"]))
     assert [(g.env, g.curriculum, len(g.runs)) for g in groups] == [("toy", "dr", 2)]
     rob = report.robustness_table(groups)
     assert rob.label == "tab:toy_rob" and rob.digits == 3 and "score per task" in rob.caption
@@ -258,6 +258,20 @@ def test_fake_env_bench_and_eval(toy, capsys):
     assert res["generalization"]["levels"] == 5
     assert main(["eval", "--env", "toy", "--policy", "oracle"]) == 2
     assert "choose trained, const" in capsys.readouterr().err
+
+
+def test_a_plug_in_trainer_with_the_old_load_run_still_loads_with_a_warning():
+    import types
+
+    from pathcl.commands import policy_loader
+
+    legacy = types.ModuleType("legacy_trainer")
+    legacy.load_run = lambda run_dir: ("config", None, 1.0, {"update": 3})
+    with pytest.warns(DeprecationWarning, match="legacy_trainer.load_run is deprecated: rename it load_policy"):
+        assert policy_loader(legacy)("run") == ("config", None, 1.0, {"update": 3})
+    assert "missing load_policy (load_run is its deprecated old name: rename it)" in registry.check_trainer(legacy)
+    with pytest.raises(AttributeError, match="has no load_policy"):
+        policy_loader(types.ModuleType("empty"))
 
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------

@@ -18,7 +18,7 @@ from pathcl.train.bipedal import (  # noqa: E402
     TIMING_KEYS,
     ReturnNormalizer,
     TrainConfig,
-    load_run,
+    load_policy,
     train,
 )
 from pathcl.train.checkpoint import load_checkpoint  # noqa: E402
@@ -148,7 +148,7 @@ def test_fresh_run_and_exact_resume(tmp_path):
         assert key in rows[-1], key
     assert rows[-1]["env_steps"] == 5 * 2 * 64 and rows[-1]["return_norm_std"] != 1.0
     # the normalizer's statistics are checkpointed: count = prior + one value per worker and step
-    config, network, params, counters = load_run(tmp_path / "full")
+    config, network, params, counters = load_policy(tmp_path / "full")
     assert counters["update"] == 5 and config == tiny(updates=5).resolved()
     ckpt = load_checkpoint(tmp_path / "full" / "ckpt", train_state_template=full.train_state)
     assert float(ckpt.meta["return_normalizer"]["count"]) == pytest.approx(1e-4 + 5 * 2 * 64)

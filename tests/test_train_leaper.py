@@ -15,7 +15,7 @@ from pathcl.train.leaper import (
     TIMING_KEYS,
     LeaperEnvConfig,
     TrainConfig,
-    load_run,
+    load_policy,
     make_env_params,
     make_network,
     train,
@@ -122,7 +122,7 @@ def test_fresh_run_writes_the_run_directory(tmp_path):
         assert key in rows[-1], key
     assert sorted(p.name for p in (out / "eval").iterdir()) == ["update_2.json", "update_4.json"]
     assert any((out / "tb").iterdir()) and checkpoint_path(out / "ckpt").exists()
-    config, network, params, counters = load_run(out)
+    config, network, params, counters = load_policy(out)
     assert config == tiny().resolved() and counters["update"] == 4 and network.channels == (4,)
     assert serialization.to_bytes(params) == _params_bytes(res)
 

@@ -8,7 +8,7 @@ import pytest
 from flax import serialization
 
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
-from pathcl.train.maze import PRESETS, TIMING_KEYS, TrainConfig, load_run, train
+from pathcl.train.maze import PRESETS, TIMING_KEYS, TrainConfig, load_policy, train
 from pathcl.train.rundir import RunDirExistsError, config_diff, read_metrics
 
 
@@ -67,7 +67,7 @@ def test_fresh_run_writes_the_run_directory(tmp_path):
     assert any((out / "tb").iterdir())
     assert checkpoint_path(out / "ckpt").exists()
     assert res.counters == {"update": 4, "env_steps": 256, "exploratory_batches": 0}
-    config, network, params, counters = load_run(out)
+    config, network, params, counters = load_policy(out)
     assert config == tiny().resolved() and counters["update"] == 4 and network.lstm_features == 16
     assert serialization.to_bytes(params) == _params_bytes(res)
 

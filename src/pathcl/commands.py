@@ -190,6 +190,21 @@ def _checkpoint_update(ckpt_dir: Path) -> int | None:
         return None
 
 
+def policy_loader(trainer: Any) -> Any:
+    """The trainer module's ``load_policy``; a plug-in trainer that still has ``load_run`` (its old name, which the
+    reports' reader of run directories also had) gets it with a ``DeprecationWarning``."""
+    loader = getattr(trainer, "load_policy", None)
+    if loader is None and hasattr(trainer, "load_run"):
+        import warnings
+
+        warnings.warn(f"{trainer.__name__}.load_run is deprecated: rename it load_policy "
+                      "(pathcl.registry.TrainerModule)", DeprecationWarning, stacklevel=2)
+        loader = trainer.load_run
+    if loader is None:
+        raise AttributeError(f"trainer module {trainer.__name__} has no load_policy (pathcl.registry.TrainerModule)")
+    return loader
+
+
 def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tuple[Any, Any, Any, dict[str, Any]]:
     """``(config, network, params, which)`` of the latest checkpoint of ``run_dir`` or the one kept at update
     ``checkpoint``; ``which``: ``{"update", "checkpoint"}`` (the file evaluated, relative to the run)."""
@@ -201,7 +216,7 @@ def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tup
     trainer = spec.trainer_module()
     run_dir = Path(run_dir)
     if checkpoint is None:
-        config, network, params, counters = trainer.load_run(run_dir)
+        config, network, params, counters = policy_loader(trainer)(run_dir)
         where = run_dir / "ckpt"
         update = counters.get("update")
     else:

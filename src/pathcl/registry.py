@@ -25,7 +25,8 @@ An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py
   ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_PRESET`` equal to ``curriculum_column``),
   ``PRESETS`` (whose keys are ``presets``), ``make_network(config)``, ``train(config, out_dir, *, resume,
   evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
-  ``load_run(run_dir) -> (config, network, params, counters)``.
+  ``load_policy(run_dir) -> (config, network, params, counters)`` (the trained policy of a run directory's latest
+  checkpoint; a plug-in's ``load_run``, its old name, still works with a ``DeprecationWarning``).
 - ``presets``: the trainer preset names (``--preset``), ``("paper", "cpu")``.
 - ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against (the paper's
   ``"minigrid"``, ``"bipedal"``, ``"leaper"``, or a new one given by ``curriculum_table`` = ``"module:attr"`` of a
@@ -238,7 +239,7 @@ class TrainerModule(Protocol):
     ``TrainConfig``: a :class:`TrainConfigType`; ``PRESETS``: ``{preset name: TrainConfig}`` (keys = ``presets``);
     ``make_network(config)``; ``init_train_state(config, network, key)``; ``train(config, out_dir, *, resume,
     evaluate_fn, progress)`` -> a result with ``counters`` and ``train_state.params`` (built on
-    :func:`pathcl.train.loop.train_loop`); ``load_run(run_dir) -> (config, network, params, counters)``. Optional:
+    :func:`pathcl.train.loop.train_loop`); ``load_policy(run_dir) -> (config, network, params, counters)``. Optional:
     ``SECONDS_PER_UPDATE`` / ``SECONDS_PER_EVALUATION`` (the sweep's dry-run estimate)."""
 
     TrainConfig: type
@@ -251,13 +252,15 @@ class TrainerModule(Protocol):
     def train(self, config: Any, out_dir: Any, *, resume: bool = False, evaluate_fn: Any = None,
               progress: bool = True) -> Any: ...
 
-    def load_run(self, run_dir: Any) -> tuple[Any, Any, Any, Any]: ...
+    def load_policy(self, run_dir: Any) -> tuple[Any, Any, Any, Any]: ...
 
 
 def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
     """What ``module`` lacks of :class:`TrainerModule` (and, with ``spec``, how it disagrees with it); [] if none."""
-    problems = [f"missing {name}" for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state",
-                                               "train", "load_run") if not hasattr(module, name)]
+    problems = [f"missing {name}" + (" (load_run is its deprecated old name: rename it)"
+                                     if name == "load_policy" and hasattr(module, "load_run") else "")
+                for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state", "train", "load_policy")
+                if not hasattr(module, name)]
     config = getattr(module, "TrainConfig", None)
     if config is not None:
         problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_PRESET", "from_preset",

@@ -235,7 +235,7 @@ def markdown_table(results: dict[str, dict[str, Any]]) -> str:
 # --- what the commands call (pathcl.registry: this module is the maze's ``suites``) --------------------
 def policy_of_run(config: Any, network: Any, params: Any) -> MazePolicy:
     """The trained policy of a run: ``network`` (``pathcl.train.maze.make_network(config)`` or from
-    ``load_run``) with ``params``; ``config`` is unused (the network holds everything)."""
+    ``load_policy``) with ``params``; ``config`` is unused (the network holds everything)."""
     return trained_policy(network, params, network.initial_carry)
 
 

@@ -31,9 +31,9 @@ from pathcl import __version__
 from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 
-__all__ = ["RunData", "Group", "Table", "load_runs", "group_runs", "robustness_table", "generalization_table",
-           "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
-           "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
+__all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table",
+           "generalization_table", "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config",
+           "read_evals", "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
@@ -177,7 +177,9 @@ def _label(d: Path, config: dict) -> tuple[str, str]:
     return ",".join(f"{k}={ov[k]}" for k in sorted(ov)), ""
 
 
-def load_run(d: Path) -> RunData:
+def read_run(d: Path) -> RunData:
+    """What a report reads of one run directory: its ``config.json``, ``run.json`` label, ``metrics.jsonl`` and
+    ``eval/*.json`` (never a checkpoint: a trainer module's ``load_policy`` loads the trained policy)."""
     config = read_config(d)
     for key in ("env", "curriculum"):
         if key not in config:
@@ -188,7 +190,7 @@ def load_run(d: Path) -> RunData:
                    evals=read_evals(d))
 
 
-def load_runs(paths: list[str | Path]) -> list[RunData]:
+def read_runs(paths: list[str | Path]) -> list[RunData]:
     """Every run directory among ``paths`` (a run directory, or a sweep root holding run directories)."""
     if not paths:
         raise ValueError("no run directories given")
@@ -211,7 +213,7 @@ def load_runs(paths: list[str | Path]) -> list[RunData]:
             key = d.resolve()
             if key not in seen:
                 seen.add(key)
-                runs.append(load_run(d))
+                runs.append(read_run(d))
     return runs
 
 
@@ -689,7 +691,7 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
         paper: add the paper's published numbers next to ours, labelled as reference values.
         reps: bootstrap resamples for the confidence intervals (rliable: 2000 or more).
     """
-    runs = load_runs(list(paths))
+    runs = read_runs(list(paths))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     groups = group_runs(runs)

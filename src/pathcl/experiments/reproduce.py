@@ -104,7 +104,7 @@ def reproduce_main(args: Any) -> int:
         "pathcl_commits": commits, "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
     (out / "provenance.json").write_text(json.dumps(provenance, indent=2) + "\n")
-    groups = [g for g in report.group_runs(report.load_runs(run_dirs)) if g.env == args.env]
+    groups = [g for g in report.group_runs(report.read_runs(run_dirs)) if g.env == args.env]
     table = report.paper_comparison(groups)
     if table is not None:
         print(table.caption)

@@ -98,7 +98,7 @@ __all__ = [
     "init_train_state",
     "collect_rollout",
     "train",
-    "load_run",
+    "load_policy",
     "benchmark",
 ]
 
@@ -514,7 +514,7 @@ def train(
         envs.close()
 
 
-def load_run(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a walker run directory.
 
     ``pathcl.evaluate.bipedal.mlp_mean_policy(params, config.network.hidden)`` is the trained policy.

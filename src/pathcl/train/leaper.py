@@ -88,7 +88,7 @@ __all__ = [
     "init_train_state",
     "make_rollout",
     "train",
-    "load_run",
+    "load_policy",
     "benchmark",
 ]
 
@@ -439,7 +439,7 @@ def train(
                       loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress)
 
 
-def load_run(run_dir: str | Path) -> tuple[TrainConfig, ImpalaActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, ImpalaActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a Leaper run directory.
 
     ``network.apply(params, obs) -> (logits, value)`` is the trained policy, on observations rendered with

@@ -87,7 +87,7 @@ __all__ = [
     "init_train_state",
     "make_rollout",
     "train",
-    "load_run",
+    "load_policy",
     "benchmark",
 ]
 
@@ -342,7 +342,7 @@ def train(
                       evaluate_fn=evaluate_fn, progress=progress)
 
 
-def load_run(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a run directory.
 
     ``network.apply(params, obs, resets, carry)`` is the trained policy (e.g. for
