@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from pathcl.curricula import hyperparameters, preset
+from pathcl.curricula import hyperparameters, paper_hparams
 from pathcl.sim import DEFAULT_GRAPH, DEFAULT_STUDENT, SimulatedStudent, make_graph, run_coverage
 
 SCALES = {  # name: (B, U, apply the rule)
@@ -44,7 +44,7 @@ ACTIVE_VARIANTS = {
 
 
 def _hparams(name: str, b: int, u: int, rule: bool, **extra) -> dict:
-    hp = preset("minigrid", name, batch_size=b if rule else None, updates=u if rule else None)
+    hp = paper_hparams("minigrid", name, batch_size=b if rule else None, updates=u if rule else None)
     allowed = hyperparameters(name)
     return {k: v for k, v in {**hp, **extra}.items() if k in allowed}
 

@@ -51,7 +51,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.wrappers import FlattenObservation
 from minigrid.wrappers import ImgObsWrapper
 
-from pathcl.curricula import Curriculum, make_curriculum, preset
+from pathcl.curricula import Curriculum, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, KwargsLevels
 from pathcl.scores import gae
@@ -129,7 +129,7 @@ def minigrid_dag() -> ExplicitDAG:
 
 def make_envs(args: Args) -> tuple[CurriculumVectorEnv, Curriculum]:
     updates = max(1, args.total_timesteps // (args.num_envs * args.num_steps))
-    hparams = preset("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
+    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)

@@ -37,7 +37,7 @@ from flax.training.train_state import TrainState
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from pathcl.curricula import Curriculum, make_curriculum, preset
+from pathcl.curricula import Curriculum, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, StickyLevel
 from pathcl.scores import gae
@@ -117,7 +117,7 @@ def corridor_dag() -> ExplicitDAG:
 
 def make_envs(args: Args) -> tuple[CurriculumVectorEnv, Curriculum]:
     """The wrapped vector env and its curriculum (the paper's MiniGrid hyperparameters, a smaller buffer)."""
-    hparams = preset("minigrid", args.curriculum)
+    hparams = paper_hparams("minigrid", args.curriculum)
     if "buffer_size" in hparams:
         hparams["buffer_size"] = args.buffer_size
     curriculum = make_curriculum(args.curriculum, corridor_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)

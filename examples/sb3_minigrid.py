@@ -8,7 +8,7 @@ Run (``pip install "pathcl[sb3]" minigrid``)::
 
 The levels, the DAG and the sub-envs are ``examples/cleanrl_minigrid.py``'s: a level is a MiniGrid id and a layout
 seed, ``("MiniGrid-DoorKey-6x6-v0", 2)``, played by ``pathcl.integrations.KwargsLevels``. What pathcl adds to an
-ordinary SB3 script is the curriculum (``preset(..., batch_size=, updates=)`` scales the paper's hyperparameters
+ordinary SB3 script is the curriculum (``paper_hparams(..., batch_size=, updates=)`` scales the paper's hyperparameters
 to this budget) and the callback; the callback logs ``curriculum/phase``, ``curriculum/mean_return`` and
 ``curriculum/mean_score`` with SB3's other numbers, and with ``--save-dir`` writes the curriculum's state beside
 each of ``CheckpointCallback``'s model files (``CurriculumCallback(...).load(path)`` resumes it).
@@ -41,7 +41,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cleanrl_minigrid import make_sub_env, minigrid_dag  # noqa: E402
 
-from pathcl.curricula import make_curriculum, preset  # noqa: E402
+from pathcl.curricula import make_curriculum, paper_hparams  # noqa: E402
 from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
 
 
@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.torch_threads)
 
     updates = max(1, args.total_timesteps // (args.num_envs * args.n_steps))  # PPO updates of this run
-    hparams = preset("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
+    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)

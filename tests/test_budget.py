@@ -7,39 +7,39 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import make_curriculum, preset
+from pathcl.curricula import make_curriculum, paper_hparams
 from pathcl.curricula.budget import BudgetWarning, budget_fraction, budget_invariants
-from pathcl.curricula.presets import PRESETS
+from pathcl.curricula.columns import COLUMNS
 from pathcl.dag import ExplicitDAG
 
 
 @pytest.mark.parametrize("env", ["minigrid", "bipedal", "leaper"])
 @pytest.mark.parametrize("curriculum", ["dr", "plr", "robust-plr", "accel", "path", "path-random", "path-active"])
 def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
-    paper = PRESETS[env][curriculum]
-    assert preset(env, curriculum) == paper
+    paper = COLUMNS[env][curriculum]
+    assert paper_hparams(env, curriculum) == paper
     b, u = {"bipedal": (16, 20_000), "leaper": (32, 1000)}.get(env, (32, 20_000))
-    assert preset(env, curriculum, batch_size=b, updates=u) == paper
-    assert preset(env, curriculum, batch_size=2 * b, updates=u) == paper  # above the budget: unchanged
-    assert preset(env, curriculum, batch_size=b) == paper  # half a budget is no budget
+    assert paper_hparams(env, curriculum, batch_size=b, updates=u) == paper
+    assert paper_hparams(env, curriculum, batch_size=2 * b, updates=u) == paper  # above the budget: unchanged
+    assert paper_hparams(env, curriculum, batch_size=b) == paper  # half a budget is no budget
 
 
 def test_cpu_maze_budget_scales_buffers_switch_and_top_k():
-    hp = preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
+    hp = paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
     # f = 16 * 1600 / (32 * 20000) = 0.04
     assert budget_fraction("minigrid", 16, 1600) == pytest.approx(0.04)
     assert hp["buffer_size"] == 160 and hp["switch_after"] == 8 and hp["switch_check_interval"] == 80
     assert hp["top_k"] == 4
     # per-draw rules stay the paper's
     for key in ("eps_es", "eps_p", "replay_rate", "temperature", "staleness"):
-        assert hp[key] == PRESETS["minigrid"]["path"][key]
-    assert preset("minigrid", "robust-plr", batch_size=16, updates=1600)["buffer_size"] == 160
-    assert preset("minigrid", "accel", batch_size=16, updates=1600)["buffer_size"] == 160
+        assert hp[key] == COLUMNS["minigrid"]["path"][key]
+    assert paper_hparams("minigrid", "robust-plr", batch_size=16, updates=1600)["buffer_size"] == 160
+    assert paper_hparams("minigrid", "accel", batch_size=16, updates=1600)["buffer_size"] == 160
 
 
 def test_invariants_equal_at_both_scales():
-    paper = budget_invariants(preset("minigrid", "path"), batch_size=32, updates=20_000)
-    cpu = budget_invariants(preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count"),
+    paper = budget_invariants(paper_hparams("minigrid", "path"), batch_size=32, updates=20_000)
+    cpu = budget_invariants(paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="count"),
                             batch_size=16, updates=1600)
     for key in ("draws_per_slot", "replays_per_slot", "switch_after_per_pointer", "switch_checks", "paths_per_anchor"):
         assert cpu[key] == pytest.approx(paper[key]), key
@@ -48,22 +48,22 @@ def test_invariants_equal_at_both_scales():
 
 def test_the_switch_follows_the_papers_reported_point_by_default():
     # maze: the paper's PATH never switched within 20k updates, so the scaled one never does either
-    hp = preset("minigrid", "path", batch_size=16, updates=1600)
+    hp = paper_hparams("minigrid", "path", batch_size=16, updates=1600)
     assert hp["switch_after"] is None and hp["switch_rule"] == "fraction"
     # walker: at 8k of 20k, Leaper: at 500 of 1000 - forced at that fraction of a shorter run
-    walker = preset("bipedal", "path", batch_size=16, updates=5000)
+    walker = paper_hparams("bipedal", "path", batch_size=16, updates=5000)
     assert (walker["switch_after"], walker["switch_check_interval"]) == (0, 2000)
-    leaper = preset("leaper", "path", batch_size=32, updates=500, warn=False)
+    leaper = paper_hparams("leaper", "path", batch_size=32, updates=500, warn=False)
     assert (leaper["switch_after"], leaper["switch_check_interval"]) == (0, 250)
     # the count-based trigger stays available; at the paper's budget both give the paper's values
-    count = preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
+    count = paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
     assert (count["switch_after"], count["switch_check_interval"], count["switch_rule"]) == (8, 80, "count")
     for rule in ("fraction", "count"):
-        paper = preset("minigrid", "path", batch_size=32, updates=20_000, switch_rule=rule)
-        assert paper == PRESETS["minigrid"]["path"]
-    assert "switch_rule" not in preset("minigrid", "robust-plr", batch_size=16, updates=1600)  # no switch to set
+        paper = paper_hparams("minigrid", "path", batch_size=32, updates=20_000, switch_rule=rule)
+        assert paper == COLUMNS["minigrid"]["path"]
+    assert "switch_rule" not in paper_hparams("minigrid", "robust-plr", batch_size=16, updates=1600)  # no switch to set
     with pytest.raises(ValueError, match="switch_rule"):
-        preset("minigrid", "path", batch_size=16, updates=1600, switch_rule="sometimes")
+        paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="sometimes")
 
 
 def test_a_path_that_never_switches_stays_random_draw_for_draw():
@@ -94,20 +94,20 @@ def test_the_run_config_takes_the_rule_from_set():
 def test_infeasible_budget_is_clamped_with_a_warning():
     with pytest.warns(BudgetWarning, match="smoke test"):
         # f = 1/200: 1000 * f = 5 < 4 batches
-        hp = preset("bipedal", "path", batch_size=8, updates=200, switch_rule="count")
+        hp = paper_hparams("bipedal", "path", batch_size=8, updates=200, switch_rule="count")
     assert hp["buffer_size"] == 32 and hp["switch_after"] == max(1, round(200 * 32 / 1000))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        preset("bipedal", "path", batch_size=8, updates=200, warn=False)
-        preset("minigrid", "path", batch_size=16, updates=1600)  # feasible: no warning
+        paper_hparams("bipedal", "path", batch_size=8, updates=200, warn=False)
+        paper_hparams("minigrid", "path", batch_size=16, updates=1600)  # feasible: no warning
 
 
 def test_leaper_column_is_the_appendix_and_needs_no_scaling_at_its_budget():
-    hp = preset("leaper", "path", batch_size=32, updates=1000)
+    hp = paper_hparams("leaper", "path", batch_size=32, updates=1000)
     assert (hp["buffer_size"], hp["eps_es"], hp["eps_p"]) == (30, 10.0, 20)
     assert (hp["switch_after"], hp["switch_check_interval"]) == (0, 500)  # "a phase shift after 500 PPO updates"
-    assert preset("leaper", "robust-plr")["buffer_size"] == 30
-    assert preset("leaper", "accel")["generator"] == "uniform"  # the easy bucket alone cannot fill the buffer
+    assert paper_hparams("leaper", "robust-plr")["buffer_size"] == 30
+    assert paper_hparams("leaper", "accel")["generator"] == "uniform"  # the easy bucket alone cannot fill the buffer
 
 
 def test_buffer_smaller_than_the_batch_replays():
@@ -121,14 +121,14 @@ def test_buffer_smaller_than_the_batch_replays():
         cur.update(batch, returns=np.zeros(32), scores=np.random.default_rng(1).random(32),
                    episodes=np.ones(32, dtype=int))
     assert kinds[0] == "new" and "replay" in kinds and cur.fill == 30
-    path = make_curriculum("path", g, batch_size=32, seed=0, **preset("leaper", "path"))
+    path = make_curriculum("path", g, batch_size=32, seed=0, **paper_hparams("leaper", "path"))
     batch = path.sample()
     assert len(batch.levels) == 32 and batch.slots.max() < 30
 
 
 def test_bad_budget_is_a_value_error():
     with pytest.raises(ValueError, match="updates"):
-        preset("minigrid", "path", batch_size=16, updates=0)
+        paper_hparams("minigrid", "path", batch_size=16, updates=0)
 
 
 def test_run_config_records_the_scaled_values():
@@ -200,6 +200,6 @@ def test_accel_easy_edit_base_is_dcds_rule():
     scores = np.zeros(8)
     cur.update(batch, returns=returns, scores=scores, episodes=np.ones(8, dtype=int))
     assert cur._to_edit == [80, 20, 40, 60] * 2
-    assert PRESETS["minigrid"]["accel"]["edit_base"] == "easy" and PRESETS["bipedal"]["accel"]["edit_base"] == "easy"
+    assert COLUMNS["minigrid"]["accel"]["edit_base"] == "easy" and COLUMNS["bipedal"]["accel"]["edit_base"] == "easy"
     batch_base = make_curriculum("accel", g, batch_size=8, seed=0, buffer_size=8, replay_rate=1.0)
     assert batch_base.edit_base == "batch"  # the class default: dcd's argparse default, JaxUED

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pathcl.curricula import CURRICULA, NOT_IN_BUFFER, PRESETS, hyperparameters, make_curriculum, preset
+from pathcl.curricula import COLUMNS, CURRICULA, NOT_IN_BUFFER, hyperparameters, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 
 ALL = list(CURRICULA)
@@ -151,20 +151,20 @@ def test_unknown_curriculum_name_lists_the_choices():
 
 # a 51-node chain cannot fill the paper's buffers (CurriculumWarning, tested below); only the hyperparameters matter
 @pytest.mark.filterwarnings("ignore::pathcl.curricula.CurriculumWarning")
-def test_presets_are_the_papers_table():
-    assert preset("minigrid", "path") == PRESETS["minigrid"]["path"]
-    mg, bw = PRESETS["minigrid"], PRESETS["bipedal"]
+def test_columns_are_the_papers_table():
+    assert paper_hparams("minigrid", "path") == COLUMNS["minigrid"]["path"]
+    mg, bw = COLUMNS["minigrid"], COLUMNS["bipedal"]
     assert (mg["path"]["eps_es"], mg["path"]["eps_p"], mg["path"]["switch_after"]) == (0.7, 25, 200)
     assert (bw["path"]["eps_es"], bw["path"]["eps_p"], bw["path"]["replay_rate"]) == (150.0, 20, 0.9)
     assert (mg["accel"]["num_edits"], bw["accel"]["num_edits"]) == (5, 3)
     assert (mg["plr"]["replay_rate"], mg["plr"]["buffer_size"], bw["plr"]["buffer_size"]) == (0.5, 4000, 1000)
     assert (bw["path"]["temperature"], bw["path"]["staleness"]) == (0.1, 0.5)
     for env in ("minigrid", "bipedal"):
-        for name, kw in PRESETS[env].items():
+        for name, kw in COLUMNS[env].items():
             assert set(kw) <= set(hyperparameters(name))
             make_curriculum(name, chain(), batch_size=32, seed=0, **kw)
     with pytest.raises(ValueError, match="unknown curriculum"):
-        preset("minigrid", "nope")
+        paper_hparams("minigrid", "nope")
 
 
 # --- PATH: random phase --------------------------------------------------------------------------
@@ -605,7 +605,7 @@ def test_readme_buffer_that_cannot_fill_warns_once_with_the_fix(name, fixes):
     from pathcl.curricula import CurriculumWarning
 
     assert issubclass(CurriculumWarning, UserWarning)
-    hp = {**preset("minigrid", name), "buffer_size": 16}
+    hp = {**paper_hparams("minigrid", name), "buffer_size": 16}
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
         cur = make_curriculum(name, ExplicitDAG(README_EDGES), batch_size=4, seed=0, **hp)
@@ -683,7 +683,7 @@ def test_paper_settings_on_a_large_family_do_not_warn(name, batches):
 
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
-        cur = make_curriculum(name, _large_family(), batch_size=32, seed=0, **preset("minigrid", name))
+        cur = make_curriculum(name, _large_family(), batch_size=32, seed=0, **paper_hparams("minigrid", name))
         trained = run_batches(cur, batches)
     assert curriculum_warnings(record) == []
     assert cur.replays > 0 and trained > 0

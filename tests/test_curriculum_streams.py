@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import make_curriculum, preset
+from pathcl.curricula import make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.sim import LayeredDAG
 
@@ -96,7 +96,8 @@ def stream_digest(family_key, name, hparams, batch_size, batches, mode, seed=0):
     family = _family(family_key)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # small buffers on small families may warn (CurriculumWarning)
-        cur = make_curriculum(name, family, batch_size=batch_size, seed=seed, **{**preset("minigrid", name), **hparams})
+        cur = make_curriculum(name, family, batch_size=batch_size, seed=seed,
+                              **{**paper_hparams("minigrid", name), **hparams})
         rng = np.random.default_rng([seed, 99])
         h = hashlib.sha256()
         for _ in range(batches):

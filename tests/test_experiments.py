@@ -1,5 +1,5 @@
 """Sweeps (grid, schema, local and Ray backends, locking, resume), reports (against hand computations),
-presets, and one real end-to-end tiny sweep with the maze trainer."""
+the paper sweeps, and one real end-to-end tiny sweep with the maze trainer."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from pathcl.experiments import presets, report, reproduce, sweep
+from pathcl.experiments import paper_sweeps, report, reproduce, sweep
 from pathcl.registry import get_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +103,7 @@ def _tree(root: Path) -> dict[str, str]:
     ({"sweep": {"env": "atari"}}, "unknown env 'atari'; allowed: maze, bipedal"),
     ({"sweep": {"seeds": [0, 0]}}, "seeds lists a seed twice"),
     ({"sweep": {"updates": 0}}, "updates must be an integer >= 1"),
-    ({"sweep": {"preset": "gpu"}}, "unknown preset 'gpu'; allowed: paper, cpu"),
+    ({"sweep": {"preset": "gpu"}}, "unknown trainer preset 'gpu'; allowed: paper, cpu"),
     ({"sweep": {"run_fn": "no colon"}}, "run_fn must be 'module:function'"),
     ({"variant": [{"label": "a b"}]}, "label must be '' or a word"),
     ({"variant": [{"label": "x", "color": 1}]}, "unknown key(s) color in [[variant]] #1"),
@@ -266,7 +266,7 @@ def test_dry_run_writes_nothing_and_cli_functions(tmp_path, capsys):
     assert sweep.sweep_main(args) == 0
     assert not (tmp_path / "root").exists()
     assert "maze-dr-s1" in capsys.readouterr().out
-    with pytest.raises(ValueError, match="unknown sweep preset 'mian'; allowed: main, components"):
+    with pytest.raises(ValueError, match="unknown paper sweep 'mian'; allowed: main, components"):
         sweep.sweep_main(parser.parse_args(["--preset", "mian", "--out", str(tmp_path / "r")]))
     with pytest.raises(ValueError, match="either a sweep config file or --preset"):
         sweep.sweep_main(parser.parse_args(["--out", str(tmp_path / "r")]))
@@ -482,12 +482,12 @@ def test_layout_pictures_say_what_the_frame_colour_means(tmp_path, monkeypatch):
                                                         "frame: green = rate >= 0.5"]
 
 
-# --- presets --------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("scale", presets.SCALES)
-def test_presets_parse_and_have_the_paper_structure(scale):
+# --- paper sweeps --------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("scale", paper_sweeps.SCALES)
+def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     n = {}
-    for name in presets.SWEEP_PRESETS:
-        specs = sweep.expand(sweep.parse_config(presets.sweep_preset(name, scale, "maze"), name))
+    for name in paper_sweeps.PAPER_SWEEPS:
+        specs = sweep.expand(sweep.parse_config(paper_sweeps.paper_sweep(name, scale, "maze"), name))
         n[name] = specs
     full = 20_000 if scale == "paper" else get_env("maze").sweep.cpu_updates
     assert len(n["main"]) == 20 and {s.updates for s in n["main"]} == {full}
@@ -522,7 +522,7 @@ def test_short_horizon_5k_resolves_the_budget_rule_from_the_papers_20k_and_is_ma
     config = TrainConfig.from_preset("cpu", curriculum="path-random", updates=5000, ppo={"num_workers": 32}).resolved()
     assert config.curriculum_hparams["buffer_size"] == 1000  # 4000 x (32 x 5000) / (32 x 20000)
     with pytest.raises(ValueError, match="MiniGrid table tab:mg_shortened"):
-        presets.sweep_preset("short-horizon-5k", "cpu", "leaper")
+        paper_sweeps.paper_sweep("short-horizon-5k", "cpu", "leaper")
 
 
 def test_local_backend_pins_workers_to_disjoint_cores(monkeypatch):
@@ -535,10 +535,10 @@ def test_local_backend_pins_workers_to_disjoint_cores(monkeypatch):
 
 
 def test_walker_components_leaves_out_the_dependent_run_without_init_from():
-    cfg = presets.sweep_preset("components", "paper", "bipedal", run_fn="test_experiments:stub_train_run")
+    cfg = paper_sweeps.paper_sweep("components", "paper", "bipedal", run_fn="test_experiments:stub_train_run")
     specs = sweep.expand(sweep.parse_config(cfg, "components"))
     assert {s.curriculum for s in specs} == {"path", "path-active"}
-    assert presets.NOTES and "left out" in presets.NOTES[0]
+    assert paper_sweeps.NOTES and "left out" in paper_sweeps.NOTES[0]
 
 
 # --- end to end with the real maze trainer --------------------------------------------------------------------
@@ -632,10 +632,10 @@ def test_reproduce_report_only_prints_ours_next_to_the_paper(tmp_path, capsys):
 
 
 def test_walker_presets_use_the_walker_budget_and_validate():
-    specs = sweep.expand(sweep.parse_config(presets.sweep_preset("main", "cpu", "bipedal"), "main"))
+    specs = sweep.expand(sweep.parse_config(paper_sweeps.paper_sweep("main", "cpu", "bipedal"), "main"))
     assert {s.updates for s in specs} == {get_env("bipedal").sweep.cpu_updates} and len(specs) == 20
     # every walker run's settings are checked (commands.validate_run) before anything is written
-    bad = presets.sweep_preset("main", "cpu", "bipedal")
+    bad = paper_sweeps.paper_sweep("main", "cpu", "bipedal")
     bad["overrides"] = {"eps_p": -1}
     with pytest.raises(ValueError, match="eps_p"):
         sweep.run_sweep(sweep.parse_config(bad, "bad"), Path("/nonexistent/never-written"), dry_run=True,
@@ -671,6 +671,6 @@ def test_eval_sizes_reach_the_run_function_and_are_checked(tmp_path):
     with pytest.raises(ValueError, match="lacks parameter"):
         sweep.run_sweep(sweep.parse_config(stub), tmp_path / "root", stream=None)
     assert not (tmp_path / "root").exists()
-    walker = presets.sweep_preset("main", "cpu", "bipedal")["sweep"]
+    walker = paper_sweeps.paper_sweep("main", "cpu", "bipedal")["sweep"]
     assert (walker["eval_episodes"], walker["eval_layouts"]) == (32, 200)
-    assert "eval_episodes" not in presets.sweep_preset("main", "cpu", "maze")["sweep"]
+    assert "eval_episodes" not in paper_sweeps.paper_sweep("main", "cpu", "maze")["sweep"]

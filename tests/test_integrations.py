@@ -20,7 +20,7 @@ import pytest
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from pathcl.curricula import make_curriculum, preset
+from pathcl.curricula import make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, RolloutFeedback, StickyLevel, set_levels
 from pathcl.integrations.feedback import SCORES
@@ -183,7 +183,7 @@ def test_fallback_without_values_is_best_minus_mean_return():
 def test_path_through_the_wrapper_and_exploratory_batches():
     b = 4
     cur = make_curriculum("robust-plr", chain(), batch_size=b, seed=0,
-                          **{**preset("minigrid", "robust-plr"), "buffer_size": 4})
+                          **{**paper_hparams("minigrid", "robust-plr"), "buffer_size": 4})
     calls = spy(cur)
     envs = CurriculumVectorEnv(steps_envs(b), cur)
     trained = 0
@@ -262,7 +262,8 @@ def test_the_walker_takes_curriculum_levels_through_the_wrapper():
     from pathcl.envs.bipedal import BipedalFamily, generate_terrain
 
     family = BipedalFamily()
-    cur = make_curriculum("path", family, batch_size=2, seed=0, **{**preset("bipedal", "path"), "buffer_size": 8})
+    cur = make_curriculum("path", family, batch_size=2, seed=0,
+                          **{**paper_hparams("bipedal", "path"), "buffer_size": 8})
     calls = spy(cur)
     make = lambda: gymnasium.make("pathcl/BipedalWalkerTerrain-v0", max_episode_steps=30)  # noqa: E731
     envs = CurriculumVectorEnv(SyncVectorEnv([make, make], autoreset_mode=AutoresetMode.SAME_STEP), cur)
@@ -362,7 +363,8 @@ def test_the_documented_loop_runs_as_written(where):
 
     code = _doc_block(vector.__doc__, "The loop") if where != "README" else _readme_block()
     for name in ("robust-plr", "path"):
-        cur = make_curriculum(name, chain(), batch_size=3, seed=0, **{**preset("minigrid", name), "buffer_size": 4})
+        cur = make_curriculum(name, chain(), batch_size=3, seed=0,
+                              **{**paper_hparams("minigrid", name), "buffer_size": 4})
         calls = spy(cur)
         namespace, trained = _loop_namespace(3, cur)
         exec(compile(code, where, "exec"), namespace)
@@ -520,7 +522,7 @@ def long_dag():
 @pytest.mark.parametrize("name", ["dr", "path", "plr"])
 def test_per_episode_switching_with_episodes_longer_than_the_rollout(mode, name):
     b, horizon = 3, 4  # every episode (5 to 9 steps) spans two or more rollouts
-    hparams = {} if name == "dr" else {**preset("minigrid", name), "buffer_size": 4}
+    hparams = {} if name == "dr" else {**paper_hparams("minigrid", name), "buffer_size": 4}
     cur = make_curriculum(name, long_dag(), batch_size=b, seed=3, **hparams)
     calls = spy(cur)
     envs = CurriculumVectorEnv(SyncVectorEnv([lambda: StickyLevel(Logged()) for _ in range(b)], autoreset_mode=mode),
@@ -631,7 +633,7 @@ def _run(envs, iterations, horizon=6, seed=0):
 
 @pytest.mark.parametrize("switch", ["rollout", "episode"])
 def test_state_dict_resumes_with_identical_batches(switch):
-    hparams = {**preset("minigrid", "path"), "buffer_size": 6, "switch_after": 2, "switch_check_interval": 3,
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 6, "switch_after": 2, "switch_check_interval": 3,
                "eps_p": 2, "eps_es": 8.0}
 
     def make():

@@ -23,7 +23,7 @@ torch.set_num_threads(1)  # small MLPs: one thread is as fast, and leaves the ot
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-from pathcl.curricula import make_curriculum, preset  # noqa: E402
+from pathcl.curricula import make_curriculum, paper_hparams  # noqa: E402
 from pathcl.dag import ExplicitDAG  # noqa: E402
 from pathcl.integrations import StickyLevel  # noqa: E402
 from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
@@ -53,7 +53,7 @@ def _learn(curriculum, *, normalize=False, **callback_kwargs):
 
 
 def test_levels_reach_the_envs_and_the_curriculum_gets_their_returns():
-    hparams = {**preset("minigrid", "path"), "buffer_size": 8}
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 8}
     cur = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
     model, callback, calls, subs, marks = _learn(cur)
     assert len(calls) == ROLLOUTS
@@ -71,7 +71,7 @@ def test_levels_reach_the_envs_and_the_curriculum_gets_their_returns():
 
 def test_exploratory_batches_are_scored_but_not_trained_on():
     cur = make_curriculum("robust-plr", chain(), batch_size=N_ENVS, seed=0,
-                          **{**preset("minigrid", "robust-plr"), "buffer_size": 4})
+                          **{**paper_hparams("minigrid", "robust-plr"), "buffer_size": 4})
     model, callback, calls, _, _ = _learn(cur)
     explored = [c["train"] for c in calls].count(False)
     assert explored >= 1 and callback.skipped_updates == explored
@@ -104,7 +104,7 @@ def test_the_docstring_example_runs_as_written(tmp_path):
 
     code = _doc_block(sb3.__doc__, "Install the extra")
     namespace = {"MyLevelEnv": Steps, "family": chain(), "total_timesteps": 2 * 8 * 128}
-    with pytest.warns(Warning):  # the budget is far below the paper's: preset() says what it clamped
+    with pytest.warns(Warning):  # the budget is far below the paper's: paper_hparams() says what it clamped
         exec(compile(code, "sb3.py docstring", "exec"), namespace)
     cur = namespace["curriculum"]
     assert cur.num_updates == 2 and cur.buffer_size < 4000  # the budget-scaled buffer, not the paper's 4000
@@ -158,7 +158,7 @@ def _pin(batch, level):
 def test_phase_mean_return_and_score_reach_sb3s_logger(tmp_path):
     from stable_baselines3.common.logger import configure
 
-    hparams = {**preset("minigrid", "path"), "buffer_size": 8, "switch_after": 0, "switch_check_interval": 2}
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 8, "switch_after": 0, "switch_check_interval": 2}
     cur = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
     calls = spy(cur)
     env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
@@ -177,7 +177,7 @@ def test_phase_mean_return_and_score_reach_sb3s_logger(tmp_path):
 
 
 def test_checkpoint_files_resume_with_the_batch_the_saved_run_sampled_next(tmp_path):
-    hparams = {**preset("minigrid", "path"), "buffer_size": 8, "eps_p": 2, "eps_es": 8.0}
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 8, "eps_p": 2, "eps_es": 8.0}
 
     def setup():
         cur = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
@@ -206,7 +206,7 @@ def test_per_episode_switching_in_sb3_with_episodes_longer_than_n_steps():
     from test_integrations import Logged, long_dag
 
     n_steps = 4  # episodes of 5 to 9 steps: every one spans rollouts
-    cur = make_curriculum("path", long_dag(), batch_size=N_ENVS, seed=0, **{**preset("minigrid", "path"),
+    cur = make_curriculum("path", long_dag(), batch_size=N_ENVS, seed=0, **{**paper_hparams("minigrid", "path"),
                                                                              "buffer_size": 8})
     calls = spy(cur)
     vec = DummyVecEnv([lambda: StickyLevel(Logged()) for _ in range(N_ENVS)])

@@ -10,7 +10,7 @@ from pathcl.cli import main
 from pathcl.envs.leaper import LeaperFamily, LeaperParams
 from pathcl.evaluate import leaper as L
 
-# tiny runs sit far below the paper's budget: the curriculum presets clamp and say so (a smoke test, known)
+# tiny runs sit far below the paper's budget: the curriculum columns' values clamp and say so (a smoke test, known)
 pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetWarning")
 
 
@@ -90,18 +90,18 @@ def test_commands_on_leaper(monkeypatch, tmp_path, capsys):
     assert "0.57 ± 0.13" in md
 
 
-def test_sweep_presets_dry_run(tmp_path, capsys):
+def test_paper_sweeps_dry_run(tmp_path, capsys):
     for preset, runs in (("main", 20), ("components", 15), ("short-horizon", 30), ("early-stop", 25)):
         assert main(["sweep", "--preset", preset, "--env", "leaper", "--scale", "cpu", "--dry-run", "--out",
                      str(tmp_path / preset)]) == 0
         text = capsys.readouterr().out
         assert f"{runs} runs" in text, text
         assert not (tmp_path / preset).exists()
-    from pathcl.experiments import presets
+    from pathcl.experiments import paper_sweeps
 
-    main_cfg = presets.sweep_preset("main", "cpu", "leaper")["sweep"]
+    main_cfg = paper_sweeps.paper_sweep("main", "cpu", "leaper")["sweep"]
     assert (main_cfg["updates"], main_cfg["eval_interval"], main_cfg["preset"]) == (1000, 200, "cpu")
-    assert presets.sweep_preset("short-horizon", "cpu", "leaper")["sweep"]["updates"] == 500
+    assert paper_sweeps.paper_sweep("short-horizon", "cpu", "leaper")["sweep"]["updates"] == 500
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -36,7 +36,7 @@ import numpy as np
 import pathcl.curricula, pathcl.dag, pathcl.scores, pathcl.integrations
 from gymnasium import spaces
 from gymnasium.vector import SyncVectorEnv
-from pathcl.curricula import make_curriculum, preset
+from pathcl.curricula import make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, KwargsLevels
 
@@ -54,7 +54,7 @@ class Toy(gymnasium.Env):
         return np.array([self.n], np.float32), 1.0, self.t >= self.n, False, {}
 
 dag = ExplicitDAG([(1, 2), (2, 3)])  # levels: corridor lengths, given to KwargsLevels as ({"n": n}, seed 0)
-cur = make_curriculum("path", dag, batch_size=2, seed=0, **{**preset("minigrid", "path"), "buffer_size": 8})
+cur = make_curriculum("path", dag, batch_size=2, seed=0, **{**paper_hparams("minigrid", "path"), "buffer_size": 8})
 envs = CurriculumVectorEnv(SyncVectorEnv([lambda: KwargsLevels(({"n": 1}, 0), factory=Toy) for _ in range(2)]), cur,
                            to_env=lambda n: ({"n": n}, 0))
 for _ in range(3):

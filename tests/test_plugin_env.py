@@ -54,7 +54,7 @@ class TrainConfig(RunConfig):
     ppo: ToyPPO = field(default_factory=ToyPPO)
 
     ENV: ClassVar[str] = "toyrooms"
-    CURRICULUM_PRESET: ClassVar[str] = "toyrooms"
+    CURRICULUM_COLUMN: ClassVar[str] = "toyrooms"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": ToyPPO}
 
     def __post_init__(self):
@@ -149,7 +149,7 @@ def markdown_table(results):
 @pytest.fixture
 def toyrooms():
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     spec = pathcl.register_env(
         name="toyrooms", title="a chain of toy rooms", family="test_plugin_env:family", trainer="test_plugin_env",

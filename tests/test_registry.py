@@ -43,7 +43,7 @@ def test_every_field_is_given_and_well_formed(name):
         if f.name not in ("curriculum_table", "paper_budget"):  # optional: the paper's columns need neither
             assert getattr(spec, f.name) not in (None, "", (), {}), f.name
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     assert spec.curriculum_column in COLUMNS and spec.curriculum_column in PAPER_BUDGETS
     assert all(isinstance(n, int) and n >= 1 for n in spec.eval_sizes) and len(spec.eval_size_names) == 2
@@ -76,7 +76,7 @@ def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_policy"):
         assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
     assert trainer.TrainConfig.ENV == name
-    assert trainer.TrainConfig.CURRICULUM_PRESET == spec.curriculum_column
+    assert trainer.TrainConfig.CURRICULUM_COLUMN == spec.curriculum_column
     assert set(trainer.PRESETS) == set(spec.presets)
     suites = _resolve_or_skip(spec.suites)
     for attr in ("policy_of_run", "run_suites", "markdown_table"):
@@ -87,19 +87,19 @@ def test_every_dotted_path_resolves_to_what_the_commands_call(name):
         assert callable(getattr(family, method, None)), f"{spec.family} lacks {method}"
     assert all(callable(_resolve_or_skip(p)) for p in spec.policies.values())
     assert callable(_resolve_or_skip(spec.bench.function))
-    from pathcl.curricula.presets import preset
+    from pathcl.curricula import paper_hparams
 
-    assert preset(spec.curriculum_column, "path")  # the column exists
+    assert paper_hparams(spec.curriculum_column, "path")  # the column exists
 
 
 # --- (b) an unknown env is one clear error --------------------------------------------------------------------
 def test_unknown_env_names_the_allowed_ones():
     with pytest.raises(ValueError, match=r"unknown environment 'nosuchenv'; choose one of maze, bipedal"):
         get_env("nosuchenv")
-    from pathcl.experiments import presets, sweep
+    from pathcl.experiments import paper_sweeps, sweep
 
     with pytest.raises(ValueError, match="unknown environment 'nosuchenv'"):
-        presets.sweep_preset("main", "cpu", "nosuchenv")
+        paper_sweeps.paper_sweep("main", "cpu", "nosuchenv")
     with pytest.raises(ValueError, match=r"unknown env 'nosuchenv'; allowed: maze, bipedal"):
         sweep.parse_config({"sweep": {"env": "nosuchenv", "curricula": ["dr"], "seeds": 1, "updates": 2}})
 
@@ -130,7 +130,7 @@ class TrainConfig:
     """A stand-in for a trainer's TrainConfig: validates the preset and the curriculum's hyperparameters only."""
 
     ENV = "toy"
-    CURRICULUM_PRESET = "minigrid"
+    CURRICULUM_COLUMN = "minigrid"
 
     def __init__(self, **fields):
         self.fields = fields
@@ -214,9 +214,9 @@ def test_fake_env_sweep_dry_run(toy, tmp_path, capsys):
     for name in ("toy-dr-s0", "toy-robust-plr-s1", "toy-accel-s0", "toy-path-s1"):
         assert re.search(rf"^{re.escape(name)}\s+40 updates", out, re.M), out
     assert "8 runs" in out and not (tmp_path / "root").exists()
-    from pathcl.experiments import presets, sweep
+    from pathcl.experiments import paper_sweeps, sweep
 
-    cfg = presets.sweep_preset("early-stop", "cpu", "toy")
+    cfg = paper_sweeps.paper_sweep("early-stop", "cpu", "toy")
     assert cfg["sweep"]["eval_interval"] == 10 and cfg["sweep"]["eval_episodes"] == 2
     specs = sweep.expand(sweep.parse_config(cfg))
     assert {s.name for s in specs} == {f"toy-path-es1-p3-s{i}" for i in range(5)}
@@ -272,6 +272,22 @@ def test_a_plug_in_trainer_with_the_old_load_run_still_loads_with_a_warning():
     assert "missing load_policy (load_run is its deprecated old name: rename it)" in registry.check_trainer(legacy)
     with pytest.raises(AttributeError, match="has no load_policy"):
         policy_loader(types.ModuleType("empty"))
+
+
+def test_the_old_names_of_a_column_still_work_with_a_warning():
+    from typing import ClassVar
+
+    from pathcl.curricula import paper_hparams, preset
+    from pathcl.train.config import RunConfig
+
+    with pytest.warns(DeprecationWarning, match="use pathcl.curricula.paper_hparams"):
+        old = preset("minigrid", "path", batch_size=16, updates=1600, warn=False)
+    assert old == paper_hparams("minigrid", "path", batch_size=16, updates=1600, warn=False)
+    with pytest.warns(DeprecationWarning, match="CURRICULUM_PRESET is deprecated: rename it CURRICULUM_COLUMN"):
+        @dataclasses.dataclass(frozen=True)
+        class OldConfig(RunConfig):  # a plug-in's TrainConfig written against the old name
+            CURRICULUM_PRESET: ClassVar[str] = "minigrid"
+    assert OldConfig.CURRICULUM_COLUMN == "minigrid"
 
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------
@@ -335,7 +351,7 @@ def test_imports_point_one_way():
     graph = _imports()
     for a, b in (("pathcl.commands", "pathcl.experiments.demo"), ("pathcl.experiments.plots",
                                                                   "pathcl.experiments.report"),
-                 ("pathcl.experiments.presets", "pathcl.experiments.sweep")):
+                 ("pathcl.experiments.paper_sweeps", "pathcl.experiments.sweep")):
         assert not (b in graph[a] and a in graph[b]), f"{a} <-> {b}"
 
     def reaches(start: str, goal: str) -> bool:
@@ -364,7 +380,7 @@ def test_imports_point_one_way():
             assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
     # only dotted paths, imported when used; register_env reaches the curriculum core to add a column
     assert graph["pathcl.registry"] <= {"pathcl.entrypoints", "pathcl.curricula", "pathcl.curricula.budget",
-                                        "pathcl.curricula.presets"}
+                                        "pathcl.curricula.columns"}
     assert graph["pathcl.entrypoints"] == set()
     # the registry is the composition root: only the commands above it look environments up
     below = ("pathcl.train", "pathcl.evaluate", "pathcl.agents", "pathcl.envs", "pathcl.curricula", "pathcl.dag",

@@ -22,7 +22,7 @@ from pathcl.train.leaper import (
 )
 from pathcl.train.rundir import read_metrics
 
-# the tiny runs sit far below the paper's budget: the curriculum presets clamp and say so (a smoke test, known)
+# the tiny runs sit far below the paper's budget: the curriculum columns' values clamp and say so (a smoke test, known)
 pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetWarning")
 
 

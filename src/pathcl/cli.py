@@ -232,8 +232,8 @@ def one_line_warnings(env: str | None = None) -> Iterator[None]:
     """Show each distinct warning of a command once, as ``pathcl: warning: MESSAGE`` on stderr (no category, no
     source line; a repeat is dropped whatever code raised it).
 
-    ``env``: the environment as the user named it; a message that starts with the name of its curriculum-preset
-    column (``"minigrid: ..."`` for ``maze``) names ``env`` instead. The warning filters still apply
+    ``env``: the environment as the user named it; a message that starts with the name of its curriculum
+    hyperparameter column (``"minigrid: ..."`` for ``maze``) names ``env`` instead. The warning filters still apply
     (``PYTHONWARNINGS=ignore`` silences them)."""
     column = None
     if env is not None:

@@ -87,10 +87,10 @@ def overhead_family(name: str):
 
 
 def _make(name: str, family: Any, buffer_size: int, batch_size: int, seed: int):
-    from pathcl.curricula import hyperparameters, make_curriculum, preset
+    from pathcl.curricula import hyperparameters, make_curriculum, paper_hparams
 
     allowed = hyperparameters(name)
-    hp = {k: v for k, v in preset("minigrid", name).items() if k in allowed}
+    hp = {k: v for k, v in paper_hparams("minigrid", name).items() if k in allowed}
     if "buffer_size" in allowed:
         hp["buffer_size"] = buffer_size
     if name == "path":  # force the switch at the first check: measure PATH's active phase

@@ -22,13 +22,13 @@ An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py
 - ``family``: ``"module:Class"`` of the level family (the protocol of :class:`pathcl.dag.LevelFamily`).
 - ``trainer``: the trainer module. It must hold ``TrainConfig`` (a :class:`pathcl.train.config.RunConfig`
   with ``from_preset(preset, curriculum=, updates=, seed=, curriculum_hparams=, **fields)`` and
-  ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_PRESET`` equal to ``curriculum_column``),
+  ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_COLUMN`` equal to ``curriculum_column``),
   ``PRESETS`` (whose keys are ``presets``), ``make_network(config)``, ``train(config, out_dir, *, resume,
   evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
   ``load_policy(run_dir) -> (config, network, params, counters)`` (the trained policy of a run directory's latest
   checkpoint; a plug-in's ``load_run``, its old name, still works with a ``DeprecationWarning``).
 - ``presets``: the trainer preset names (``--preset``), ``("paper", "cpu")``.
-- ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against (the paper's
+- ``curriculum_column``: the column of :func:`pathcl.curricula.paper_hparams` the curricula resolve against (the paper's
   ``"minigrid"``, ``"bipedal"``, ``"leaper"``, or a new one given by ``curriculum_table`` = ``"module:attr"`` of a
   ``{curriculum: hyperparameters}`` dict with ``paper_budget`` = ``(workers, PPO updates)``).
 - ``suites``: the evaluation module. It must hold ``policy_of_run(config, network, params) -> policy``,
@@ -41,7 +41,8 @@ An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py
 - ``policies``: reference policies for ``pathcl eval --env NAME --policy P``, ``{P: "module:factory"}``
   (``factory() -> policy``); the first is the default.
 - ``bench``: a :class:`BenchSpec`, ``pathcl bench NAME``.
-- ``sweep``: a :class:`SweepKnobs`, what :mod:`pathcl.experiments.presets` needs of the environment.
+- ``sweep``: a :class:`SweepKnobs`, what the paper sweeps (:mod:`pathcl.experiments.paper_sweeps`) need of the
+  environment.
 - ``report``: a :class:`ReportSpec`, the environment's tables and figures in :mod:`pathcl.experiments.report`.
 
 The two parts of ``run_suites`` are named after the paper's maze and walker suites; an environment fills them with
@@ -102,14 +103,14 @@ class BenchSpec:
 
 @dataclass(frozen=True)
 class SweepKnobs:
-    """What the paper's sweep presets (:mod:`pathcl.experiments.presets`) take from an environment.
+    """What the paper sweeps (:mod:`pathcl.experiments.paper_sweeps`) take from an environment.
 
     Attributes:
         cpu_updates: PPO updates per run of ``main`` at the cpu scale (the paper scale is 20k for every env).
         cpu_evals: evaluation points per run at the cpu scale.
         cpu_eval_sizes: ``eval_episodes`` / ``eval_layouts`` of every run at the cpu scale (empty: the suites'
             own :attr:`EnvSpec.eval_sizes`).
-        early_stop: the ``early-stop`` preset's PATH variants, ``(label, eps_es or None, eps_p, display)``.
+        early_stop: the ``early-stop`` paper sweep's PATH variants, ``(label, eps_es or None, eps_p, display)``.
         components_from_switch: None, or the fraction of the budget at which PATH switches in ``components``,
             where PATH:Random continues from PATH's checkpoint there (a dependent run, ``init_from``) instead of
             training from scratch (the paper's walker: 8k of 20k, 0.4).
@@ -219,7 +220,7 @@ class TrainConfigType(Protocol):
     """What the commands need of a trainer's ``TrainConfig`` class (a :class:`pathcl.train.config.RunConfig`)."""
 
     SUB_CONFIGS: ClassVar[dict[str, type]]
-    CURRICULUM_PRESET: ClassVar[str]
+    CURRICULUM_COLUMN: ClassVar[str]
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **fields: Any) -> Any: ...
@@ -263,7 +264,7 @@ def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
                 if not hasattr(module, name)]
     config = getattr(module, "TrainConfig", None)
     if config is not None:
-        problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_PRESET", "from_preset",
+        problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_COLUMN", "from_preset",
                                                                "from_run_dir", "resolved", "to_dict")
                      if not hasattr(config, name)]
     if not problems and not isinstance(module, TrainerModule):
@@ -271,8 +272,8 @@ def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
     if spec is not None and not problems:
         if set(module.PRESETS) != set(spec.presets):
             problems.append(f"PRESETS {sorted(module.PRESETS)} != the entry's presets {list(spec.presets)}")
-        if config.CURRICULUM_PRESET != spec.curriculum_column:
-            problems.append(f"TrainConfig.CURRICULUM_PRESET {config.CURRICULUM_PRESET!r} != the entry's "
+        if config.CURRICULUM_COLUMN != spec.curriculum_column:
+            problems.append(f"TrainConfig.CURRICULUM_COLUMN {config.CURRICULUM_COLUMN!r} != the entry's "
                             f"curriculum_column {spec.curriculum_column!r}")
         env = getattr(config, "env", None)
         if env is not None and env != spec.name:
@@ -305,7 +306,7 @@ def register_env(spec: EnvSpec | None = None, /, *, replace: bool = False, **fie
         raise ValueError(f"environment name {spec.name!r}: lower-case letters, digits, '-' and '_', starting "
                          "with a letter")
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     if spec.curriculum_table is not None or spec.paper_budget is not None:
         if spec.curriculum_table is None or spec.paper_budget is None:
@@ -376,7 +377,7 @@ register(EnvSpec(
                     updates=5, updates_help="timed updates after compilation"),
     sweep=SweepKnobs(
         # 1600 updates x 20 runs of main finish on 2 cores in about two hours (the measured arithmetic is in
-        # pathcl.experiments.presets); 1600 also divides into the presets' budgets (1/2, 1/4, 2/5, 1/20).
+        # pathcl.experiments.paper_sweeps); 1600 also divides into the paper sweeps' budgets (1/2, 1/4, 2/5, 1/20).
         # 5 evaluations per run (both suites: ~5 s, about 15 updates)
         cpu_updates=1600, cpu_evals=5,
         # the paper ablates the walker only; the same ratios around the maze defaults (eps_es 0.7, eps_p 25)
@@ -415,7 +416,7 @@ register(EnvSpec(
         # (half-way and the end) on smaller suites: 32 terrains per robustness class (not 128) and 200
         # generalization terrains per set (not 1000), at most ~600 episodes (~4 min of one core). A walker
         # main at cpu scale is still a ~3-4 h job on 2 cores (not measured end to end). 200 divides into the
-        # presets' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
+        # paper sweeps' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
         # (BudgetWarning): the walker's cpu-scale sweeps are a smoke test, not a reproduction.
         cpu_updates=200, cpu_evals=2, cpu_eval_sizes={"eval_episodes": 32, "eval_layouts": 200},
         # Appendix "Hyperparameter ablation": eps_es 100/150/200, eps_p 20/30, no early stop
@@ -474,5 +475,6 @@ register(EnvSpec(
                          ("solved_rate", "training solved rate"), ("mean_return", "training return"))),
 ))
 
-#: the environment of ``pathcl demo`` and the default ``--env`` of ``pathcl sweep --preset`` and ``reproduce``
+#: the environment of ``pathcl demo`` and the default ``--env`` of the paper sweeps (``pathcl sweep --preset``) and
+#: ``pathcl reproduce``
 DEFAULT_ENV = "maze"

@@ -771,15 +771,15 @@ def curriculum_hparams(name: str, hparams: dict[str, Any] | None = None, *, batc
                        updates: int | None = None) -> dict[str, Any]:
     """Keyword hyperparameters for curriculum ``name`` in the testbed.
 
-    The paper's MiniGrid preset for ``name`` (eps_es 0.7, eps_p 25, T_switch 200, replay rates 0.5 for
+    The paper's MiniGrid column for ``name`` (eps_es 0.7, eps_p 25, T_switch 200, replay rates 0.5 for
     PLR and 0.8 for PATH and ACCEL, ...) scaled to a budget of ``batch_size`` x ``updates`` by the budget rule
-    (``pathcl.curricula.preset``), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values are dropped
+    (``pathcl.curricula.paper_hparams``), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values are dropped
     and only the keys the curriculum takes are kept, so one shared dict serves all seven.
     """
-    from pathcl.curricula import hyperparameters, preset
+    from pathcl.curricula import hyperparameters, paper_hparams
 
     allowed = hyperparameters(name)
-    out = {k: v for k, v in preset("minigrid", name, batch_size=batch_size, updates=updates, warn=False).items()
+    out = {k: v for k, v in paper_hparams("minigrid", name, batch_size=batch_size, updates=updates, warn=False).items()
            if k in allowed}
     for src in (DEFAULT_HPARAMS, hparams or {}):
         out.update({k: v for k, v in src.items() if k in allowed and v is not None})

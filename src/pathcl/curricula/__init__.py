@@ -2,10 +2,14 @@
 
 All share one interface (:class:`~pathcl.curricula.base.Curriculum`)::
 
-    cur = make_curriculum("path", family, batch_size=32, seed=0, **preset("minigrid", "path"))
+    cur = make_curriculum("path", family, batch_size=32, seed=0, **paper_hparams("minigrid", "path"))
     batch = cur.sample()                       # batch.levels, batch.slots, batch.train
     ...                                        # roll out batch.levels, update the policy if batch.train
     cur.update(batch, returns=R, scores=S, episodes=K)   # per-slot numpy arrays of length B
+
+``paper_hparams(column, curriculum, batch_size=, updates=)`` gives the paper's hyperparameters of one curriculum
+hyperparameter column (:mod:`pathcl.curricula.columns`), scaled to a budget (:mod:`pathcl.curricula.budget`);
+``preset`` is its deprecated old name.
 
 This package imports numpy only: any trainer (JAX, PyTorch, SB3, RLlib) can drive it.
 """
@@ -13,13 +17,14 @@ This package imports numpy only: any trainer (JAX, PyTorch, SB3, RLlib) can driv
 from __future__ import annotations
 
 import inspect
+import warnings
 from typing import Any
 
 from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, CurriculumWarning
+from pathcl.curricula.columns import COLUMNS, paper_hparams, register_column
 from pathcl.curricula.dr import DomainRandomization
 from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
 from pathcl.curricula.plr import ACCEL, PLR, RobustPLR
-from pathcl.curricula.presets import PRESETS, preset, register_column
 from pathcl.dag import LevelFamily
 
 CURRICULA: dict[str, type[Curriculum]] = {
@@ -73,8 +78,16 @@ def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: in
     return cls(family, batch_size, seed, **hparams)
 
 
+def preset(env: str, curriculum: str, **budget: Any) -> dict[str, Any]:
+    """Deprecated: the old name of :func:`paper_hparams` (the word "preset" now means a trainer's ``paper`` /
+    ``cpu`` configuration only)."""
+    warnings.warn("pathcl.curricula.preset is deprecated: use pathcl.curricula.paper_hparams (same arguments)",
+                  DeprecationWarning, stacklevel=2)
+    return paper_hparams(env, curriculum, **budget)
+
+
 __all__ = [
-    "ACCEL", "PLR", "Batch", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization", "NOT_IN_BUFFER",
-    "PRESETS", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
-    "make_curriculum", "preset", "register_column", "check_curriculum",
+    "ACCEL", "PLR", "Batch", "COLUMNS", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization",
+    "NOT_IN_BUFFER", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
+    "make_curriculum", "paper_hparams", "register_column", "check_curriculum",
 ]

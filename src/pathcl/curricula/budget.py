@@ -1,6 +1,6 @@
 """The budget-scaling rule: how a buffer-based curriculum's settings follow the training budget.
 
-The paper's hyperparameters (:mod:`pathcl.curricula.presets`) belong to the paper's budgets
+The paper's hyperparameters (:mod:`pathcl.curricula.columns`) belong to the paper's budgets
 (:data:`PAPER_BUDGETS`: B workers x U PPO updates). A run with a smaller budget that keeps them tests
 something else: with the maze's N = 4000 pointers and a cpu run of 16 x 1600, a PATH:Random pointer is drawn
 B * U / N = 6.4 times in the whole run instead of 160, so patience (eps_p = 25 draws) can never fire, no path
@@ -54,7 +54,7 @@ from typing import Any
 __all__ = ["PAPER_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning", "register_paper_budget",
            "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
 
-#: (B workers, U PPO updates) of the paper's runs, per curriculum preset column.
+#: (B workers, U PPO updates) of the paper's runs, per curriculum hyperparameter column.
 PAPER_BUDGETS: dict[str, tuple[int, int]] = {
     "minigrid": (32, 20_000),  # Table "Hyperparameters": 32 workers; Section 4: 20k PPO updates
     "bipedal": (16, 20_000),  # Table "Hyperparameters": 16 workers; 20k updates

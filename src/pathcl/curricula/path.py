@@ -132,7 +132,7 @@ class PathCurriculum(Curriculum):
         eps_p: sampling patience, samples per node (25; BipedalWalker 20).
         switch_after: T_switch, terminated paths before the switch (200); None: never switch.
         switch_check_interval: updates between switch checks (Algorithm 2: 1000).
-        switch_rule: how :func:`pathcl.curricula.preset` derived the two values above from a smaller budget,
+        switch_rule: how :func:`pathcl.curricula.paper_hparams` derived the two values above from a smaller budget,
             ``"count"`` (Algorithm 2's T_switch, scaled with the buffer) or ``"fraction"`` (the paper's reported
             switch point as a fraction of the run; :data:`pathcl.curricula.budget.PAPER_SWITCH_POINTS`). Recorded,
             not read: the curriculum acts on ``switch_after`` and ``switch_check_interval`` alone. Default

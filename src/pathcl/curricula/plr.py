@@ -17,7 +17,7 @@ One rule for every batch: with probability ``replay_rate`` (once the buffer hold
     batch just replayed, the 4 levels with the smallest ``mean return - score`` (``np.argsort(...)[:4]``;
     dcd's comment says "take top 4", its code takes the 4 smallest, and we follow the code), each edited
     B / 4 times (for B < 4: the one level with the largest ``mean return - score``, B times). This is the
-    setting of the ACCEL configurations dcd ships for the maze and the walker, so it is the preset;
+    setting of the ACCEL configurations dcd ships for the maze and the walker, so it is the paper's columns' value;
   - ``"lowest-score"``: the B lowest-score buffer entries (pathcl's earlier ``"easy"``).
 
 Insertion (dcd's ``level_sampler.py``). A scored new level fills a free slot; once the buffer is full, the
@@ -429,7 +429,7 @@ class ACCEL(RobustPLR):
         num_edits: ``family.mutate`` calls per child (Table 7: 5 MiniGrid, 3 BipedalWalker).
         edit_base: ``"batch"`` (edit the replayed levels: dcd's argparse default, JaxUED), ``"easy"`` (dcd's
             ``--base_levels easy``, the setting of dcd's shipped maze and walker ACCEL configurations and so
-            of the paper's presets) or ``"lowest-score"`` (module docstring).
+            of the paper's hyperparameter columns) or ``"lowest-score"`` (module docstring).
         generator: new levels are ``"easy"`` (default: ``family.sample_easy``, else a DAG source) or
             ``"uniform"`` (``family.sample_uniform``; for DAGs with few distinct sources, where easy
             levels would all be duplicates and the buffer would never fill).

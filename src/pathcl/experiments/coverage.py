@@ -81,7 +81,7 @@ def coverage_benchmark(
             :data:`DEFAULT_GRAPH` for layered, the :class:`BlockGridDAG` defaults for grid).
         student_params: :class:`SimulatedStudent` keywords over :data:`DEFAULT_STUDENT`.
         batch_size: B (default 32).
-        hparams: curriculum hyperparameters over the MiniGrid preset and :data:`DEFAULT_HPARAMS`
+        hparams: curriculum hyperparameters over the paper's MiniGrid column and :data:`DEFAULT_HPARAMS`
             (:func:`curriculum_hparams`); each curriculum gets the keys it takes, ``None`` means "default".
         out_png: write the coverage-versus-budget figure there (default: no figure).
         verbose: print one line per run to stderr.
@@ -291,18 +291,19 @@ def add_bench_curricula_arguments(parser: argparse.ArgumentParser) -> argparse.A
     g = parser.add_argument_group("curricula")
     g.add_argument("--buffer-size", type=int, default=None,
                    help="buffer size N for PLR, ACCEL and PATH (default: the budget rule's for the largest budget)")
-    g.add_argument("--eps-es", type=float, default=None, help="PATH early-stop return (default: preset, 0.7)")
-    g.add_argument("--eps-p", type=int, default=None, help="PATH sampling patience (default: preset, 25)")
+    g.add_argument("--eps-es", type=float, default=None, help="PATH early-stop return (default: MiniGrid column, 0.7)")
+    g.add_argument("--eps-p", type=int, default=None, help="PATH sampling patience (default: MiniGrid column, 25)")
     g.add_argument("--switch-after", type=int, default=None,
-                   help="PATH: terminated paths before the switch, T_switch (default: preset, 200)")
+                   help="PATH: terminated paths before the switch, T_switch (default: MiniGrid column, 200)")
     g.add_argument("--switch-check-interval", type=int, default=None,
                    help="PATH: updates between switch checks (default: the budget rule's)")
     g.add_argument("--replay-rate", type=float, default=None,
-                   help="replay rate p (default: preset, 0.5 PLR, 0.8 PATH and ACCEL)")
-    g.add_argument("--temperature", type=float, default=None, help="rank temperature (default: preset, 0.3)")
-    g.add_argument("--staleness", type=float, default=None, help="staleness coefficient (default: preset, 0.3)")
-    g.add_argument("--top-k", type=int, default=None, help="PATH:Active top-k (default: preset, 8)")
-    g.add_argument("--num-edits", type=int, default=None, help="ACCEL edits per child (default: preset, 5)")
+                   help="replay rate p (default: MiniGrid column, 0.5 PLR, 0.8 PATH and ACCEL)")
+    g.add_argument("--temperature", type=float, default=None, help="rank temperature (default: MiniGrid column, 0.3)")
+    g.add_argument("--staleness", type=float, default=None,
+                   help="staleness coefficient (default: MiniGrid column, 0.3)")
+    g.add_argument("--top-k", type=int, default=None, help="PATH:Active top-k (default: MiniGrid column, 8)")
+    g.add_argument("--num-edits", type=int, default=None, help="ACCEL edits per child (default: MiniGrid column, 5)")
     g.add_argument("--new-weight", type=float, default=None,
                    help="PATH:Active weight of a new successor entry (default: Algorithm 2's 1)")
     return parser

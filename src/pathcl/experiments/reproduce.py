@@ -1,5 +1,6 @@
-"""``pathcl reproduce``: one of the paper's experiments (a sweep preset of :mod:`pathcl.experiments.presets`) at the
-cpu or paper scale, then its report beside the paper's numbers, published under ``RESULTS/<env>-<scale>/<preset>/``
+"""``pathcl reproduce``: one of the paper's experiments (a paper sweep of :mod:`pathcl.experiments.paper_sweeps`,
+``--preset NAME``) at the cpu or paper scale, then its report beside the paper's numbers, published under
+``RESULTS/<env>-<scale>/<sweep>/``
 (:func:`results_dir`) with its provenance and the small files of every run (:func:`copy_run_files`).
 """
 
@@ -12,15 +13,15 @@ from pathlib import Path
 from typing import Any
 
 from pathcl.experiments import report, sweep
-from pathcl.experiments.presets import SCALES, sweep_preset
+from pathcl.experiments.paper_sweeps import SCALES, paper_sweep
 from pathcl.experiments.sweep import add_backend_arguments
 from pathcl.registry import DEFAULT_ENV, env_names
 
-__all__ = ["REPRODUCE_PRESETS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
+__all__ = ["REPRODUCE_SWEEPS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
 
-#: the presets ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
+#: the paper sweeps ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
 #: 5 cost 2 h more on 2 cores; 3 show whether the phases differ, and the report says 3)
-REPRODUCE_PRESETS = ("main", "components", "short-horizon", "short-horizon-5k")
+REPRODUCE_SWEEPS = ("main", "components", "short-horizon", "short-horizon-5k")
 REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3, "short-horizon-5k": 3}
 
 #: the small files of every published run, copied beside its report (``runs/<name>/``) so that a re-run can be
@@ -29,12 +30,13 @@ REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3, "short-ho
 RUN_FILES = ("config.json", "run.json", "done.json", "metrics.jsonl")
 
 
-def results_dir(results: str | Path, env: str, scale: str, preset: str) -> Path:
-    """Where ``pathcl reproduce`` publishes: ``RESULTS/<env>-<scale>/<preset>/``, except the paper-budget 5k
-    column, whose budget is the paper's at every scale: ``RESULTS/<env>-paper-5k/`` for the cpu student."""
-    if preset == "short-horizon-5k" and scale == "cpu":
+def results_dir(results: str | Path, env: str, scale: str, sweep_name: str) -> Path:
+    """Where ``pathcl reproduce`` publishes paper sweep ``sweep_name``: ``RESULTS/<env>-<scale>/<sweep_name>/``,
+    except the paper-budget 5k column, whose budget is the paper's at every scale: ``RESULTS/<env>-paper-5k/`` for
+    the cpu student."""
+    if sweep_name == "short-horizon-5k" and scale == "cpu":
         return Path(results) / f"{env}-paper-5k"
-    return Path(results) / f"{env}-{scale}" / preset
+    return Path(results) / f"{env}-{scale}" / sweep_name
 
 
 def copy_run_files(run_dirs: list[Path], out: Path) -> list[str]:
@@ -60,27 +62,28 @@ def add_reproduce_arguments(parser: Any) -> None:
     parser.add_argument("--env", default=DEFAULT_ENV,
                         help=f"a registered environment: {', '.join(env_names())} (default: {DEFAULT_ENV})")
     parser.add_argument("--scale", choices=SCALES, default="cpu")
-    parser.add_argument("--preset", choices=REPRODUCE_PRESETS, default="main",
-                        help="which experiment (default: main); cpu-scale seeds: "
+    parser.add_argument("--preset", choices=REPRODUCE_SWEEPS, default="main", metavar="SWEEP",
+                        help="which paper sweep (default: main): " + ", ".join(REPRODUCE_SWEEPS) + "; cpu-scale seeds: "
                              + ", ".join(f"{k} {v}" for k, v in REPRODUCE_CPU_SEEDS.items()))
-    parser.add_argument("--out", default=None, help="sweep root (default: runs/reproduce-<env>-<scale>; the presets "
-                                                    "may share one root: identical runs are trained once)")
+    parser.add_argument("--out", default=None, help="sweep root (default: runs/reproduce-<env>-<scale>; the paper "
+                                                    "sweeps may share one root: identical runs are trained once)")
     parser.add_argument("--results", default="results",
-                        help="where the published report goes: RESULTS/<env>-<scale>/<preset>/ (default: results)")
+                        help="where the published report goes: RESULTS/<env>-<scale>/<sweep>/ (default: results)")
     add_backend_arguments(parser)
     parser.add_argument("--report-only", action="store_true", help="skip the sweep; report what is there")
 
 
 def reproduce_main(args: Any) -> int:
-    """Run a preset's sweep, then write its report with the paper's numbers under ``RESULTS/<env>-<scale>/<preset>/``
+    """Run a paper sweep, then write its report with the paper's numbers under ``RESULTS/<env>-<scale>/<sweep>/``
     (``report.md``, ``tables.tex``, ``summary.json``, PNGs and ``provenance.json``: the command, the pathcl commit of
-    every run, the date); prints the comparison table."""
+    every run, the date; its ``"preset"`` is the paper sweep, as the command's flag names it); prints the comparison
+    table."""
     name = getattr(args, "preset", "main")
     root = Path(args.out or f"runs/reproduce-{args.env}-{args.scale}")
-    data = sweep_preset(name, args.scale, args.env)
+    data = paper_sweep(name, args.scale, args.env)
     if args.scale == "cpu":
         data["sweep"]["seeds"] = REPRODUCE_CPU_SEEDS[name]
-    cfg = sweep.parse_config(data, source=f"preset {name}")
+    cfg = sweep.parse_config(data, source=f"paper sweep {name}")
     status = 0
     if not args.report_only:
         status = sweep.summarize(sweep.run_sweep(cfg, root, backend=args.backend, workers=args.workers,
@@ -90,7 +93,7 @@ def reproduce_main(args: Any) -> int:
     run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()
                       and (d / sweep.DONE).is_file()) if root.is_dir() else []
     if not run_dirs:
-        raise FileNotFoundError(f"no runs of preset {name!r} under {root}: run without --report-only first")
+        raise FileNotFoundError(f"no runs of paper sweep {name!r} under {root}: run without --report-only first")
     out = results_dir(args.results, args.env, args.scale, name)
     md = report.write_report(run_dirs, out, paper=True)
     copy_run_files(run_dirs, out)

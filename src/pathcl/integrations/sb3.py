@@ -5,19 +5,19 @@ with a small level env and family)::
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
-    from pathcl.curricula import make_curriculum, preset
+    from pathcl.curricula import make_curriculum, paper_hparams
     from pathcl.integrations import StickyLevel
     from pathcl.integrations.sb3 import CurriculumCallback
 
     n_envs, n_steps = 8, 128
     updates = total_timesteps // (n_envs * n_steps)                        # PPO updates of the run
     vec_env = make_vec_env(lambda: StickyLevel(MyLevelEnv()), n_envs=n_envs)  # or the walker, sticky by itself
-    hparams = preset("minigrid", "path", batch_size=n_envs, updates=updates)  # the paper's, scaled to this budget
+    hparams = paper_hparams("minigrid", "path", batch_size=n_envs, updates=updates)  # the paper's, scaled to it
     curriculum = make_curriculum("path", family, batch_size=n_envs, seed=0, **hparams)
     callback = CurriculumCallback(curriculum)                                 # switch="episode": see below
     PPO("MlpPolicy", vec_env, n_steps=n_steps).learn(total_timesteps, callback=callback)
 
-``preset("minigrid", "path")`` without ``batch_size`` / ``updates`` is the paper's budget (32 workers x 20k
+``paper_hparams("minigrid", "path")`` without ``batch_size`` / ``updates`` is the paper's budget (32 workers x 20k
 updates: a 4000-level buffer); below it, pass the run's budget so the buffer and the switch scale with it.
 
 At each rollout start the callback takes ``curriculum.sample()``, gives sub-env ``b`` the level ``batch.levels[b]``

@@ -149,7 +149,7 @@ class TrainConfig(RunConfig):
         env: ``"bipedal"``.
         curriculum: ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr`` or ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
-            (``pathcl.curricula.presets``, bipedal) and then the curriculum's own defaults.
+            (``pathcl.curricula.columns``, bipedal) and then the curriculum's own defaults.
         seed: the one seed of the run.
         updates: PPO updates in total (paper: 20k).
         log_interval: PPO updates per ``metrics.jsonl`` line, 10.
@@ -178,7 +178,7 @@ class TrainConfig(RunConfig):
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
 
     ENV: ClassVar[str] = "bipedal"
-    CURRICULUM_PRESET: ClassVar[str] = "bipedal"
+    CURRICULUM_COLUMN: ClassVar[str] = "bipedal"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig,
                                               "walker": WalkerEnvConfig}
 

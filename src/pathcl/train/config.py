@@ -1,11 +1,12 @@
-"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, presets,
+"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, trainer presets,
 resolution, (de)serialization.
 
 :class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
 ``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
 ``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
-(``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"``,
-``"bipedal"`` or ``"leaper"``) and its sub-configs (``SUB_CONFIGS``); its module defines ``PRESETS``, name -> config.
+(``ENV``), the curriculum hyperparameter column it resolves against (``CURRICULUM_COLUMN``, a column of
+:mod:`pathcl.curricula.columns`: ``"minigrid"``, ``"bipedal"`` or ``"leaper"``) and its sub-configs
+(``SUB_CONFIGS``); its module defines ``PRESETS``, the trainer presets: name (``"paper"``, ``"cpu"``) -> config.
 """
 
 from __future__ import annotations
@@ -42,8 +43,17 @@ class RunConfig:
     ``pathcl.train.leaper.TrainConfig``."""
 
     ENV: ClassVar[str]
-    CURRICULUM_PRESET: ClassVar[str]
+    CURRICULUM_COLUMN: ClassVar[str]
     SUB_CONFIGS: ClassVar[dict[str, type]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "CURRICULUM_PRESET" in vars(cls) and "CURRICULUM_COLUMN" not in vars(cls):  # a plug-in's old name
+            import warnings
+
+            warnings.warn(f"{cls.__module__}.{cls.__qualname__}.CURRICULUM_PRESET is deprecated: rename it "
+                          "CURRICULUM_COLUMN (a column of pathcl.curricula.columns)", DeprecationWarning, stacklevel=2)
+            cls.CURRICULUM_COLUMN = cls.CURRICULUM_PRESET
 
     @classmethod
     def presets(cls) -> dict[str, Any]:
@@ -75,7 +85,7 @@ class RunConfig:
         fields to change (e.g. ``ppo={"num_workers": 4}``)."""
         presets = cls.presets()
         if preset not in presets:
-            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(presets)}")
+            raise ValueError(f"unknown trainer preset {preset!r}; choose one of {', '.join(presets)}")
         if "preset" in overrides:
             raise ValueError(f"give the preset as the first argument of {cls.__name__}.from_preset, not as an override")
         base = presets[preset]
@@ -90,15 +100,16 @@ class RunConfig:
         return dataclasses.replace(base, preset=preset, **overrides)
 
     def resolved(self):
-        """The same config with every curriculum hyperparameter written out: the paper's column
-        (``pathcl.curricula.presets``) scaled to this run's budget (``ppo.num_workers`` x ``updates``, the rule
-        of :mod:`pathcl.curricula.budget`), then the curriculum's own defaults, under the explicit ones.
+        """The same config with every curriculum hyperparameter written out: the paper's values in the column
+        ``CURRICULUM_COLUMN`` (:func:`pathcl.curricula.paper_hparams`) scaled to this run's budget
+        (``ppo.num_workers`` x ``updates``, the rule of :mod:`pathcl.curricula.budget`), then the curriculum's own
+        defaults, under the explicit ones.
 
         A resumed run that asks for more ``updates`` resolves against the larger budget; where that changes a
         scaled value, resuming fails with "differs from the saved one in curriculum_hparams" - give the saved
         values explicitly (``--set``) to extend such a run."""
         from pathcl.curricula import hyperparameters
-        from pathcl.curricula.presets import preset as curriculum_preset
+        from pathcl.curricula.columns import paper_hparams
 
         defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
         unknown = sorted(set(self.curriculum_hparams) - set(defaults))
@@ -109,8 +120,8 @@ class RunConfig:
             )
         # the paper's column scaled to this run's budget (pathcl.curricula.budget), under the explicit values
         rule = self.curriculum_hparams.get("switch_rule", "fraction")  # --set switch_rule=count: Algorithm 2's
-        scaled = curriculum_preset(self.CURRICULUM_PRESET, self.curriculum, batch_size=self.ppo.num_workers,
-                                   updates=self.updates, switch_rule=rule)
+        scaled = paper_hparams(self.CURRICULUM_COLUMN, self.curriculum, batch_size=self.ppo.num_workers,
+                               updates=self.updates, switch_rule=rule)
         hparams = {**defaults, **scaled, **self.curriculum_hparams}
         return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
 

@@ -178,7 +178,7 @@ class TrainConfig(RunConfig):
         curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
             ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
-            paper's (``pathcl.curricula.presets``, the ``leaper`` column: buffer 30, eps_es 10, eps_p 20, switch
+            paper's (``pathcl.curricula.columns``, the ``leaper`` column: buffer 30, eps_es 10, eps_p 20, switch
             at update 500; the rest MiniGrid's) and then the curriculum's own defaults.
         seed: the one seed of the run.
         updates: PPO updates to train in total, 1000 (Appendix "Leaper").
@@ -207,7 +207,7 @@ class TrainConfig(RunConfig):
     leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
 
     ENV: ClassVar[str] = "leaper"
-    CURRICULUM_PRESET: ClassVar[str] = "leaper"
+    CURRICULUM_COLUMN: ClassVar[str] = "leaper"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {
         "ppo": ImpalaPPOConfig,
         "network": LeaperNetworkConfig,

@@ -133,7 +133,7 @@ class TrainConfig(RunConfig):
         curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
             ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
-            paper's (``pathcl.curricula.presets``, MiniGrid) and then the curriculum's own defaults.
+            paper's (``pathcl.curricula.columns``, MiniGrid) and then the curriculum's own defaults.
         seed: the one seed of the run.
         updates: PPO updates to train in total (paper: 20k, Section 4.1).
         log_interval: PPO updates per ``metrics.jsonl`` line, 10.
@@ -163,7 +163,7 @@ class TrainConfig(RunConfig):
     maze: MazeConfig = field(default_factory=MazeConfig)
 
     ENV: ClassVar[str] = "maze"
-    CURRICULUM_PRESET: ClassVar[str] = "minigrid"
+    CURRICULUM_COLUMN: ClassVar[str] = "minigrid"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": PPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 
     def __post_init__(self):
@@ -194,7 +194,7 @@ PRESETS: dict[str, TrainConfig] = {
 
 
 #: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU with one run per core
-#: (~0.2-0.32 s, :mod:`pathcl.experiments.presets`). Read by ``pathcl sweep --dry-run`` for its estimated wall
+#: (~0.2-0.32 s, :mod:`pathcl.experiments.paper_sweeps`). Read by ``pathcl sweep --dry-run`` for its estimated wall
 #: time; presets without a figure are left out of it.
 SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
 

@@ -1,6 +1,7 @@
 """Sweeps: a grid of training runs (env x curriculum x seed x override variant), one run directory each.
 
-A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dict (the presets)::
+A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dict (the paper sweeps of
+:mod:`pathcl.experiments.paper_sweeps`)::
 
     [sweep]
     name = "tiny"                  # optional; default: the file's stem
@@ -9,7 +10,7 @@ A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dic
     seeds = 2                      # n -> seeds 0..n-1, or an explicit list [0, 3, 7]
     updates = 4                    # PPO updates per run
     preset = "cpu"                 # trainer preset: "paper" | "cpu"     (default "cpu")
-    eval_interval = 2              # evaluate every k updates; 0: only at the end (default: the preset's)
+    eval_interval = 2              # evaluate every k updates; 0: only at the end (default: the trainer preset's)
     eval_episodes = 32             # evaluation size (default: the suites'): maze robustness episodes per
     eval_layouts = 200             #   layout (100) / walker terrains per class (128); generalization 1000
     run_fn = "pathcl.commands:train_run"   # the run function, "module:function" (default shown)
@@ -21,7 +22,7 @@ A sweep config is TOML (read with :mod:`tomllib`) or the same structure as a dic
 
     [trainer]                      # trainer settings of every run (train_run's ``config_fields``), e.g.
     log_interval = 2               # TrainConfig fields; one level of tables for sub-configs:
-    ppo = { num_workers = 4 }      # PPOConfig fields
+    ppo = { num_workers = 4 }      # the trainer's PPO config fields
 
     [[variant]]                    # optional; each variant is one point of the override axis
     label = "es0.5"                # part of the run name; "" is the unmodified run

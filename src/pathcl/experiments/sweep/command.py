@@ -25,15 +25,17 @@ def add_backend_arguments(parser: Any) -> None:
 def add_sweep_arguments(parser: Any) -> None:
     """``pathcl sweep [CONFIG.toml | --preset NAME --scale paper|cpu] --out ROOT ...``"""
     parser.add_argument("config", nargs="?", help="sweep config (TOML); or use --preset")
-    parser.add_argument("--preset", default=None,
-                        help="a built-in sweep: main, components, early-stop, perturbation, short-horizon")
+    parser.add_argument("--preset", default=None, metavar="SWEEP",
+                        help="a paper sweep (pathcl.experiments.paper_sweeps): main, components, early-stop, "
+                             "perturbation, short-horizon, short-horizon-5k")
     parser.add_argument("--scale", choices=("paper", "cpu"), default="cpu",
                         help="with --preset: paper budgets (20k updates, 5 seeds) or the 2-core cpu scale")
     parser.add_argument("--env", default=DEFAULT_ENV,
                         help=f"with --preset: a registered environment, {', '.join(env_names())} "
                              f"(default: {DEFAULT_ENV})")
     parser.add_argument("--seeds", type=int, default=None,
-                        help="with --preset: seeds 0..N-1 instead of the preset's 5 (e.g. 3 for a shorter study)")
+                        help="with --preset: seeds 0..N-1 instead of the paper sweep's 5 (e.g. 3 for a shorter "
+                             "study)")
     parser.add_argument("--out", default=None, help="sweep root: one run directory per run (required unless --dry-run)")
     add_backend_arguments(parser)
     parser.add_argument("--dry-run", action="store_true",
@@ -46,14 +48,14 @@ def config_from_args(args: Any) -> SweepConfig:
         raise ValueError("give either a sweep config file or --preset NAME")
     if args.config is not None:
         return load_config(args.config)
-    from pathcl.experiments.presets import NOTES, sweep_preset
+    from pathcl.experiments.paper_sweeps import NOTES, paper_sweep
 
-    data = sweep_preset(args.preset, args.scale, args.env)
+    data = paper_sweep(args.preset, args.scale, args.env)
     if getattr(args, "seeds", None) is not None:
         if args.seeds < 1:
             raise ValueError(f"--seeds must be an integer >= 1, got {args.seeds}")
         data["sweep"]["seeds"] = args.seeds
-    cfg = parse_config(data, source=f"preset {args.preset}")
+    cfg = parse_config(data, source=f"paper sweep {args.preset}")
     for note in NOTES:
         print(f"pathcl sweep: note: {note}", file=sys.stderr)
     return cfg

@@ -179,7 +179,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>", name: str | None 
         _fail(source, f"seeds lists a seed twice: {seeds!r}")
     preset = sw.get("preset", "cpu")
     if preset not in TRAINER_PRESETS:
-        _fail(source, f"unknown preset {preset!r}; allowed: {', '.join(TRAINER_PRESETS)}")
+        _fail(source, f"unknown trainer preset {preset!r}; allowed: {', '.join(TRAINER_PRESETS)}")
     eval_interval = sw.get("eval_interval")
     if eval_interval is not None:
         _int(source, "eval_interval", eval_interval, 0)

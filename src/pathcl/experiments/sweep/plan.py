@@ -60,7 +60,7 @@ def plan(cfg: SweepConfig, root: str | Path | None) -> list[Planned]:
 
 
 #: Seconds to start a run (imports, compilation) and per evaluation, for ``pathcl sweep --dry-run``'s estimate
-#: (measured on a shared 2-core CPU with one run per core: :mod:`pathcl.experiments.presets`).
+#: (measured on a shared 2-core CPU with one run per core: :mod:`pathcl.experiments.paper_sweeps`).
 START_S, EVAL_S = 45.0, 5.0
 
 

@@ -1,5 +1,6 @@
-"""The paper's curriculum hyperparameters (Table "Hyperparameters for RL training and curriculum
-algorithms", Appendix B.4), per environment and curriculum, as keyword arguments of ``make_curriculum``.
+"""The curriculum hyperparameter columns: the paper's curriculum hyperparameters (Table "Hyperparameters for RL
+training and curriculum algorithms", Appendix B.4), one column per environment ("minigrid", "bipedal", "leaper",
+and those :func:`register_column` adds), one row per curriculum, as keyword arguments of ``make_curriculum``.
 
 PLR's temperature and staleness are not in the table; they are dcd's defaults, the same as ACCEL's row.
 PATH's ``top_k`` is not given by the paper (our choice, see :mod:`pathcl.curricula.path`).
@@ -9,7 +10,7 @@ configurations the ACCEL paper shipped and the PATH paper took its baselines fro
 (``train_scripts/grid_configs/minigrid/60_blocks_uniform/mg_60b_uni_accel_empty.json`` and
 ``train_scripts/grid_configs/bipedal/bipedal_accel.json``: ``"base_levels": ["easy"]``).
 
-Below the paper's budget, :func:`preset` scales the budget-dependent values by the rule of
+Below the paper's budget, :func:`paper_hparams` scales the budget-dependent values by the rule of
 :mod:`pathcl.curricula.budget`.
 """
 
@@ -39,7 +40,9 @@ _LEAPER_PLR = {**_MINIGRID_PLR, "buffer_size": 30}
 _LEAPER_PATH = {**_MINIGRID_PATH, "buffer_size": 30, "eps_es": 10.0, "eps_p": 20, "switch_after": 0,
                 "switch_check_interval": 500}
 
-PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+#: column -> curriculum -> keyword hyperparameters, at the column's paper budget
+#: (:data:`pathcl.curricula.budget.PAPER_BUDGETS`)
+COLUMNS: dict[str, dict[str, dict[str, Any]]] = {
     "minigrid": {
         "dr": {},
         "plr": dict(_MINIGRID_PLR),
@@ -59,7 +62,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "path-active": dict(_BIPEDAL_PATH),
     },
 }
-PRESETS["leaper"] = {
+COLUMNS["leaper"] = {
     "dr": {},
     "plr": dict(_LEAPER_PLR),
     "robust-plr": dict(_LEAPER_PLR),
@@ -77,7 +80,7 @@ def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budg
     """Add a hyperparameter column for an environment outside the paper (``pathcl.register_env`` calls it).
 
     Args:
-        column: the column's name (what :func:`preset` and a trainer's ``CURRICULUM_PRESET`` name).
+        column: the column's name (what :func:`paper_hparams` and a trainer's ``CURRICULUM_COLUMN`` name).
         table: ``{curriculum name: keyword hyperparameters}``; curricula left out get their class defaults.
         paper_budget: ``(workers, PPO updates)`` the table's values belong to: the budget rule scales smaller
             runs from it (:mod:`pathcl.curricula.budget`).
@@ -85,19 +88,19 @@ def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budg
     """
     from pathcl.curricula.budget import register_paper_budget
 
-    if column in PRESETS and not replace:
+    if column in COLUMNS and not replace:
         raise ValueError(f"curriculum column {column!r} already exists; pass replace=True to replace it")
-    names = list(PRESETS["minigrid"])  # the paper's table has a row for every curriculum
+    names = list(COLUMNS["minigrid"])  # the paper's table has a row for every curriculum
     unknown = sorted(set(table) - set(names))
     if unknown:
         raise ValueError(f"column {column!r}: unknown curricula {', '.join(unknown)}; allowed: {', '.join(names)}")
     register_paper_budget(column, paper_budget, replace=replace)
-    PRESETS[column] = {name: dict(table.get(name, {})) for name in names}
+    COLUMNS[column] = {name: dict(table.get(name, {})) for name in names}
 
 
-def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
-           warn: bool = True, switch_rule: str = "fraction") -> dict[str, Any]:
-    """The paper's hyperparameters for ``curriculum`` in column ``env`` ("minigrid", "bipedal", "leaper", or one
+def paper_hparams(column: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
+                 warn: bool = True, switch_rule: str = "fraction") -> dict[str, Any]:
+    """The paper's hyperparameters for ``curriculum`` in ``column`` ("minigrid", "bipedal", "leaper", or one
     added by :func:`register_column`), scaled to a budget of ``batch_size`` workers x ``updates`` PPO updates.
 
     Without a budget, or at or above the paper's (maze 32 x 20k, walker 16 x 20k), exactly the paper's
@@ -106,11 +109,11 @@ def preset(env: str, curriculum: str, *, batch_size: int | None = None, updates:
     how PATH's switch follows the budget (``"fraction"``, the paper's reported switch point, or ``"count"``;
     :mod:`pathcl.curricula.budget`).
     """
-    if env not in PRESETS:
-        raise ValueError(f"unknown curriculum column {env!r}; choose one of {', '.join(sorted(PRESETS))} (an "
+    if column not in COLUMNS:
+        raise ValueError(f"unknown curriculum column {column!r}; choose one of {', '.join(sorted(COLUMNS))} (an "
                          "environment outside the paper adds its own with pathcl.register_env)")
-    table = PRESETS[env]
+    table = COLUMNS[column]
     if curriculum not in table:
         raise ValueError(f"unknown curriculum {curriculum!r}; choose one of {', '.join(table)}")
-    return scale_hparams(env, table[curriculum], batch_size=batch_size, updates=updates, warn=warn,
+    return scale_hparams(column, table[curriculum], batch_size=batch_size, updates=updates, warn=warn,
                          switch_rule=switch_rule)

@@ -1,7 +1,8 @@
-"""Sweep presets: the paper's experiments (Section 4, Appendix C) as sweep configs, at two scales.
+"""Paper sweeps: the paper's experiments (Section 4, Appendix C) as sweep configs, at two scales
+(``pathcl sweep --preset NAME``, ``pathcl reproduce --preset NAME``: the flag keeps its old name).
 
-Each preset is a dict in the TOML schema of :mod:`pathcl.experiments.sweep` (``examples/sweeps/*.toml`` use
-the same), built by :func:`sweep_preset` ``(name, scale, env)``:
+Each paper sweep is a dict in the TOML schema of :mod:`pathcl.experiments.sweep` (``examples/sweeps/*.toml`` use
+the same), built by :func:`paper_sweep` ``(name, scale, env)``:
 
 - ``main``: DR, Robust PLR (the paper's "PLR", :mod:`pathcl.experiments.paper_numbers`), ACCEL, PATH x 5 seeds
   (Section 4; Tables ``tab:mg_envwise_solved``, ``tab:mg_solved_rates``, ``tab:bw_envwise_returns``).
@@ -38,7 +39,7 @@ Scales (maze; the walker uses the same structure):
   measured 2026-12-15, 19 runs in 69 min with the local backend pinning each of its two workers to one core
   (``results/maze-cpu/main``; ~0.2 s per PPO update per run, 6-8 min per run including compilation and the 5
   evaluations), while helper jobs also used the machine. The curricula's buffers, T_switch, switch checks and
-  top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no preset overrides them.
+  top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no paper sweep overrides them.
 
   Earlier measurement, before the workers were pinned (2 runs at once sharing both cores): a run spends
   ~45 s starting and compiling, then ~0.32 s per PPO update (PATH 1000 updates in 337 s, PLR alike; DR and
@@ -61,7 +62,7 @@ from typing import Any
 
 from pathcl.registry import DEFAULT_ENV, get_env
 
-__all__ = ["SWEEP_PRESETS", "SCALES", "NOTES", "sweep_preset"]
+__all__ = ["PAPER_SWEEPS", "SCALES", "NOTES", "paper_sweep"]
 
 SCALES = ("paper", "cpu")
 PAPER_UPDATES = 20_000  # Section 4: "Agents are trained for 20k PPO updates"
@@ -72,7 +73,7 @@ CPU_SEEDS = 5
 # the cpu scale's budget, evaluation points and suite sizes per environment: EnvSpec.sweep
 # (pathcl.registry.SweepKnobs); the early-stop variants too
 
-NOTES: list[str] = []  # what a preset left out, and why (filled by sweep_preset)
+NOTES: list[str] = []  # what a paper sweep left out, and why (filled by paper_sweep)
 
 
 def _switch(at: int) -> dict[str, Any]:
@@ -101,17 +102,17 @@ def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -
     return {"sweep": sweep}
 
 
-def sweep_preset(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
+def paper_sweep(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
                  run_fn: str = "pathcl.commands:train_run") -> dict[str, Any]:
-    """The sweep config (TOML schema, as a dict) of preset ``name`` at ``scale`` for ``env`` (a registered
+    """The sweep config (TOML schema, as a dict) of paper sweep ``name`` at ``scale`` for ``env`` (a registered
     environment, :mod:`pathcl.registry`; its ``EnvSpec.sweep`` gives the cpu-scale budget)."""
-    if name not in SWEEP_PRESETS:
-        raise ValueError(f"unknown sweep preset {name!r}; allowed: {', '.join(SWEEP_PRESETS)}")
+    if name not in PAPER_SWEEPS:
+        raise ValueError(f"unknown paper sweep {name!r}; allowed: {', '.join(PAPER_SWEEPS)}")
     if scale not in SCALES:
         raise ValueError(f"unknown scale {scale!r}; allowed: {', '.join(SCALES)}")
     full = PAPER_UPDATES if scale == "paper" else get_env(env).sweep.cpu_updates
     NOTES.clear()
-    return SWEEP_PRESETS[name](scale, env, full, run_fn)
+    return PAPER_SWEEPS[name](scale, env, full, run_fn)
 
 
 def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
@@ -195,6 +196,6 @@ def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str,
     return cfg
 
 
-SWEEP_PRESETS = {"main": _main, "components": _components, "early-stop": _early_stop,
+PAPER_SWEEPS = {"main": _main, "components": _components, "early-stop": _early_stop,
                  "perturbation": _perturbation, "short-horizon": _short_horizon,
                  "short-horizon-5k": _short_horizon_5k}
