@@ -18,7 +18,7 @@ from pathcl.agents.networks import (
     lstm_scan,
 )
 from pathcl.agents.ppo import (
-    PPOConfig,
+    MazePPOConfig,
     create_train_state,
     episode_stats,
     gae,
@@ -40,7 +40,7 @@ def _random_rollout(seed=0, num_t=40, num_b=6, p_done=0.15):
 
 
 def test_ppo_config_defaults_are_the_paper_table():
-    c = PPOConfig()
+    c = MazePPOConfig()
     assert (c.gamma, c.gae_lambda, c.num_workers, c.rollout_len, c.epochs, c.minibatches) == (
         0.995, 0.95, 32, 256, 5, 1)
     assert (c.clip_eps, c.lr, c.adam_eps, c.max_grad_norm, c.clip_value, c.value_coef, c.entropy_coef) == (
@@ -54,7 +54,7 @@ def test_ppo_config_defaults_are_the_paper_table():
 )
 def test_ppo_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        PPOConfig(**kwargs)
+        MazePPOConfig(**kwargs)
 
 
 def test_gae_matches_numpy_reference():
@@ -140,7 +140,7 @@ def test_maze_network_stepwise_equals_sequence():
     assert isinstance(carry, LSTMState) and carry.h.shape == (num_b, 8)
 
 
-SMALL = PPOConfig(num_workers=4, rollout_len=16, epochs=2, lr=1e-3)
+SMALL = MazePPOConfig(num_workers=4, rollout_len=16, epochs=2, lr=1e-3)
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from pathcl.agents.impala import ImpalaActorCritic, ImpalaPPOConfig, init_reward_norm, normalize_rewards
+from pathcl.agents.impala import ImpalaActorCritic, LeaperPPOConfig, init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
 from pathcl.train.leaper import (
     PRESETS,
@@ -83,7 +83,7 @@ def test_network_shapes_and_heads():
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
     # the cpu preset's student: no convolution, the frog's 10x18 window of the 18x18 picture into the Dense layer
     cpu = TrainConfig.from_preset("cpu", curriculum="dr")
-    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()
+    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == LeaperPPOConfig()
     assert cpu.leaper.view == "frog" and make_env_params(cpu).obs_shape == (10, 18, 3)
     mlp = make_network(cpu)
     p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 10, 18, 3), jnp.uint8))
@@ -167,5 +167,5 @@ def test_config_round_trip_and_unknown_fields():
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown LeaperNetworkConfig field"):
         TrainConfig.from_preset("cpu", network={"width": 3})
-    with pytest.raises(ValueError, match="unknown ImpalaPPOConfig field"):
-        ImpalaPPOConfig.from_dict({"lr": 1e-3, "momentum": 0.9})
+    with pytest.raises(ValueError, match="unknown LeaperPPOConfig field"):
+        LeaperPPOConfig.from_dict({"lr": 1e-3, "momentum": 0.9})

@@ -46,7 +46,7 @@ from pathcl.agents.ppo_mlp import flat_minibatch_epochs
 
 __all__ = [
     "ImpalaActorCritic",
-    "ImpalaPPOConfig",
+    "LeaperPPOConfig",
     "ImpalaBatch",
     "RewardNormState",
     "init_reward_norm",
@@ -121,7 +121,7 @@ class ImpalaActorCritic(nn.Module):
 
 # --- PPO settings --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class ImpalaPPOConfig(PPOConfigBase):
+class LeaperPPOConfig(PPOConfigBase):
     """PPO hyperparameters of the Leaper student; defaults are the PLR paper's Procgen settings (spec section 8).
 
     Attributes:
@@ -169,11 +169,11 @@ class ImpalaPPOConfig(PPOConfigBase):
     def __post_init__(self):
         self._check_common(positive=("reward_clip",))
         if not 0.0 <= self.reward_norm_gamma <= 1.0:
-            raise ValueError(f"ImpalaPPOConfig.reward_norm_gamma must be in [0.0, 1.0], got {self.reward_norm_gamma!r}")
+            raise ValueError(f"LeaperPPOConfig.reward_norm_gamma must be in [0.0, 1.0], got {self.reward_norm_gamma!r}")
         samples = self.num_workers * self.rollout_len
         if samples % self.minibatches:
             raise ValueError(
-                f"ImpalaPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
+                f"LeaperPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
                 f"({samples}): minibatches split the flattened samples"
             )
 
@@ -183,7 +183,7 @@ class ImpalaPPOConfig(PPOConfigBase):
         return self.num_workers * self.rollout_len
 
 
-def create_impala_train_state(apply_fn, params, ppo: ImpalaPPOConfig) -> TrainState:
+def create_impala_train_state(apply_fn, params, ppo: LeaperPPOConfig) -> TrainState:
     """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
     return create_train_state(apply_fn, params, ppo)
 
@@ -253,12 +253,12 @@ class _Objective(NamedTuple):
     entropy_coef: float
 
 
-def _objective(ppo: ImpalaPPOConfig) -> _Objective:
+def _objective(ppo: LeaperPPOConfig) -> _Objective:
     # The batch-level standardization happens in update_impala, so the per-minibatch one is off.
     return _Objective(False, ppo.clip_eps, ppo.clip_value, ppo.value_coef, ppo.entropy_coef)
 
 
-def categorical_ppo_loss(params, apply_fn, mb: ImpalaBatch, ppo: ImpalaPPOConfig):
+def categorical_ppo_loss(params, apply_fn, mb: ImpalaBatch, ppo: LeaperPPOConfig):
     """PPO loss of a categorical policy ``apply_fn(params, obs) -> (logits, value)`` on a flat minibatch.
 
     ``loss = policy_loss + value_coef * value_loss - entropy_coef * entropy`` with the clipped surrogate and
@@ -275,7 +275,7 @@ def update_impala(train_state: TrainState, batch: ImpalaBatch, rng: jax.Array):
     """One PPO update: ``epochs`` x ``minibatches`` gradient steps on the flattened ``batch``.
 
     Args:
-        train_state: a :class:`TrainState` whose ``ppo`` is an :class:`ImpalaPPOConfig` (donated).
+        train_state: a :class:`TrainState` whose ``ppo`` is an :class:`LeaperPPOConfig` (donated).
         batch: :class:`ImpalaBatch`, time-major ``(T, B, ...)``; ``T * B`` must be divisible by ``minibatches``.
         rng: key for the per-epoch permutations of the samples.
 

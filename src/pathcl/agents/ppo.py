@@ -26,7 +26,7 @@ from pathcl.agents.networks import LSTMState, categorical_entropy, categorical_l
 from pathcl.scores import AGGREGATES
 
 __all__ = [
-    "PPOConfig",
+    "MazePPOConfig",
     "TrainState",
     "RolloutBatch",
     "SlotStats",
@@ -43,7 +43,10 @@ __all__ = [
 
 
 class PPOConfigBase:
-    """Checks and (de)serialization shared by :class:`PPOConfig` and the walker's ``WalkerPPOConfig``."""
+    """Checks and (de)serialization shared by the PPO configs of the three students: :class:`MazePPOConfig`,
+    the walker's :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` and Leaper's
+    :class:`~pathcl.agents.impala.LeaperPPOConfig` (one ``<Env>PPOConfig`` per trainer, like its other
+    sub-configs)."""
 
     def _check_common(self, positive: tuple[str, ...] = ()) -> None:
         name = type(self).__name__
@@ -76,7 +79,7 @@ class PPOConfigBase:
 
 
 @dataclass(frozen=True)
-class PPOConfig(PPOConfigBase):
+class MazePPOConfig(PPOConfigBase):
     """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (MiniGrid column) of the paper.
 
     Attributes:
@@ -118,7 +121,7 @@ class PPOConfig(PPOConfigBase):
         self._check_common()
         if self.num_workers % self.minibatches:
             raise ValueError(
-                f"PPOConfig.minibatches ({self.minibatches}) must divide num_workers ({self.num_workers}): "
+                f"MazePPOConfig.minibatches ({self.minibatches}) must divide num_workers ({self.num_workers}): "
                 "minibatches split the workers"
             )
 
@@ -126,7 +129,7 @@ class PPOConfig(PPOConfigBase):
 class TrainState(_FlaxTrainState):
     """Flax ``TrainState`` (``step``, ``params``, ``opt_state``) plus the static PPO settings."""
 
-    ppo: PPOConfig = flax.struct.field(pytree_node=False, default=PPOConfig())
+    ppo: PPOConfigBase = flax.struct.field(pytree_node=False, default=MazePPOConfig())
 
 
 @functools.lru_cache(maxsize=16)
@@ -139,7 +142,7 @@ def make_optimizer(lr: float, adam_eps: float, max_grad_norm: float) -> optax.Gr
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr, eps=adam_eps))
 
 
-def create_train_state(apply_fn, params, ppo: PPOConfig) -> TrainState:
+def create_train_state(apply_fn, params, ppo: PPOConfigBase) -> TrainState:
     """A :class:`TrainState` with :func:`make_optimizer` of ``ppo``'s settings.
 
     ``apply_fn`` is static too: pass the same function object (e.g. one network's ``apply``) to share the
@@ -254,7 +257,7 @@ def slot_stats(rewards, dones, advantages, aggregate: str = "steps") -> SlotStat
 
 
 # --- the PPO loss and update ---------------------------------------------------------------------
-def ppo_loss(params, apply_fn, mb: RolloutBatch, ppo: PPOConfig):
+def ppo_loss(params, apply_fn, mb: RolloutBatch, ppo: MazePPOConfig):
     """Clipped-surrogate PPO loss with optional value clipping (dcd / JaxUED form).
 
     ``loss = policy_loss + value_coef * value_loss - entropy_coef * entropy`` where

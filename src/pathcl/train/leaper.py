@@ -12,7 +12,7 @@ Leaper's rollout and PPO update, one trip per batch::
 
 Student and PPO: :class:`~pathcl.agents.impala.ImpalaActorCritic` (IMPALA CNN 16-32-32, 256 hidden units) trained
 by :func:`pathcl.agents.impala.update_impala` with the PLR paper's Procgen settings
-(:class:`~pathcl.agents.impala.ImpalaPPOConfig`, spec ``docs/leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
+(:class:`~pathcl.agents.impala.LeaperPPOConfig`, spec ``docs/leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
 32 workers x 256 steps, 3 epochs x 8 minibatches over the flattened samples, clip 0.2 for the policy and the
 value, Adam 5e-4 (eps 1e-5), gradient norm 0.5, entropy 0.01, batch advantage standardization, reward scaling.
 
@@ -60,7 +60,7 @@ import numpy as np
 from pathcl.agents.impala import (
     ImpalaActorCritic,
     ImpalaBatch,
-    ImpalaPPOConfig,
+    LeaperPPOConfig,
     RewardNormState,
     create_impala_train_state,
     init_reward_norm,
@@ -187,7 +187,7 @@ class TrainConfig(RunConfig):
             100 (the paper gives no interval for Leaper: ten points over the run).
         checkpoint_interval: PPO updates between checkpoints, 50 (also at the end and on Ctrl-C).
         p_perturb: DAG misspecification, 0.0 (:class:`pathcl.dag.PerturbedFamily`, as for the maze).
-        ppo: :class:`~pathcl.agents.impala.ImpalaPPOConfig`, the PLR paper's Procgen settings.
+        ppo: :class:`~pathcl.agents.impala.LeaperPPOConfig`, the PLR paper's Procgen settings.
         network: :class:`LeaperNetworkConfig`.
         leaper: :class:`LeaperEnvConfig`.
     """
@@ -202,14 +202,14 @@ class TrainConfig(RunConfig):
     eval_interval: int = 100
     checkpoint_interval: int = 50
     p_perturb: float = 0.0
-    ppo: ImpalaPPOConfig = field(default_factory=ImpalaPPOConfig)
+    ppo: LeaperPPOConfig = field(default_factory=LeaperPPOConfig)
     network: LeaperNetworkConfig = field(default_factory=LeaperNetworkConfig)
     leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
 
     ENV: ClassVar[str] = "leaper"
     CURRICULUM_COLUMN: ClassVar[str] = "leaper"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {
-        "ppo": ImpalaPPOConfig,
+        "ppo": LeaperPPOConfig,
         "network": LeaperNetworkConfig,
         "leaper": LeaperEnvConfig,
     }
@@ -332,7 +332,7 @@ def _init_params(network, key, obs):
 
 
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
-def make_rollout(network: ImpalaActorCritic, env_params: Any, ppo: ImpalaPPOConfig) -> Callable:
+def make_rollout(network: ImpalaActorCritic, env_params: Any, ppo: LeaperPPOConfig) -> Callable:
     """A jitted ``rollout(params, norm, levels, key) -> (ImpalaBatch, SlotStats, norm)``.
 
     B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level from a fresh

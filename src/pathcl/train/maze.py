@@ -61,7 +61,7 @@ from pathcl.agents.networks import (
     categorical_log_prob,
     categorical_sample,
 )
-from pathcl.agents.ppo import PPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
+from pathcl.agents.ppo import MazePPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
@@ -143,7 +143,7 @@ class TrainConfig(RunConfig):
         p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges)
             returns a uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to
             DAG Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
-        ppo: :class:`~pathcl.agents.ppo.PPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
+        ppo: :class:`~pathcl.agents.ppo.MazePPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
         network: :class:`NetworkConfig`.
         maze: :class:`MazeConfig`.
     """
@@ -158,13 +158,13 @@ class TrainConfig(RunConfig):
     eval_interval: int = 1000
     checkpoint_interval: int = 100
     p_perturb: float = 0.0
-    ppo: PPOConfig = field(default_factory=PPOConfig)
+    ppo: MazePPOConfig = field(default_factory=MazePPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
 
     ENV: ClassVar[str] = "maze"
     CURRICULUM_COLUMN: ClassVar[str] = "minigrid"
-    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": PPOConfig, "network": NetworkConfig, "maze": MazeConfig}
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": MazePPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 
     def __post_init__(self):
         self._check_common()
@@ -187,7 +187,7 @@ PRESETS: dict[str, TrainConfig] = {
         log_interval=10,
         eval_interval=250,
         checkpoint_interval=50,
-        ppo=PPOConfig(num_workers=16, rollout_len=256, lr=3e-4),
+        ppo=MazePPOConfig(num_workers=16, rollout_len=256, lr=3e-4),
         network=NetworkConfig(lstm_features=64),
     ),
 }
@@ -252,7 +252,7 @@ def _init_params(network, key, obs, resets, carry):
 
 
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
-def make_rollout(network: MazeActorCritic, env_params: Any, ppo: PPOConfig) -> Callable:
+def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
     """A jitted ``rollout(params, levels, key) -> (RolloutBatch, SlotStats)``.
 
     B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level, starting
