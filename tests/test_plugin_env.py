@@ -4,6 +4,7 @@ and ``pathcl sweep --dry-run`` run it through the command-line code path."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
@@ -198,6 +199,25 @@ def test_train_eval_and_sweep_dry_run_through_the_cli(toyrooms, tmp_path, capsys
     assert main(["sweep", "--preset", "main", "--env", "toyrooms", "--scale", "cpu", "--seeds", "1", "--dry-run"]) == 0
     listed = capsys.readouterr().out
     assert "toyrooms-path-s0" in listed and "toyrooms-dr-s0" in listed
+
+
+def test_pathcl_train_resolves_the_configuration_once(toyrooms, tmp_path, monkeypatch):
+    calls = []
+    resolve = RunConfig._resolve_hparams
+
+    def counted(self):
+        calls.append(self.curriculum)
+        return resolve(self)
+
+    monkeypatch.setattr(RunConfig, "_resolve_hparams", counted)
+    assert main(["train", "toyrooms", "--curriculum", "path", "--updates", "4", "--out", str(tmp_path / "run"),
+                 "--preset", "cpu"]) == 0
+    assert calls == ["path"]  # commands.run_config resolves; the trainer's config.resolved() gets it back as it is
+    config = TrainConfig.from_preset("cpu", curriculum="dr").resolved()
+    assert config.is_resolved and config.resolved() is config and calls == ["path", "dr"]
+    again = dataclasses.replace(config, seed=1)  # a changed config is resolved anew (to the same values here)
+    assert not again.is_resolved and again.resolved().curriculum_hparams == config.curriculum_hparams
+    assert calls == ["path", "dr", "dr"] and config == TrainConfig.from_preset("cpu", curriculum="dr").resolved()
 
 
 def test_register_env_refuses_what_would_run_wrong(toyrooms):

@@ -18,6 +18,9 @@ import numpy as np
 
 __all__ = ["RunConfig", "json_safe", "check_fields"]
 
+#: the instance attribute (not a dataclass field) that marks a config as :meth:`RunConfig.resolved`'s output
+_RESOLVED = "_pathcl_resolved"
+
 
 def json_safe(obj: Any) -> Any:
     """``obj`` with numpy scalars turned into Python numbers, tuples into lists and keys into strings."""
@@ -105,9 +108,27 @@ class RunConfig:
         (``ppo.num_workers`` x ``updates``, the rule of :mod:`pathcl.curricula.budget`), then the curriculum's own
         defaults, under the explicit ones.
 
+        Resolution happens once: a config that ``resolved()`` returned comes back as it is (``pathcl train``
+        resolves in :func:`pathcl.commands.run_config`, and the trainer's ``train``, which resolves whatever it is
+        given, then gets the same object back, with no second budget warning); ``dataclasses.replace`` of it is a
+        new config and resolves anew.
+
         A resumed run that asks for more ``updates`` resolves against the larger budget; where that changes a
         scaled value, resuming fails with "differs from the saved one in curriculum_hparams" - give the saved
         values explicitly (``--set``) to extend such a run."""
+        if self.is_resolved:
+            return self
+        out = dataclasses.replace(self, curriculum_hparams=json_safe(self._resolve_hparams()))
+        object.__setattr__(out, _RESOLVED, True)  # not a field: equality, to_dict and config.json ignore it
+        return out
+
+    @property
+    def is_resolved(self) -> bool:
+        """Whether this config is :meth:`resolved`'s output (its curriculum hyperparameters written out)."""
+        return bool(vars(self).get(_RESOLVED, False))
+
+    def _resolve_hparams(self) -> dict[str, Any]:
+        """The curriculum hyperparameters :meth:`resolved` writes out (the one place they are computed)."""
         from pathcl.curricula import hyperparameters
         from pathcl.curricula.columns import paper_hparams
 
@@ -122,8 +143,7 @@ class RunConfig:
         rule = self.curriculum_hparams.get("switch_rule", "fraction")  # --set switch_rule=count: Algorithm 2's
         scaled = paper_hparams(self.CURRICULUM_COLUMN, self.curriculum, batch_size=self.ppo.num_workers,
                                updates=self.updates, switch_rule=rule)
-        hparams = {**defaults, **scaled, **self.curriculum_hparams}
-        return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
+        return {**defaults, **scaled, **self.curriculum_hparams}
 
     def to_dict(self) -> dict[str, Any]:
         return json_safe(dataclasses.asdict(self))
