@@ -43,7 +43,7 @@ class ToyPPO:
 @dataclass(frozen=True)
 class TrainConfig(RunConfig):
     preset: str = "paper"
-    env: str = "toyrooms"
+    env: str | None = None  # the registry's name for it, given by pathcl.commands.run_config: never written here
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -54,7 +54,6 @@ class TrainConfig(RunConfig):
     p_perturb: float = 0.0
     ppo: ToyPPO = field(default_factory=ToyPPO)
 
-    ENV: ClassVar[str] = "toyrooms"
     CURRICULUM_COLUMN: ClassVar[str] = "toyrooms"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": ToyPPO}
 
@@ -199,6 +198,20 @@ def test_train_eval_and_sweep_dry_run_through_the_cli(toyrooms, tmp_path, capsys
     assert main(["sweep", "--preset", "main", "--env", "toyrooms", "--scale", "cpu", "--seeds", "1", "--dry-run"]) == 0
     listed = capsys.readouterr().out
     assert "toyrooms-path-s0" in listed and "toyrooms-dr-s0" in listed
+
+
+def test_the_env_name_comes_from_the_registry(toyrooms, tmp_path):
+    from pathcl.commands import run_config
+
+    assert TrainConfig().env is None and not hasattr(TrainConfig, "ENV")  # the trainer never names itself
+    assert run_config("toyrooms", "dr", 4, 0).env == "toyrooms"  # the registry's EnvSpec.name
+    with pytest.raises(ValueError, match=r"names no environment \(env=None\); build it with pathcl.commands"):
+        train(TrainConfig.from_preset("cpu", curriculum="dr"), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    run = train(TrainConfig.from_preset("cpu", env="toyrooms", curriculum="dr", updates=2), tmp_path / "ok",
+                progress=False)
+    assert run.counters["update"] == 2
+    assert json.loads((tmp_path / "ok" / "config.json").read_text())["config"]["env"] == "toyrooms"
 
 
 def test_pathcl_train_resolves_the_configuration_once(toyrooms, tmp_path, monkeypatch):

@@ -75,7 +75,12 @@ def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     trainer = _resolve_or_skip(spec.trainer)
     for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_policy"):
         assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
-    assert trainer.TrainConfig.ENV == name
+    # the name is declared once, here in the registry: the trainer's config leaves env None and the commands fill it
+    assert not hasattr(trainer.TrainConfig, "ENV")
+    assert {f.name: f.default for f in dataclasses.fields(trainer.TrainConfig)}["env"] is None
+    from pathcl.commands import run_config
+
+    assert run_config(name, "dr", 1, 0).env == name
     assert trainer.TrainConfig.CURRICULUM_COLUMN == spec.curriculum_column
     assert set(trainer.PRESETS) == set(spec.presets)
     suites = _resolve_or_skip(spec.suites)
@@ -129,7 +134,6 @@ def test_unknown_env_in_every_command_exits_2(capsys, argv):
 class TrainConfig:
     """A stand-in for a trainer's TrainConfig: validates the preset and the curriculum's hyperparameters only."""
 
-    ENV = "toy"
     CURRICULUM_COLUMN = "minigrid"
 
     def __init__(self, **fields):

@@ -35,7 +35,8 @@ def tiny(curriculum="path", updates=4, **overrides):
     fields = dict(updates=updates, log_interval=2, eval_interval=0, checkpoint_interval=2, vector="sync",
                   ppo=dict(TINY_PPO))
     fields.update(overrides)
-    return TrainConfig.from_preset("cpu", curriculum=curriculum, curriculum_hparams=hparams, **fields)
+    # a hand-built config names its environment (pathcl.commands.run_config does it from the registry)
+    return TrainConfig.from_preset("cpu", env="bipedal", curriculum=curriculum, curriculum_hparams=hparams, **fields)
 
 
 def _strip(rows):

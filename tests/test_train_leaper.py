@@ -32,6 +32,7 @@ def tiny(curriculum="path", updates=4, **overrides):
     hparams = {"buffer_size": 8} if curriculum != "dr" else {}
     return TrainConfig.from_preset(
         "cpu",
+        env="leaper",  # a hand-built config names its environment (commands.run_config does it from the registry)
         curriculum=curriculum,
         curriculum_hparams=hparams,
         updates=updates,
@@ -154,7 +155,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
         ({"leaper": {"obs_size": 0}}, "obs_size"),
         ({"leaper": {"mutation": "swap"}}, "mutation"),
         ({"updates": 0}, "updates"),
-        ({"env": "maze"}, "env"),
+        ({"env": ""}, "env"),
     ],
 )
 def test_bad_config_values_name_the_field(overrides, field):

@@ -18,6 +18,7 @@ def tiny(curriculum="path", updates=4, **overrides):
     hparams.update(overrides.pop("curriculum_hparams", {}))
     return TrainConfig.from_preset(
         "cpu",
+        env="maze",  # a hand-built config names its environment (pathcl.commands.run_config does it from the registry)
         curriculum=curriculum,
         curriculum_hparams=hparams,
         updates=updates,

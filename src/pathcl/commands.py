@@ -43,8 +43,9 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 # --- configurations ---------------------------------------------------------------------------------
 def run_config(env: str, curriculum: str, updates: int, seed: int, preset: str = "cpu",
                overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
-    """The resolved ``TrainConfig`` of a run of ``env`` (its trainer's, ``EnvSpec.trainer``); validates everything
-    and raises ``ValueError`` naming the problem."""
+    """The resolved ``TrainConfig`` of a run of ``env`` (its trainer's, ``EnvSpec.trainer``), its ``env`` the
+    registry's name (a trainer never names itself); validates everything and raises ``ValueError`` naming the
+    problem."""
     from pathcl.curricula import check_curriculum
 
     spec = get_env(env)
@@ -53,7 +54,7 @@ def run_config(env: str, curriculum: str, updates: int, seed: int, preset: str =
     if eval_interval is not None:
         extra["eval_interval"] = eval_interval
     train_config = spec.trainer_module().TrainConfig
-    config = train_config.from_preset(preset, curriculum=curriculum, updates=updates, seed=seed,
+    config = train_config.from_preset(preset, env=spec.name, curriculum=curriculum, updates=updates, seed=seed,
                                       curriculum_hparams=dict(overrides or {}), **extra)
     return config.resolved()
 

@@ -18,11 +18,13 @@ unscaled). The trainer module's contract is :class:`TrainerModule` (:func:`check
 An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
 
 - ``name``: the command-line name (``pathcl train NAME``), also the ``env`` of its run directories' configs and
-  the first part of sweep run names; ``title``: a few words for help texts and errors ("the MiniGrid maze").
+  the first part of sweep run names. It is declared here only: :func:`pathcl.commands.run_config` writes it into
+  the trainer's ``TrainConfig.env``, and a trainer never names itself (nothing below the registry imports it).
+  ``title``: a few words for help texts and errors ("the MiniGrid maze").
 - ``family``: ``"module:Class"`` of the level family (the protocol of :class:`pathcl.dag.LevelFamily`).
 - ``trainer``: the trainer module. It must hold ``TrainConfig`` (a :class:`pathcl.train.config.RunConfig`
   with ``from_preset(preset, curriculum=, updates=, seed=, curriculum_hparams=, **fields)`` and
-  ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_COLUMN`` equal to ``curriculum_column``),
+  ``resolved()``; an ``env`` field, None by default, and ``CURRICULUM_COLUMN`` equal to ``curriculum_column``),
   ``PRESETS`` (whose keys are ``presets``), ``make_network(config)``, ``train(config, out_dir, *, resume,
   evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
   ``load_policy(run_dir) -> (config, network, params, counters)`` (the trained policy of a run directory's latest
@@ -275,9 +277,10 @@ def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
         if config.CURRICULUM_COLUMN != spec.curriculum_column:
             problems.append(f"TrainConfig.CURRICULUM_COLUMN {config.CURRICULUM_COLUMN!r} != the entry's "
                             f"curriculum_column {spec.curriculum_column!r}")
-        env = getattr(config, "env", None)
+        env = getattr(config, "env", None)  # None: the registry gives the name (commands.run_config)
         if env is not None and env != spec.name:
-            problems.append(f"TrainConfig.env defaults to {env!r}, not the entry's name {spec.name!r}")
+            problems.append(f"TrainConfig.env defaults to {env!r}, not the entry's name {spec.name!r} (leave it "
+                            "None: the registry gives it)")
     return problems
 
 

@@ -146,7 +146,9 @@ class TrainConfig(RunConfig):
 
     Attributes:
         preset: the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: ``"bipedal"``.
+        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
+            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
+            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
         curriculum: ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr`` or ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
             (``pathcl.curricula.columns``, bipedal) and then the curriculum's own defaults.
@@ -163,7 +165,7 @@ class TrainConfig(RunConfig):
     """
 
     preset: str = "paper"
-    env: str = "bipedal"
+    env: str | None = None
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -177,7 +179,6 @@ class TrainConfig(RunConfig):
     network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
 
-    ENV: ClassVar[str] = "bipedal"
     CURRICULUM_COLUMN: ClassVar[str] = "bipedal"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig,
                                               "walker": WalkerEnvConfig}

@@ -3,8 +3,10 @@ resolution, (de)serialization.
 
 :class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
 ``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
-``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
-(``ENV``), the curriculum hyperparameter column it resolves against (``CURRICULUM_COLUMN``, a column of
+``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass does not name its environment:
+``env`` is the registry's name (``pathcl.registry.EnvSpec.name``), given by whoever builds the config through the
+registry (:func:`pathcl.commands.run_config`), so that the name is declared once. A subclass names the curriculum
+hyperparameter column it resolves against (``CURRICULUM_COLUMN``, a column of
 :mod:`pathcl.curricula.columns`: ``"minigrid"``, ``"bipedal"`` or ``"leaper"``) and its sub-configs
 (``SUB_CONFIGS``); its module defines ``PRESETS``, the trainer presets: name (``"paper"``, ``"cpu"``) -> config.
 """
@@ -45,7 +47,6 @@ class RunConfig:
     """Shared behaviour of ``pathcl.train.maze.TrainConfig``, ``pathcl.train.bipedal.TrainConfig`` and
     ``pathcl.train.leaper.TrainConfig``."""
 
-    ENV: ClassVar[str]
     CURRICULUM_COLUMN: ClassVar[str]
     SUB_CONFIGS: ClassVar[dict[str, type]]
 
@@ -69,8 +70,9 @@ class RunConfig:
     def _check_common(self) -> None:
         """The checks of ``__post_init__`` for the shared fields."""
         name = type(self).__name__
-        if self.env != self.ENV:
-            raise ValueError(f"{name}.env must be {self.ENV!r} for {type(self).__module__}, got {self.env!r}")
+        if self.env is not None and (not isinstance(self.env, str) or not self.env):
+            raise ValueError(f"{name}.env must be the environment's registry name (pathcl.registry.env_names()) or "
+                             f"None, got {self.env!r}")
         for field_name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
                                 ("checkpoint_interval", 1)):
             value = getattr(self, field_name)

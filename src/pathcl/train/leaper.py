@@ -174,7 +174,9 @@ class TrainConfig(RunConfig):
 
     Attributes:
         preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: ``"leaper"``.
+        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
+            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
+            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
         curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
             ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
@@ -193,7 +195,7 @@ class TrainConfig(RunConfig):
     """
 
     preset: str = "paper"
-    env: str = "leaper"
+    env: str | None = None
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -206,7 +208,6 @@ class TrainConfig(RunConfig):
     network: LeaperNetworkConfig = field(default_factory=LeaperNetworkConfig)
     leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
 
-    ENV: ClassVar[str] = "leaper"
     CURRICULUM_COLUMN: ClassVar[str] = "leaper"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {
         "ppo": LeaperPPOConfig,

@@ -129,7 +129,9 @@ class TrainConfig(RunConfig):
 
     Attributes:
         preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: ``"maze"``.
+        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
+            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
+            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
         curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
             ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
@@ -149,7 +151,7 @@ class TrainConfig(RunConfig):
     """
 
     preset: str = "paper"
-    env: str = "maze"
+    env: str | None = None
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -162,7 +164,6 @@ class TrainConfig(RunConfig):
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
 
-    ENV: ClassVar[str] = "maze"
     CURRICULUM_COLUMN: ClassVar[str] = "minigrid"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": MazePPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 

@@ -216,9 +216,15 @@ class RunDir:
         Raises:
             RunDirExistsError: not resuming and ``path`` is a non-empty directory (or a file).
             FileNotFoundError: resuming and ``path`` has no ``config.json``.
-            ValueError: resuming with a different configuration (the message names the keys).
+            ValueError: resuming with a different configuration (the message names the keys); a configuration
+                with an ``env`` key that names no environment (None: a trainer's config built without
+                :func:`pathcl.commands.run_config`), since reports and ``pathcl eval`` find a run's environment by it.
         """
         run = cls(path)
+        if "env" in config and not (isinstance(config["env"], str) and config["env"]):
+            raise ValueError(f"{run.path}: the run's configuration names no environment (env={config['env']!r}); "
+                             "build it with pathcl.commands.run_config(env, ...) or give env=<its registry name>, "
+                             "one of pathcl.registry.env_names()")
         if not resume:
             if run.path.exists() and (not run.path.is_dir() or any(run.path.iterdir())):
                 raise RunDirExistsError(
