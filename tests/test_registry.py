@@ -294,6 +294,50 @@ def test_the_old_names_of_a_column_still_work_with_a_warning():
     assert OldConfig.CURRICULUM_COLUMN == "minigrid"
 
 
+def _definitions() -> dict[str, set[str]]:
+    """name -> the pathcl modules that define it at module level (def, class, assignment), and ``Class.NAME`` for
+    what a class body assigns."""
+    out: dict[str, set[str]] = {}
+    for p in SRC.rglob("*.py"):
+        rel = p.relative_to(SRC.parent).with_suffix("")
+        module = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+
+        def names(body, prefix=""):
+            for node in body:
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                    yield prefix + node.name
+                    if isinstance(node, ast.ClassDef):
+                        yield from (f"{node.name}.{n}" for n in names(node.body) if "." not in n)
+                for target in (node.targets if isinstance(node, ast.Assign) else
+                               [node.target] if isinstance(node, ast.AnnAssign) else []):
+                    if isinstance(target, ast.Name):
+                        yield prefix + target.id
+
+        for name in names(ast.parse(p.read_text()).body):
+            out.setdefault(name, set()).add(module)
+    return out
+
+
+def test_one_meaning_per_name():
+    """Issue 16, "the plumbing once": each of these names means one thing (docs/design.md, "Vocabulary")."""
+    defs = _definitions()
+    trainers = {"pathcl.train.maze", "pathcl.train.bipedal", "pathcl.train.leaper"}
+    # loading a trained policy (the trainers) vs reading a run directory for a report
+    assert "load_run" not in defs and "load_runs" not in defs
+    assert defs["load_policy"] == trainers
+    assert defs["read_run"] == defs["read_runs"] == {"pathcl.experiments.report"}
+    # "preset" is a trainer preset; the curriculum columns and the paper sweeps have their own names
+    assert defs["PRESETS"] == trainers
+    assert defs["preset"] == {"pathcl.curricula"}  # the deprecated alias of paper_hparams, nothing else
+    assert defs["COLUMNS"] == defs["paper_hparams"] == {"pathcl.curricula.columns"}
+    assert defs["PAPER_SWEEPS"] == defs["paper_sweep"] == {"pathcl.experiments.paper_sweeps"}
+    assert not [p for p in SRC.rglob("presets.py")]
+    assert not [n for n in defs if n.endswith((".CURRICULUM_PRESET", ".ENV"))]  # CURRICULUM_COLUMN; env: the registry
+    # one PPO config per student, named like its trainer's other sub-configs
+    assert sorted(n for n in defs if n.endswith("PPOConfig")) == ["LeaperPPOConfig", "MazePPOConfig",
+                                                                  "WalkerPPOConfig"]
+
+
 # --- (d) nothing above the registry names an environment -----------------------------------------------------
 def _above_registry() -> list[Path]:
     return [SRC / "commands.py", SRC / "cli.py", *sorted((SRC / "experiments").rglob("*.py"))]
