@@ -24,10 +24,11 @@ def add_backend_arguments(parser: Any) -> None:
 
 def add_sweep_arguments(parser: Any) -> None:
     """``pathcl sweep [CONFIG.toml | --preset NAME --scale paper|cpu] --out ROOT ...``"""
+    from pathcl.experiments.paper_sweeps import PAPER_SWEEPS
+
     parser.add_argument("config", nargs="?", help="sweep config (TOML); or use --preset")
     parser.add_argument("--preset", default=None, metavar="SWEEP",
-                        help="a paper sweep (pathcl.experiments.paper_sweeps): main, components, early-stop, "
-                             "perturbation, short-horizon, short-horizon-5k")
+                        help=f"a paper sweep (pathcl.experiments.paper_sweeps): {', '.join(PAPER_SWEEPS)}")
     parser.add_argument("--scale", choices=("paper", "cpu"), default="cpu",
                         help="with --preset: paper budgets (20k updates, 5 seeds) or the 2-core cpu scale")
     parser.add_argument("--env", default=DEFAULT_ENV,
