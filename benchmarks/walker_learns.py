@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         steps_per_update = base.ppo.num_workers * base.ppo.rollout_len
         updates = math.ceil(args.env_steps / steps_per_update)
         config = bipedal.TrainConfig.from_preset(
-            "cpu", curriculum="dr", seed=args.seed, updates=updates, eval_interval=args.eval_every,
+            "cpu", env="bipedal", curriculum="dr", seed=args.seed, updates=updates, eval_interval=args.eval_every,
             walker={"dr_params": tuple(args.dr_params)}, **overrides,
         )
     except (TypeError, ValueError) as error:

@@ -4,6 +4,7 @@ and ``pathcl sweep --dry-run`` run it through the command-line code path."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
@@ -42,7 +43,7 @@ class ToyPPO:
 @dataclass(frozen=True)
 class TrainConfig(RunConfig):
     preset: str = "paper"
-    env: str = "toyrooms"
+    env: str | None = None  # the registry's name for it, given by pathcl.commands.run_config: never written here
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -53,8 +54,7 @@ class TrainConfig(RunConfig):
     p_perturb: float = 0.0
     ppo: ToyPPO = field(default_factory=ToyPPO)
 
-    ENV: ClassVar[str] = "toyrooms"
-    CURRICULUM_PRESET: ClassVar[str] = "toyrooms"
+    CURRICULUM_COLUMN: ClassVar[str] = "toyrooms"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": ToyPPO}
 
     def __post_init__(self):
@@ -114,7 +114,7 @@ class _StackingDAG(ExplicitDAG):
         return jnp.asarray(_level_index(levels))
 
 
-def load_run(run_dir):
+def load_policy(run_dir):
     from pathcl.train.checkpoint import load_checkpoint
 
     run, config = TrainConfig.from_run_dir(run_dir)
@@ -149,7 +149,7 @@ def markdown_table(results):
 @pytest.fixture
 def toyrooms():
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     spec = pathcl.register_env(
         name="toyrooms", title="a chain of toy rooms", family="test_plugin_env:family", trainer="test_plugin_env",
@@ -167,7 +167,7 @@ def test_the_trainer_satisfies_the_protocol(toyrooms):
 
     assert isinstance(test_plugin_env, registry.TrainerModule)
     assert registry.check_trainer(test_plugin_env, toyrooms) == []
-    assert "missing load_run" in registry.check_trainer(json)  # any module: says what it lacks
+    assert "missing load_policy" in registry.check_trainer(json)  # any module: says what it lacks
 
 
 @pytest.mark.parametrize("name", registry.env_names())
@@ -198,6 +198,39 @@ def test_train_eval_and_sweep_dry_run_through_the_cli(toyrooms, tmp_path, capsys
     assert main(["sweep", "--preset", "main", "--env", "toyrooms", "--scale", "cpu", "--seeds", "1", "--dry-run"]) == 0
     listed = capsys.readouterr().out
     assert "toyrooms-path-s0" in listed and "toyrooms-dr-s0" in listed
+
+
+def test_the_env_name_comes_from_the_registry(toyrooms, tmp_path):
+    from pathcl.commands import run_config
+
+    assert TrainConfig().env is None and not hasattr(TrainConfig, "ENV")  # the trainer never names itself
+    assert run_config("toyrooms", "dr", 4, 0).env == "toyrooms"  # the registry's EnvSpec.name
+    with pytest.raises(ValueError, match=r"names no environment \(env=None\); build it with pathcl.commands"):
+        train(TrainConfig.from_preset("cpu", curriculum="dr"), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    run = train(TrainConfig.from_preset("cpu", env="toyrooms", curriculum="dr", updates=2), tmp_path / "ok",
+                progress=False)
+    assert run.counters["update"] == 2
+    assert json.loads((tmp_path / "ok" / "config.json").read_text())["config"]["env"] == "toyrooms"
+
+
+def test_pathcl_train_resolves_the_configuration_once(toyrooms, tmp_path, monkeypatch):
+    calls = []
+    resolve = RunConfig._resolve_hparams
+
+    def counted(self):
+        calls.append(self.curriculum)
+        return resolve(self)
+
+    monkeypatch.setattr(RunConfig, "_resolve_hparams", counted)
+    assert main(["train", "toyrooms", "--curriculum", "path", "--updates", "4", "--out", str(tmp_path / "run"),
+                 "--preset", "cpu"]) == 0
+    assert calls == ["path"]  # commands.run_config resolves; the trainer's config.resolved() gets it back as it is
+    config = TrainConfig.from_preset("cpu", curriculum="dr").resolved()
+    assert config.is_resolved and config.resolved() is config and calls == ["path", "dr"]
+    again = dataclasses.replace(config, seed=1)  # a changed config is resolved anew (to the same values here)
+    assert not again.is_resolved and again.resolved().curriculum_hparams == config.curriculum_hparams
+    assert calls == ["path", "dr", "dr"] and config == TrainConfig.from_preset("cpu", curriculum="dr").resolved()
 
 
 def test_register_env_refuses_what_would_run_wrong(toyrooms):

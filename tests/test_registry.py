@@ -43,7 +43,7 @@ def test_every_field_is_given_and_well_formed(name):
         if f.name not in ("curriculum_table", "paper_budget"):  # optional: the paper's columns need neither
             assert getattr(spec, f.name) not in (None, "", (), {}), f.name
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     assert spec.curriculum_column in COLUMNS and spec.curriculum_column in PAPER_BUDGETS
     assert all(isinstance(n, int) and n >= 1 for n in spec.eval_sizes) and len(spec.eval_size_names) == 2
@@ -73,10 +73,15 @@ def test_every_field_is_given_and_well_formed(name):
 def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     spec = get_env(name)
     trainer = _resolve_or_skip(spec.trainer)
-    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_run"):
+    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_policy"):
         assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
-    assert trainer.TrainConfig.ENV == name
-    assert trainer.TrainConfig.CURRICULUM_PRESET == spec.curriculum_column
+    # the name is declared once, here in the registry: the trainer's config leaves env None and the commands fill it
+    assert not hasattr(trainer.TrainConfig, "ENV")
+    assert {f.name: f.default for f in dataclasses.fields(trainer.TrainConfig)}["env"] is None
+    from pathcl.commands import run_config
+
+    assert run_config(name, "dr", 1, 0).env == name
+    assert trainer.TrainConfig.CURRICULUM_COLUMN == spec.curriculum_column
     assert set(trainer.PRESETS) == set(spec.presets)
     suites = _resolve_or_skip(spec.suites)
     for attr in ("policy_of_run", "run_suites", "markdown_table"):
@@ -87,19 +92,19 @@ def test_every_dotted_path_resolves_to_what_the_commands_call(name):
         assert callable(getattr(family, method, None)), f"{spec.family} lacks {method}"
     assert all(callable(_resolve_or_skip(p)) for p in spec.policies.values())
     assert callable(_resolve_or_skip(spec.bench.function))
-    from pathcl.curricula.presets import preset
+    from pathcl.curricula import paper_hparams
 
-    assert preset(spec.curriculum_column, "path")  # the column exists
+    assert paper_hparams(spec.curriculum_column, "path")  # the column exists
 
 
 # --- (b) an unknown env is one clear error --------------------------------------------------------------------
 def test_unknown_env_names_the_allowed_ones():
     with pytest.raises(ValueError, match=r"unknown environment 'nosuchenv'; choose one of maze, bipedal"):
         get_env("nosuchenv")
-    from pathcl.experiments import presets, sweep
+    from pathcl.experiments import paper_sweeps, sweep
 
     with pytest.raises(ValueError, match="unknown environment 'nosuchenv'"):
-        presets.sweep_preset("main", "cpu", "nosuchenv")
+        paper_sweeps.paper_sweep("main", "cpu", "nosuchenv")
     with pytest.raises(ValueError, match=r"unknown env 'nosuchenv'; allowed: maze, bipedal"):
         sweep.parse_config({"sweep": {"env": "nosuchenv", "curricula": ["dr"], "seeds": 1, "updates": 2}})
 
@@ -129,8 +134,7 @@ def test_unknown_env_in_every_command_exits_2(capsys, argv):
 class TrainConfig:
     """A stand-in for a trainer's TrainConfig: validates the preset and the curriculum's hyperparameters only."""
 
-    ENV = "toy"
-    CURRICULUM_PRESET = "minigrid"
+    CURRICULUM_COLUMN = "minigrid"
 
     def __init__(self, **fields):
         self.fields = fields
@@ -158,7 +162,7 @@ def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
     raise NotImplementedError("the fake env is never trained")
 
 
-def load_run(run_dir):
+def load_policy(run_dir):
     raise FileNotFoundError(f"run directory {run_dir} has no checkpoint")
 
 
@@ -214,9 +218,9 @@ def test_fake_env_sweep_dry_run(toy, tmp_path, capsys):
     for name in ("toy-dr-s0", "toy-robust-plr-s1", "toy-accel-s0", "toy-path-s1"):
         assert re.search(rf"^{re.escape(name)}\s+40 updates", out, re.M), out
     assert "8 runs" in out and not (tmp_path / "root").exists()
-    from pathcl.experiments import presets, sweep
+    from pathcl.experiments import paper_sweeps, sweep
 
-    cfg = presets.sweep_preset("early-stop", "cpu", "toy")
+    cfg = paper_sweeps.paper_sweep("early-stop", "cpu", "toy")
     assert cfg["sweep"]["eval_interval"] == 10 and cfg["sweep"]["eval_episodes"] == 2
     specs = sweep.expand(sweep.parse_config(cfg))
     assert {s.name for s in specs} == {f"toy-path-es1-p3-s{i}" for i in range(5)}
@@ -237,7 +241,7 @@ def test_fake_env_report_groups_and_labels(toy, tmp_path):
         (d / "eval" / "update_10.json").write_text(json.dumps(
             {"update": 10, "robustness": {"score": {"A": 1.0, "B": 0.5 + 0.1 * seed}},
              "generalization": {"solved_rate": 0.25}}))
-    groups = report.group_runs(report.load_runs([tmp_path / "runs"]))
+    groups = report.group_runs(report.read_runs([tmp_path / "runs"]))
     assert [(g.env, g.curriculum, len(g.runs)) for g in groups] == [("toy", "dr", 2)]
     rob = report.robustness_table(groups)
     assert rob.label == "tab:toy_rob" and rob.digits == 3 and "score per task" in rob.caption
@@ -258,6 +262,80 @@ def test_fake_env_bench_and_eval(toy, capsys):
     assert res["generalization"]["levels"] == 5
     assert main(["eval", "--env", "toy", "--policy", "oracle"]) == 2
     assert "choose trained, const" in capsys.readouterr().err
+
+
+def test_a_plug_in_trainer_with_the_old_load_run_still_loads_with_a_warning():
+    import types
+
+    from pathcl.commands import policy_loader
+
+    legacy = types.ModuleType("legacy_trainer")
+    legacy.load_run = lambda run_dir: ("config", None, 1.0, {"update": 3})
+    with pytest.warns(DeprecationWarning, match="legacy_trainer.load_run is deprecated: rename it load_policy"):
+        assert policy_loader(legacy)("run") == ("config", None, 1.0, {"update": 3})
+    assert "missing load_policy (load_run is its deprecated old name: rename it)" in registry.check_trainer(legacy)
+    with pytest.raises(AttributeError, match="has no load_policy"):
+        policy_loader(types.ModuleType("empty"))
+
+
+def test_the_old_names_of_a_column_still_work_with_a_warning():
+    from typing import ClassVar
+
+    from pathcl.curricula import paper_hparams, preset
+    from pathcl.train.config import RunConfig
+
+    with pytest.warns(DeprecationWarning, match="use pathcl.curricula.paper_hparams"):
+        old = preset("minigrid", "path", batch_size=16, updates=1600, warn=False)
+    assert old == paper_hparams("minigrid", "path", batch_size=16, updates=1600, warn=False)
+    with pytest.warns(DeprecationWarning, match="CURRICULUM_PRESET is deprecated: rename it CURRICULUM_COLUMN"):
+        @dataclasses.dataclass(frozen=True)
+        class OldConfig(RunConfig):  # a plug-in's TrainConfig written against the old name
+            CURRICULUM_PRESET: ClassVar[str] = "minigrid"
+    assert OldConfig.CURRICULUM_COLUMN == "minigrid"
+
+
+def _definitions() -> dict[str, set[str]]:
+    """name -> the pathcl modules that define it at module level (def, class, assignment), and ``Class.NAME`` for
+    what a class body assigns."""
+    out: dict[str, set[str]] = {}
+    for p in SRC.rglob("*.py"):
+        rel = p.relative_to(SRC.parent).with_suffix("")
+        module = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+
+        def names(body, prefix=""):
+            for node in body:
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                    yield prefix + node.name
+                    if isinstance(node, ast.ClassDef):
+                        yield from (f"{node.name}.{n}" for n in names(node.body) if "." not in n)
+                for target in (node.targets if isinstance(node, ast.Assign) else
+                               [node.target] if isinstance(node, ast.AnnAssign) else []):
+                    if isinstance(target, ast.Name):
+                        yield prefix + target.id
+
+        for name in names(ast.parse(p.read_text()).body):
+            out.setdefault(name, set()).add(module)
+    return out
+
+
+def test_one_meaning_per_name():
+    """Issue 16, "the plumbing once": each of these names means one thing (docs/design.md, "Vocabulary")."""
+    defs = _definitions()
+    trainers = {"pathcl.train.maze", "pathcl.train.bipedal", "pathcl.train.leaper"}
+    # loading a trained policy (the trainers) vs reading a run directory for a report
+    assert "load_run" not in defs and "load_runs" not in defs
+    assert defs["load_policy"] == trainers
+    assert defs["read_run"] == defs["read_runs"] == {"pathcl.experiments.report"}
+    # "preset" is a trainer preset; the curriculum columns and the paper sweeps have their own names
+    assert defs["PRESETS"] == trainers
+    assert defs["preset"] == {"pathcl.curricula"}  # the deprecated alias of paper_hparams, nothing else
+    assert defs["COLUMNS"] == defs["paper_hparams"] == {"pathcl.curricula.columns"}
+    assert defs["PAPER_SWEEPS"] == defs["paper_sweep"] == {"pathcl.experiments.paper_sweeps"}
+    assert not [p for p in SRC.rglob("presets.py")]
+    assert not [n for n in defs if n.endswith((".CURRICULUM_PRESET", ".ENV"))]  # CURRICULUM_COLUMN; env: the registry
+    # one PPO config per student, named like its trainer's other sub-configs
+    assert sorted(n for n in defs if n.endswith("PPOConfig")) == ["LeaperPPOConfig", "MazePPOConfig",
+                                                                  "WalkerPPOConfig"]
 
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------
@@ -321,7 +399,7 @@ def test_imports_point_one_way():
     graph = _imports()
     for a, b in (("pathcl.commands", "pathcl.experiments.demo"), ("pathcl.experiments.plots",
                                                                   "pathcl.experiments.report"),
-                 ("pathcl.experiments.presets", "pathcl.experiments.sweep")):
+                 ("pathcl.experiments.paper_sweeps", "pathcl.experiments.sweep")):
         assert not (b in graph[a] and a in graph[b]), f"{a} <-> {b}"
 
     def reaches(start: str, goal: str) -> bool:
@@ -350,7 +428,7 @@ def test_imports_point_one_way():
             assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
     # only dotted paths, imported when used; register_env reaches the curriculum core to add a column
     assert graph["pathcl.registry"] <= {"pathcl.entrypoints", "pathcl.curricula", "pathcl.curricula.budget",
-                                        "pathcl.curricula.presets"}
+                                        "pathcl.curricula.columns"}
     assert graph["pathcl.entrypoints"] == set()
     # the registry is the composition root: only the commands above it look environments up
     below = ("pathcl.train", "pathcl.evaluate", "pathcl.agents", "pathcl.envs", "pathcl.curricula", "pathcl.dag",

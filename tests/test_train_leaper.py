@@ -8,21 +8,21 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from pathcl.agents.impala import ImpalaActorCritic, ImpalaPPOConfig, init_reward_norm, normalize_rewards
+from pathcl.agents.impala import ImpalaActorCritic, LeaperPPOConfig, init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
 from pathcl.train.leaper import (
     PRESETS,
     TIMING_KEYS,
     LeaperEnvConfig,
     TrainConfig,
-    load_run,
+    load_policy,
     make_env_params,
     make_network,
     train,
 )
 from pathcl.train.rundir import read_metrics
 
-# the tiny runs sit far below the paper's budget: the curriculum presets clamp and say so (a smoke test, known)
+# the tiny runs sit far below the paper's budget: the curriculum columns' values clamp and say so (a smoke test, known)
 pytestmark = pytest.mark.filterwarnings("ignore::pathcl.curricula.budget.BudgetWarning")
 
 
@@ -32,6 +32,7 @@ def tiny(curriculum="path", updates=4, **overrides):
     hparams = {"buffer_size": 8} if curriculum != "dr" else {}
     return TrainConfig.from_preset(
         "cpu",
+        env="leaper",  # a hand-built config names its environment (commands.run_config does it from the registry)
         curriculum=curriculum,
         curriculum_hparams=hparams,
         updates=updates,
@@ -83,7 +84,7 @@ def test_network_shapes_and_heads():
     assert p["params"]["fc"]["kernel"].shape == (16 * 16 * 8, 32)
     # the cpu preset's student: no convolution, the frog's 10x18 window of the 18x18 picture into the Dense layer
     cpu = TrainConfig.from_preset("cpu", curriculum="dr")
-    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == ImpalaPPOConfig()
+    assert cpu.network.channels == () and cpu.leaper.obs_size == 18 and cpu.ppo == LeaperPPOConfig()
     assert cpu.leaper.view == "frog" and make_env_params(cpu).obs_shape == (10, 18, 3)
     mlp = make_network(cpu)
     p = jax.eval_shape(mlp.init, jax.random.key(0), jnp.zeros((1, 10, 18, 3), jnp.uint8))
@@ -122,7 +123,7 @@ def test_fresh_run_writes_the_run_directory(tmp_path):
         assert key in rows[-1], key
     assert sorted(p.name for p in (out / "eval").iterdir()) == ["update_2.json", "update_4.json"]
     assert any((out / "tb").iterdir()) and checkpoint_path(out / "ckpt").exists()
-    config, network, params, counters = load_run(out)
+    config, network, params, counters = load_policy(out)
     assert config == tiny().resolved() and counters["update"] == 4 and network.channels == (4,)
     assert serialization.to_bytes(params) == _params_bytes(res)
 
@@ -154,7 +155,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
         ({"leaper": {"obs_size": 0}}, "obs_size"),
         ({"leaper": {"mutation": "swap"}}, "mutation"),
         ({"updates": 0}, "updates"),
-        ({"env": "maze"}, "env"),
+        ({"env": ""}, "env"),
     ],
 )
 def test_bad_config_values_name_the_field(overrides, field):
@@ -167,5 +168,5 @@ def test_config_round_trip_and_unknown_fields():
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown LeaperNetworkConfig field"):
         TrainConfig.from_preset("cpu", network={"width": 3})
-    with pytest.raises(ValueError, match="unknown ImpalaPPOConfig field"):
-        ImpalaPPOConfig.from_dict({"lr": 1e-3, "momentum": 0.9})
+    with pytest.raises(ValueError, match="unknown LeaperPPOConfig field"):
+        LeaperPPOConfig.from_dict({"lr": 1e-3, "momentum": 0.9})

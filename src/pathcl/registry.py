@@ -18,16 +18,19 @@ unscaled). The trainer module's contract is :class:`TrainerModule` (:func:`check
 An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py`` checks them all):
 
 - ``name``: the command-line name (``pathcl train NAME``), also the ``env`` of its run directories' configs and
-  the first part of sweep run names; ``title``: a few words for help texts and errors ("the MiniGrid maze").
+  the first part of sweep run names. It is declared here only: :func:`pathcl.commands.run_config` writes it into
+  the trainer's ``TrainConfig.env``, and a trainer never names itself (nothing below the registry imports it).
+  ``title``: a few words for help texts and errors ("the MiniGrid maze").
 - ``family``: ``"module:Class"`` of the level family (the protocol of :class:`pathcl.dag.LevelFamily`).
 - ``trainer``: the trainer module. It must hold ``TrainConfig`` (a :class:`pathcl.train.config.RunConfig`
   with ``from_preset(preset, curriculum=, updates=, seed=, curriculum_hparams=, **fields)`` and
-  ``resolved()``; its ``ENV`` equal to ``name`` and its ``CURRICULUM_PRESET`` equal to ``curriculum_column``),
+  ``resolved()``; an ``env`` field, None by default, and ``CURRICULUM_COLUMN`` equal to ``curriculum_column``),
   ``PRESETS`` (whose keys are ``presets``), ``make_network(config)``, ``train(config, out_dir, *, resume,
   evaluate_fn, progress[, init_from])`` returning a result with ``counters`` and ``train_state.params``, and
-  ``load_run(run_dir) -> (config, network, params, counters)``.
+  ``load_policy(run_dir) -> (config, network, params, counters)`` (the trained policy of a run directory's latest
+  checkpoint; a plug-in's ``load_run``, its old name, still works with a ``DeprecationWarning``).
 - ``presets``: the trainer preset names (``--preset``), ``("paper", "cpu")``.
-- ``curriculum_column``: the column of :func:`pathcl.curricula.preset` the curricula resolve against (the paper's
+- ``curriculum_column``: the column of :func:`pathcl.curricula.paper_hparams` the curricula resolve against (the paper's
   ``"minigrid"``, ``"bipedal"``, ``"leaper"``, or a new one given by ``curriculum_table`` = ``"module:attr"`` of a
   ``{curriculum: hyperparameters}`` dict with ``paper_budget`` = ``(workers, PPO updates)``).
 - ``suites``: the evaluation module. It must hold ``policy_of_run(config, network, params) -> policy``,
@@ -40,7 +43,8 @@ An entry must provide (every field of :class:`EnvSpec`; ``tests/test_registry.py
 - ``policies``: reference policies for ``pathcl eval --env NAME --policy P``, ``{P: "module:factory"}``
   (``factory() -> policy``); the first is the default.
 - ``bench``: a :class:`BenchSpec`, ``pathcl bench NAME``.
-- ``sweep``: a :class:`SweepKnobs`, what :mod:`pathcl.experiments.presets` needs of the environment.
+- ``sweep``: a :class:`SweepKnobs`, what the paper sweeps (:mod:`pathcl.experiments.paper_sweeps`) need of the
+  environment.
 - ``report``: a :class:`ReportSpec`, the environment's tables and figures in :mod:`pathcl.experiments.report`.
 
 The two parts of ``run_suites`` are named after the paper's maze and walker suites; an environment fills them with
@@ -101,14 +105,14 @@ class BenchSpec:
 
 @dataclass(frozen=True)
 class SweepKnobs:
-    """What the paper's sweep presets (:mod:`pathcl.experiments.presets`) take from an environment.
+    """What the paper sweeps (:mod:`pathcl.experiments.paper_sweeps`) take from an environment.
 
     Attributes:
         cpu_updates: PPO updates per run of ``main`` at the cpu scale (the paper scale is 20k for every env).
         cpu_evals: evaluation points per run at the cpu scale.
         cpu_eval_sizes: ``eval_episodes`` / ``eval_layouts`` of every run at the cpu scale (empty: the suites'
             own :attr:`EnvSpec.eval_sizes`).
-        early_stop: the ``early-stop`` preset's PATH variants, ``(label, eps_es or None, eps_p, display)``.
+        early_stop: the ``early-stop`` paper sweep's PATH variants, ``(label, eps_es or None, eps_p, display)``.
         components_from_switch: None, or the fraction of the budget at which PATH switches in ``components``,
             where PATH:Random continues from PATH's checkpoint there (a dependent run, ``init_from``) instead of
             training from scratch (the paper's walker: 8k of 20k, 0.4).
@@ -218,7 +222,7 @@ class TrainConfigType(Protocol):
     """What the commands need of a trainer's ``TrainConfig`` class (a :class:`pathcl.train.config.RunConfig`)."""
 
     SUB_CONFIGS: ClassVar[dict[str, type]]
-    CURRICULUM_PRESET: ClassVar[str]
+    CURRICULUM_COLUMN: ClassVar[str]
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **fields: Any) -> Any: ...
@@ -238,7 +242,7 @@ class TrainerModule(Protocol):
     ``TrainConfig``: a :class:`TrainConfigType`; ``PRESETS``: ``{preset name: TrainConfig}`` (keys = ``presets``);
     ``make_network(config)``; ``init_train_state(config, network, key)``; ``train(config, out_dir, *, resume,
     evaluate_fn, progress)`` -> a result with ``counters`` and ``train_state.params`` (built on
-    :func:`pathcl.train.loop.train_loop`); ``load_run(run_dir) -> (config, network, params, counters)``. Optional:
+    :func:`pathcl.train.loop.train_loop`); ``load_policy(run_dir) -> (config, network, params, counters)``. Optional:
     ``SECONDS_PER_UPDATE`` / ``SECONDS_PER_EVALUATION`` (the sweep's dry-run estimate)."""
 
     TrainConfig: type
@@ -251,16 +255,18 @@ class TrainerModule(Protocol):
     def train(self, config: Any, out_dir: Any, *, resume: bool = False, evaluate_fn: Any = None,
               progress: bool = True) -> Any: ...
 
-    def load_run(self, run_dir: Any) -> tuple[Any, Any, Any, Any]: ...
+    def load_policy(self, run_dir: Any) -> tuple[Any, Any, Any, Any]: ...
 
 
 def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
     """What ``module`` lacks of :class:`TrainerModule` (and, with ``spec``, how it disagrees with it); [] if none."""
-    problems = [f"missing {name}" for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state",
-                                               "train", "load_run") if not hasattr(module, name)]
+    problems = [f"missing {name}" + (" (load_run is its deprecated old name: rename it)"
+                                     if name == "load_policy" and hasattr(module, "load_run") else "")
+                for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state", "train", "load_policy")
+                if not hasattr(module, name)]
     config = getattr(module, "TrainConfig", None)
     if config is not None:
-        problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_PRESET", "from_preset",
+        problems += [f"TrainConfig lacks {name}" for name in ("SUB_CONFIGS", "CURRICULUM_COLUMN", "from_preset",
                                                                "from_run_dir", "resolved", "to_dict")
                      if not hasattr(config, name)]
     if not problems and not isinstance(module, TrainerModule):
@@ -268,12 +274,13 @@ def check_trainer(module: Any, spec: EnvSpec | None = None) -> list[str]:
     if spec is not None and not problems:
         if set(module.PRESETS) != set(spec.presets):
             problems.append(f"PRESETS {sorted(module.PRESETS)} != the entry's presets {list(spec.presets)}")
-        if config.CURRICULUM_PRESET != spec.curriculum_column:
-            problems.append(f"TrainConfig.CURRICULUM_PRESET {config.CURRICULUM_PRESET!r} != the entry's "
+        if config.CURRICULUM_COLUMN != spec.curriculum_column:
+            problems.append(f"TrainConfig.CURRICULUM_COLUMN {config.CURRICULUM_COLUMN!r} != the entry's "
                             f"curriculum_column {spec.curriculum_column!r}")
-        env = getattr(config, "env", None)
+        env = getattr(config, "env", None)  # None: the registry gives the name (commands.run_config)
         if env is not None and env != spec.name:
-            problems.append(f"TrainConfig.env defaults to {env!r}, not the entry's name {spec.name!r}")
+            problems.append(f"TrainConfig.env defaults to {env!r}, not the entry's name {spec.name!r} (leave it "
+                            "None: the registry gives it)")
     return problems
 
 
@@ -302,7 +309,7 @@ def register_env(spec: EnvSpec | None = None, /, *, replace: bool = False, **fie
         raise ValueError(f"environment name {spec.name!r}: lower-case letters, digits, '-' and '_', starting "
                          "with a letter")
     from pathcl.curricula.budget import PAPER_BUDGETS
-    from pathcl.curricula.presets import PRESETS as COLUMNS
+    from pathcl.curricula.columns import COLUMNS
 
     if spec.curriculum_table is not None or spec.paper_budget is not None:
         if spec.curriculum_table is None or spec.paper_budget is None:
@@ -373,7 +380,7 @@ register(EnvSpec(
                     updates=5, updates_help="timed updates after compilation"),
     sweep=SweepKnobs(
         # 1600 updates x 20 runs of main finish on 2 cores in about two hours (the measured arithmetic is in
-        # pathcl.experiments.presets); 1600 also divides into the presets' budgets (1/2, 1/4, 2/5, 1/20).
+        # pathcl.experiments.paper_sweeps); 1600 also divides into the paper sweeps' budgets (1/2, 1/4, 2/5, 1/20).
         # 5 evaluations per run (both suites: ~5 s, about 15 updates)
         cpu_updates=1600, cpu_evals=5,
         # the paper ablates the walker only; the same ratios around the maze defaults (eps_es 0.7, eps_p 25)
@@ -412,7 +419,7 @@ register(EnvSpec(
         # (half-way and the end) on smaller suites: 32 terrains per robustness class (not 128) and 200
         # generalization terrains per set (not 1000), at most ~600 episodes (~4 min of one core). A walker
         # main at cpu scale is still a ~3-4 h job on 2 cores (not measured end to end). 200 divides into the
-        # presets' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
+        # paper sweeps' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
         # (BudgetWarning): the walker's cpu-scale sweeps are a smoke test, not a reproduction.
         cpu_updates=200, cpu_evals=2, cpu_eval_sizes={"eval_episodes": 32, "eval_layouts": 200},
         # Appendix "Hyperparameter ablation": eps_es 100/150/200, eps_p 20/30, no early stop
@@ -471,5 +478,6 @@ register(EnvSpec(
                          ("solved_rate", "training solved rate"), ("mean_return", "training return"))),
 ))
 
-#: the environment of ``pathcl demo`` and the default ``--env`` of ``pathcl sweep --preset`` and ``reproduce``
+#: the environment of ``pathcl demo`` and the default ``--env`` of the paper sweeps (``pathcl sweep --preset``) and
+#: ``pathcl reproduce``
 DEFAULT_ENV = "maze"

@@ -98,7 +98,7 @@ __all__ = [
     "init_train_state",
     "collect_rollout",
     "train",
-    "load_run",
+    "load_policy",
     "benchmark",
 ]
 
@@ -159,10 +159,12 @@ class TrainConfig(RunConfig):
 
     Attributes:
         preset: the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: ``"bipedal"``.
+        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
+            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
+            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
         curriculum: ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr`` or ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
-            (``pathcl.curricula.presets``, bipedal) and then the curriculum's own defaults.
+            (``pathcl.curricula.columns``, bipedal) and then the curriculum's own defaults.
         seed: the one seed of the run.
         updates: PPO updates in total (paper: 20k).
         log_interval: PPO updates per ``metrics.jsonl`` line, 10.
@@ -176,7 +178,7 @@ class TrainConfig(RunConfig):
     """
 
     preset: str = "paper"
-    env: str = "bipedal"
+    env: str | None = None
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -190,8 +192,7 @@ class TrainConfig(RunConfig):
     network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
 
-    ENV: ClassVar[str] = "bipedal"
-    CURRICULUM_PRESET: ClassVar[str] = "bipedal"
+    CURRICULUM_COLUMN: ClassVar[str] = "bipedal"
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig,
                                               "walker": WalkerEnvConfig}
 
@@ -527,7 +528,7 @@ def train(
         envs.close()
 
 
-def load_run(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a walker run directory.
 
     ``pathcl.evaluate.bipedal.mlp_mean_policy(params, config.network.hidden)`` is the trained policy.

@@ -1,11 +1,14 @@
-"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, presets,
+"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, trainer presets,
 resolution, (de)serialization.
 
 :class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
 ``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
-``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass names its environment
-(``ENV``), the curriculum preset column it resolves against (``CURRICULUM_PRESET``: ``"minigrid"``,
-``"bipedal"`` or ``"leaper"``) and its sub-configs (``SUB_CONFIGS``); its module defines ``PRESETS``, name -> config.
+``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass does not name its environment:
+``env`` is the registry's name (``pathcl.registry.EnvSpec.name``), given by whoever builds the config through the
+registry (:func:`pathcl.commands.run_config`), so that the name is declared once. A subclass names the curriculum
+hyperparameter column it resolves against (``CURRICULUM_COLUMN``, a column of
+:mod:`pathcl.curricula.columns`: ``"minigrid"``, ``"bipedal"`` or ``"leaper"``) and its sub-configs
+(``SUB_CONFIGS``); its module defines ``PRESETS``, the trainer presets: name (``"paper"``, ``"cpu"``) -> config.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 __all__ = ["RunConfig", "json_safe", "check_fields"]
+
+#: the instance attribute (not a dataclass field) that marks a config as :meth:`RunConfig.resolved`'s output
+_RESOLVED = "_pathcl_resolved"
 
 
 def json_safe(obj: Any) -> Any:
@@ -41,9 +47,17 @@ class RunConfig:
     """Shared behaviour of ``pathcl.train.maze.TrainConfig``, ``pathcl.train.bipedal.TrainConfig`` and
     ``pathcl.train.leaper.TrainConfig``."""
 
-    ENV: ClassVar[str]
-    CURRICULUM_PRESET: ClassVar[str]
+    CURRICULUM_COLUMN: ClassVar[str]
     SUB_CONFIGS: ClassVar[dict[str, type]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "CURRICULUM_PRESET" in vars(cls) and "CURRICULUM_COLUMN" not in vars(cls):  # a plug-in's old name
+            import warnings
+
+            warnings.warn(f"{cls.__module__}.{cls.__qualname__}.CURRICULUM_PRESET is deprecated: rename it "
+                          "CURRICULUM_COLUMN (a column of pathcl.curricula.columns)", DeprecationWarning, stacklevel=2)
+            cls.CURRICULUM_COLUMN = cls.CURRICULUM_PRESET
 
     @classmethod
     def presets(cls) -> dict[str, Any]:
@@ -56,8 +70,9 @@ class RunConfig:
     def _check_common(self) -> None:
         """The checks of ``__post_init__`` for the shared fields."""
         name = type(self).__name__
-        if self.env != self.ENV:
-            raise ValueError(f"{name}.env must be {self.ENV!r} for {type(self).__module__}, got {self.env!r}")
+        if self.env is not None and (not isinstance(self.env, str) or not self.env):
+            raise ValueError(f"{name}.env must be the environment's registry name (pathcl.registry.env_names()) or "
+                             f"None, got {self.env!r}")
         for field_name, low in (("seed", 0), ("updates", 1), ("log_interval", 1), ("eval_interval", 0),
                                 ("checkpoint_interval", 1)):
             value = getattr(self, field_name)
@@ -75,7 +90,7 @@ class RunConfig:
         fields to change (e.g. ``ppo={"num_workers": 4}``)."""
         presets = cls.presets()
         if preset not in presets:
-            raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(presets)}")
+            raise ValueError(f"unknown trainer preset {preset!r}; choose one of {', '.join(presets)}")
         if "preset" in overrides:
             raise ValueError(f"give the preset as the first argument of {cls.__name__}.from_preset, not as an override")
         base = presets[preset]
@@ -90,15 +105,34 @@ class RunConfig:
         return dataclasses.replace(base, preset=preset, **overrides)
 
     def resolved(self):
-        """The same config with every curriculum hyperparameter written out: the paper's column
-        (``pathcl.curricula.presets``) scaled to this run's budget (``ppo.num_workers`` x ``updates``, the rule
-        of :mod:`pathcl.curricula.budget`), then the curriculum's own defaults, under the explicit ones.
+        """The same config with every curriculum hyperparameter written out: the paper's values in the column
+        ``CURRICULUM_COLUMN`` (:func:`pathcl.curricula.paper_hparams`) scaled to this run's budget
+        (``ppo.num_workers`` x ``updates``, the rule of :mod:`pathcl.curricula.budget`), then the curriculum's own
+        defaults, under the explicit ones.
+
+        Resolution happens once: a config that ``resolved()`` returned comes back as it is (``pathcl train``
+        resolves in :func:`pathcl.commands.run_config`, and the trainer's ``train``, which resolves whatever it is
+        given, then gets the same object back, with no second budget warning); ``dataclasses.replace`` of it is a
+        new config and resolves anew.
 
         A resumed run that asks for more ``updates`` resolves against the larger budget; where that changes a
         scaled value, resuming fails with "differs from the saved one in curriculum_hparams" - give the saved
         values explicitly (``--set``) to extend such a run."""
+        if self.is_resolved:
+            return self
+        out = dataclasses.replace(self, curriculum_hparams=json_safe(self._resolve_hparams()))
+        object.__setattr__(out, _RESOLVED, True)  # not a field: equality, to_dict and config.json ignore it
+        return out
+
+    @property
+    def is_resolved(self) -> bool:
+        """Whether this config is :meth:`resolved`'s output (its curriculum hyperparameters written out)."""
+        return bool(vars(self).get(_RESOLVED, False))
+
+    def _resolve_hparams(self) -> dict[str, Any]:
+        """The curriculum hyperparameters :meth:`resolved` writes out (the one place they are computed)."""
         from pathcl.curricula import hyperparameters
-        from pathcl.curricula.presets import preset as curriculum_preset
+        from pathcl.curricula.columns import paper_hparams
 
         defaults = hyperparameters(self.curriculum)  # raises ValueError naming the allowed curricula
         unknown = sorted(set(self.curriculum_hparams) - set(defaults))
@@ -109,10 +143,9 @@ class RunConfig:
             )
         # the paper's column scaled to this run's budget (pathcl.curricula.budget), under the explicit values
         rule = self.curriculum_hparams.get("switch_rule", "fraction")  # --set switch_rule=count: Algorithm 2's
-        scaled = curriculum_preset(self.CURRICULUM_PRESET, self.curriculum, batch_size=self.ppo.num_workers,
-                                   updates=self.updates, switch_rule=rule)
-        hparams = {**defaults, **scaled, **self.curriculum_hparams}
-        return dataclasses.replace(self, curriculum_hparams=json_safe(hparams))
+        scaled = paper_hparams(self.CURRICULUM_COLUMN, self.curriculum, batch_size=self.ppo.num_workers,
+                               updates=self.updates, switch_rule=rule)
+        return {**defaults, **scaled, **self.curriculum_hparams}
 
     def to_dict(self) -> dict[str, Any]:
         return json_safe(dataclasses.asdict(self))

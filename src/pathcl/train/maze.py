@@ -61,7 +61,7 @@ from pathcl.agents.networks import (
     categorical_log_prob,
     categorical_sample,
 )
-from pathcl.agents.ppo import PPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
+from pathcl.agents.ppo import MazePPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
@@ -87,7 +87,7 @@ __all__ = [
     "init_train_state",
     "make_rollout",
     "train",
-    "load_run",
+    "load_policy",
     "benchmark",
 ]
 
@@ -129,11 +129,13 @@ class TrainConfig(RunConfig):
 
     Attributes:
         preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: ``"maze"``.
+        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
+            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
+            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
         curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
             ``accel``.
         curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
-            paper's (``pathcl.curricula.presets``, MiniGrid) and then the curriculum's own defaults.
+            paper's (``pathcl.curricula.columns``, MiniGrid) and then the curriculum's own defaults.
         seed: the one seed of the run.
         updates: PPO updates to train in total (paper: 20k, Section 4.1).
         log_interval: PPO updates per ``metrics.jsonl`` line, 10.
@@ -143,13 +145,13 @@ class TrainConfig(RunConfig):
         p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges)
             returns a uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to
             DAG Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
-        ppo: :class:`~pathcl.agents.ppo.PPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
+        ppo: :class:`~pathcl.agents.ppo.MazePPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
         network: :class:`NetworkConfig`.
         maze: :class:`MazeConfig`.
     """
 
     preset: str = "paper"
-    env: str = "maze"
+    env: str | None = None
     curriculum: str = "path"
     curriculum_hparams: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
@@ -158,13 +160,12 @@ class TrainConfig(RunConfig):
     eval_interval: int = 1000
     checkpoint_interval: int = 100
     p_perturb: float = 0.0
-    ppo: PPOConfig = field(default_factory=PPOConfig)
+    ppo: MazePPOConfig = field(default_factory=MazePPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
 
-    ENV: ClassVar[str] = "maze"
-    CURRICULUM_PRESET: ClassVar[str] = "minigrid"
-    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": PPOConfig, "network": NetworkConfig, "maze": MazeConfig}
+    CURRICULUM_COLUMN: ClassVar[str] = "minigrid"
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": MazePPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 
     def __post_init__(self):
         self._check_common()
@@ -187,14 +188,14 @@ PRESETS: dict[str, TrainConfig] = {
         log_interval=10,
         eval_interval=250,
         checkpoint_interval=50,
-        ppo=PPOConfig(num_workers=16, rollout_len=256, lr=3e-4),
+        ppo=MazePPOConfig(num_workers=16, rollout_len=256, lr=3e-4),
         network=NetworkConfig(lstm_features=64),
     ),
 }
 
 
 #: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU with one run per core
-#: (~0.2-0.32 s, :mod:`pathcl.experiments.presets`). Read by ``pathcl sweep --dry-run`` for its estimated wall
+#: (~0.2-0.32 s, :mod:`pathcl.experiments.paper_sweeps`). Read by ``pathcl sweep --dry-run`` for its estimated wall
 #: time; presets without a figure are left out of it.
 SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
 
@@ -252,7 +253,7 @@ def _init_params(network, key, obs, resets, carry):
 
 
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
-def make_rollout(network: MazeActorCritic, env_params: Any, ppo: PPOConfig) -> Callable:
+def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
     """A jitted ``rollout(params, levels, key) -> (RolloutBatch, SlotStats)``.
 
     B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level, starting
@@ -342,7 +343,7 @@ def train(
                       evaluate_fn=evaluate_fn, progress=progress)
 
 
-def load_run(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a run directory.
 
     ``network.apply(params, obs, resets, carry)`` is the trained policy (e.g. for
