@@ -242,7 +242,7 @@ def test_per_episode_exploratory_levels_are_left_out_of_sb3s_minibatches(monkeyp
 
     n_steps = 4
     cur = make_curriculum("robust-plr", long_dag(), batch_size=N_ENVS, seed=0,
-                          **{**preset("minigrid", "robust-plr"), "buffer_size": 4})
+                          **{**paper_hparams("minigrid", "robust-plr"), "buffer_size": 4})
     vec = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
     callback = CurriculumCallback(cur, switch="episode")
     masks, drawn = [], []
