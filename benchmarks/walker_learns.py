@@ -54,7 +54,9 @@ def _evaluate(params, dr_params, episodes: int, hidden) -> dict:
         "train_terrain_returns": [round(float(r), 2) for r in res_own["returns"]],
         "bipedalwalker_v3_mean_return": float(np.mean(res_basic["returns"])),
         "bipedalwalker_v3_returns": [round(float(r), 2) for r in res_basic["returns"]],
-        "bipedalwalker_v3_falls": int(np.sum(res_basic["terminated"] & (res_basic["lengths"] < 1600))),
+        # >= 230: the paper's "solved" (Appendix B.2); Gymnasium calls v3 solved at a 300 average
+        "train_terrain_solved_rate": float(np.mean(res_own["returns"] >= 230.0)),
+        "bipedalwalker_v3_solved_rate": float(np.mean(res_basic["returns"] >= 230.0)),
     }
 
 
