@@ -15,24 +15,19 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import CURRICULA, make_curriculum, preset
+from pathcl.curricula import CURRICULA, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
+from test_curricula import layered_edges  # the same layered DAG as the curricula's own tests
 
 ALL = list(CURRICULA)
 
 
 def layered(layers=6, width=5, seed=0):
-    rng = np.random.default_rng(seed)
-    edges = []
-    for layer in range(layers - 1):
-        for j in range(width):
-            for c in rng.choice(width, size=2, replace=False):
-                edges.append(((layer, j), (layer + 1, int(c))))
-    return ExplicitDAG(edges)
+    return ExplicitDAG(layered_edges(layers, width, seed))
 
 
 def make(name, family=None, b=4, seed=0, **extra):
-    hp = {} if name == "dr" else {**preset("minigrid", name), "buffer_size": 16}
+    hp = {} if name == "dr" else {**paper_hparams("minigrid", name), "buffer_size": 16}
     if name == "accel":
         hp["generator"] = "uniform"
     if name == "path":
