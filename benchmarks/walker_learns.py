@@ -72,6 +72,31 @@ def _curve(out: Path, every: int) -> list[dict]:
     return curve
 
 
+def _plot(out: Path, evals: list[Path], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot([r["env_steps"] / 1e6 for r in rows], [r["mean_return"] for r in rows], label="training episodes (mean)")
+    steps_per_update = rows[-1]["env_steps"] / rows[-1]["update"]
+    data = [(int(p.stem.split("_")[1]), json.loads(p.read_text())) for p in evals]
+    ax.plot([u * steps_per_update / 1e6 for u, _ in data], [d["bipedalwalker_v3_mean_return"] for _, d in data],
+            "o-", label="deterministic, BipedalWalker-v3")
+    ax.errorbar([RL_ZOO["env_steps"] / 1e6], [RL_ZOO["mean"]], yerr=[RL_ZOO["std"]], fmt="s", color="k",
+                capsize=4, label="RL Zoo PPO at 5M (one run, +- std)")
+    ax.axhline(230, color="grey", lw=0.8, ls="--", label="solved (230, Appendix B.2)")
+    ax.set_xlabel("environment steps (M)")
+    ax.set_ylabel("return")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("pathcl walker student (cpu preset), DR on one terrain", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", required=True, type=Path, help="run directory (resumed if it holds a run)")
@@ -84,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="SUB.FIELD=VALUE",
                         help="override a sub-config field of the cpu preset, e.g. --set ppo.epochs=10 (JSON values)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--report-only", action="store_true",
+                        help="print (and plot) what --out holds, without training further")
+    parser.add_argument("--plot", type=Path, default=None, help="write the learning curve to this PNG")
     args = parser.parse_args(argv)
     overrides: dict[str, dict] = {}
     for item in args.set:
@@ -119,11 +147,16 @@ def main(argv: list[str] | None = None) -> int:
 
     resume = (args.out / "config.json").exists()
     start = time.perf_counter()
-    try:
-        bipedal.train(config, args.out, resume=resume, evaluate_fn=evaluate_fn)
-    except KeyboardInterrupt:
-        print("walker_learns: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+    if args.report_only:
+        if not (args.out / "metrics.jsonl").exists():
+            print(f"walker_learns: {args.out} holds no run (no metrics.jsonl)", file=sys.stderr)
+            return 2
+    else:
+        try:
+            bipedal.train(config, args.out, resume=resume, evaluate_fn=evaluate_fn)
+        except KeyboardInterrupt:
+            print("walker_learns: interrupted; run the same command again to resume", file=sys.stderr)
+            return 130
     wall = time.perf_counter() - start
 
     curve = _curve(args.out, every=500_000)
@@ -141,6 +174,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{int(path.stem.split('_')[1]):>6} {data['train_terrain_mean_return']:>20.1f} "
               f"{data['bipedalwalker_v3_mean_return']:>23.1f}")
     print(f"RL Zoo PPO, BipedalWalker-v3 at 5M steps: {RL_ZOO['mean']:.0f} +- {RL_ZOO['std']:.0f} (one run)")
+    if args.plot is not None:
+        _plot(args.out, evals, args.plot)
     if args.json:
         print(json.dumps({"dr_params": list(dr_params), "seed": args.seed, "updates": updates,
                           "env_steps": updates * steps_per_update, "curve": curve, "final_eval": final,
