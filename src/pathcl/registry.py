@@ -177,6 +177,11 @@ class ReportSpec:
         """How captions name one per-task value (:attr:`task_phrase`, or "<task_title> test <task_name>")."""
         return self.task_phrase or f"{self.task_title} test {self.task_name}"
 
+    def task_plural(self) -> str:
+        """:attr:`task_noun` in the plural ("layouts", "classes", "bucket tiers"), for captions."""
+        noun = self.task_noun
+        return noun + ("es" if noun.endswith(("s", "x", "ch", "sh")) else "s")
+
 
 @dataclass(frozen=True)
 class EnvSpec:

@@ -448,7 +448,7 @@ def over_updates_table(groups: list[Group], max_cols: int = 6) -> Table | None:
     env = groups[0].env
     spec = report_spec(env)
     phrase = spec.phrase()
-    caption = (f"Mean {phrase[0].lower() + phrase[1:]} over {spec.task_noun}s, over training (mean ± "
+    caption = (f"Mean {phrase[0].lower() + phrase[1:]} over {spec.task_plural()}, over training (mean ± "
                f"standard error over seeds).")
     return Table(f"tab:{env}_robustness_over_updates", caption, "Updates", [g.name for g in groups],
                  [str(u) for u in ups], cells, spec.digits, bold_axis=0)
