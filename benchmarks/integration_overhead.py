@@ -43,6 +43,17 @@ Re-measured after issue 14's at-once per-episode switching (same machine, load a
 - Inside the loop ``end_rollout``'s scoring takes 0.3-0.6 ms instead of the 0.09-0.1 ms it takes in isolation
   (the env's steps leave numpy's code and data cold, and the other jobs share the caches): the per-rollout part of
   the overhead is mostly that.
+
+Quiet (2026-12-18, every other job on the machine stopped with SIGSTOP, not niced; the full run):
+
+- MiniGrid, B=8, T=128: 0.999 (rollout), 0.993 (episode), ~7,500 raw steps per CPU-s.
+- Trivial env, B=8, T=128: 0.763 (rollout), 0.512 (episode); T=512: 0.839; B=32, T=128: 0.854; B=32, T=512:
+  0.894; B=1: 0.58-0.79. The 0.8 target is met from B=32 or T=512 on, not at B=8, T=128.
+- Where the 1.2 ms per rollout goes at B=8, T=128 (process time, quiet): 1.7 us per vector step of recording
+  and ``info["level"]`` (0.2 ms), ``start_rollout`` 0.16 ms against the raw ``reset``'s 0.03, ``end_rollout``
+  0.55 ms, of which the score is 0.36 ms in the loop and 0.12 ms called alone on the same arrays (cold caches
+  after the env's steps), the curriculum's sample + update 0.1 ms. Against a 3.6 ms raw rollout of a 3.5 us
+  vector step, that is the 0.76.
 """
 
 from __future__ import annotations
