@@ -218,3 +218,39 @@ def test_robust_plr_keeps_train_per_batch_with_overlap():
         cur.update(batch, **results(rng, 4), mask=np.ones(4, dtype=bool))
     assert seen == {"new", "replay"}
     assert cur.num_updates == cur.replays  # only replay batches count as training updates
+
+
+def test_a_curriculum_with_only_a_full_update_takes_partial_updates_at_completion():
+    """A plug-in curriculum that implements ``_update`` only: the delivered slots are held and its full update runs
+    once, with every slot's result in slot order, when the batch's last slot arrives."""
+    from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum
+
+    class FullOnly(Curriculum):
+        name = "full-only"
+
+        def __init__(self, family, batch_size, seed):
+            super().__init__(family, batch_size, seed)
+            self.seen = []
+
+        def _sample(self):
+            levels = [self.family.sample_uniform(self.rng) for _ in range(self.batch_size)]
+            return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=True, kind="new")
+
+        def _update(self, batch, returns, scores, episodes):
+            self.seen.append((batch.token, returns.tolist(), scores.tolist(), episodes.tolist()))
+
+        def _state(self):
+            return {}
+
+        def _load_state(self, state):
+            return None
+
+    cur = FullOnly(layered(), batch_size=3, seed=0)
+    batch = cur.sample()
+    cur.update(batch, returns=np.array([1.0, np.nan, 3.0]), scores=np.array([0.1, np.nan, 0.3]),
+               episodes=np.array([1, 0, 1]), mask=np.array([True, False, True]))
+    assert cur.seen == [] and cur.num_updates == 0 and cur.awaiting(batch).tolist() == [False, True, False]
+    cur.update(batch, returns=np.array([0.0, 2.0, 0.0]), scores=np.array([0.0, 0.2, 0.0]),
+               episodes=np.array([0, 1, 0]), mask=np.array([False, True, False]))
+    assert cur.seen == [(batch.token, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], [1, 1, 1])]
+    assert cur.num_updates == 1 and not cur.open_batches

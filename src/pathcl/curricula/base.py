@@ -190,6 +190,8 @@ class Curriculum(ABC):
     - PATH:Active: the delivered entries are updated as a batch of their own: ``w <- S(theta)``, top-k of the
       mastered ones, successors cycled to the *number of delivered entries* (so a batch delivered in pieces
       spawns at most B successors in all, as one delivered whole does), evictions down to N.
+    - a curriculum that implements only ``_update`` (e.g. a plug-in's): the delivered results are held, and its
+      full update runs once, with all B results, when the batch's last slot is in.
 
     While batches overlap, a buffer entry may change between the ``sample`` that drew it and the ``update`` that
     reports it (evicted by another batch's insertions; a PATH pointer moved on by another result). Such a result
@@ -430,13 +432,16 @@ class Curriculum(ABC):
     def _update_slots(self, batch: Batch, idx: np.ndarray, returns: np.ndarray, scores: np.ndarray,
                       episodes: np.ndarray) -> None:
         """A partial update: the results of slots ``idx`` (ascending) of ``batch``; the arrays are theirs, in that
-        order. Subclasses that support partial updates override it (and ``_complete``)."""
-        raise NotImplementedError(f"{self.name} does not support partial updates (update(..., mask=))")
-
-    def _complete(self, batch: Batch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray) -> None:
-        """``batch``'s last slot was delivered by a partial update; the arrays hold all B slots' results."""
+        order. The default holds them (the base class keeps every delivered slot's results) for :meth:`_complete`,
+        so a curriculum that implements only ``_update`` (a plug-in's) takes partial updates as one full update
+        when the batch's last slot is in; the curricula of pathcl override it to act per level at once."""
         return None
 
+    def _complete(self, batch: Batch, returns: np.ndarray, scores: np.ndarray, episodes: np.ndarray) -> None:
+        """``batch``'s last slot was delivered by a partial update; the arrays hold all B slots' results. The
+        default, for a curriculum that does not override :meth:`_update_slots`, is its full ``_update``."""
+        if type(self)._update_slots is Curriculum._update_slots:
+            self._update(batch, returns, scores, episodes)
     def _held(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
         """Bool over ``idx``: whether the buffer entries ``held`` (what ``batch.slots[idx]`` hold now) are still the
         levels ``batch`` drew there (class docstring: stale results); counts the stale ones."""
