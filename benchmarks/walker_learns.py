@@ -113,17 +113,19 @@ def main(argv: list[str] | None = None) -> int:
                         help="print (and plot) what --out holds, without training further")
     parser.add_argument("--plot", type=Path, default=None, help="write the learning curve to this PNG")
     args = parser.parse_args(argv)
+    from pathcl.commands import parse_overrides
+
     overrides: dict[str, dict] = {}
-    for item in args.set:
-        key, sep, text = item.partition("=")
+    try:
+        pairs = parse_overrides(args.set)  # the CLI's --set parser (JSON values)
+    except ValueError as error:
+        print(f"walker_learns: {error}", file=sys.stderr)
+        return 2
+    for key, value in pairs.items():
         head, dot, name = key.partition(".")
-        if not sep or not dot or head not in ("ppo", "network"):
-            print(f"walker_learns: --set expects ppo.FIELD=VALUE or network.FIELD=VALUE, got {item!r}", file=sys.stderr)
+        if not dot or head not in ("ppo", "network"):
+            print(f"walker_learns: --set expects ppo.FIELD=VALUE or network.FIELD=VALUE, got {key!r}", file=sys.stderr)
             return 2
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
         overrides.setdefault(head, {})[name] = value
 
     from pathcl.train import bipedal
