@@ -54,6 +54,17 @@ Quiet (2026-12-18, every other job on the machine stopped with SIGSTOP, not nice
   0.55 ms, of which the score is 0.36 ms in the loop and 0.12 ms called alone on the same arrays (cold caches
   after the env's steps), the curriculum's sample + update 0.1 ms. Against a 3.6 ms raw rollout of a 3.5 us
   vector step, that is the 0.76.
+
+Quiet again (2026-12-18, a later session, same code, every other job stopped; the full run, 22 s):
+
+- MiniGrid, B=8, T=128: 0.987 (rollout), 0.985 (episode), ~12,600 raw steps per CPU-s.
+- Trivial env, B=8, T=128: 0.847 (rollout; 0.827-0.841 in three more runs of that row alone), 0.574 (episode);
+  B=1: 0.68 / 0.80 / 0.84 at T = 32 / 128 / 512; B=8: 0.76 / 0.85 / 0.87; B=32: 0.84 / 0.89 / 0.90.
+- The same code gave 0.763 in the session before: the machine was slower per core then (the per-slot scoring
+  loop took 12.8 ms where it takes 7.0 ms now), and the wrapper's per-rollout part, numpy work on caches the env's
+  steps have left cold, slows more on a contended host than the env's own Python steps. The figure to expect is
+  therefore 0.76-0.85 at B=8, T=128 and above 0.8 from T=512 or B=32 on; the overhead is ~2 us per vector step
+  (three row copies, ``info["level"]``) and ~0.2-0.5 ms per rollout (scoring, sampling, the level check).
 """
 
 from __future__ import annotations

@@ -798,3 +798,36 @@ def test_state_dict_resumes_with_identical_batches(switch):
     a.start_rollout()
     with pytest.raises(RuntimeError, match="during a rollout"):
         a.state_dict()
+
+
+# --- AsyncVectorEnv -----------------------------------------------------------------------------------------
+
+
+def _sticky_steps():
+    """A module-level factory: AsyncVectorEnv's spawned workers import it by name."""
+    return StickyLevel(Steps())
+
+
+@pytest.mark.parametrize(("switch", "mode"), [("rollout", AutoresetMode.NEXT_STEP),
+                                              ("episode", AutoresetMode.SAME_STEP),
+                                              ("episode", AutoresetMode.NEXT_STEP)])
+def test_async_vector_env_gives_what_sync_gives(switch, mode):
+    """Over an AsyncVectorEnv (sub-envs in worker processes: levels go by set_attr, one round trip per step with
+    an episode end) the wrapper deals, scores and updates exactly as over a SyncVectorEnv of the same sub-envs."""
+    dag = long_dag() if switch == "episode" else chain()
+
+    def run(vec):
+        cur = make_curriculum("robust-plr", dag, batch_size=3, seed=2,
+                              **{**paper_hparams("minigrid", "robust-plr"), "buffer_size": 4})
+        envs = CurriculumVectorEnv(vec, cur, switch=switch)
+        try:
+            seen = _run(envs, 12, horizon=4)
+            return seen, cur.state_dict(), envs.unwrapped.get_attr("level")
+        finally:
+            envs.close()
+
+    sync = run(SyncVectorEnv([_sticky_steps] * 3, autoreset_mode=mode))
+    asyn = run(gymnasium.vector.AsyncVectorEnv([_sticky_steps] * 3, autoreset_mode=mode, context="spawn"))
+    assert asyn[0] == sync[0] and len(sync[0]) == 12
+    assert asyn[1] == sync[1]
+    assert list(asyn[2]) == list(sync[2])
