@@ -414,6 +414,35 @@ def test_walker_report_uses_class_returns_normalized_scores_and_radar(tmp_path):
         assert (tmp_path / "rep" / png).exists()
 
 
+def test_report_run_files_copies_each_runs_small_files_and_refuses_a_name_clash(tmp_path):
+    _maze_fixture(tmp_path / "runs")
+    (tmp_path / "runs" / "maze-dr-s0" / "ckpt").mkdir()
+    (tmp_path / "runs" / "maze-dr-s0" / "ckpt" / "latest.npz").write_bytes(b"x")
+    parser = argparse.ArgumentParser()
+    report.add_report_arguments(parser)
+    out = tmp_path / "published"
+    assert report.report_main(parser.parse_args([str(tmp_path / "runs"), "--out", str(out), "--no-plots",
+                                                 "--run-files"])) == 0
+    names = sorted(p.name for p in (tmp_path / "runs").iterdir())
+    assert sorted(p.name for p in (out / "runs").iterdir()) == names
+    for name in names:  # byte for byte, and no checkpoint
+        src, dst = tmp_path / "runs" / name, out / "runs" / name
+        assert (dst / "config.json").read_bytes() == (src / "config.json").read_bytes()
+        assert (dst / "metrics.jsonl").read_bytes() == (src / "metrics.jsonl").read_bytes()
+        assert sorted(p.name for p in (dst / "eval").iterdir()) == sorted(p.name for p in (src / "eval").iterdir())
+        assert not (dst / "ckpt").exists()
+    # without the flag nothing is copied
+    assert report.report_main(parser.parse_args([str(tmp_path / "runs"), "--out", str(tmp_path / "plain"),
+                                                 "--no-plots"])) == 0
+    assert not (tmp_path / "plain" / "runs").exists()
+    # the same run name from two roots would overwrite one with the other
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "maze-dr-s0").symlink_to(tmp_path / "runs" / "maze-dr-s0")
+    with pytest.raises(ValueError, match="maze-dr-s0"):
+        report.copy_run_files([tmp_path / "runs" / "maze-dr-s0", other / "maze-dr-s0"], tmp_path / "clash")
+
+
 def test_report_errors_name_the_problem(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         report.write_report([tmp_path / "nope"], tmp_path / "rep")

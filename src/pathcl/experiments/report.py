@@ -31,9 +31,10 @@ from pathcl import __version__
 from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 
-__all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table",
-           "generalization_table", "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config",
-           "read_evals", "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
+__all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
+           "copy_run_files", "find_run_dirs", "generalization_table", "over_updates_table", "aggregate_stats",
+           "write_report", "DISPLAY", "read_config", "read_evals", "read_metrics_tolerant", "last_update",
+           "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
@@ -190,11 +191,11 @@ def read_run(d: Path) -> RunData:
                    evals=read_evals(d))
 
 
-def read_runs(paths: list[str | Path]) -> list[RunData]:
-    """Every run directory among ``paths`` (a run directory, or a sweep root holding run directories)."""
+def find_run_dirs(paths: list[str | Path]) -> list[Path]:
+    """The run directories among ``paths`` (a run directory, or a sweep root holding run directories), each once,
+    in order; what is neither is skipped with a note on stderr (unless it is the only path: then an error)."""
     if not paths:
         raise ValueError("no run directories given")
-    seen, runs = set(), []
     found: dict[Path, list[Path]] = {}
     skipped = []
     for p in paths:
@@ -208,13 +209,18 @@ def read_runs(paths: list[str | Path]) -> list[RunData]:
         print(f"pathcl report: skipping what is not a run directory: {'; '.join(skipped)}", file=sys.stderr)
     if not found:
         raise FileNotFoundError(f"none of the {len(paths)} paths is a run directory or a sweep root holding them")
-    for dirs in found.values():
-        for d in dirs:
-            key = d.resolve()
-            if key not in seen:
-                seen.add(key)
-                runs.append(read_run(d))
-    return runs
+    seen, dirs = set(), []
+    for group in found.values():
+        for d in group:
+            if d.resolve() not in seen:
+                seen.add(d.resolve())
+                dirs.append(d)
+    return dirs
+
+
+def read_runs(paths: list[str | Path]) -> list[RunData]:
+    """Every run directory among ``paths`` (a run directory, or a sweep root holding run directories)."""
+    return [read_run(d) for d in find_run_dirs(list(paths))]
 
 
 @dataclass
@@ -767,7 +773,7 @@ def _table_json(t: Table) -> dict[str, Any]:
 
 # --- command line (wired into pathcl.cli by the lead) -------------------------------------------------------
 def add_report_arguments(parser: Any) -> None:
-    """``pathcl report RUN_DIR... --out DIR [--at-update N] [--paper] [--no-plots]``"""
+    """``pathcl report RUN_DIR... --out DIR [--at-update N] [--paper] [--no-plots] [--run-files]``"""
     parser.add_argument("run_dirs", nargs="+", help="run directories, or sweep roots holding them")
     parser.add_argument("--out", required=True, help="where report.md, tables.tex and the PNGs go")
     parser.add_argument("--at-update", type=int, default=None,
@@ -775,9 +781,55 @@ def add_report_arguments(parser: Any) -> None:
     parser.add_argument("--paper", action="store_true",
                         help="add the paper's published numbers next to ours, labelled as reference values")
     parser.add_argument("--no-plots", action="store_true", help="tables only")
+    parser.add_argument("--run-files", action="store_true",
+                        help="also copy each run's config.json, run.json, done.json, metrics.jsonl and eval/*.json to "
+                             "OUT/runs/<run>/ (what a published report carries, so a re-run can be compared)")
 
 
 def report_main(args: Any) -> int:
-    path = write_report(args.run_dirs, args.out, at=args.at_update, paper=args.paper, plots=not args.no_plots)
+    dirs = find_run_dirs(list(args.run_dirs))
+    if args.run_files:
+        check_run_names(dirs)  # before anything is written
+    path = write_report(dirs, args.out, at=args.at_update, paper=args.paper, plots=not args.no_plots)
+    if args.run_files:
+        copy_run_files(dirs, Path(args.out))
     print(path)
     return 0
+
+
+#: the small files of every published run, copied beside its report (``runs/<name>/``) so that a re-run can be
+#: compared line by line and a sweep root can be rebuilt from them (``done.json`` + ``run.json``: the sweep skips
+#: the run); checkpoints and TensorBoard events stay out (large, and nothing reads them to compare)
+RUN_FILES = ("config.json", "run.json", "done.json", "metrics.jsonl")
+
+
+def check_run_names(run_dirs: list[Path]) -> None:
+    """Raise ``ValueError`` if two runs share a name: their files would overwrite each other under ``runs/``."""
+    names = [Path(d).name for d in run_dirs]
+    clash = sorted({n for n in names if names.count(n) > 1})
+    if clash:
+        raise ValueError(f"runs of the same name from different directories ({', '.join(clash)}) would overwrite "
+                         "each other under runs/; report them without --run-files, or rename one")
+
+
+def copy_run_files(run_dirs: list[Path], out: Path) -> list[str]:
+    """Copy :data:`RUN_FILES` and ``eval/*.json`` of each run to ``out/runs/<run>/``; returns the copied paths.
+
+    Raises:
+        ValueError: two runs of the same name (from different sweep roots) would overwrite each other's files.
+    """
+    import shutil
+
+    check_run_names(run_dirs)
+    copied = []
+    for d in map(Path, run_dirs):
+        dest = out / "runs" / d.name
+        (dest / "eval").mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            if (d / name).is_file():
+                shutil.copy2(d / name, dest / name)
+                copied.append(str(dest / name))
+        for f in sorted((d / "eval").glob("*.json")):
+            shutil.copy2(f, dest / "eval" / f.name)
+            copied.append(str(dest / "eval" / f.name))
+    return copied

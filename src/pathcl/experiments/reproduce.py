@@ -1,7 +1,8 @@
 """``pathcl reproduce``: one of the paper's experiments (a paper sweep of :mod:`pathcl.experiments.paper_sweeps`,
 ``--preset NAME``) at the cpu or paper scale, then its report beside the paper's numbers, published under
 ``RESULTS/<env>-<scale>/<sweep>/``
-(:func:`results_dir`) with its provenance and the small files of every run (:func:`copy_run_files`).
+(:func:`results_dir`) with its provenance and the small files of every run
+(:func:`pathcl.experiments.report.copy_run_files`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 
 from pathcl.experiments import report, sweep
 from pathcl.experiments.paper_sweeps import SCALES, paper_sweep
+from pathcl.experiments.report import copy_run_files
 from pathcl.experiments.sweep import add_backend_arguments
 from pathcl.registry import DEFAULT_ENV, env_names
 
@@ -24,12 +26,6 @@ __all__ = ["REPRODUCE_SWEEPS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments",
 REPRODUCE_SWEEPS = ("main", "components", "short-horizon", "short-horizon-5k")
 REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3, "short-horizon-5k": 3}
 
-#: the small files of every published run, copied beside its report (``runs/<name>/``) so that a re-run can be
-#: compared line by line and a sweep root can be rebuilt from them (``done.json`` + ``run.json``: the sweep skips
-#: the run); checkpoints and TensorBoard events stay out (large, and nothing reads them to compare)
-RUN_FILES = ("config.json", "run.json", "done.json", "metrics.jsonl")
-
-
 def results_dir(results: str | Path, env: str, scale: str, sweep_name: str) -> Path:
     """Where ``pathcl reproduce`` publishes paper sweep ``sweep_name``: ``RESULTS/<env>-<scale>/<sweep_name>/``,
     except the paper-budget 5k column, whose budget is the paper's at every scale: ``RESULTS/<env>-paper-5k/`` for
@@ -37,24 +33,6 @@ def results_dir(results: str | Path, env: str, scale: str, sweep_name: str) -> P
     if sweep_name == "short-horizon-5k" and scale == "cpu":
         return Path(results) / f"{env}-paper-5k"
     return Path(results) / f"{env}-{scale}" / sweep_name
-
-
-def copy_run_files(run_dirs: list[Path], out: Path) -> list[str]:
-    """Copy :data:`RUN_FILES` and ``eval/*.json`` of each run to ``out/runs/<run>/``; returns the copied paths."""
-    import shutil
-
-    copied = []
-    for d in run_dirs:
-        dest = out / "runs" / d.name
-        (dest / "eval").mkdir(parents=True, exist_ok=True)
-        for name in RUN_FILES:
-            if (d / name).is_file():
-                shutil.copy2(d / name, dest / name)
-                copied.append(str(dest / name))
-        for f in sorted((d / "eval").glob("*.json")):
-            shutil.copy2(f, dest / "eval" / f.name)
-            copied.append(str(dest / "eval" / f.name))
-    return copied
 
 
 def add_reproduce_arguments(parser: Any) -> None:
