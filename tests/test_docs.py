@@ -66,3 +66,21 @@ def test_the_design_document_is_in_the_repo():
     for heading in ("## Layers", "## The training loop", "## The run directory", "Adding an environment",
                     "Adding a curriculum:"):
         assert heading in text, heading
+
+
+def test_published_run_files_are_not_ignored_by_git():
+    """The per-run files beside a published report (``results/**/runs/<run>/``) are part of the repository: a
+    ``runs/`` pattern in ``.gitignore`` once kept them out of every commit while they existed on disk."""
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    published = sorted(ROOT.glob("results/**/runs/*/config.json"))
+    probes = [str(p.relative_to(ROOT)) for p in published] or ["results/x/runs/x-s0/config.json"]
+    probes.append("results/x/runs/x-s0/metrics.jsonl")  # a future report's files too
+    out = subprocess.run(["git", "check-ignore", "--no-index", *probes], cwd=ROOT, capture_output=True, text=True)
+    assert out.stdout.split() == [], f"ignored by .gitignore: {out.stdout.split()}"
+    tracked = subprocess.run(["git", "ls-files", "results"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    untracked = [p for p in probes[:len(published)] if p not in tracked]
+    assert not untracked, f"published run files not committed: {untracked[:5]}"
