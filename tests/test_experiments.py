@@ -443,6 +443,32 @@ def test_report_run_files_copies_each_runs_small_files_and_refuses_a_name_clash(
         report.copy_run_files([tmp_path / "runs" / "maze-dr-s0", other / "maze-dr-s0"], tmp_path / "clash")
 
 
+def test_report_says_where_paths_count_rule_would_have_switched_a_path_random_run(tmp_path):
+    """PATH draws as PATH:Random until its switch, so a PATH:Random run's terminated paths at each switch check say
+    exactly where PATH with its settings would have switched under the count rule."""
+    hp = {"switch_after": 3, "switch_check_interval": 4}
+    for seed, paths in enumerate(([0, 1, 3, 3, 5, 6], [0, 0, 1, 1, 2, 2])):  # at updates 2, 4, ..., 12
+        name = f"maze-path-random-s{seed}"
+        _fixture_run(tmp_path / "runs", name, "maze", "path-random", seed, dict.fromkeys(LAYOUTS, 0.5), update=12,
+                     metrics=[{"update": 2 * (i + 1), "terminated_paths": n} for i, n in enumerate(paths)])
+        cfg = json.loads((tmp_path / "runs" / name / "config.json").read_text())
+        cfg["config"]["curriculum_hparams"] = hp
+        (tmp_path / "runs" / name / "config.json").write_text(json.dumps(cfg))
+    runs = report.read_runs([tmp_path / "runs"])
+    # seed 0 has 3 paths at update 6, but the checks are at 4, 8, 12: it would switch at 8; seed 1 never does
+    assert [report.count_rule_switch(r) for r in runs] == ["8", "none by 12"]
+    lines = report.curriculum_settings_lines(report.group_runs(runs))
+    assert "PATH's count rule met at" in lines[0]
+    assert "| 8/none by 12 |" in lines[2]
+    no_hp = report.read_runs([tmp_path / "runs" / "maze-path-random-s0"])[0]
+    no_hp.config["curriculum_hparams"] = {}
+    assert report.count_rule_switch(no_hp) == "-"
+    # a report of other curricula has no such column
+    _maze_fixture(tmp_path / "others")
+    assert "count rule" not in report.curriculum_settings_lines(report.group_runs(report.read_runs(
+        [tmp_path / "others"])))[0]
+
+
 def test_report_errors_name_the_problem(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         report.write_report([tmp_path / "nope"], tmp_path / "rep")

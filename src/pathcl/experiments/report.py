@@ -550,6 +550,9 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
                                         for r in g.runs)]
     head = ["Group", "B x U", *used, "draws/slot", "phase at end (switch update)", "terminated paths",
             "train solved rate (last log; mean [min, max])", "sampled blocks (last log)"]
+    random_phase = any(g.curriculum == "path-random" for g in groups)
+    if random_phase:
+        head.insert(head.index("terminated paths") + 1, "PATH's count rule met at")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g in groups:
         cells = [g.name]
@@ -571,9 +574,39 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
         cells.append(_same(budgets))
         for k in used:
             cells.append(_same([(r.config.get("curriculum_hparams") or {}).get(k) for r in g.runs]))
-        cells += [_same(inv), _same(phases), _mean_text(paths), _mean_text(solved), _mean_text(blocks)]
+        cells += [_same(inv), _same(phases), _mean_text(paths)]
+        if random_phase:
+            cells.append(_same([count_rule_switch(r) for r in g.runs]) if g.curriculum == "path-random" else "-")
+        cells += [_mean_text(solved), _mean_text(blocks)]
         lines.append("| " + " | ".join(cells) + " |")
+    if random_phase:
+        lines += ["", "PATH's count rule met at (PATH:Random runs): the first switch check (every "
+                  "`switch_check_interval` updates) at which the run had `switch_after` (T_switch) terminated paths, "
+                  "i.e. where PATH with these settings would have switched under Algorithm 2's rule; exact, because "
+                  "PATH draws as PATH:Random does until its switch. `none by U`: not met by the last logged update U."]
     return lines
+
+
+def count_rule_switch(run: RunData) -> str:
+    """For a PATH:Random run: the update at which PATH with the run's ``switch_after`` / ``switch_check_interval``
+    would have switched under the count rule (the first check with ``terminated_paths >= switch_after``), as
+    text; ``"none by U"`` if not met by the last logged update U, ``"-"`` when the run does not say (no
+    ``switch_after``, or no metrics at the check updates)."""
+    hp = run.config.get("curriculum_hparams") or {}
+    need, every = hp.get("switch_after"), hp.get("switch_check_interval")
+    if need is None or not every:
+        return "-"
+    last, checks = None, 0
+    for m in run.metrics:
+        u, n = m.get("update"), m.get("terminated_paths")
+        if u is None or n is None:
+            continue
+        last = int(u)
+        if last % int(every) == 0:
+            checks += 1
+            if int(n) >= int(need):
+                return str(last)
+    return "-" if not checks else f"none by {last}"
 
 
 def paper_comparison(groups: list[Group], at: int | None = None) -> Table | None:
