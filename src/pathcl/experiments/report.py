@@ -32,7 +32,8 @@ from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 
 __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
-           "copy_run_files", "find_run_dirs", "generalization_table", "over_updates_table", "aggregate_stats",
+           "copy_run_files", "find_run_dirs", "count_rule_switch", "generalization_table", "over_updates_table",
+           "aggregate_stats",
            "write_report", "DISPLAY", "read_config", "read_evals", "read_metrics_tolerant", "last_update",
            "check_version", "task_values", "score_values"]
 
