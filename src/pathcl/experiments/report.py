@@ -33,9 +33,8 @@ from pathcl.registry import report_spec
 
 __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
            "copy_run_files", "find_run_dirs", "count_rule_switch", "generalization_table", "over_updates_table",
-           "aggregate_stats",
-           "write_report", "DISPLAY", "read_config", "read_evals", "read_metrics_tolerant", "last_update",
-           "check_version", "task_values", "score_values"]
+           "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals", "read_metrics_tolerant",
+           "last_update", "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
