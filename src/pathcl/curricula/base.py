@@ -442,6 +442,7 @@ class Curriculum(ABC):
         default, for a curriculum that does not override :meth:`_update_slots`, is its full ``_update``."""
         if type(self)._update_slots is Curriculum._update_slots:
             self._update(batch, returns, scores, episodes)
+
     def _held(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
         """Bool over ``idx``: whether the buffer entries ``held`` (what ``batch.slots[idx]`` hold now) are still the
         levels ``batch`` drew there (class docstring: stale results); counts the stale ones."""

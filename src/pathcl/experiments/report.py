@@ -212,8 +212,9 @@ def find_run_dirs(paths: list[str | Path]) -> list[Path]:
     seen, dirs = set(), []
     for group in found.values():
         for d in group:
-            if d.resolve() not in seen:
-                seen.add(d.resolve())
+            key = d.resolve()
+            if key not in seen:
+                seen.add(key)
                 dirs.append(d)
     return dirs
 
