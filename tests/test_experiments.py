@@ -464,9 +464,51 @@ def test_report_says_where_paths_count_rule_would_have_switched_a_path_random_ru
     no_hp.config["curriculum_hparams"] = {}
     assert report.count_rule_switch(no_hp) == "-"
     # a report of other curricula has no such column
-    _maze_fixture(tmp_path / "others")
+    _fixture_run(tmp_path / "others", "maze-dr-s0", "maze", "dr", 0, dict.fromkeys(LAYOUTS, 0.5))
     assert "count rule" not in report.curriculum_settings_lines(report.group_runs(report.read_runs(
         [tmp_path / "others"])))[0]
+
+
+def _path_run(root: Path, name: str, hp: dict, paths: dict[int, int], switched_at: int | None = None) -> None:
+    """A maze PATH run at the cpu budget (16 x 1600) with ``hp`` and these terminated paths per logged update."""
+    metrics = [{"update": u, "terminated_paths": n,
+                "curriculum": {"switched_at": switched_at if switched_at is not None and u >= switched_at else None}}
+               for u, n in paths.items()]
+    _fixture_run(root, name, "maze", "path", int(name[-1]), dict.fromkeys(LAYOUTS, 0.5), update=1600, metrics=metrics)
+    cfg = json.loads((root / name / "config.json").read_text())
+    cfg["config"].update(curriculum_hparams=hp, ppo={"num_workers": 16})
+    (root / name / "config.json").write_text(json.dumps(cfg))
+
+
+def test_count_rule_switch_of_path_runs_under_the_fraction_rule_and_after_a_switch(tmp_path):
+    """A maze PATH run under ``switch_rule="fraction"`` never switches and has no T_switch of its own: the report
+    reads the count rule's at the run's budget (16 x 1600: T_switch 8, a check every 80 updates, the values
+    ``switch_rule="count"`` resolves). A PATH run that switched is read only up to its switch."""
+    from pathcl.curricula import paper_hparams
+
+    count = paper_hparams("minigrid", "path", batch_size=16, updates=1600, warn=False, switch_rule="count")
+    assert (count["switch_after"], count["switch_check_interval"]) == (8, 80)
+    never = {"switch_rule": "fraction", "switch_after": None, "switch_check_interval": 80}
+    _path_run(tmp_path, "maze-path-s0", never, {80: 0, 120: 8, 160: 7, 240: 9, 320: 30})
+    # under the count rule itself, switched at its check: the column repeats the switch
+    _path_run(tmp_path, "maze-path-s1", {"switch_rule": "count", "switch_after": 8, "switch_check_interval": 80},
+              {80: 3, 160: 8, 240: 12}, switched_at=160)
+    # switched at 160 for another reason (a forced switch): paths counted after it are not PATH:Random's
+    _path_run(tmp_path, "maze-path-s2", {"switch_after": 8, "switch_check_interval": 80}, {80: 3, 160: 5, 240: 20},
+              switched_at=160)
+    runs = report.read_runs([tmp_path])
+    assert report.count_rule_settings(runs[0]) == (8, 80)
+    assert report.count_rule_settings(runs[1]) == (8, 80)
+    # seed 0 has 8 paths at update 120, but the checks are at 80, 160, 240: 7 at 160, 9 at 240
+    assert [report.count_rule_switch(r) for r in runs] == ["240", "160", "none by 160"]
+    lines = report.curriculum_settings_lines(report.group_runs(runs))
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    row = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert row[head.index("PATH's count rule met at")] == "240/160/none by 160"
+    assert row[head.index("switch_rule")] == "fraction/count/-"
+    # an environment this installation does not know: nothing to say, no error
+    runs[0].env = "no-such-env"
+    assert report.count_rule_settings(runs[0]) == (None, None)
 
 
 def test_report_errors_name_the_problem(tmp_path):

@@ -32,9 +32,9 @@ from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 
 __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
-           "copy_run_files", "find_run_dirs", "count_rule_switch", "generalization_table", "over_updates_table",
-           "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals", "read_metrics_tolerant",
-           "last_update", "check_version", "task_values", "score_values"]
+           "copy_run_files", "find_run_dirs", "count_rule_settings", "count_rule_switch", "generalization_table",
+           "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
+           "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
@@ -518,8 +518,8 @@ def _stats_markdown(stats: list[dict[str, Any]], env: str) -> str:
 
 # --- the paper's numbers next to ours ---------------------------------------------------------------------
 #: resolved curriculum settings shown per group (those a curriculum does not take are left blank)
-_SETTINGS = ("buffer_size", "replay_rate", "eps_es", "eps_p", "switch_after", "switch_check_interval", "top_k",
-             "new_weight_rule", "fresh_branch", "mastered_pointer", "eviction", "edit_base", "num_edits")
+_SETTINGS = ("buffer_size", "replay_rate", "eps_es", "eps_p", "switch_rule", "switch_after", "switch_check_interval",
+             "top_k", "new_weight_rule", "fresh_branch", "mastered_pointer", "eviction", "edit_base", "num_edits")
 
 
 def _same(values: list[Any]) -> str:
@@ -540,6 +540,10 @@ def _mean_text(values: list[Any]) -> str:
     return f"{np.mean(x):.3g}" if len(x) == 1 or min(x) == max(x) else f"{np.mean(x):.3g} [{min(x):.3g}, {max(x):.3g}]"
 
 
+#: curricula that draw as PATH:Random for (part of) a run: the count rule's switch point can be read from them
+_RANDOM_PHASE = ("path-random", "path")
+
+
 def curriculum_settings_lines(groups: list[Group]) -> list[str]:
     """Markdown: each group's resolved curriculum hyperparameters and budget (from ``config.json``), the budget
     invariants of :mod:`pathcl.curricula.budget`, and what the curriculum did (the last metrics line)."""
@@ -551,7 +555,7 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
                                         for r in g.runs)]
     head = ["Group", "B x U", *used, "draws/slot", "phase at end (switch update)", "terminated paths",
             "train solved rate (last log; mean [min, max])", "sampled blocks (last log)"]
-    random_phase = any(g.curriculum == "path-random" for g in groups)
+    random_phase = any(g.curriculum in _RANDOM_PHASE for g in groups)
     if random_phase:
         head.insert(head.index("terminated paths") + 1, "PATH's count rule met at")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -577,31 +581,58 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
             cells.append(_same([(r.config.get("curriculum_hparams") or {}).get(k) for r in g.runs]))
         cells += [_same(inv), _same(phases), _mean_text(paths)]
         if random_phase:
-            cells.append(_same([count_rule_switch(r) for r in g.runs]) if g.curriculum == "path-random" else "-")
+            cells.append(_same([count_rule_switch(r) for r in g.runs]) if g.curriculum in _RANDOM_PHASE else "-")
         cells += [_mean_text(solved), _mean_text(blocks)]
         lines.append("| " + " | ".join(cells) + " |")
     if random_phase:
-        lines += ["", "PATH's count rule met at (PATH:Random runs): the first switch check (every "
-                  "`switch_check_interval` updates) at which the run had `switch_after` (T_switch) terminated paths, "
-                  "i.e. where PATH with these settings would have switched under Algorithm 2's rule; exact, because "
-                  "PATH draws as PATH:Random does until its switch. `none by U`: not met by the last logged update U."]
+        lines += ["", "PATH's count rule met at (PATH:Random runs, and PATH runs up to their switch): the first switch "
+                  "check (every `switch_check_interval` updates) at which the run had `switch_after` (T_switch) "
+                  "terminated paths, i.e. where PATH with these settings would have switched under Algorithm 2's "
+                  "rule; exact, because PATH draws as PATH:Random does until its switch. Under `switch_rule=fraction` "
+                  "with no switch (the maze below 20k updates) T_switch and the interval are those "
+                  "`switch_rule=count` gives at the run's budget. `none by U`: not met by the last logged update U "
+                  "(for PATH that switched, by its switch)."]
     return lines
 
 
-def count_rule_switch(run: RunData) -> str:
-    """For a PATH:Random run: the update at which PATH with the run's ``switch_after`` / ``switch_check_interval``
-    would have switched under the count rule (the first check with ``terminated_paths >= switch_after``), as
-    text; ``"none by U"`` if not met by the last logged update U, ``"-"`` when the run does not say (no
-    ``switch_after``, or no metrics at the check updates)."""
+def count_rule_settings(run: RunData) -> tuple[int | None, int | None]:
+    """``(T_switch, check interval)`` of Algorithm 2's count rule for a PATH-family run: the run's own, or, when
+    the run resolved ``switch_rule="fraction"`` (no switch, or a switch forced at the paper's point), the ones
+    ``switch_rule="count"`` gives at the run's budget (:mod:`pathcl.curricula.budget`). ``(None, None)`` when
+    neither is known."""
     hp = run.config.get("curriculum_hparams") or {}
     need, every = hp.get("switch_after"), hp.get("switch_check_interval")
+    if hp.get("switch_rule") == "fraction":
+        from pathcl.curricula import paper_hparams
+        from pathcl.registry import get_env
+
+        b = int((run.config.get("ppo") or {}).get("num_workers", 0)) or None
+        u = int(run.config.get("updates", 0)) or None
+        try:
+            count = paper_hparams(get_env(run.env).curriculum_column, "path", batch_size=b, updates=u, warn=False,
+                                  switch_rule="count")
+        except ValueError:  # an environment or column this installation does not know: nothing to say
+            return None, None
+        need, every = count.get("switch_after"), count.get("switch_check_interval")
+    return need, every
+
+
+def count_rule_switch(run: RunData) -> str:
+    """For a run that drew as PATH:Random (a PATH:Random run, or a PATH run before its switch): the update at
+    which PATH would have switched under the count rule (:func:`count_rule_settings`; the first check with
+    ``terminated_paths >= switch_after``), as text; ``"none by U"`` if not met by the last logged update U (for a
+    PATH run that switched otherwise, by its switch), ``"-"`` when the run does not say (no ``switch_after``, or no
+    metrics at the check updates)."""
+    need, every = count_rule_settings(run)
     if need is None or not every:
         return "-"
+    switched = next((m["curriculum"]["switched_at"] for m in reversed(run.metrics)
+                     if (m.get("curriculum") or {}).get("switched_at") is not None), None)
     last, checks = None, 0
     for m in run.metrics:
         u, n = m.get("update"), m.get("terminated_paths")
-        if u is None or n is None:
-            continue
+        if u is None or n is None or (switched is not None and int(u) > int(switched)):
+            continue  # after a switch PATH no longer draws as PATH:Random
         last = int(u)
         if last % int(every) == 0:
             checks += 1
