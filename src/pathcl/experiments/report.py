@@ -589,9 +589,9 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
                   "check (every `switch_check_interval` updates) at which the run had `switch_after` (T_switch) "
                   "terminated paths, i.e. where PATH with these settings would have switched under Algorithm 2's "
                   "rule; exact, because PATH draws as PATH:Random does until its switch. Under `switch_rule=fraction` "
-                  "with no switch (the maze below 20k updates) T_switch and the interval are those "
-                  "`switch_rule=count` gives at the run's budget. `none by U`: not met by the last logged update U "
-                  "(for PATH that switched, by its switch)."]
+                  "(no switch where the paper's runs never switched, or one forced at their point) T_switch and the "
+                  "interval are those `switch_rule=count` gives at the run's budget. `none by U`: not met by the last "
+                  "logged update U (for PATH that switched, by its switch)."]
     return lines
 
 
