@@ -564,8 +564,8 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
         budgets, inv, phases, paths, solved, blocks = [], [], [], [], [], []
         for r in g.runs:
             hp = r.config.get("curriculum_hparams") or {}
-            b = int((r.config.get("ppo") or {}).get("num_workers", 0)) or None
-            u = int(r.config.get("updates", 0)) or None
+            b, u = run_budget(r)
+            b, u = b or None, u or None
             budgets.append(f"{b} x {u}")
             if b and u:
                 inv.append(budget_invariants(hp, batch_size=b, updates=u).get("draws_per_slot"))
@@ -606,8 +606,9 @@ def count_rule_settings(run: RunData) -> tuple[int | None, int | None]:
         from pathcl.curricula import paper_hparams
         from pathcl.registry import get_env
 
-        b = int((run.config.get("ppo") or {}).get("num_workers", 0)) or None
-        u = int(run.config.get("updates", 0)) or None
+        b, u = run_budget(run)
+        if not (b and u):  # a budget the run does not record: the count rule's values at it are unknown
+            return None, None
         try:
             count = paper_hparams(get_env(run.env).curriculum_column, "path", batch_size=b, updates=u, warn=False,
                                   switch_rule="count")
