@@ -1,6 +1,7 @@
 """The maze training loop: run directory, exact resume, errors (pathcl.train.maze)."""
 
 import json
+import os
 
 import jax
 import numpy as np
@@ -54,6 +55,9 @@ def test_fresh_run_writes_the_run_directory(tmp_path):
     hp = saved["config"]["curriculum_hparams"]
     assert hp["eps_es"] == 0.7 and hp["eps_p"] == 25 and hp["buffer_size"] == 16
     assert saved["pathcl_version"] and "git_commit" in saved and saved["jax_version"] == jax.__version__
+    # what decides whether two runs can be compared line by line: the CPU, and the cores XLA may thread over
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert saved["machine"]["usable_cores"] == usable and saved["machine"]["cores"] == os.cpu_count()
     rows = read_metrics(out)
     assert [r["update"] for r in rows] == [2, 4]
     assert rows[-1]["env_steps"] == 4 * 4 * 16 and rows[-1]["exploratory_batches"] == 0

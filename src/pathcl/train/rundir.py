@@ -393,7 +393,11 @@ def machine() -> dict[str, Any]:
     """Where a run ran: the CPU model and its vector-ISA flags, cores, platform, Python, jaxlib and XLA_FLAGS.
 
     Runs repeat bit for bit on one machine and software; XLA's CPU kernels differ across instruction sets,
-    so these fields say when two runs can be compared line by line."""
+    so these fields say when two runs can be compared line by line. ``usable_cores`` is the number of cores
+    the process may run on (its CPU affinity; a sweep's local workers are pinned to one core each). It
+    matters as much as the CPU: XLA splits its CPU work over that many threads, and the split changes
+    the order of float sums, so the same run pinned to one core and spread over two differs in the last
+    bits of its losses after one PPO update and in its returns within a few tens."""
     import platform
 
     model, flags = platform.processor() or platform.machine(), set()
@@ -416,6 +420,8 @@ def machine() -> dict[str, Any]:
         jaxlib_version = jaxlib.__version__
     except (ImportError, AttributeError):
         jaxlib_version = None
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return {"cpu": model, "isa": [f for f in _ISA_FLAGS if f in flags], "cores": os.cpu_count(),
+            "usable_cores": usable,
             "platform": platform.platform(), "python": platform.python_version(), "jaxlib_version": jaxlib_version,
             "xla_flags": os.environ.get("XLA_FLAGS", "")}
