@@ -397,7 +397,7 @@ def machine() -> dict[str, Any]:
     the process may run on (its CPU affinity; a sweep's local workers are pinned to one core each). It
     matters as much as the CPU: XLA splits its CPU work over that many threads, and the split changes
     the order of float sums, so the same run pinned to one core and spread over two differs in the last
-    bits of its losses after one PPO update and in its returns within a few tens."""
+    bits of its first logged losses (update 10 on the maze) and in its returns by update 20."""
     import platform
 
     model, flags = platform.processor() or platform.machine(), set()
