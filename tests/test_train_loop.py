@@ -136,6 +136,32 @@ def test_the_loop_counts_carries_the_rollout_state_and_records_the_hooks_numbers
     assert not list((tmp_path / "run" / "ckpt").glob("update_*"))  # kept checkpoints only when asked
 
 
+class RepeatingCurriculum(FakeCurriculum):
+    """Training batches replay one level in every slot but the last (a PLR replay batch with a dominant entry);
+    exploratory batches hold B distinct levels."""
+
+    def sample(self):
+        batch = super().sample()
+        if batch.train:
+            return Batch(levels=[7] * (B - 1) + [2], slots=batch.slots, train=True)
+        return Batch(levels=[0, 1, 3, 9], slots=batch.slots, train=False)
+
+
+def test_distinct_levels_and_the_training_batches_complexity_count_training_batches_only(tmp_path):
+    config = FakeConfig(updates=4, log_interval=4)
+    res = train_loop(config, RunDir.open(tmp_path / "run", config.to_dict(), resume=False),
+                     family=FakeFamily(), curriculum=RepeatingCurriculum(), train_state=FakeState(jnp.float32(1.0), jnp.int32(0)),
+                     loop_key=jax.random.key(0), hooks=HOOKS, progress=False)
+    (row,) = res.metrics
+    assert row["distinct_levels"] == 2.0  # {7, 2} in each training batch, whatever the exploratory ones hold
+    # over training batches: 3 x 7 + 2 per batch; over all batches the exploratory levels 0, 1, 3, 9 count too
+    assert row["train_level_size"] == pytest.approx((3 * 7 + 2) / 4)
+    assert row["level_size"] == pytest.approx((4 * (3 * 7 + 2) + 13) / 20)
+    # the one exploratory batch (the 3rd): slots with a completed episode are levels 1, 3, 9 (level 0 has none,
+    # and its return -1 would count as unsolved), returns level * params - 1 > 0 with params ~1.1 by then
+    assert row["explore_solved_rate"] == 1.0 and row["exploratory_batches"] == 1
+
+
 def test_is_solved_decides_the_solved_rate(tmp_path):
     everything = dataclasses.replace(HOOKS, is_solved=lambda r: np.ones_like(r, bool))
     nothing = dataclasses.replace(HOOKS, is_solved=lambda r: np.zeros_like(r, bool))

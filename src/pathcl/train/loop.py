@@ -54,6 +54,7 @@ import jax
 import numpy as np
 
 from pathcl.agents.ppo import SlotStats, TrainState
+from pathcl.curricula.base import level_key
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.interrupts import DeferredInterrupt, raise_pending
 from pathcl.train.metrics import (
@@ -279,7 +280,7 @@ def train_loop(
                 curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
                 consistent = True
                 interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch,
-                             is_solved=hooks.is_solved)
+                             is_solved=hooks.is_solved, distinct=len({level_key(family, lv) for lv in batch.levels}))
                 if losses is not None:
                     interval.losses.append(losses)
 

@@ -31,11 +31,14 @@ Metrics (one ``metrics.jsonl`` line per ``log_interval`` PPO updates, plus one f
 :mod:`pathcl.train.metrics`): ``update``, ``env_steps``, ``exploratory_batches``; over the interval's training
 batches ``mean_return`` (mean over slots with a completed episode of their mean episodic return),
 ``solved_rate`` (fraction of those slots with return > 0), ``score_mean`` (positive value loss),
-``episodes_per_slot``; ``explore_mean_return`` (exploratory batches); the PPO losses averaged over the
+``episodes_per_slot``, ``distinct_levels`` (distinct levels per training batch: a replay batch can draw one
+buffer entry for several slots); ``explore_mean_return`` and ``explore_solved_rate`` (exploratory batches); the
+PPO losses averaged over the
 interval's updates (``loss``, ``policy_loss``, ``value_loss``, ``entropy``, ``approx_kl``, ``clip_frac``,
 ``grad_norm``); ``phase``, ``terminated_paths``, ``buffer_fill`` and the whole ``curriculum.stats()`` under
 ``curriculum``; ``level_blocks``, ``level_shortest_path``, ``level_solvable``: means over every level sampled in
-the interval; and the wall-clock figures :data:`TIMING_KEYS` (``time_s`` since this process started training,
+the interval, and ``train_level_*`` the same over the training batches' levels only (Robust PLR's and ACCEL's
+replayed levels); and the wall-clock figures :data:`TIMING_KEYS` (``time_s`` since this process started training,
 ``updates_per_s``, ``env_steps_per_s``), the only keys that differ between a resumed and an uninterrupted run.
 The same numbers go to TensorBoard (``tb/``, tags ``train/<key>``, ``curriculum/<key>``, ``eval/<key>``).
 

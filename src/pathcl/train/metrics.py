@@ -58,36 +58,45 @@ class Interval:
     scores: list[np.ndarray] = field(default_factory=list)
     episodes: list[np.ndarray] = field(default_factory=list)
     explore_returns: list[np.ndarray] = field(default_factory=list)
+    explore_solved: list[np.ndarray] = field(default_factory=list)
+    distinct: list[np.ndarray] = field(default_factory=list)
     losses: list[dict[str, jax.Array]] = field(default_factory=list)
     complexity: dict[str, list[float]] = field(default_factory=dict)
+    train_complexity: dict[str, list[float]] = field(default_factory=dict)
     updates: int = 0
     env_steps: int = 0
     exploratory: int = 0
     started: float = field(default_factory=time.perf_counter)
 
     def add(self, train: bool, stats: SlotStats, complexity: list[dict[str, float]], steps: int,
-            is_solved: Callable[[np.ndarray], np.ndarray] = positive_return) -> None:
+            is_solved: Callable[[np.ndarray], np.ndarray] = positive_return, distinct: int | None = None) -> None:
         """One batch: its per-slot ``stats`` (numpy, B each), the ``complexity`` dict of each of its levels and
         its ``steps`` (B * T env steps). Only slots with a completed episode count for returns and ``solved``,
-        which ``is_solved`` decides from their mean episodic return (default: > 0)."""
+        which ``is_solved`` decides from their mean episodic return (default: > 0). ``distinct``: how many
+        distinct levels a training batch holds (a replay batch can draw one buffer entry for several slots)."""
         done = stats.episodes > 0
         if train:
             self.returns.append(stats.mean_return[done])
             self.solved.append(is_solved(stats.mean_return[done]))
             self.scores.append(stats.scores)
             self.episodes.append(stats.episodes)
+            if distinct is not None:
+                self.distinct.append(np.asarray([distinct], np.float64))
             self.updates += 1
         else:
             self.explore_returns.append(stats.mean_return[done])
+            self.explore_solved.append(is_solved(stats.mean_return[done]))
             self.exploratory += 1
         self.env_steps += steps
         for row in complexity:
             for k, v in row.items():
                 self.complexity.setdefault(k, []).append(float(v))
+                if train:
+                    self.train_complexity.setdefault(k, []).append(float(v))
 
     # A checkpoint taken inside a log interval stores the partial interval, so that the resumed run writes
     # the same metrics line as the uninterrupted one.
-    _ARRAYS = ("returns", "solved", "scores", "episodes", "explore_returns")
+    _ARRAYS = ("returns", "solved", "scores", "episodes", "explore_returns", "explore_solved", "distinct")
 
     def state(self) -> dict[str, Any]:
         """The interval as numpy arrays and numbers, for a checkpoint's meta (``started`` is left out: wall clock)."""
@@ -95,6 +104,7 @@ class Interval:
             name: np.concatenate(getattr(self, name)) if getattr(self, name) else None for name in self._ARRAYS
         }
         out["complexity"] = {k: np.asarray(v, np.float64) for k, v in self.complexity.items()}
+        out["train_complexity"] = {k: np.asarray(v, np.float64) for k, v in self.train_complexity.items()}
         fetched = jax.device_get(self.losses)
         out["losses"] = {k: np.stack([np.asarray(d[k]) for d in fetched]) for k in fetched[0]} if fetched else {}
         out.update(updates=self.updates, env_steps=self.env_steps, exploratory=self.exploratory)
@@ -105,9 +115,10 @@ class Interval:
         """The interval :meth:`state` saved (its clock restarts now)."""
         new = cls()
         for name in cls._ARRAYS:
-            if state[name] is not None:
+            if state.get(name) is not None:  # .get: checkpoints written before a key existed
                 getattr(new, name).append(np.asarray(state[name]))
         new.complexity = {k: [float(x) for x in v] for k, v in state["complexity"].items()}
+        new.train_complexity = {k: [float(x) for x in v] for k, v in state.get("train_complexity", {}).items()}
         losses = state["losses"]
         n = len(next(iter(losses.values()))) if losses else 0
         new.losses = [{k: v[i] for k, v in losses.items()} for i in range(n)]
@@ -184,11 +195,14 @@ def log_row(counters: Any, interval: Interval, cur_stats: dict[str, Any], elapse
         "score_mean": _mean(interval.scores),
         "episodes_per_slot": _mean(interval.episodes),
         "explore_mean_return": _mean(interval.explore_returns),
+        "explore_solved_rate": _mean(interval.explore_solved),
+        "distinct_levels": _mean(interval.distinct),
         **losses,
         "phase": cur_stats.get("phase"),
         "terminated_paths": cur_stats.get("terminated_paths"),
         "buffer_fill": cur_stats.get("buffer_fill"),
         **{f"level_{k}": float(np.mean(v)) for k, v in interval.complexity.items()},
+        **{f"train_level_{k}": float(np.mean(v)) for k, v in interval.train_complexity.items()},
         "curriculum": {k: _json_scalar(v) for k, v in cur_stats.items()},
         **(extra or {}),
         "time_s": elapsed,
