@@ -150,8 +150,9 @@ class RepeatingCurriculum(FakeCurriculum):
 def test_distinct_levels_and_the_training_batches_complexity_count_training_batches_only(tmp_path):
     config = FakeConfig(updates=4, log_interval=4)
     res = train_loop(config, RunDir.open(tmp_path / "run", config.to_dict(), resume=False),
-                     family=FakeFamily(), curriculum=RepeatingCurriculum(), train_state=FakeState(jnp.float32(1.0), jnp.int32(0)),
-                     loop_key=jax.random.key(0), hooks=HOOKS, progress=False)
+                     family=FakeFamily(), curriculum=RepeatingCurriculum(),
+                     train_state=FakeState(jnp.float32(1.0), jnp.int32(0)), loop_key=jax.random.key(0), hooks=HOOKS,
+                     progress=False)
     (row,) = res.metrics
     assert row["distinct_levels"] == 2.0  # {7, 2} in each training batch, whatever the exploratory ones hold
     # over training batches: 3 x 7 + 2 per batch; over all batches the exploratory levels 0, 1, 3, 9 count too
