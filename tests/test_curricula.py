@@ -745,3 +745,60 @@ def test_new_level_insertions_match_the_per_level_argmin_reference(name):
         else:
             cur.update(batch, **fb)
     assert checked > 30 and cur.evictions > 0
+
+
+# --- per-episode replay (dcd's runner): draw_replays / update_replays ---------------------------------------
+def _full_replaying(name="robust-plr", **kw):
+    """A PLR-family curriculum on a 1000-level chain, its buffer full, and a replay batch just sampled."""
+    cur = make_curriculum(name, chain(1000), batch_size=4, seed=0, buffer_size=8, replay_rate=1.0,
+                          **({"generator": "uniform"} if name == "accel" else {}), **kw)
+    while True:
+        batch = cur.sample()
+        if batch.kind == "replay":
+            return cur, batch
+        cur.update(batch, returns=np.zeros(4), scores=np.arange(4, dtype=float), episodes=np.ones(4, int))
+
+
+@pytest.mark.parametrize("name", ["plr", "robust-plr", "accel"])
+def test_draw_replays_draws_from_the_replay_distribution_and_moves_only_the_generator(name):
+    cur, batch = _full_replaying(name)
+    before = json.dumps(cur.state_dict()["state"], sort_keys=True)
+    probs = cur.replay_probabilities()
+    levels, slots = cur.draw_replays(4000)
+    assert json.dumps(cur.state_dict()["state"], sort_keys=True) == before  # buffer, scores, staleness untouched
+    assert len(levels) == len(slots) == 4000 and all(cur.levels[s] == lv for s, lv in zip(slots, levels, strict=True))
+    freq = np.bincount(slots, minlength=cur.buffer_size) / 4000
+    assert np.abs(freq - probs).max() < 0.03  # the distribution as it stands
+    cur.update(batch, returns=np.zeros(4), scores=np.ones(4), episodes=np.ones(4, int))  # the batch goes on as usual
+
+
+def test_update_replays_overwrites_scores_in_order_marks_staleness_and_ignores_stale_results():
+    cur, batch = _full_replaying()
+    cur.update(batch, returns=np.zeros(4), scores=np.full(4, 0.5), episodes=np.ones(4, int))
+    assert "episode_replays" not in cur.stats()  # a key only where per-episode replay is in use
+    levels, slots = cur.draw_replays(3)
+    s = int(slots[0])
+    other = next(i for i in range(cur.buffer_size) if i != s)
+    lv = [cur.levels[s], cur.levels[s], cur.levels[other], cur.levels[other]]
+    cur.update_replays(lv, [s, s, other, other], [0.2, 0.9, 0.4, 0.1])
+    assert cur.scores[s] == 0.9 and cur.scores[other] == 0.1  # dcd: each episode overwrites, the last one stays
+    assert cur.last_sampled[s] == cur.last_sampled[other] == cur.clock and cur.stats()["episode_replays"] == 4
+    # a result for an entry that holds another level now is stale
+    cur.update_replays([cur.levels[other]], [s], [7.0])
+    assert cur.scores[s] == 0.9 and cur.stale_results == 1 and cur.stats()["episode_replays"] == 4
+    # the count survives a state_dict round trip
+    again = make_curriculum("robust-plr", chain(1000), batch_size=4, seed=0, buffer_size=8, replay_rate=1.0)
+    again.load_state_dict(json.loads(json.dumps(cur.state_dict())))
+    assert again.episode_replays == 4 and np.array_equal(again.scores, cur.scores)
+    with pytest.raises(ValueError, match="one level, slot and score each"):
+        cur.update_replays([cur.levels[s]], [s, s], [0.1, 0.2])
+    with pytest.raises(ValueError, match="buffer slots"):
+        cur.update_replays([cur.levels[s]], [99], [0.1])
+    with pytest.raises(ValueError, match="finite"):
+        cur.update_replays([cur.levels[s]], [s], [np.nan])
+
+
+def test_draw_replays_needs_a_buffer_that_replays():
+    cur = make_curriculum("robust-plr", chain(1000), batch_size=4, seed=0, buffer_size=8)
+    with pytest.raises(RuntimeError, match="buffer that can replay"):
+        cur.draw_replays(4)

@@ -26,8 +26,8 @@ def tiny(curriculum="path", updates=4, **overrides):
         log_interval=2,
         eval_interval=2,
         checkpoint_interval=2,
-        ppo={"num_workers": 4, "rollout_len": 16, "epochs": 2},
-        network={"lstm_features": 16},
+        ppo={"num_workers": 4, "rollout_len": 16, "epochs": 2, **overrides.pop("ppo", {})},
+        network={"lstm_features": 16, **overrides.pop("network", {})},
         **overrides,
     )
 
@@ -288,3 +288,113 @@ def test_a_logged_run_says_it_compiles_and_evaluates_and_never_redraws(tmp_path,
     assert err.index(maze.COMPILE_NOTICE) < err.index("update 2/4") < err.index("update 4/4")
     assert err.index("update 4/4") < err.index("evaluating the final policy (update 4)")
     assert ("eval/score", 1.0, 4) in writers[-1].calls and ("eval_by_env_steps/score", 1.0, 256) in writers[-1].calls
+
+
+# --- per-episode replay (replay_mode="episode", dcd's runner) and the 7-action student ----------------------
+def _level(max_steps):
+    from pathcl.envs.maze import MazeLevel
+
+    # start and goal in opposite corners of an empty room: no episode of 5 steps or fewer can reach the goal
+    return MazeLevel(np.zeros((13, 13), bool), (0, 0), 0, (12, 12), max_steps=max_steps)
+
+
+def test_the_episode_rollout_moves_each_worker_along_its_queue_at_every_episode_end():
+    from pathcl.envs.maze import stack_levels
+    from pathcl.train.maze import init_train_state, make_env_params, make_episode_rollout, make_network
+
+    config = tiny(ppo={"num_workers": 2, "rollout_len": 12})
+    network = make_network(config)
+    fn = make_episode_rollout(network, make_env_params(config), config.ppo)
+    state = init_train_state(config, network, jax.random.key(0))
+    # the levels differ only in their time limits, so each worker's episode lengths show which level it was on
+    levels = stack_levels([_level(2), _level(3), _level(5), _level(4)])
+    queue = np.full((13, 2), 3, np.int32)
+    queue[:3, 0] = [0, 1, 2]  # worker 0: 2 + 3 + 5 steps, then 2 steps of level 3 (time limit 4)
+    queue[:2, 1] = [2, 0]  # worker 1: 5 + 2 steps, then level 3: 4 steps, and 1 more step of level 3 again
+    traj, stats, seg = fn(state.params, levels, jax.numpy.asarray(queue), jax.random.key(1))
+    steps, score_sum, returns, completed = (np.asarray(x) for x in seg)
+    assert steps[0, :4].tolist() == [2, 3, 5, 2] and completed[0, :4].tolist() == [1, 1, 1, 0]
+    assert steps[1, :4].tolist() == [5, 2, 4, 1] and completed[1, :4].tolist() == [1, 1, 1, 0]
+    assert steps.sum(axis=1).tolist() == [12, 12] and not steps[:, 4:].any()
+    assert completed.sum(axis=1).tolist() == np.asarray(stats.episodes).tolist() == [3, 3]
+    assert (returns == 0).all() and (score_sum >= 0).all() and score_sum[steps == 0].sum() == 0
+    # the trajectory's dones are the episode ends, so GAE and the LSTM resets cut there as in the rollout mode
+    assert np.asarray(traj.resets)[:, 0].nonzero()[0].tolist() == [0, 2, 5, 10]
+    # the per-slot scores are the mean of max(A, 0) over the worker's whole stream
+    adv = np.maximum(np.asarray(traj.advantages), 0)
+    assert np.allclose(score_sum.sum(axis=1), adv.sum(axis=0), rtol=1e-5)
+    assert np.allclose(np.asarray(stats.scores), adv.mean(axis=0), rtol=1e-5)
+
+
+def test_per_episode_replay_scores_every_episode_and_resumes_exactly(tmp_path):
+    from pathcl.curricula.plr import RobustPLR
+
+    cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 0.5}, replay_mode="episode")
+    seen = []
+    orig = RobustPLR.update_replays
+
+    def spy(self, levels, slots, scores):
+        seen.append(len(slots))
+        return orig(self, levels, slots, scores)
+
+    RobustPLR.update_replays = spy
+    try:
+        full = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "full", progress=False)
+    finally:
+        RobustPLR.update_replays = orig
+    stats = full.metrics[-1]["curriculum"]
+    # the cpu maze's episodes last up to 250 steps, but a 16-step rollout of a random student ends few: the
+    # levels reached after a worker's first are the ones scored through update_replays
+    assert len(seen) == stats["replay_batches"] == 5 and stats["episode_replays"] == sum(seen)
+    assert full.metrics[-1]["distinct_levels"] >= 1
+    train(tiny("robust-plr", updates=3, **cfg), tmp_path / "split", progress=False)
+    resumed = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "split", resume=True, progress=False)
+    assert _params_bytes(resumed) == _params_bytes(full)
+    assert _strip(resumed.metrics) == _strip(full.metrics)
+
+
+def test_per_episode_replay_on_short_levels_switches_levels_inside_the_rollout(tmp_path):
+    # levels with a 4-step limit: every worker plays 4 episodes of its 16-step rollout, so a replay batch scores
+    # 3 more levels per worker than it drew
+    from pathcl.curricula.plr import RobustPLR
+
+    cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 1.0}, replay_mode="episode",
+               maze={"max_steps": 4})
+    seen = []
+    orig = RobustPLR.update_replays
+
+    def spy(self, levels, slots, scores):
+        seen.append((len(slots), self.episode_replays))
+        return orig(self, levels, slots, scores)
+
+    RobustPLR.update_replays = spy
+    try:
+        res = train(tiny("robust-plr", updates=2, **cfg), tmp_path / "run", progress=False)
+    finally:
+        RobustPLR.update_replays = orig
+    # B = 4 workers, each ending at least 4 episodes (more where a goal is reached early), so each reaches at least
+    # 3 levels after its first; and each later level reached is scored once
+    assert len(seen) == 2 and all(n >= 3 * 4 for n, _ in seen)
+    assert res.metrics[-1]["curriculum"]["episode_replays"] == sum(n for n, _ in seen)
+    assert res.metrics[-1]["episodes_per_slot"] >= 4.0
+
+
+def test_replay_mode_and_num_actions_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="replay_mode"):
+        tiny(replay_mode="step")
+    with pytest.raises(ValueError, match="num_actions"):
+        tiny(network={"num_actions": 5})
+    with pytest.raises(ValueError, match="replay_mode='episode' is per-episode replay from a PLR buffer"):
+        train(tiny("path", replay_mode="episode"), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()  # refused before anything is written
+
+
+def test_a_seven_action_student_trains_and_loads(tmp_path):
+    out = tmp_path / "run"
+    res = train(tiny("dr", network={"num_actions": 7}), out, progress=False)
+    config, network, params, _ = load_policy(out)
+    assert network.num_actions == 7 and config.network.num_actions == 7
+    logits = params["params"]
+    assert any(np.asarray(x).shape[-1] == 7 for x in jax.tree.leaves(logits))
+    assert all(np.isfinite(r["entropy"]) for r in res.metrics)
+    assert res.metrics[0]["entropy"] > 1.5  # ~log 7 = 1.95 at the start, above log 3 = 1.10

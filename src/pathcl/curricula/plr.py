@@ -33,6 +33,15 @@ candidate slot is chosen by ``eviction``:
 The new level replaces the candidate only if its score is at least the candidate's. A level already in the
 buffer is not duplicated: its score is updated instead.
 
+Per-episode replay (dcd's runner, ``envs/runners/adversarial_runner.py``): in a replay rollout dcd resets a worker
+whose episode ends onto a new draw from the replay distribution, and scores every episode on the level it played
+(overwriting that level's score, ``level_replay_alpha = 1``; the rollout's unfinished last episode is scored on
+its steps the same way). A trainer that keeps its rollouts on the device draws those levels ahead with
+:meth:`PLR.draw_replays` and reports the ones played with :meth:`PLR.update_replays`; the batch's own B slots get
+their worker's first episode through ``update`` as usual (so ACCEL's ``edit_base`` sees per-level results where dcd
+uses the worker's mean over its whole rollout). pathcl's maze trainer does this with ``replay_mode="episode"``
+(:mod:`pathcl.train.maze`); new and edited levels keep one level per worker for the whole rollout, as in dcd.
+
 Partial updates (``update(..., mask=)``, :class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered
 level and at once (the eviction candidates are computed once per update call); a replay result for an entry
 evicted since its draw is stale and ignored. A batch's ``train`` stays its own (Robust PLR: replay batches only),
@@ -47,6 +56,7 @@ import math
 import os
 import sys
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -183,6 +193,7 @@ class PLR(Curriculum):
         self._rank_hint: dict = {}  # the last sort order of the scores: a speed hint, never changes a result
         self.clock = 0  # batches sampled so far: the staleness time unit
         self.replays = 0
+        self.episode_replays = 0  # per-episode replays reported by update_replays (dcd's runner)
         self.evictions = 0
         self._warned = False
         self._untrained = 0  # consecutive batches with train=False (Robust PLR / ACCEL stall check)
@@ -361,6 +372,63 @@ class PLR(Curriculum):
         levels = self._new_levels(self.batch_size)
         return Batch(levels, np.full(self.batch_size, NOT_IN_BUFFER), train=self.train_on_new, kind="new")
 
+    # --- per-episode replay (dcd's runner) -----------------------------------------------------------
+    def draw_replays(self, n: int) -> tuple[list[Any], np.ndarray]:
+        """``n`` more draws from the replay distribution as it stands, for per-episode replay.
+
+        dcd (``envs/runners/adversarial_runner.py``) resets a worker whose episode ends during a replay rollout
+        onto a new draw from the replay distribution. A trainer that keeps its rollout on the device draws
+        those levels ahead: after a ``sample()`` that returned a replay batch and before its ``update()``, it
+        takes ``n`` draws (a queue per worker) and later reports the ones its workers reached with
+        :meth:`update_replays`. Only the Generator moves here: a drawn entry counts as replayed (staleness)
+        once it is played. The draws are independent draws from the distribution of this batch (dcd updates
+        staleness after every single draw; with N in the thousands one draw moves the distribution by ~1/N).
+
+        Returns:
+            ``(levels, slots)``: ``n`` levels and their buffer slots (int64).
+
+        Raises:
+            RuntimeError: the buffer cannot replay yet (``can_replay()`` is False).
+        """
+        n = check_number("n", n, low=0, integer=True)
+        if not self.can_replay():
+            raise RuntimeError(f"{self.name}: draw_replays() needs a buffer that can replay (it holds {self.fill} "
+                               f"of the {self.replay_threshold()} levels replay starts from)")
+        slots = draw(self.rng, self.replay_probabilities(), n) if n else np.zeros(0, np.int64)
+        return [self.levels[s] for s in slots.tolist()], np.asarray(slots, dtype=np.int64)
+
+    def update_replays(self, levels: Sequence[Any], slots: Any, scores: Any) -> None:
+        """The results of per-episode replays (:meth:`draw_replays`) that were played, in the order they are to be
+        applied: each entry's score becomes the episode's (dcd overwrites a level's score with each episode's,
+        ``level_replay_alpha = 1``; an entry given twice keeps the last) and it counts as replayed in this batch
+        (staleness). A result for an entry that no longer holds its drawn level is stale and ignored
+        (``stats()["stale_results"]``).
+
+        Args:
+            levels: the levels as drawn; slots: their buffer slots; scores: one finite score each.
+
+        Raises:
+            ValueError: arrays of different lengths, a slot outside the buffer, or a non-finite score.
+        """
+        slots = np.asarray(slots, dtype=np.int64).reshape(-1)
+        scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+        if not (len(levels) == len(slots) == len(scores)):
+            raise ValueError(f"update_replays needs one level, slot and score each, got {len(levels)}, "
+                             f"{len(slots)} and {len(scores)}")
+        if len(slots) and (slots.min() < 0 or slots.max() >= self.buffer_size):
+            raise ValueError(f"slots must be buffer slots 0..{self.buffer_size - 1}")
+        if not np.isfinite(scores).all():
+            raise ValueError("scores must be finite")
+        fam = self.family
+        pairs = zip(slots.tolist(), levels, strict=True)
+        held = np.fromiter((bool(self.valid[s]) and (self.levels[s] is lv or level_key(fam, self.levels[s])
+                                                     == level_key(fam, lv)) for s, lv in pairs),
+                           dtype=bool, count=len(slots))
+        self.stale_results += int(len(slots) - held.sum())
+        self.scores[slots[held]] = scores[held]  # numpy fancy assignment: the last of repeated slots wins
+        self.last_sampled[slots[held]] = self.clock
+        self.episode_replays += int(held.sum())
+
     def _update(self, batch, returns, scores, episodes) -> None:
         self._check_stall(batch)
         self._score(batch.kind, batch.levels, batch.slots, scores)
@@ -402,6 +470,7 @@ class PLR(Curriculum):
             "last_sampled": self.last_sampled.tolist(),
             "clock": self.clock,
             "replays": self.replays,
+            "episode_replays": self.episode_replays,
             "evictions": self.evictions,
         }
 
@@ -422,6 +491,7 @@ class PLR(Curriculum):
         self.clock = int(state["clock"])
         self.replays = int(state["replays"])
         self.evictions = int(state.get("evictions", 0))
+        self.episode_replays = int(state.get("episode_replays", 0))
 
     def stats(self) -> dict:
         s = self.scores[self.valid]
@@ -432,7 +502,9 @@ class PLR(Curriculum):
             "buffer_fill": self.fill / self.buffer_size,
             "replay_batches": self.replays,
             "evictions": self.evictions,
-            "replays_per_slot": self.replays * self.batch_size / self.buffer_size,
+            "replays_per_slot": (self.replays * self.batch_size + self.episode_replays) / self.buffer_size,
+            # per-episode replay only (dcd's runner): the levels reached after a worker's first in replay batches
+            **({"episode_replays": self.episode_replays} if self.episode_replays else {}),
             "score_mean": float(s.mean()) if len(s) else 0.0,
             "score_max": float(s.max()) if len(s) else 0.0,
         }

@@ -12,6 +12,8 @@ environment keeps between batches. The loop reads::
         levels = family.stack(batch.levels)
         loop_key, rollout_key, update_key = split(loop_key, 3)
         traj, stats, rollout_state = hooks.rollout(params, rollout_state, levels, rollout_key)
+            (per-episode replay, hooks.episode_rollout: a replay batch's workers take a new replay draw at
+             every episode end, and every level played is scored: _episode_replay)
         if batch.train: train_state, losses = hooks.update(train_state, traj, update_key)    # update += 1
         else: exploratory_batches += 1                               # rolled out and scored, no gradient step
         env_steps += B * T
@@ -68,7 +70,7 @@ from pathcl.train.metrics import (
 from pathcl.train.progress import COMPILE_NOTICE, Progress, postfix
 from pathcl.train.rundir import RunDir
 
-__all__ = ["Counters", "TrainResult", "Hooks", "adopt_curriculum", "train_loop"]
+__all__ = ["Counters", "TrainResult", "Hooks", "Segments", "adopt_curriculum", "train_loop"]
 
 
 @dataclass
@@ -112,6 +114,12 @@ class Hooks:
         is_solved: a slot's mean episodic return (raw units) -> solved, for ``solved_rate``; default > 0.
         keep_checkpoints: also keep a copy of the checkpoint in ``ckpt/update_<N>/`` at every evaluation and
             whenever the curriculum's ``phase`` changes (for another run's ``init_dir``), False.
+        episode_rollout: per-episode replay (dcd's runner), None (off): ``(params, rollout_state, levels, queue,
+            key) -> (traj, stats, segments, rollout_state)`` plays replay batches with ``levels`` the distinct
+            levels of the workers' queues (stacked) and ``queue`` int32 ``(T + 1, B)`` indices into them; worker
+            ``b`` starts on ``queue[0, b]`` and moves to ``queue[k + 1, b]`` when an episode ends. ``segments``:
+            :class:`Segments` ``(B, T + 1)``. The curriculum must have ``draw_replays`` / ``update_replays``
+            (:class:`pathcl.curricula.plr.PLR`); its other batches go through ``rollout``.
     """
 
     rollout: Callable[[Any, Any, Any, jax.Array], tuple[Any, SlotStats, Any]]
@@ -123,6 +131,64 @@ class Hooks:
     metrics: Callable[[Any], dict[str, Any]] = _no_metrics
     is_solved: Callable[[np.ndarray], np.ndarray] = positive_return
     keep_checkpoints: bool = False
+    episode_rollout: Callable[..., tuple[Any, SlotStats, Segments, Any]] | None = None
+
+
+class Segments(NamedTuple):
+    """Per-episode replay: what each worker did on each level of its queue, arrays ``(B, K)`` (worker, position in
+    its queue); position ``k`` of worker ``b`` is level ``queue[k, b]``. ``steps`` played there (0: never reached),
+    ``score_sum`` the sum of ``max(A_t, 0)`` over those steps (the positive value loss is ``score_sum / steps``),
+    ``returns`` the sum of rewards, ``completed`` 1 where the episode ended there (0: the rollout's unfinished
+    tail)."""
+
+    steps: Any
+    score_sum: Any
+    returns: Any
+    completed: Any
+
+
+def _unique(family: Any, levels: list[Any]) -> tuple[list[Any], np.ndarray]:
+    """The distinct levels (first-appearance order) and, for each level, its index among them."""
+    index: dict[Any, int] = {}
+    inverse = np.fromiter((index.setdefault(level_key(family, lv), len(index)) for lv in levels), dtype=np.int32,
+                          count=len(levels))
+    firsts = np.unique(inverse, return_index=True)[1]
+    return [levels[i] for i in firsts.tolist()], inverse
+
+
+def _episode_replay(curriculum: Any, family: Any, batch: Any, hooks: Hooks, params: Any, rollout_state: Any,
+                    key: jax.Array, num_t: int) -> tuple[Any, SlotStats, Any, list[Any]]:
+    """One replay batch under per-episode replay (dcd's runner; :meth:`pathcl.curricula.plr.PLR.draw_replays`).
+
+    Each worker plays a queue of levels: its slot's level, then ``T`` more draws from the replay distribution,
+    taking the next one whenever an episode ends (``T`` draws suffice: a worker ends at most ``T`` episodes in
+    ``T`` steps). The batch's own slots get the results of their worker's first level, as in a full update; every
+    later level reached gets its score through ``update_replays`` (worker by worker, in the order played; the
+    rollout's unfinished last episode too, scored on its steps as dcd scores it). Returns the rollout's
+    ``(traj, stats, rollout_state)`` (``stats`` per worker, over all its episodes, for the metrics) and the
+    levels played.
+    """
+    num_b = len(batch.levels)
+    extra_levels, extra_slots = curriculum.draw_replays(num_t * num_b)
+    queue_levels = list(batch.levels) + extra_levels  # position k of worker b: index k * B + b
+    unique, inverse = _unique(family, queue_levels)
+    queue = inverse.reshape(num_t + 1, num_b)
+    # the stacked levels are padded to a power of two (with copies of the first, never indexed), so that the
+    # jitted rollout compiles once per size class rather than once per count of distinct levels
+    size = max(num_b, 1 << (len(unique) - 1).bit_length())
+    stacked = family.stack(unique + [unique[0]] * (size - len(unique)))
+    traj, stats, segments, rollout_state = hooks.episode_rollout(params, rollout_state, stacked, queue, key)
+    steps, score_sum, returns, completed = (np.asarray(x) for x in jax.device_get(segments))
+    first_scores = score_sum[:, 0] / steps[:, 0]
+    first_episodes = completed[:, 0].astype(np.int64)
+    curriculum.update(batch, returns=np.where(first_episodes > 0, returns[:, 0], 0.0), scores=first_scores,
+                      episodes=first_episodes)
+    b_idx, k_idx = np.nonzero(steps[:, 1:] > 0)  # row-major: worker by worker, each in the order played
+    order = k_idx * num_b + b_idx  # index into the extra draws
+    curriculum.update_replays([extra_levels[i] for i in order.tolist()], extra_slots[order],
+                              score_sum[b_idx, k_idx + 1] / steps[b_idx, k_idx + 1])
+    played = np.flatnonzero(steps.T.reshape(-1) > 0)  # positions k * B + b that some step reached
+    return traj, stats, rollout_state, [queue_levels[i] for i in played.tolist()]
 
 
 def adopt_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] | None:
@@ -225,6 +291,10 @@ def train_loop(
             train_state=train_state, hooks=hooks)
 
     steps_per_batch = config.ppo.num_workers * config.ppo.rollout_len
+    per_episode_replay = hooks.episode_rollout is not None
+    if per_episode_replay and not hasattr(curriculum, "draw_replays"):
+        raise ValueError(f"per-episode replay needs a curriculum with a replay buffer (plr, robust-plr, accel), not "
+                         f"{getattr(curriculum, 'name', type(curriculum).__name__)!r}")
     complexity = ComplexityCache(family)
 
     def checkpoint(where: Path | None = None) -> None:
@@ -258,11 +328,20 @@ def train_loop(
                 consistent = False  # from here until curriculum.update the state is mid-batch
                 batch = curriculum.sample()
                 phase = curriculum.stats().get("phase") if hooks.keep_checkpoints else None
-                levels = family.stack(batch.levels)
                 loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
 
                 # 2. roll out B workers for T steps; the curriculum needs the per-slot numbers on the host
-                traj, stats, rollout_state = hooks.rollout(train_state.params, rollout_state, levels, rollout_key)
+                #    (per-episode replay: a worker whose episode ends takes the next level of its queue, and the
+                #    curriculum hears of every level played at once)
+                per_episode = per_episode_replay and batch.kind == "replay"
+                if per_episode:
+                    traj, stats, rollout_state, played = _episode_replay(
+                        curriculum, family, batch, hooks, train_state.params, rollout_state, rollout_key,
+                        config.ppo.rollout_len)
+                else:
+                    traj, stats, rollout_state = hooks.rollout(train_state.params, rollout_state,
+                                                               family.stack(batch.levels), rollout_key)
+                    played = batch.levels
                 stats = SlotStats(*(np.asarray(x) for x in jax.device_get(stats)))
 
                 # 3. one PPO update, only for training batches (JAX dispatches it asynchronously: the host
@@ -276,11 +355,13 @@ def train_loop(
                 counters.env_steps += steps_per_batch
                 del traj
 
-                # 4. feed the per-slot numbers (raw returns) back to the curriculum
-                curriculum.update(batch, returns=stats.mean_return, scores=stats.scores, episodes=stats.episodes)
+                # 4. feed the per-slot numbers (raw returns) back to the curriculum (done above per episode)
+                if not per_episode:
+                    curriculum.update(batch, returns=stats.mean_return, scores=stats.scores,
+                                      episodes=stats.episodes)
                 consistent = True
-                interval.add(batch.train, stats, [complexity(lv) for lv in batch.levels], steps_per_batch,
-                             is_solved=hooks.is_solved, distinct=len({level_key(family, lv) for lv in batch.levels}))
+                interval.add(batch.train, stats, [complexity(lv) for lv in played], steps_per_batch,
+                             is_solved=hooks.is_solved, distinct=len({level_key(family, lv) for lv in played}))
                 if losses is not None:
                     interval.losses.append(losses)
 

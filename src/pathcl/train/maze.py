@@ -89,6 +89,7 @@ __all__ = [
     "make_family",
     "init_train_state",
     "make_rollout",
+    "make_episode_rollout",
     "train",
     "load_policy",
     "benchmark",
@@ -101,12 +102,25 @@ class NetworkConfig:
 
     Attributes:
         conv_features: 16; direction_features: 5; lstm_features: 256; head_features: 32.
+        num_actions: the policy's action count, 3 (turn left, turn right, forward: the maze's only actions with
+            an effect) or 7 (MiniGrid's whole action set, as dcd's and JaxUED's maze students have; the other 4
+            are no-ops that still take a time step, :mod:`pathcl.envs.maze.env`).
     """
 
     conv_features: int = 16
     direction_features: int = 5
     lstm_features: int = 256
     head_features: int = 32
+    num_actions: int = 3
+
+    def __post_init__(self):
+        if self.num_actions not in NUM_ACTIONS_CHOICES:
+            raise ValueError(f"network.num_actions must be 3 (the maze's actions) or 7 (MiniGrid's whole set, as dcd "
+                             f"and JaxUED), got {self.num_actions!r}")
+
+
+NUM_ACTIONS_CHOICES = (3, 7)
+REPLAY_MODES = ("rollout", "episode")
 
 
 @dataclass(frozen=True)
@@ -145,6 +159,12 @@ class TrainConfig(RunConfig):
         eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never.
             Default 1000 (the paper evaluates every 1k updates).
         checkpoint_interval: PPO updates between checkpoints, 100 (also at the end and on Ctrl-C).
+        replay_mode: how PLR, Robust PLR and ACCEL replay, ``"rollout"`` (default: each worker plays its drawn
+            level for the whole rollout, as JaxUED) or ``"episode"`` (dcd's runner: in a replay batch a worker whose
+            episode ends takes a new draw from the replay distribution, and every episode played, the rollout's
+            unfinished last one included, scores its level; :func:`pathcl.train.loop.train_loop`'s
+            ``episode_rollout``). Exploratory batches (new and edited levels) keep one level per worker in both,
+            as in dcd. Other curricula refuse ``"episode"``.
         p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges)
             returns a uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to
             DAG Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
@@ -163,6 +183,7 @@ class TrainConfig(RunConfig):
     eval_interval: int = 1000
     checkpoint_interval: int = 100
     p_perturb: float = 0.0
+    replay_mode: str = "rollout"
     ppo: MazePPOConfig = field(default_factory=MazePPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
@@ -172,6 +193,9 @@ class TrainConfig(RunConfig):
 
     def __post_init__(self):
         self._check_common()
+        if self.replay_mode not in REPLAY_MODES:
+            raise ValueError(f"TrainConfig.replay_mode must be one of {', '.join(map(repr, REPLAY_MODES))}, got "
+                             f"{self.replay_mode!r}")
 
 
 #: ``paper``: Table ``tab:hyperparams`` (MiniGrid column) and the dcd/JaxUED network (LSTM 256), 20k updates.
@@ -213,10 +237,8 @@ def make_network(config: TrainConfig) -> MazeActorCritic:
 def _network(n: NetworkConfig) -> MazeActorCritic:
     # One instance per config: its bound ``apply`` is a static field of the train state, and bound methods
     # compare by the identity of their instance, so sharing it lets jit reuse compilations.
-    from pathcl.envs.maze import NUM_ACTIONS
-
     return MazeActorCritic(
-        num_actions=NUM_ACTIONS,
+        num_actions=n.num_actions,
         conv_features=n.conv_features,
         direction_features=n.direction_features,
         lstm_features=n.lstm_features,
@@ -295,6 +317,73 @@ def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) 
     return jax.jit(rollout)
 
 
+@functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
+def make_episode_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
+    """A jitted ``rollout(params, levels, queue, key) -> (RolloutBatch, SlotStats, Segments)`` for per-episode
+    replay (``TrainConfig.replay_mode="episode"``; dcd's runner).
+
+    ``levels``: the distinct levels of the workers' queues, stacked (a leading axis of any size U); ``queue``:
+    int32 ``(K, B)`` indices into them. Worker ``b`` starts on ``queue[0, b]`` (from a reset, zero LSTM carry,
+    as :func:`make_rollout`) and, whenever an episode ends, starts the next episode on the next level of its
+    queue (the last one repeats if the queue runs out; ``K = T + 1`` never does). GAE runs over each worker's
+    whole stream (a done cuts it at every episode end, as in :func:`make_rollout`); ``SlotStats`` are per worker
+    over all its episodes (for the metrics), and :class:`~pathcl.train.loop.Segments` ``(B, K)`` hold, per
+    queue position, the steps played, the sum of ``max(A_t, 0)`` over them, the rewards and whether the episode
+    ended there (0 for the unfinished tail, whose advantages bootstrap from the last value).
+    """
+    from pathcl.envs.maze import reset, step
+    from pathcl.train.loop import Segments
+
+    num_t = ppo.rollout_len
+    v_reset = jax.vmap(reset, in_axes=(None, 0))
+    v_step = jax.vmap(step, in_axes=(None, 0, 0))
+
+    def take(levels, idx):
+        return jax.tree.map(lambda x: x[idx], levels)
+
+    def rollout(params, levels, queue, key):
+        num_k, num_b = queue.shape
+        workers = jnp.arange(num_b)
+        obs, state = v_reset(env_params, take(levels, queue[0]))
+        carry0 = network.initial_carry(num_b)
+
+        def body(c, k):
+            obs, state, carry, resets, pos = c
+            carry, logits, value = network.apply(params, jax.tree.map(lambda x: x[None], obs), resets[None], carry)
+            logits, value = logits[0], value[0]
+            action = categorical_sample(k, logits)
+            log_prob = categorical_log_prob(logits, action)
+            next_obs, stepped, reward, done = v_step(env_params, state, action)
+            # an ended episode's worker starts on the next level of its queue (step reset it to the same level)
+            new_pos = jnp.minimum(pos + done.astype(jnp.int32), num_k - 1)
+            fresh_obs, fresh = v_reset(env_params, take(levels, queue[new_pos, workers]))
+
+            def pick(a, b):
+                return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
+
+            next_obs, state = jax.tree.map(pick, fresh_obs, next_obs), jax.tree.map(pick, fresh, stepped)
+            return (next_obs, state, carry, done, new_pos), (obs, action, log_prob, value, reward, done, resets, pos)
+
+        init = (obs, state, carry0, jnp.ones(num_b, bool), jnp.zeros(num_b, jnp.int32))
+        (obs_t, _, carry_t, resets_t, _), traj = jax.lax.scan(body, init, jax.random.split(key, num_t))
+        _, _, last_value = network.apply(params, jax.tree.map(lambda x: x[None], obs_t), resets_t[None], carry_t)
+        obs_seq, actions, log_probs, values, rewards, dones, resets, positions = traj
+        advantages, targets = gae(rewards, values, dones, last_value[0], ppo.gamma, ppo.gae_lambda)
+        stats = slot_stats(rewards, dones, advantages, ppo.score_aggregate)
+        segment = (workers[None, :] * num_k + positions).reshape(-1)
+
+        def per_segment(x):
+            flat = jnp.zeros(num_b * num_k, jnp.float32).at[segment].add(x.reshape(-1).astype(jnp.float32))
+            return flat.reshape(num_b, num_k)
+
+        segments = Segments(per_segment(jnp.ones_like(rewards)), per_segment(jnp.maximum(advantages, 0.0)),
+                            per_segment(rewards), per_segment(dones))
+        batch = RolloutBatch(obs_seq, actions, log_probs, values, resets, advantages, targets, carry0)
+        return batch, stats, segments
+
+    return jax.jit(rollout)
+
+
 # --- training -----------------------------------------------------------------------------------------
 def train(
     config: TrainConfig,
@@ -330,6 +419,9 @@ def train(
     curriculum = make_curriculum(  # validates the hyperparameters before anything is written
         config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
     )
+    if config.replay_mode == "episode" and not hasattr(curriculum, "draw_replays"):
+        raise ValueError(f"replay_mode='episode' is per-episode replay from a PLR buffer (plr, robust-plr, accel); "
+                         f"curriculum {config.curriculum!r} has none: leave replay_mode at 'rollout'")
     run = RunDir.open(out_dir, config.to_dict(), resume=resume)
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
@@ -341,9 +433,17 @@ def train(
         traj, stats = rollout_fn(params, levels, key)
         return traj, stats, rollout_state
 
+    episode_rollout = None
+    if config.replay_mode == "episode":
+        episode_fn = make_episode_rollout(network, make_env_params(config), ppo)
+
+        def episode_rollout(params, rollout_state, levels, queue, key):
+            traj, stats, segments = episode_fn(params, levels, jnp.asarray(queue, jnp.int32), key)
+            return traj, stats, segments, rollout_state
+
+    hooks = Hooks(rollout=rollout, update=ppo_update, episode_rollout=episode_rollout)
     return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
-                      loop_key=loop_key, hooks=Hooks(rollout=rollout, update=ppo_update), resume=resume,
-                      evaluate_fn=evaluate_fn, progress=progress)
+                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress)
 
 
 def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
