@@ -398,3 +398,18 @@ def test_a_seven_action_student_trains_and_loads(tmp_path):
     assert any(np.asarray(x).shape[-1] == 7 for x in jax.tree.leaves(logits))
     assert all(np.isfinite(r["entropy"]) for r in res.metrics)
     assert res.metrics[0]["entropy"] > 1.5  # ~log 7 = 1.95 at the start, above log 3 = 1.10
+
+
+def test_a_run_written_before_a_field_existed_resumes_when_the_field_is_at_its_default(tmp_path):
+    out = tmp_path / "run"
+    train(tiny("robust-plr", updates=2, curriculum_hparams={"buffer_size": 8}), out, progress=False)
+    saved = json.loads((out / "config.json").read_text())
+    del saved["config"]["replay_mode"], saved["config"]["network"]["num_actions"]  # as pathcl wrote it before
+    (out / "config.json").write_text(json.dumps(saved))
+    # the missing field means its default: another value is a different run
+    with pytest.raises(ValueError, match=r"replay_mode \(saved None, now 'episode'\)"):
+        train(tiny("robust-plr", updates=6, curriculum_hparams={"buffer_size": 8}, replay_mode="episode"), out,
+              resume=True, progress=False)
+    res = train(tiny("robust-plr", updates=4, curriculum_hparams={"buffer_size": 8}), out, resume=True,
+                progress=False)
+    assert res.counters["update"] == 4

@@ -114,7 +114,8 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     if resume and done.exists():
         from pathcl.train.rundir import RunDir
 
-        RunDir.open(out, config.to_dict(), resume=True)  # a finished run is checked like any other; writes nothing
+        # a finished run is checked like any other; writes nothing
+        RunDir.open(out, config.to_dict(), resume=True, defaults=type(config)().to_dict())
         info = json.loads(done.read_text())
         if info.get("updates") == updates:
             return out

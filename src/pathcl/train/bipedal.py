@@ -498,7 +498,7 @@ def train(
         config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
     )
     init_dir = None if (init_from is None or resume) else _init_checkpoint_dir(init_from)
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)

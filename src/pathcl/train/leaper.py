@@ -423,7 +423,7 @@ def train(
     curriculum = make_curriculum(  # validates the hyperparameters before anything is written
         config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
     )
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)

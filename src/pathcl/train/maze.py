@@ -422,7 +422,7 @@ def train(
     if config.replay_mode == "episode" and not hasattr(curriculum, "draw_replays"):
         raise ValueError(f"replay_mode='episode' is per-episode replay from a PLR buffer (plr, robust-plr, accel); "
                          f"curriculum {config.curriculum!r} has none: leave replay_mode at 'rollout'")
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)

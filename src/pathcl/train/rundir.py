@@ -133,11 +133,18 @@ def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def config_diff(saved: Mapping[str, Any], new: Mapping[str, Any], ignore: Iterable[str] = ("updates",)) -> list[str]:
-    """Dotted keys whose values differ between two (nested) config dicts, ignoring ``ignore``."""
+def config_diff(saved: Mapping[str, Any], new: Mapping[str, Any], ignore: Iterable[str] = ("updates",),
+                defaults: Mapping[str, Any] | None = None) -> list[str]:
+    """Dotted keys whose values differ between two (nested) config dicts, ignoring ``ignore``.
+
+    ``defaults``: the config class's defaults (a nested dict). A key that ``saved`` lacks - a field added to the
+    config after the run was written - is no difference where ``new`` holds its default: the code that wrote
+    the run behaved as the default does (that is how a field is added)."""
     a, b = _flatten(saved), _flatten(new)
+    d = _flatten(defaults or {})
     skip = set(ignore)
-    return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k, _MISSING) != b.get(k, _MISSING))
+    return sorted(k for k in set(a) | set(b) if k not in skip and a.get(k, _MISSING) != b.get(k, _MISSING)
+                  and not (k not in a and k in d and b.get(k, _MISSING) == d[k]))
 
 
 def resume_mismatch(path: str | os.PathLike, diffs: Iterable[tuple[str, Any, Any]]) -> ValueError:
@@ -204,7 +211,8 @@ class RunDir:
         self.tb_dir = self.path / "tb"
 
     @classmethod
-    def open(cls, path: str | os.PathLike, config: Mapping[str, Any], *, resume: bool) -> RunDir:
+    def open(cls, path: str | os.PathLike, config: Mapping[str, Any], *, resume: bool,
+             defaults: Mapping[str, Any] | None = None) -> RunDir:
         """Create a fresh run directory, or reopen one to resume.
 
         Args:
@@ -212,6 +220,9 @@ class RunDir:
             resume: False: ``path`` must not exist or be empty (never overwrites a run). True: ``path`` must
                 hold a run whose saved configuration equals ``config`` except for ``updates``; nothing is
                 written until :meth:`mark_resumed`.
+            defaults: the config class's defaults as a dict (``type(config)().to_dict()``): a field the saved
+                configuration lacks (added to pathcl since the run was written) matches its default
+                (:func:`config_diff`).
 
         Raises:
             RunDirExistsError: not resuming and ``path`` is a non-empty directory (or a file).
@@ -258,7 +269,7 @@ class RunDir:
             saved_config = saved["config"]
         except (json.JSONDecodeError, KeyError, TypeError) as err:
             raise ValueError(f"cannot resume: {run.config_path} is not a valid run config ({err})") from None
-        diff = config_diff(saved_config, config)
+        diff = config_diff(saved_config, config, defaults=defaults)
         if diff:
             raise resume_mismatch(run.path, [(k, _get(saved_config, k), _get(config, k)) for k in diff])
         return run
