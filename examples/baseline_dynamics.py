@@ -1,5 +1,5 @@
 """What the buffer-based baselines train on, side by side: evaluations and training dynamics of maze runs at
-chosen PPO updates (the issue on the paper's baselines as dcd ran them; results/maze-paper-5k/baselines-2000).
+chosen PPO updates (the issue on the paper's baselines as dcd ran them; published under results/maze-paper-5k/).
 
 Usage::
 

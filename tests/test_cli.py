@@ -55,6 +55,18 @@ def test_bad_curriculum_hyperparameter(capsys, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def test_branch_flags_are_checked_before_anything_is_written(capsys, tmp_path):
+    out = str(tmp_path / "r")
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--at", "4", "--out", out)
+    one_line_error(code, err, "--at is the update to branch at", "--from")
+    code, _, err = run(capsys, "train", "maze", "--updates", "2", "--from", str(tmp_path), "--resume", "--out", out)
+    one_line_error(code, err, "--from starts a new run")
+    code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--from",
+                       str(tmp_path / "none"), "--at", "4", "--out", out)
+    one_line_error(code, err, "init_from: run directory", "does not exist")
+    assert not (tmp_path / "r").exists()
+
+
 def test_missing_run_directory(capsys, tmp_path):
     code, _, err = run(capsys, "eval", str(tmp_path / "nope"))
     one_line_error(code, err, "does not exist")

@@ -413,3 +413,42 @@ def test_a_run_written_before_a_field_existed_resumes_when_the_field_is_at_its_d
     res = train(tiny("robust-plr", updates=4, curriculum_hparams={"buffer_size": 8}), out, resume=True,
                 progress=False)
     assert res.counters["update"] == 4
+
+
+# --- branching a run at a checkpoint (init_from) -------------------------------------------------------------
+def _forced(updates, at, **kw):
+    return tiny("path", updates=updates,
+                curriculum_hparams={"buffer_size": 16, "switch_after": 0, "switch_check_interval": at}, **kw)
+
+
+def test_path_branched_from_path_random_equals_path_from_scratch_line_for_line(tmp_path):
+    scratch = train(_forced(6, 4), tmp_path / "scratch", evaluate_fn=fake_eval, progress=False)
+    assert scratch.metrics[1]["phase"] == "active" and scratch.metrics[1]["curriculum"]["switched_at"] == 4
+    parent = train(tiny("path-random", updates=6), tmp_path / "parent", evaluate_fn=fake_eval,
+                   progress=False)
+    assert (tmp_path / "parent" / "ckpt" / "update_4" / "latest.npz").exists()  # kept at every evaluation
+    branch = train(_forced(6, 4), tmp_path / "branch", evaluate_fn=fake_eval, progress=False,
+                   init_from={"run_dir": str(tmp_path / "parent"), "update": 4})
+    assert _strip(read_metrics(tmp_path / "branch")) == _strip(scratch.metrics)  # the branch point's line too
+    assert _params_bytes(branch) == _params_bytes(scratch) and branch.counters == scratch.counters
+    for name in ("update_2.json", "update_4.json", "update_6.json"):
+        assert (tmp_path / "branch" / "eval" / name).read_text() == (tmp_path / "scratch" / "eval" / name).read_text()
+    assert _params_bytes(parent) != _params_bytes(scratch)  # PATH:Random went on in the random phase
+    saved = json.loads((tmp_path / "branch" / "config.json").read_text())
+    assert saved["branched_from"]["update"] == 4 and saved["branched_from"]["curriculum"] == "path-random"
+    assert saved["branched_from"]["run_dir"] == str((tmp_path / "parent").resolve())
+    # the branch resumes like any run
+    again = train(_forced(8, 4), tmp_path / "branch", resume=True, progress=False)
+    assert again.counters["update"] == 8
+
+
+def test_a_branch_whose_state_would_not_carry_over_is_refused_before_anything_is_written(tmp_path):
+    train(tiny("path-random", updates=2), tmp_path / "parent", progress=False)
+    parent = {"run_dir": str(tmp_path / "parent"), "update": 2}
+    with pytest.raises(ValueError, match="a robust-plr run cannot branch from a path-random run"):
+        train(tiny("robust-plr", updates=4), tmp_path / "a", progress=False, init_from=parent)
+    with pytest.raises(ValueError, match=r"differs from the run it branches from in ppo\.lr"):
+        train(tiny("path", updates=4, ppo={"lr": 1e-3}), tmp_path / "b", progress=False, init_from=parent)
+    with pytest.raises(FileNotFoundError, match="no checkpoint at update 3"):
+        train(tiny("path", updates=4), tmp_path / "c", progress=False, init_from={**parent, "update": 3})
+    assert not any((tmp_path / d).exists() for d in "abc")

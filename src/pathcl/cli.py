@@ -116,6 +116,12 @@ def _add_train(sub) -> None:
                             "repeatable")
     train.add_argument("--eval-episodes", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(0)}")
     train.add_argument("--eval-layouts", type=_positive_int, default=None, help=f"evaluation size: {_sizes_help(1)}")
+    train.add_argument("--from", dest="branch_from", default=None, metavar="RUN_DIR",
+                       help="branch a new run from another run's checkpoint (with --at: the one kept at that update; "
+                            "else its latest): the run this configuration would have trained from scratch, e.g. "
+                            "--curriculum path from a path-random run (PATH draws as PATH:Random until its switch)")
+    train.add_argument("--at", type=_positive_int, default=None, metavar="UPDATE",
+                       help="with --from: the update to branch at (a checkpoint kept at an evaluation)")
 
 
 def _add_eval(sub) -> None:

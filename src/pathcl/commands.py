@@ -173,23 +173,12 @@ def checkpoint_dirs(run_dir: str | Path) -> dict[int, Path]:
         n = d.name.split("_", 1)[1]
         if n.isdigit() and (d / CHECKPOINT_NAME).is_file():
             out[int(n)] = d
-    latest = _checkpoint_update(ckpt)
+    from pathcl.train.rundir import checkpoint_update
+
+    latest = checkpoint_update(ckpt)
     if latest is not None:
         out[latest] = ckpt
     return dict(sorted(out.items()))
-
-
-def _checkpoint_update(ckpt_dir: Path) -> int | None:
-    """The ``update`` counter of ``ckpt_dir/latest.npz`` (None when missing or unreadable)."""
-    import numpy as np
-
-    from pathcl.train.rundir import CHECKPOINT_NAME
-
-    try:
-        with np.load(ckpt_dir / CHECKPOINT_NAME, allow_pickle=False) as files:
-            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
 
 
 def policy_loader(trainer: Any) -> Any:
@@ -450,6 +439,11 @@ def _refuse_existing(out: str | Path) -> None:
 
 def train(args) -> int:
     get_env(args.env)
+    branch_from, at = getattr(args, "branch_from", None), getattr(args, "at", None)
+    if at is not None and branch_from is None:
+        raise ValueError("--at is the update to branch at: give the run to branch from with --from")
+    if branch_from is not None and args.resume:
+        raise ValueError("--from starts a new run; to continue a branched run, --resume it without --from")
     overrides = parse_overrides(args.set)
     given = {flag: getattr(args, flag) for flag in (*RESUME_FLAGS, "updates")}
     kwargs = resume_arguments(args.out, given, overrides) if args.resume else None
@@ -469,6 +463,8 @@ def train(args) -> int:
                   "preset": args.preset or "paper", "eval_interval": args.eval_interval, "overrides": hparams,
                   "config_fields": fields}
     env, curriculum, updates, seed = (kwargs.pop(k) for k in ("env", "curriculum", "updates", "seed"))
+    if branch_from is not None:
+        kwargs["init_from"] = {"run_dir": branch_from, "update": at}
     out = train_run(env, curriculum, updates, seed, args.out, resume=args.resume, eval_episodes=args.eval_episodes,
                     eval_layouts=args.eval_layouts, **kwargs)
     print(f"run directory: {out}")

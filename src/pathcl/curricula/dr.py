@@ -12,6 +12,7 @@ class DomainRandomization(Curriculum):
     """``family.sample_uniform`` for every worker; feedback is ignored. No hyperparameters."""
 
     name = "dr"
+    phase = "random"  # DR has one phase (stats()["phase"])
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int):
         super().__init__(family, batch_size, seed)
@@ -27,4 +28,4 @@ class DomainRandomization(Curriculum):
         return None
 
     def stats(self) -> dict:
-        return {**super().stats(), "phase": "random", "terminated_paths": 0}
+        return {**super().stats(), "phase": self.phase, "terminated_paths": 0}

@@ -284,9 +284,22 @@ class PathCurriculum(Curriculum):
     def _end_random(self) -> None:
         """One random-phase update done: ``s += 1`` and, at a check, the switch."""
         self.steps += 1
-        if (self.can_switch and self.switch_after is not None and self.steps % self.switch_check_interval == 0
-                and self.terminated_paths >= self.switch_after and self.phase == RANDOM):
+        self.switch_check()
+
+    def switch_check(self) -> bool:
+        """Algorithm 2's switch check of the update just done (a check update: ``s`` a multiple of
+        ``switch_check_interval``): switch when ``n >= switch_after``. Returns whether it switched.
+
+        Every random-phase update runs it. Call it also after loading a state that PATH:Random wrote (which never
+        checks): a run branched from PATH:Random at update ``s`` then makes the check that PATH, trained from
+        scratch, made at ``s`` (:func:`pathcl.train.loop.adopt_curriculum`). A second call at the same ``s``
+        changes nothing."""
+        if (self.can_switch and self.switch_after is not None and self.steps > 0
+                and self.steps % self.switch_check_interval == 0 and self.terminated_paths >= self.switch_after
+                and self.phase == RANDOM):
             self.switch_to_active()
+            return True
+        return False
 
     def switch_to_active(self) -> None:
         """Enter the active phase on the same buffer: every weight 1, counters discarded."""

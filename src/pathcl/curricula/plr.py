@@ -315,6 +315,11 @@ class PLR(Curriculum):
     def can_replay(self) -> bool:
         return self.fill >= self.replay_threshold()
 
+    @property
+    def phase(self) -> str:
+        """``"active"`` once the buffer can replay, ``"random"`` before (``stats()["phase"]``)."""
+        return "active" if self.can_replay() else "random"
+
     def replay_probabilities(self) -> np.ndarray:
         return self._support(self.scores)
 
@@ -497,7 +502,7 @@ class PLR(Curriculum):
         s = self.scores[self.valid]
         return {
             **super().stats(),
-            "phase": "active" if self.can_replay() else "random",
+            "phase": self.phase,
             "terminated_paths": 0,
             "buffer_fill": self.fill / self.buffer_size,
             "replay_batches": self.replays,

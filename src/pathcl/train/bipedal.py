@@ -63,7 +63,6 @@ Presets: ``paper`` (the table) and ``cpu`` (see :data:`PRESETS`).
 from __future__ import annotations
 
 import functools
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -81,7 +80,7 @@ from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
 from pathcl.train.loop import Hooks, TrainResult, train_loop
 from pathcl.train.metrics import TIMING_KEYS
-from pathcl.train.rundir import RunDir
+from pathcl.train.rundir import RunDir, init_checkpoint_dir
 
 __all__ = [
     "WalkerNetworkConfig",
@@ -416,47 +415,6 @@ def _load_normalizer(normalizer: ReturnNormalizer, saved: dict[str, Any]) -> Ret
     return normalizer
 
 
-def _resolve_init(init_from: Any) -> tuple[Path, int | None]:
-    """``(run_dir, update)`` of an ``init_from`` given as a path or ``{"run_dir": ..., "update": N}``."""
-    if isinstance(init_from, dict):
-        unknown = set(init_from) - {"run_dir", "update"}
-        if "run_dir" not in init_from or unknown:
-            raise ValueError(f'init_from must be a run directory or {{"run_dir": ..., "update": N}}, got {init_from!r}')
-        update = init_from.get("update")
-        return Path(init_from["run_dir"]), None if update is None else int(update)
-    return Path(init_from), None
-
-
-def _init_checkpoint_dir(init_from: Any) -> Path:
-    run_dir, update = _resolve_init(init_from)
-    ckpt = run_dir / "ckpt"
-    if not run_dir.is_dir():
-        raise FileNotFoundError(f"init_from: run directory {run_dir} does not exist")
-    if update is None:
-        return ckpt
-    kept = ckpt / f"update_{update}"
-    if kept.is_dir():
-        return kept
-    if _checkpoint_update(ckpt) == update:  # the latest checkpoint is the one asked for
-        return ckpt
-    available = sorted(int(p.name.split("_")[1]) for p in ckpt.glob("update_*") if p.name.split("_")[1].isdigit())
-    raise FileNotFoundError(
-        f"init_from: {run_dir} has no checkpoint at update {update} (kept: {available or 'none'}; checkpoints are "
-        "kept at every evaluation and at a curriculum phase change)"
-    )
-
-
-def _checkpoint_update(ckpt_dir: Path) -> int | None:
-    """The ``update`` counter of the checkpoint in ``ckpt_dir`` (None if there is none or it is unreadable)."""
-    from pathcl.train.checkpoint import checkpoint_path
-
-    try:
-        with np.load(checkpoint_path(ckpt_dir), allow_pickle=False) as files:
-            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
 def train(
     config: TrainConfig,
     out_dir: str | Path,
@@ -497,7 +455,7 @@ def train(
     curriculum = make_curriculum(
         config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
     )
-    init_dir = None if (init_from is None or resume) else _init_checkpoint_dir(init_from)
+    init_dir = None if (init_from is None or resume) else init_checkpoint_dir(init_from)[1]
     run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))

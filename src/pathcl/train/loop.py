@@ -65,12 +65,14 @@ from pathcl.train.metrics import (
     log_row,
     positive_return,
     record_evaluation,
+    restate_curriculum,
     write_tb,
 )
 from pathcl.train.progress import COMPILE_NOTICE, Progress, postfix
 from pathcl.train.rundir import RunDir
 
-__all__ = ["Counters", "TrainResult", "Hooks", "Segments", "adopt_curriculum", "train_loop"]
+__all__ = ["Counters", "TrainResult", "Hooks", "Segments", "BRANCHES", "adopt_curriculum", "branch_mismatch",
+           "train_loop"]
 
 
 @dataclass
@@ -196,7 +198,8 @@ def adopt_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] |
 
     Same curriculum: as is. PATH family (``path``, ``path-random``, ``path-active``, one state format): renamed;
     a PATH:Random child continues in the random phase (the paper's PATH 8k checkpoint continued with
-    PATH:Random), a PATH:Active child in the active phase.
+    PATH:Random), a PATH:Active child in the active phase, a PATH child in the parent's phase (from PATH:Random:
+    random, and the loop then runs the switch check due at that update, ``PathCurriculum.switch_check``).
     """
     family = {"path", "path-random", "path-active"}
     name = state.get("curriculum")
@@ -214,12 +217,47 @@ def adopt_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] |
     return None
 
 
+#: (parent, child) curricula a branched run can start from (the child draws as the parent until the branch point,
+#: so the branch equals the child trained from scratch), with the child's hyperparameters the parent never reads
+BRANCHES: dict[tuple[str, str], frozenset[str]] = {
+    ("path-random", "path"): frozenset({"switch_after", "switch_check_interval", "switch_rule"}),
+}
+
+
+def branch_mismatch(parent: dict[str, Any], child: dict[str, Any],
+                    defaults: dict[str, Any] | None = None) -> str | None:
+    """Why a run of config ``child`` cannot branch from a run of config ``parent`` (resolved config dicts), or
+    None. A branch must be the child's run from scratch: the same curriculum, or a pair of :data:`BRANCHES`,
+    and every other setting equal but ``updates`` (``defaults``: as for :func:`pathcl.train.rundir.config_diff`)."""
+    from pathcl.train.rundir import config_diff
+
+    pc, cc = parent.get("curriculum"), child.get("curriculum")
+    if pc != cc and (pc, cc) not in BRANCHES:
+        pairs = ", ".join(f"{c} from {p}" for p, c in BRANCHES)
+        return (f"a {cc} run cannot branch from a {pc} run: its state would not carry over (a branch takes the same "
+                f"curriculum, or {pairs})")
+    free = BRANCHES.get((pc, cc), frozenset())
+    diff = [k for k in config_diff(parent, child, ignore=("updates", "curriculum"), defaults=defaults)
+            if not (k.startswith("curriculum_hparams.") and k.split(".", 1)[1] in free)]
+    if diff:
+        return (f"the branch differs from the run it branches from in {', '.join(diff)}; only updates (and "
+                f"{', '.join(sorted(free)) or 'nothing else'}) may differ")
+    return None
+
+
+def _phase(curriculum: Any) -> Any:
+    """The curriculum's phase (``stats()["phase"]``), read without building the whole ``stats()`` where it can be."""
+    phase = getattr(curriculum, "phase", None)
+    return phase if isinstance(phase, str) else curriculum.stats().get("phase")
+
+
 def _due(update: int, every: int) -> bool:
     return bool(every) and update % every == 0
 
 
 def _restore(ckpt_dir: Path, *, own: bool, run: RunDir, config: Any, curriculum: Any, train_state: TrainState,
-             hooks: Hooks) -> tuple[TrainState, jax.Array, Counters, Any, dict[str, Any] | None]:
+             hooks: Hooks, keep_interval: bool = False) -> tuple[TrainState, jax.Array, Counters, Any,
+                                                               dict[str, Any] | None]:
     """``(train_state, loop_key, counters, rollout_state, interval_state)`` of the checkpoint in ``ckpt_dir``;
     loads the curriculum state into ``curriculum``. ``own``: the run's own checkpoint (resume): the curriculum
     state as saved, the partial log interval, and ``run`` cut back to the checkpoint (metrics lines and
@@ -232,11 +270,14 @@ def _restore(ckpt_dir: Path, *, own: bool, run: RunDir, config: Any, curriculum:
         cur_state = ckpt.meta["curriculum"] if own else adopt_curriculum(ckpt.meta["curriculum"], curriculum)
         if cur_state is not None:
             curriculum.load_state_dict(cur_state)
+            if not own and hasattr(curriculum, "switch_check"):
+                curriculum.switch_check()  # PATH from PATH:Random: the check PATH made at this update
         rollout_state = hooks.rollout_state
         if hooks.state_key is not None:
             rollout_state = hooks.state_from_meta(rollout_state, ckpt.meta[hooks.state_key])
         if own:
             metrics_size = int(ckpt.meta["metrics_size"])
+        if own or keep_interval:
             interval_state = ckpt.meta["interval"]
     except (KeyError, TypeError) as err:
         raise ValueError(f"corrupt checkpoint in {ckpt_dir}: missing field {err}") from None
@@ -258,6 +299,7 @@ def train_loop(
     hooks: Hooks,
     resume: bool = False,
     init_dir: Path | None = None,
+    branch: bool = False,
     evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
     progress: bool = True,
 ) -> TrainResult:
@@ -275,6 +317,8 @@ def train_loop(
         init_dir: (a new run, not ``resume``) a checkpoint directory of another run to start from: its train
             state, loop key, counters and rollout state, and its curriculum state where
             :func:`adopt_curriculum` can (else the fresh curriculum).
+        branch: with ``init_dir``: the new run *is* the other run up to there (its history is copied into ``run``,
+            :meth:`RunDir.copy_history`), so the checkpoint's partial log interval carries over too.
         evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
             updates (0 = never); results go to ``eval/update_<N>.json`` and TensorBoard.
         progress: show progress (:class:`~pathcl.train.progress.Progress`).
@@ -288,7 +332,10 @@ def train_loop(
     if resume or init_dir is not None:
         train_state, loop_key, counters, rollout_state, interval_state = _restore(
             run.ckpt_dir if resume else init_dir, own=resume, run=run, config=config, curriculum=curriculum,
-            train_state=train_state, hooks=hooks)
+            train_state=train_state, hooks=hooks, keep_interval=branch)
+        rows = run.read_metrics() if branch else []
+        if rows and rows[-1]["update"] == counters.update:  # the branch point's line, as the branch's curriculum
+            run.replace_last_metrics(restate_curriculum(rows[-1], curriculum.stats()))  # has it now
 
     steps_per_batch = config.ppo.num_workers * config.ppo.rollout_len
     per_episode_replay = hooks.episode_rollout is not None
@@ -327,7 +374,7 @@ def train_loop(
                 # 1. the curriculum proposes B levels
                 consistent = False  # from here until curriculum.update the state is mid-batch
                 batch = curriculum.sample()
-                phase = curriculum.stats().get("phase") if hooks.keep_checkpoints else None
+                phase = _phase(curriculum) if hooks.keep_checkpoints else None
                 loop_key, rollout_key, update_key = jax.random.split(loop_key, 3)
 
                 # 2. roll out B workers for T steps; the curriculum needs the per-slot numbers on the host
@@ -375,7 +422,7 @@ def train_loop(
                     if evaluated:
                         record_evaluation(evaluate_fn, train_state.params, counters.update, counters.env_steps,
                                           run, writer)
-                    if hooks.keep_checkpoints and (evaluated or curriculum.stats().get("phase") != phase):
+                    if hooks.keep_checkpoints and (evaluated or _phase(curriculum) != phase):
                         checkpoint(run.ckpt_dir / f"update_{counters.update}")
                     if _due(counters.update, config.checkpoint_interval):
                         checkpoint()

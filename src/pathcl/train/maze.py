@@ -68,14 +68,14 @@ from pathcl.agents.ppo import MazePPOConfig, RolloutBatch, TrainState, create_tr
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.config import RunConfig
-from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.loop import Hooks, TrainResult, branch_mismatch, train_loop
 from pathcl.train.metrics import TIMING_KEYS
 
 # Defined here before the shared loop and imported from here elsewhere: still importable (explicit re-exports).
 from pathcl.train.metrics import write_eval_tb as write_eval_tb
 from pathcl.train.progress import COMPILE_NOTICE as COMPILE_NOTICE
 from pathcl.train.progress import Progress as Progress
-from pathcl.train.rundir import RunDir
+from pathcl.train.rundir import RunDir, init_checkpoint_dir, read_config
 
 __all__ = [
     "NetworkConfig",
@@ -392,6 +392,7 @@ def train(
     resume: bool = False,
     evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
     progress: bool = True,
+    init_from: str | Path | dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train (or resume) a maze run; write the run directory ``out_dir``.
 
@@ -403,12 +404,23 @@ def train(
         evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
             updates; results go to ``eval/update_<N>.json`` and TensorBoard.
         progress: show a tqdm progress bar.
+        init_from: *branch* the new run from another run's checkpoint: a run directory (its latest checkpoint)
+            or ``{"run_dir": ..., "update": N}`` (the checkpoint kept at update N; the maze keeps one at every
+            evaluation and curriculum phase change). The branch is the run this config would have trained from
+            scratch, so it must have the parent's curriculum, or be PATH from PATH:Random (PATH draws as
+            PATH:Random until its switch: the branch then makes the switch check due at N), and every other
+            setting but ``updates`` (and PATH's switch settings) equal to the parent's; it takes the parent's
+            parameters, optimizer state, loop key, counters, curriculum state and partial log interval, and
+            starts with the parent's ``metrics.jsonl`` lines and evaluations up to N (``config.json`` records
+            ``branched_from``). On the same machine and cores it equals the from-scratch run line for line.
+            Ignored when resuming.
 
     Raises:
         RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
-        FileNotFoundError: resuming without a run or checkpoint in ``out_dir``.
-        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
+        FileNotFoundError: resuming without a run or checkpoint in ``out_dir``; ``init_from`` without its
             checkpoint.
+        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
+            checkpoint; a branch whose state would not carry over (the message says why).
         KeyboardInterrupt: after Ctrl-C, once a checkpoint of the last finished batch is written.
     """
     from pathcl.curricula import make_curriculum
@@ -422,7 +434,17 @@ def train(
     if config.replay_mode == "episode" and not hasattr(curriculum, "draw_replays"):
         raise ValueError(f"replay_mode='episode' is per-episode replay from a PLR buffer (plr, robust-plr, accel); "
                          f"curriculum {config.curriculum!r} has none: leave replay_mode at 'rollout'")
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
+    defaults = type(config)().to_dict()
+    parent = None
+    if init_from is not None and not resume:
+        parent_dir, init_dir, at = init_checkpoint_dir(init_from)
+        problem = branch_mismatch(read_config(parent_dir), config.to_dict(), defaults=defaults)
+        if problem is not None:
+            raise ValueError(f"cannot branch from {parent_dir}: {problem}")
+        parent = (parent_dir, init_dir, at)
+    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=defaults)
+    if parent is not None:
+        run.copy_history(parent[0], parent[2], config.curriculum)
     network = make_network(config)
     init_key, loop_key = jax.random.split(jax.random.key(config.seed))
     train_state = init_train_state(config, network, init_key)
@@ -441,9 +463,11 @@ def train(
             traj, stats, segments = episode_fn(params, levels, jnp.asarray(queue, jnp.int32), key)
             return traj, stats, segments, rollout_state
 
-    hooks = Hooks(rollout=rollout, update=ppo_update, episode_rollout=episode_rollout)
+    # checkpoints kept at every evaluation and phase change: the points other runs branch from (init_from)
+    hooks = Hooks(rollout=rollout, update=ppo_update, episode_rollout=episode_rollout, keep_checkpoints=True)
     return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
-                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress)
+                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress,
+                      init_dir=None if parent is None else parent[1], branch=parent is not None)
 
 
 def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:

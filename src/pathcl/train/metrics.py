@@ -32,6 +32,7 @@ __all__ = [
     "ComplexityCache",
     "positive_return",
     "log_row",
+    "restate_curriculum",
     "write_tb",
     "record_evaluation",
     "write_eval_tb",
@@ -209,6 +210,17 @@ def log_row(counters: Any, interval: Interval, cur_stats: dict[str, Any], elapse
         "updates_per_s": interval.updates / dt,
         "env_steps_per_s": interval.env_steps / dt,
     }
+
+
+def restate_curriculum(row: dict[str, Any], cur_stats: dict[str, Any]) -> dict[str, Any]:
+    """``row`` (a :func:`log_row` line) with its curriculum numbers replaced by ``cur_stats``: a run branched at
+    this line's update restates the state it continues from (e.g. PATH after the switch check due there). The
+    statistics of the interval's last batch (``level_*_mean``) stay: a restored curriculum has no last batch."""
+    out = dict(row)
+    out.update(phase=cur_stats.get("phase"), terminated_paths=cur_stats.get("terminated_paths"),
+               buffer_fill=cur_stats.get("buffer_fill"))
+    out["curriculum"] = {**row.get("curriculum", {}), **{k: _json_scalar(v) for k, v in cur_stats.items()}}
+    return out
 
 
 def write_tb(writer: Any, row: dict[str, Any]) -> None:

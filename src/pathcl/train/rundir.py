@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import shutil
 import subprocess
 import time
 from collections.abc import Callable, Iterable, Mapping
@@ -27,6 +28,8 @@ from typing import IO, Any
 
 __all__ = [
     "RunDir",
+    "checkpoint_update",
+    "init_checkpoint_dir",
     "RunDirExistsError",
     "config_diff",
     "read_config",
@@ -40,6 +43,51 @@ __all__ = [
 _MISSING = object()
 #: File name of the latest checkpoint in ``ckpt/`` (written by :mod:`pathcl.train.checkpoint`).
 CHECKPOINT_NAME = "latest.npz"
+
+
+def checkpoint_update(ckpt_dir: str | os.PathLike) -> int | None:
+    """The ``update`` counter of the checkpoint ``ckpt_dir/latest.npz`` (None when missing or unreadable)."""
+    import numpy as np
+
+    try:
+        with np.load(Path(ckpt_dir) / CHECKPOINT_NAME, allow_pickle=False) as files:
+            return int(json.loads(bytes(files["meta"]).decode())["counters"]["update"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def init_checkpoint_dir(init_from: Any) -> tuple[Path, Path, int | None]:
+    """``(run_dir, checkpoint dir, update)`` of an ``init_from``: a run directory (its latest checkpoint) or
+    ``{"run_dir": ..., "update": N}`` (the checkpoint kept at update N, ``ckpt/update_N/``, or the latest one
+    when that is at N).
+
+    Raises:
+        ValueError: a malformed ``init_from``; FileNotFoundError: no such run directory or checkpoint.
+    """
+    update = None
+    if isinstance(init_from, Mapping):
+        unknown = set(init_from) - {"run_dir", "update"}
+        if "run_dir" not in init_from or unknown:
+            raise ValueError(f'init_from must be a run directory or {{"run_dir": ..., "update": N}}, got {init_from!r}')
+        run_dir = Path(init_from["run_dir"])
+        update = None if init_from.get("update") is None else int(init_from["update"])
+    else:
+        run_dir = Path(init_from)
+    ckpt = RunDir(run_dir).ckpt_dir
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"init_from: run directory {run_dir} does not exist")
+    if update is None:
+        return run_dir, ckpt, checkpoint_update(ckpt)
+    kept = ckpt / f"update_{update}"
+    if (kept / CHECKPOINT_NAME).is_file():
+        return run_dir, kept, update
+    if checkpoint_update(ckpt) == update:  # the latest checkpoint is the one asked for
+        return run_dir, ckpt, update
+    available = sorted(int(p.name.split("_")[1]) for p in ckpt.glob("update_*") if p.name.split("_")[1].isdigit())
+    raise FileNotFoundError(
+        f"init_from: {run_dir} has no checkpoint at update {update} (kept: {available or 'none'}; checkpoints are "
+        "kept at every evaluation and at a curriculum phase change)"
+    )
 
 
 class RunDirExistsError(FileExistsError, ValueError):
@@ -327,6 +375,29 @@ class RunDir:
             d.mkdir(exist_ok=True)
         self.metrics_path.touch()
 
+    def copy_history(self, parent: str | os.PathLike, update: int, curriculum: str) -> None:
+        """Start a branched run with the history of the run it branches from (``init_from`` in the maze trainer):
+        ``parent``'s ``metrics.jsonl`` lines up to ``update`` (each line's ``curriculum.curriculum`` set to this
+        run's ``curriculum``) and its evaluations up to ``update``, and ``branched_from`` in ``config.json``
+        (the parent's directory, commit, curriculum and the update). Call on a fresh run directory."""
+        parent = Path(parent)
+        rows = [r for r in read_metrics(parent) if r.get("update", 0) <= update]
+        for row in rows:
+            if isinstance(row.get("curriculum"), dict):
+                row["curriculum"] = {**row["curriculum"], "curriculum": curriculum}
+            self.append_metrics(row)
+        for p in sorted(RunDir(parent).eval_dir.glob("update_*.json")):
+            n = p.stem.split("_", 1)[1]
+            if n.isdigit() and int(n) <= update:
+                shutil.copyfile(p, self.eval_path(int(n)))
+        outer = read_config_json(parent)
+        with open(self.config_path) as f:
+            saved = json.load(f)
+        saved["branched_from"] = {"run_dir": str(parent.resolve()), "update": int(update),
+                                  "curriculum": outer.get("config", {}).get("curriculum"),
+                                  "git_commit": outer.get("git_commit")}
+        write_json_atomic(self.config_path, saved)
+
     # --- metrics ---------------------------------------------------------------------------------
     def append_metrics(self, row: Mapping[str, Any]) -> None:
         """Append one JSON line (flushed and fsynced, so a checkpoint's recorded size is on disk)."""
@@ -334,6 +405,13 @@ class RunDir:
             f.write(json.dumps(row, allow_nan=True) + "\n")
             f.flush()
             os.fsync(f.fileno())
+
+    def replace_last_metrics(self, row: Mapping[str, Any]) -> None:
+        """Replace the last line of ``metrics.jsonl`` with ``row`` (a branched run restating its branch point)."""
+        data = self.metrics_path.read_bytes()
+        start = data.rstrip(b"\n").rfind(b"\n") + 1  # 0 when the file holds one line
+        self.truncate_metrics(start)
+        self.append_metrics(row)
 
     def metrics_size(self) -> int:
         return self.metrics_path.stat().st_size if self.metrics_path.exists() else 0
