@@ -203,3 +203,14 @@ def test_accel_easy_edit_base_is_dcds_rule():
     assert COLUMNS["minigrid"]["accel"]["edit_base"] == "easy" and COLUMNS["bipedal"]["accel"]["edit_base"] == "easy"
     batch_base = make_curriculum("accel", g, batch_size=8, seed=0, buffer_size=8, replay_rate=1.0)
     assert batch_base.edit_base == "batch"  # the class default: dcd's argparse default, JaxUED
+
+
+def test_budgets_the_paper_reports_keep_the_papers_values():
+    from pathcl.curricula.budget import PAPER_REPORTED_BUDGETS
+
+    assert (32, 10_000) in PAPER_REPORTED_BUDGETS["minigrid"] and (32, 5_000) in PAPER_REPORTED_BUDGETS["minigrid"]
+    paper = paper_hparams("minigrid", "path")
+    for updates in (5_000, 10_000):
+        assert paper_hparams("minigrid", "path", batch_size=32, updates=updates) == paper
+    # the same number of updates with other workers is another budget, and is scaled
+    assert paper_hparams("minigrid", "path", batch_size=16, updates=10_000)["buffer_size"] == 1000

@@ -613,11 +613,16 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     assert all(s.trainer == ({"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}) for s in five)
 
 
-def test_short_horizon_5k_resolves_the_budget_rule_from_the_papers_20k_and_is_maze_only():
+def test_short_horizon_5k_takes_the_papers_values_unscaled_and_is_maze_only():
     from pathcl.train.maze import TrainConfig
 
-    config = TrainConfig.from_preset("cpu", curriculum="path-random", updates=5000, ppo={"num_workers": 32}).resolved()
-    assert config.curriculum_hparams["buffer_size"] == 1000  # 4000 x (32 x 5000) / (32 x 20000)
+    # 32 x 5000 is a budget the paper reports (tab:mg_shortened's 5k column): Table tab:hyperparams as it is
+    for name in ("path-random", "robust-plr", "accel"):
+        config = TrainConfig.from_preset("cpu", curriculum=name, updates=5000, ppo={"num_workers": 32}).resolved()
+        assert config.curriculum_hparams["buffer_size"] == 4000, name
+    # a budget the paper does not report is scaled by the rule: 4000 x (32 x 4000) / (32 x 20000)
+    config = TrainConfig.from_preset("cpu", curriculum="robust-plr", updates=4000, ppo={"num_workers": 32}).resolved()
+    assert config.curriculum_hparams["buffer_size"] == 800
     with pytest.raises(ValueError, match="MiniGrid table tab:mg_shortened"):
         paper_sweeps.paper_sweep("short-horizon-5k", "cpu", "leaper")
 

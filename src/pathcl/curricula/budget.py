@@ -38,7 +38,9 @@ cannot hold draws per slot at the paper's value; :func:`scale_hparams` then warn
 resolved values say so (``budget_clamped``). The walker's cpu preset (8 workers x 200 updates,
 ``f = 1/200``) is such a run: a smoke test, not a reproduction.
 
-At or above the paper's budget, or without a budget, the paper's values come back unchanged.
+At or above the paper's budget, at a smaller budget at which the paper itself reports results
+(:data:`PAPER_REPORTED_BUDGETS`: the maze's 32 x 10k and 32 x 5k of the shortened-horizon table), or without a
+budget, the paper's values come back unchanged.
 
 The measurement behind the rule is in ``results/maze-cpu/budget/`` (the README links it): a sensitivity
 study at the cpu scale over buffer size and switch rule for PATH:Random, PATH and Robust PLR, and the
@@ -51,7 +53,7 @@ import math
 import warnings
 from typing import Any
 
-__all__ = ["PAPER_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning", "register_paper_budget",
+__all__ = ["PAPER_BUDGETS", "PAPER_REPORTED_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning", "register_paper_budget",
            "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
 
 #: (B workers, U PPO updates) of the paper's runs, per curriculum hyperparameter column.
@@ -59,6 +61,15 @@ PAPER_BUDGETS: dict[str, tuple[int, int]] = {
     "minigrid": (32, 20_000),  # Table "Hyperparameters": 32 workers; Section 4: 20k PPO updates
     "bipedal": (16, 20_000),  # Table "Hyperparameters": 16 workers; 20k updates
     "leaper": (32, 1_000),  # Appendix "Leaper": 32 workers, 1000 PPO updates
+}
+
+#: Budgets below :data:`PAPER_BUDGETS` at which the paper itself reports results, run with Table
+#: ``tab:hyperparams``' values: the rule leaves those values unscaled there (a run at such a budget reproduces
+#: the paper's setting, it is not a smaller one).
+PAPER_REPORTED_BUDGETS: dict[str, tuple[tuple[int, int], ...]] = {
+    # tab:mg_shortened: 32 workers x 10k updates (PATH switching at 5k), and its 5k column, the midpoint of those
+    # runs; Appendix "Robustness to DAG Misspecification": 10k updates
+    "minigrid": ((32, 10_000), (32, 5_000)),
 }
 
 #: Where the paper's PATH runs switched to PATH:Active, as a fraction of the run; None: never within the run.
@@ -124,7 +135,7 @@ def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None =
     if switch_rule not in SWITCH_RULES:
         raise ValueError(f"switch_rule must be one of {', '.join(SWITCH_RULES)}, got {switch_rule!r}")
     f = budget_fraction(env, batch_size, updates)
-    if f >= 1.0:
+    if f >= 1.0 or (batch_size, updates) in PAPER_REPORTED_BUDGETS.get(env, ()):
         return out
     b0, u0 = PAPER_BUDGETS[env]
     n0 = out.get("buffer_size")

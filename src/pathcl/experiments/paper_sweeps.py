@@ -23,8 +23,9 @@ the same), built by :func:`paper_sweep` ``(name, scale, env)``:
   steps x 5000 PPO updates (41M environment steps), DR, Robust PLR, ACCEL, PATH:Active, PATH:Random x 3 seeds,
   both suites at the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its
   random phase and equals PATH:Random (the table says so), which our PATH does draw for draw before its switch.
-  The curricula follow the budget rule from the paper's 20k x 32 budget (f = 1/4: N 1000, T_switch and the
-  switch-check interval scaled, :mod:`pathcl.curricula.budget`). At the ``cpu`` scale the student is the cpu
+  The curricula take Table ``tab:hyperparams``' values unscaled (N 4000): 32 x 5k is a budget the paper reports
+  (:data:`pathcl.curricula.budget.PAPER_REPORTED_BUDGETS`). The table first published in ``results/maze-paper-5k``
+  was run before that rule, with the budget rule's f = 1/4 from 32 x 20k (N 1000). At the ``cpu`` scale the student is the cpu
   preset's network (LSTM 64: the paper's LSTM 256 costs ~4x the CPU time per update, which puts 15 runs of 5000
   updates out of reach of a 2-core machine) with every other PPO setting the paper's (Table ``tab:hyperparams``:
   32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's width is the one difference
