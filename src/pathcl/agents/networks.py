@@ -176,9 +176,9 @@ class MazeActorCritic(nn.Module):
 
     Call: ``model.apply(params, obs, resets, carry) -> (carry, logits, value)`` with ``obs.image``
     ``(T, B, 5, 5, 3)`` (any integer or float dtype; the raw object/colour/state codes, unscaled, as dcd's
-    ``MultigridNetwork`` takes them; JaxUED's ``maze_plr.py`` divides them by 10), ``obs.direction`` ``(T, B)`` int in 0..3, ``resets`` ``(T, B)`` bool (carry reset before that
-    step), ``carry`` an :class:`LSTMState` of ``(B, lstm_features)``. Outputs: ``logits (T, B, num_actions)``,
-    ``value (T, B)``.
+    ``MultigridNetwork`` takes them; JaxUED's ``maze_plr.py`` divides them by 10), ``obs.direction`` ``(T, B)``
+    int in 0..3, ``resets`` ``(T, B)`` bool (carry reset before that step), ``carry`` an :class:`LSTMState` of
+    ``(B, lstm_features)``. Outputs: ``logits (T, B, num_actions)``, ``value (T, B)``.
     """
 
     num_actions: int = 3

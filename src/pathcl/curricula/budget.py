@@ -53,8 +53,8 @@ import math
 import warnings
 from typing import Any
 
-__all__ = ["PAPER_BUDGETS", "PAPER_REPORTED_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning", "register_paper_budget",
-           "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
+__all__ = ["PAPER_BUDGETS", "PAPER_REPORTED_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning",
+           "register_paper_budget", "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
 
 #: (B workers, U PPO updates) of the paper's runs, per curriculum hyperparameter column.
 PAPER_BUDGETS: dict[str, tuple[int, int]] = {
