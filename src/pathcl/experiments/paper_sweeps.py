@@ -27,9 +27,9 @@ the same), built by :func:`paper_sweep` ``(name, scale, env)``:
   (:data:`pathcl.curricula.budget.PAPER_REPORTED_BUDGETS`). The table first published in ``results/maze-paper-5k``
   was run before that rule, with the budget rule's f = 1/4 from 32 x 20k (N 1000). At the ``cpu`` scale the
   student is the cpu preset's network (LSTM 64: the paper's LSTM 256 costs ~4x the CPU time per update, which
-  puts 15 runs of 5000 updates out of reach of a 2-core machine) with every other PPO setting the paper's (Table ``tab:hyperparams``:
-  32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's width is the one difference
-  from the paper's runs.
+  puts 15 runs of 5000 updates out of reach of a 2-core machine) with every other PPO setting the paper's
+  (Table ``tab:hyperparams``: 32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's
+  width is the one difference from the paper's runs.
 
 Scales (maze; the walker uses the same structure):
 
