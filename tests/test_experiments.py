@@ -611,6 +611,15 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     assert {s.curriculum for s in five} == {"dr", "robust-plr", "accel", "path-active", "path-random"}
     assert all(s.eval_episodes is None and s.eval_layouts is None and not s.overrides for s in five)
     assert all(s.trainer == ({"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}) for s in five)
+    # the whole shortened-horizon table at 10k: PATH branches from PATH:Random at its forced switch (5k)
+    ten = n["short-horizon-10k"]
+    assert len(ten) == 18 and {s.updates for s in ten} == {10_000} and {s.eval_interval for s in ten} == {1000}
+    path = [s for s in ten if s.curriculum == "path"]
+    assert [s.init_from for s in path] == [f"maze-path-random-s{i}" for i in range(3)]
+    assert all(s.init_update == 5000 and s.overrides == {"switch_after": 0, "switch_check_interval": 5000}
+               for s in path)
+    assert ten.index(path[0]) > max(ten.index(s) for s in ten if s.curriculum == "path-random")  # parents first
+    assert all(s.trainer == five[0].trainer and not s.overrides for s in ten if s.curriculum != "path")
 
 
 def test_short_horizon_5k_takes_the_papers_values_unscaled_and_is_maze_only():

@@ -30,6 +30,12 @@ the same), built by :func:`paper_sweep` ``(name, scale, env)``:
   puts 15 runs of 5000 updates out of reach of a 2-core machine) with every other PPO setting the paper's
   (Table ``tab:hyperparams``: 32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's
   width is the one difference from the paper's runs.
+- ``short-horizon-10k`` (the maze): the whole shortened-horizon table at the paper's own budget, 32 x 256 x 10k
+  updates (Table ``tab:hyperparams`` unscaled: a budget the paper reports), PATH:Random, PATH:Active, DR, Robust
+  PLR, ACCEL and PATH x 3 seeds, both suites every 1000 updates (its 5k and 10k columns). PATH's switch is forced
+  at 5k, and PATH branches from PATH:Random's checkpoint at 5k (``init_from``: PATH draws as PATH:Random until
+  its switch, so the branch is the PATH run from scratch, without repeating its first 5k updates). The student as
+  in ``short-horizon-5k``.
 
 Scales (maze; the walker uses the same structure):
 
@@ -197,6 +203,26 @@ def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str,
     return cfg
 
 
+SHORT_HORIZON_10K = PAPER_UPDATES // 2  # the paper's shortened-horizon runs: 10k updates, PATH switching at 5k
+
+
+def _short_horizon_10k(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
+    cfg = _short_horizon_5k(scale, env, full, run_fn)  # the same table, students, suites and seeds
+    cfg["sweep"].update(name=f"short-horizon-10k-{env}-{scale}", updates=SHORT_HORIZON_10K,
+                        curricula=["path-random", "path-active", "dr", "robust-plr", "accel", "path"])
+    switch = SHORT_HORIZON_10K // 2
+    # PATH is PATH:Random up to its switch, so it branches from PATH:Random's checkpoint kept at the switch instead
+    # of repeating its first 5k updates (pathcl.train.maze: init_from; the branch equals PATH from scratch)
+    path = {"label": "", "display": "PATH", "curricula": ["path"], "overrides": _switch(switch)}
+    if _run_fn_supports_init_from(run_fn):
+        path["init_from"] = {"curriculum": "path-random", "update": switch}
+    else:
+        NOTES.append(f"short-horizon-10k/{env}: PATH is trained from scratch (the run function {run_fn} has no "
+                     "init_from parameter to branch it from PATH:Random's checkpoint)")
+    cfg["variant"] = [{"label": "", "curricula": ["path-random", "path-active", "dr", "robust-plr", "accel"]}, path]
+    return cfg
+
+
 PAPER_SWEEPS = {"main": _main, "components": _components, "early-stop": _early_stop,
                  "perturbation": _perturbation, "short-horizon": _short_horizon,
-                 "short-horizon-5k": _short_horizon_5k}
+                 "short-horizon-5k": _short_horizon_5k, "short-horizon-10k": _short_horizon_10k}
