@@ -91,10 +91,15 @@ def test_the_run_config_takes_the_rule_from_set():
     assert (count["switch_after"], count["switch_rule"]) == (8, "count")
 
 
-def test_infeasible_budget_is_clamped_with_a_warning():
-    with pytest.warns(BudgetWarning, match="smoke test"):
+def test_infeasible_budget_is_clamped_silently_unless_a_warning_is_asked_for_at_the_callers_line():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a user's own budget: no warning
+        quiet = paper_hparams("bipedal", "path", batch_size=8, updates=200, switch_rule="count")
+    with pytest.warns(BudgetWarning, match="not a reproduction") as caught:
         # f = 1/200: 1000 * f = 5 < 4 batches
-        hp = paper_hparams("bipedal", "path", batch_size=8, updates=200, switch_rule="count")
+        hp = paper_hparams("bipedal", "path", batch_size=8, updates=200, switch_rule="count", warn=True)
+    assert caught[0].filename == __file__  # the caller's line, not pathcl's
+    assert hp == quiet
     assert hp["buffer_size"] == 32 and hp["switch_after"] == max(1, round(200 * 32 / 1000))
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -220,14 +220,20 @@ def test_resume_compares_trainer_fields_given_with_set(capsys, finished_dr_run):
 
 
 # --- friction: warnings once, typos of --set keys, a finished demo ---------------------------------------------
-def test_budget_warning_is_one_clean_line_naming_the_env_as_given(capsys, tmp_path):
+def test_a_users_small_budget_gets_no_budget_warning_a_paper_sweep_that_cannot_hold_it_does(capsys, tmp_path):
+    # pathcl train at a budget of the user's choosing: their experiment, no warning (the resolved values are in
+    # config.json); the error is the one line
     code, _, err = run(capsys, "train", "maze", "--curriculum", "path", "--updates", "2", "--preset", "cpu", "--out",
                        str(tmp_path / "r"), "--set", "eps_es=abc")
     one_line_error(code, err, "eps_es must be a number")
-    lines = err.strip().splitlines()
-    assert len(lines) == 2 and lines[0].startswith("pathcl: warning: maze: the budget 16 workers x 2 updates"), err
-    assert "BudgetWarning" not in err and "minigrid" not in err and ".py:" not in err
-    assert not (tmp_path / "r").exists()
+    assert "warning" not in err and not (tmp_path / "r").exists()
+    # a paper sweep at the cpu scale whose budget clamps the buffers says once that it is not a reproduction
+    code, _, err = run(capsys, "sweep", "--preset", "main", "--env", "bipedal", "--scale", "cpu", "--dry-run")
+    lines = [ln for ln in err.splitlines() if "warning" in ln]
+    assert code == 0 and len(lines) == 1 and lines[0].startswith("pathcl sweep: warning: bipedal: the budget 8 "), err
+    assert "not a reproduction" in lines[0] and "BudgetWarning" not in err and ".py:" not in err
+    code, _, err = run(capsys, "sweep", "--preset", "main", "--scale", "cpu", "--dry-run")
+    assert code == 0 and "warning" not in err
 
 
 def test_unknown_set_key_lists_trainer_fields_and_hyperparameters(capsys, tmp_path):

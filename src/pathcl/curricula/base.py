@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
@@ -84,6 +86,16 @@ def advance_levels(family: LevelFamily, levels: Sequence[Any],
         else:
             out.append(family.sample_successor(level, rng))
     return out, sinks
+
+
+def caller_stacklevel() -> int:
+    """The ``warnings.warn`` stacklevel of the first frame outside ``pathcl.curricula`` (the user's
+    ``make_curriculum`` / ``update`` / ``paper_hparams`` call), however deep the package's own calls are."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1  # frame 1: the caller of this function, i.e. warnings.warn's caller
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def check_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,

@@ -34,9 +34,11 @@ values as they are.
 
 **Clamping.** ``N'`` never goes below ``min(N, 4 * B)``: a buffer of a few batches would replay nearly all of
 itself every batch and PATH's B uniform draws would mostly repeat pointers. When the clamp binds, the run
-cannot hold draws per slot at the paper's value; :func:`scale_hparams` then warns (``BudgetWarning``) and the
-resolved values say so (``budget_clamped``). The walker's cpu preset (8 workers x 200 updates,
-``f = 1/200``) is such a run: a smoke test, not a reproduction.
+cannot hold draws per slot at the paper's value (the resolved buffer in the run's ``config.json`` shows it).
+For a paper sweep, which is meant as a smaller copy of the paper's runs, that makes it no reproduction, and
+``pathcl sweep`` / ``pathcl reproduce`` say so (``scale_hparams(warn=True)``, a ``BudgetWarning``); the walker's
+cpu scale (8 workers x 200 updates, ``f = 1/200``) is such a sweep. A user's own budget is their experiment: no
+warning.
 
 At or above the paper's budget, at a smaller budget at which the paper itself reports results
 (:data:`PAPER_REPORTED_BUDGETS`: the maze's 32 x 10k and 32 x 5k of the shortened-horizon table), or without a
@@ -52,6 +54,8 @@ from __future__ import annotations
 import math
 import warnings
 from typing import Any
+
+from pathcl.curricula.base import caller_stacklevel
 
 __all__ = ["PAPER_BUDGETS", "PAPER_REPORTED_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning",
            "register_paper_budget", "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
@@ -120,7 +124,7 @@ def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> fl
 
 
 def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None = None,
-                  updates: int | None = None, warn: bool = True, switch_rule: str = "fraction") -> dict[str, Any]:
+                  updates: int | None = None, warn: bool = False, switch_rule: str = "fraction") -> dict[str, Any]:
     """The paper's ``hparams`` for ``env`` scaled to a budget of ``batch_size`` x ``updates`` (module rule).
 
     ``switch_rule`` (PATH's switch below the paper's budget, module docstring "The switch"): ``"fraction"``
@@ -128,8 +132,11 @@ def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None =
     ``"count"`` scales Algorithm 2's T_switch with the buffer. A column without a reported point uses ``"count"``.
     The resolved rule is written into the result (``switch_rule``) for curricula that have a switch.
 
-    Returns a new dict (keys the rule does not know unchanged). Warns with :class:`BudgetWarning` when the
-    buffer floor binds (``warn=False``: silently); :func:`budget_invariants` gives the record of a run.
+    Returns a new dict (keys the rule does not know unchanged). With ``warn=True``, warns with
+    :class:`BudgetWarning` (at the caller's line) when the buffer floor binds: a paper sweep at the cpu scale asks
+    for it, where the clamp means "not a reproduction" (:func:`pathcl.experiments.paper_sweeps.budget_notes`). A
+    user's own budget is their experiment, not a smaller copy of the paper's: silent by default.
+    :func:`budget_invariants` gives the record of a run.
     """
     out = dict(hparams)
     if switch_rule not in SWITCH_RULES:
@@ -147,7 +154,7 @@ def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None =
                 f"{env}: the budget {batch_size} workers x {updates} updates is {f:.2%} of the paper's; the scaled "
                 f"buffer ({n0} x {f:.4f} = {n0 * f:.1f}) is clamped to {n} ({MIN_BUFFER_BATCHES} batches), so each "
                 f"slot is drawn {batch_size * updates / n:.0f} times instead of the paper's {b0 * u0 / n0:.0f}: "
-                "treat this run as a smoke test", BudgetWarning, stacklevel=2)
+                "not a reproduction of the paper's setting", BudgetWarning, stacklevel=caller_stacklevel())
         out["buffer_size"] = n
         if "switch_after" in out and out["switch_after"] is not None:
             out["switch_after"] = max(1, round(out["switch_after"] * n / n0)) if out["switch_after"] > 0 else 0

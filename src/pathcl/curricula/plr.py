@@ -53,8 +53,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-import sys
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -66,6 +64,7 @@ from pathcl.curricula.base import (
     Batch,
     Curriculum,
     CurriculumWarning,
+    caller_stacklevel,
     check_choice,
     check_number,
     level_key,
@@ -79,16 +78,6 @@ __all__ = ["PLR", "RobustPLR", "ACCEL", "EVICTIONS", "EDIT_BASES"]
 
 EVICTIONS = ("replay_support", "score")
 EDIT_BASES = ("batch", "easy", "lowest-score")
-
-
-def _caller_stacklevel() -> int:
-    """The ``warnings.warn`` stacklevel of the first frame outside ``pathcl.curricula`` (the user's
-    ``make_curriculum`` / ``update`` call), however deep the curriculum's own calls are."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    frame, level = sys._getframe(1), 1  # frame 1: the caller of this function, i.e. warnings.warn's caller
-    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
-        frame, level = frame.f_back, level + 1
-    return level
 
 
 class _SupportQueue:
@@ -252,7 +241,7 @@ class PLR(Curriculum):
 
     def _warn(self, message: str) -> None:
         self._warned = True
-        warnings.warn(message, CurriculumWarning, stacklevel=_caller_stacklevel())
+        warnings.warn(message, CurriculumWarning, stacklevel=caller_stacklevel())
 
     def _warn_if_unfillable(self) -> None:
         """The construction-time check (class docstring)."""

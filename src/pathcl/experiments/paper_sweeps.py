@@ -69,7 +69,7 @@ from typing import Any
 
 from pathcl.registry import DEFAULT_ENV, get_env
 
-__all__ = ["PAPER_SWEEPS", "SCALES", "NOTES", "paper_sweep"]
+__all__ = ["PAPER_SWEEPS", "SCALES", "NOTES", "paper_sweep", "budget_notes"]
 
 SCALES = ("paper", "cpu")
 PAPER_UPDATES = 20_000  # Section 4: "Agents are trained for 20k PPO updates"
@@ -81,6 +81,36 @@ CPU_SEEDS = 5
 # (pathcl.registry.SweepKnobs); the early-stop variants too
 
 NOTES: list[str] = []  # what a paper sweep left out, and why (filled by paper_sweep)
+
+
+def budget_notes(specs: list[Any]) -> list[str]:
+    """What the budget rule says of a paper sweep's runs (:class:`pathcl.experiments.sweep.RunSpec` s): one line per
+    distinct clamp (``BudgetWarning``: the buffer floor binds, so the run holds fewer draws per slot than the paper's
+    and is not a reproduction). A paper sweep at the cpu scale is meant as a smaller copy of the paper's runs, so
+    the commands print these; a user's own runs are their experiment and get no such warning."""
+    import warnings
+
+    from pathcl.curricula import CURRICULA, paper_hparams
+
+    notes: list[str] = []
+    for spec in specs:
+        if spec.curriculum not in CURRICULA:
+            continue
+        env = get_env(spec.env)
+        workers = spec.trainer.get("ppo", {}).get("num_workers")
+        if workers is None:
+            workers = env.trainer_module().PRESETS[spec.preset].ppo.num_workers
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            paper_hparams(env.curriculum_column, spec.curriculum, batch_size=int(workers), updates=spec.updates,
+                          warn=True)
+        for w in caught:
+            text = " ".join(str(w.message).split())
+            if text.startswith(f"{env.curriculum_column}: "):
+                text = f"{spec.env}: {text[len(env.curriculum_column) + 2:]}"
+            if text not in notes:
+                notes.append(text)
+    return notes
 
 
 def _switch(at: int) -> dict[str, Any]:

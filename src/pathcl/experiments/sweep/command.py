@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pathcl.experiments.sweep.config import SweepConfig, load_config, parse_config
+from pathcl.experiments.sweep.config import SweepConfig, expand, load_config, parse_config
 from pathcl.experiments.sweep.driver import run_sweep
 from pathcl.experiments.sweep.live import summarize
 from pathcl.registry import DEFAULT_ENV, env_names
@@ -49,7 +49,7 @@ def config_from_args(args: Any) -> SweepConfig:
         raise ValueError("give either a sweep config file or --preset NAME")
     if args.config is not None:
         return load_config(args.config)
-    from pathcl.experiments.paper_sweeps import NOTES, paper_sweep
+    from pathcl.experiments.paper_sweeps import NOTES, budget_notes, paper_sweep
 
     data = paper_sweep(args.preset, args.scale, args.env)
     if getattr(args, "seeds", None) is not None:
@@ -59,6 +59,8 @@ def config_from_args(args: Any) -> SweepConfig:
     cfg = parse_config(data, source=f"paper sweep {args.preset}")
     for note in NOTES:
         print(f"pathcl sweep: note: {note}", file=sys.stderr)
+    for note in budget_notes(expand(cfg)):  # a paper sweep whose budget the rule cannot hold: not a reproduction
+        print(f"pathcl sweep: warning: {note}", file=sys.stderr)
     return cfg
 
 
