@@ -156,3 +156,4 @@ def test_a_fresh_venv_without_extras_has_the_core_and_no_jax(tmp_path):
                          text=True, timeout=300, env=env, cwd=tmp_path)
     assert cli.returncode == 2, cli.stderr
     assert 'needs the \'train\' extra' in cli.stderr and "Traceback" not in cli.stderr, cli.stderr
+    assert cli.stdout == "", cli.stdout  # the extra is checked before the demo says anything

@@ -150,7 +150,8 @@ def run_demo(out: Path, updates: int | None = None, seed: int = 0) -> int:
     from pathcl.commands import evaluate_policy, train_run
 
     env = get_env(DEFAULT_ENV)
-    finished = finished_demo(out, updates, seed)
+    env.trainer_module()  # the training stack first: without the `train` extra, the one-line error comes before any
+    finished = finished_demo(out, updates, seed)  # other line
     report = out / "report.md"
     if finished is not None and report.exists():
         print(f"pathcl demo: {out} is already a finished demo ({finished} PPO updates, seed {seed}); nothing to do. "
