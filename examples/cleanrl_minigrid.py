@@ -133,7 +133,7 @@ def minigrid_dag() -> ExplicitDAG:
 
 def make_envs(args: Args) -> tuple[CurriculumVectorEnv, Curriculum]:
     updates = max(1, args.total_timesteps // (args.num_envs * args.num_steps))
-    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
+    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates)
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)

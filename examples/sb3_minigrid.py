@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(args.torch_threads)
 
     updates = max(1, args.total_timesteps // (args.num_envs * args.n_steps))  # PPO updates of this run
-    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates, warn=False)
+    hparams = paper_hparams("minigrid", args.curriculum, batch_size=args.num_envs, updates=updates)
     if "eps_es" in hparams:
         hparams["eps_es"] = args.eps_es
     curriculum = make_curriculum(args.curriculum, minigrid_dag(), batch_size=args.num_envs, seed=args.seed, **hparams)

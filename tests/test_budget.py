@@ -46,18 +46,20 @@ def test_invariants_equal_at_both_scales():
     assert paper["draws_per_slot"] == 160
 
 
-def test_the_switch_follows_the_papers_reported_point_by_default():
-    # maze: the paper's PATH never switched within 20k updates, so the scaled one never does either
-    hp = paper_hparams("minigrid", "path", batch_size=16, updates=1600)
+def test_path_switches_by_algorithm_2_by_default_and_at_the_papers_points_when_asked():
+    # a user's budget (an SB3 run: 8 envs x 293 PPO updates): Algorithm 2's count trigger, T_switch scaled with N
+    user = paper_hparams("minigrid", "path", batch_size=8, updates=293)
+    assert user["switch_rule"] == "count" and user["switch_after"] >= 1 and user["switch_check_interval"] >= 1
+    count = paper_hparams("minigrid", "path", batch_size=16, updates=1600)
+    assert (count["switch_after"], count["switch_check_interval"], count["switch_rule"]) == (8, 80, "count")
+    # the paper's reported points (the paper sweeps): the maze's PATH never switched within 20k updates
+    hp = paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="fraction")
     assert hp["switch_after"] is None and hp["switch_rule"] == "fraction"
     # walker: at 8k of 20k, Leaper: at 500 of 1000 - forced at that fraction of a shorter run
-    walker = paper_hparams("bipedal", "path", batch_size=16, updates=5000)
+    walker = paper_hparams("bipedal", "path", batch_size=16, updates=5000, switch_rule="fraction")
     assert (walker["switch_after"], walker["switch_check_interval"]) == (0, 2000)
-    leaper = paper_hparams("leaper", "path", batch_size=32, updates=500, warn=False)
+    leaper = paper_hparams("leaper", "path", batch_size=32, updates=500, switch_rule="fraction")
     assert (leaper["switch_after"], leaper["switch_check_interval"]) == (0, 250)
-    # the count-based trigger stays available; at the paper's budget both give the paper's values
-    count = paper_hparams("minigrid", "path", batch_size=16, updates=1600, switch_rule="count")
-    assert (count["switch_after"], count["switch_check_interval"], count["switch_rule"]) == (8, 80, "count")
     for rule in ("fraction", "count"):
         paper = paper_hparams("minigrid", "path", batch_size=32, updates=20_000, switch_rule=rule)
         assert paper == COLUMNS["minigrid"]["path"]
@@ -85,10 +87,10 @@ def test_the_run_config_takes_the_rule_from_set():
     from pathcl.train.maze import TrainConfig
 
     default = TrainConfig.from_preset("cpu", curriculum="path", updates=1600).resolved().curriculum_hparams
-    assert default["switch_after"] is None and default["switch_rule"] == "fraction"
-    count = TrainConfig.from_preset("cpu", curriculum="path", updates=1600,
-                                    curriculum_hparams={"switch_rule": "count"}).resolved().curriculum_hparams
-    assert (count["switch_after"], count["switch_rule"]) == (8, "count")
+    assert (default["switch_after"], default["switch_rule"]) == (8, "count")
+    paper = TrainConfig.from_preset("cpu", curriculum="path", updates=1600,
+                                    curriculum_hparams={"switch_rule": "fraction"}).resolved().curriculum_hparams
+    assert paper["switch_after"] is None and paper["switch_rule"] == "fraction"
 
 
 def test_infeasible_budget_is_clamped_silently_unless_a_warning_is_asked_for_at_the_callers_line():

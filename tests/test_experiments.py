@@ -588,9 +588,14 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
         n[name] = specs
     full = 20_000 if scale == "paper" else get_env("maze").sweep.cpu_updates
     assert len(n["main"]) == 20 and {s.updates for s in n["main"]} == {full}
-    # the paper's "PLR" is Robust PLR (pathcl.experiments.paper_numbers); no budget overrides: the rule resolves them
+    # the paper's "PLR" is Robust PLR (pathcl.experiments.paper_numbers); no budget overrides: the rule resolves them;
+    # PATH switches where the paper's did (switch_rule "fraction": on the maze, never), in every paper sweep
     assert {s.curriculum for s in n["main"]} == {"dr", "robust-plr", "accel", "path"}
-    assert all(not s.overrides for s in n["main"])
+    assert [s.curriculum for s in n["main"] if s.seed == 0] == ["dr", "robust-plr", "accel", "path"]  # the order
+    assert all(s.overrides == ({"switch_rule": "fraction"} if s.curriculum == "path" else {}) for s in n["main"])
+    family = ("path", "path-random", "path-active")
+    assert all(s.overrides.get("switch_rule") == "fraction" for specs in n.values() for s in specs
+               if s.curriculum in family)
     assert {s.curriculum for s in n["perturbation"]} == {"dr", "robust-plr", "accel", "path"}
     assert "plr" not in {s.curriculum for s in n["short-horizon"]}
     assert len(n["components"]) == 15
@@ -609,17 +614,18 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     five = n["short-horizon-5k"]
     assert len(five) == 15 and {s.updates for s in five} == {5000} and {s.eval_interval for s in five} == {1000}
     assert {s.curriculum for s in five} == {"dr", "robust-plr", "accel", "path-active", "path-random"}
-    assert all(s.eval_episodes is None and s.eval_layouts is None and not s.overrides for s in five)
+    assert all(s.eval_episodes is None and s.eval_layouts is None for s in five)
+    assert all(s.overrides == ({"switch_rule": "fraction"} if s.curriculum in family else {}) for s in five)
     assert all(s.trainer == ({"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}) for s in five)
     # the whole shortened-horizon table at 10k: PATH branches from PATH:Random at its forced switch (5k)
     ten = n["short-horizon-10k"]
     assert len(ten) == 18 and {s.updates for s in ten} == {10_000} and {s.eval_interval for s in ten} == {1000}
     path = [s for s in ten if s.curriculum == "path"]
     assert [s.init_from for s in path] == [f"maze-path-random-s{i}" for i in range(3)]
-    assert all(s.init_update == 5000 and s.overrides == {"switch_after": 0, "switch_check_interval": 5000}
-               for s in path)
+    assert all(s.init_update == 5000 and s.overrides == {"switch_rule": "fraction", "switch_after": 0,
+                                                         "switch_check_interval": 5000} for s in path)
     assert ten.index(path[0]) > max(ten.index(s) for s in ten if s.curriculum == "path-random")  # parents first
-    assert all(s.trainer == five[0].trainer and not s.overrides for s in ten if s.curriculum != "path")
+    assert all(s.trainer == five[0].trainer for s in ten)
 
 
 def test_short_horizon_5k_takes_the_papers_values_unscaled_and_is_maze_only():

@@ -26,11 +26,17 @@ rollouts (one rollout = one worker on one level for one PPO update) that the run
 **The switch** (``switch_rule``). Holding T_switch / N at the paper's value keeps *Algorithm 2's trigger*, but
 not where the paper's runs switched: at the cpu maze budget PATH then switches at 15-20% of the run, while the
 paper reports that its MiniGrid PATH never switched within 20k updates (Appendix "Two-Phase Validation"), its
-walker PATH switched at 8k of 20k and Leaper's at 500 of 1000. The default rule, ``"fraction"``, holds that
-reported point as a fraction of the run (:data:`PAPER_SWITCH_POINTS`): no switch on the maze (PATH runs as
-PATH:Random, as in the paper), a forced switch at 40% on the walker and at 50% on Leaper. ``"count"`` keeps the
-count-based trigger scaled as above (``--set switch_rule=count``). At the paper's budget both leave the paper's
-values as they are.
+walker PATH switched at 8k of 20k and Leaper's at 500 of 1000. Two rules, ``switch_rule``:
+
+- ``"count"`` (the default): Algorithm 2's count trigger, T_switch scaled as above. PATH is two-phase at any
+  budget: this is the algorithm, and the right setting for a user's own budget and environment (the SB3 and
+  CleanRL integrations, ``pathcl train``).
+- ``"fraction"``: the paper's reported switch point as a fraction of the run (:data:`PAPER_SWITCH_POINTS`): no
+  switch on the maze (PATH runs as PATH:Random, as the paper's did), a forced switch at 40% on the walker and at
+  50% on Leaper. The paper sweeps (:mod:`pathcl.experiments.paper_sweeps`) ask for it, since they reproduce the
+  paper's runs, not Algorithm 2 at another budget.
+
+At the paper's budget both leave the paper's values as they are.
 
 **Clamping.** ``N'`` never goes below ``min(N, 4 * B)``: a buffer of a few batches would replay nearly all of
 itself every batch and PATH's B uniform draws would mostly repeat pointers. When the clamp binds, the run
@@ -124,12 +130,12 @@ def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> fl
 
 
 def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None = None,
-                  updates: int | None = None, warn: bool = False, switch_rule: str = "fraction") -> dict[str, Any]:
+                  updates: int | None = None, warn: bool = False, switch_rule: str = "count") -> dict[str, Any]:
     """The paper's ``hparams`` for ``env`` scaled to a budget of ``batch_size`` x ``updates`` (module rule).
 
-    ``switch_rule`` (PATH's switch below the paper's budget, module docstring "The switch"): ``"fraction"``
-    (default) holds the paper's reported switch point (:data:`PAPER_SWITCH_POINTS`) as a fraction of the run;
-    ``"count"`` scales Algorithm 2's T_switch with the buffer. A column without a reported point uses ``"count"``.
+    ``switch_rule`` (PATH's switch below the paper's budget, module docstring "The switch"): ``"count"``
+    (default) scales Algorithm 2's T_switch with the buffer; ``"fraction"`` holds the paper's reported switch point
+    (:data:`PAPER_SWITCH_POINTS`) as a fraction of the run. A column without a reported point uses ``"count"``.
     The resolved rule is written into the result (``switch_rule``) for curricula that have a switch.
 
     Returns a new dict (keys the rule does not know unchanged). With ``warn=True``, warns with

@@ -99,7 +99,7 @@ def register_column(column: str, table: dict[str, dict[str, Any]], *, paper_budg
 
 
 def paper_hparams(column: str, curriculum: str, *, batch_size: int | None = None, updates: int | None = None,
-                 warn: bool = False, switch_rule: str = "fraction") -> dict[str, Any]:
+                 warn: bool = False, switch_rule: str = "count") -> dict[str, Any]:
     """The paper's hyperparameters for ``curriculum`` in ``column`` ("minigrid", "bipedal", "leaper", or one
     added by :func:`register_column`), scaled to a budget of ``batch_size`` workers x ``updates`` PPO updates.
 
@@ -107,7 +107,8 @@ def paper_hparams(column: str, curriculum: str, *, batch_size: int | None = None
     values; below it, the values of :func:`pathcl.curricula.budget.scale_hparams` (buffer size, T_switch,
     switch check interval, top-k); ``warn=True``: a ``BudgetWarning`` when a value had to be clamped (the paper
     sweeps ask for it; a user's own budget is silent); ``switch_rule``:
-    how PATH's switch follows the budget (``"fraction"``, the paper's reported switch point, or ``"count"``;
+    how PATH's switch follows the budget (``"count"``, the default: Algorithm 2's trigger, T_switch scaled with the
+    buffer; or ``"fraction"``, the paper's reported switch point, as the paper sweeps use;
     :mod:`pathcl.curricula.budget`).
     """
     if column not in COLUMNS:

@@ -149,7 +149,30 @@ def paper_sweep(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
         raise ValueError(f"unknown scale {scale!r}; allowed: {', '.join(SCALES)}")
     full = PAPER_UPDATES if scale == "paper" else get_env(env).sweep.cpu_updates
     NOTES.clear()
-    return PAPER_SWEEPS[name](scale, env, full, run_fn)
+    return _reported_switch_points(PAPER_SWEEPS[name](scale, env, full, run_fn))
+
+
+PATH_FAMILY = ("path", "path-random", "path-active")
+
+
+def _reported_switch_points(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The sweep with ``switch_rule = "fraction"`` for its PATH-family runs: a paper sweep reproduces the paper's
+    runs, so PATH switches where the paper's did (:data:`pathcl.curricula.budget.PAPER_SWITCH_POINTS`; a forced
+    switch's explicit settings stay as they are), not by Algorithm 2's count at another budget, the default
+    elsewhere. A variant holding both kinds of curricula is split in two with the same label (disjoint curricula,
+    the same run names and order)."""
+    variants = cfg.get("variant") or [{"label": ""}]
+    out = []
+    for var in variants:
+        curricula = var.get("curricula") or cfg["sweep"]["curricula"]
+        path = [c for c in curricula if c in PATH_FAMILY]
+        other = [c for c in curricula if c not in PATH_FAMILY]
+        if other:
+            out.append({**var, "curricula": other})
+        if path:
+            overrides = {**cfg.get("overrides", {}), **var.get("overrides", {})}
+            out.append({**var, "curricula": path, "overrides": {"switch_rule": "fraction", **overrides}})
+    return {**cfg, "variant": out}
 
 
 def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:

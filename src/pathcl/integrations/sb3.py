@@ -47,7 +47,8 @@ levels only (``feedback.train_mask``; the callback shadows ``rollout_buffer.get`
 when there are none. Their steps still count towards ``total_timesteps``.
 
 Logged to SB3's logger after every curriculum update: ``curriculum/phase`` (0 random phase, 1 active phase:
-PATH's switch, PLR's first replay), ``curriculum/mean_return`` (episode-weighted over the batch's completed
+PATH's switch, PLR's first replay), once PATH has switched ``curriculum/switched_at`` (the curriculum update of
+the switch), ``curriculum/mean_return`` (episode-weighted over the batch's completed
 episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``; with ``switch="episode"``
 (after each rollout in which an episode ended) also ``curriculum/restarted_episodes`` and
 ``curriculum/untrained_steps``; ``verbose=1`` adds every numeric entry of ``curriculum.stats()``.
@@ -303,6 +304,8 @@ class CurriculumCallback(BaseCallback):
         eps = got.episodes
         n = int(eps.sum())
         self.logger.record("curriculum/phase", float(PHASES.get(stats.get("phase"), -1)))
+        if stats.get("switched_at") is not None:  # PATH: the curriculum update at which it switched (Algorithm 2)
+            self.logger.record("curriculum/switched_at", float(stats["switched_at"]))
         self.logger.record("curriculum/mean_return", float((got.returns * eps).sum() / n) if n else float("nan"))
         self.logger.record("curriculum/mean_score", float(np.mean(got.scores)))
         self.logger.record("curriculum/episodes", n)

@@ -142,7 +142,7 @@ class RunConfig:
                 f"allowed: {', '.join(defaults) or 'none'}"
             )
         # the paper's column scaled to this run's budget (pathcl.curricula.budget), under the explicit values
-        rule = self.curriculum_hparams.get("switch_rule", "fraction")  # --set switch_rule=count: Algorithm 2's
+        rule = self.curriculum_hparams.get("switch_rule", "count")  # Algorithm 2; the paper sweeps set "fraction"
         scaled = paper_hparams(self.CURRICULUM_COLUMN, self.curriculum, batch_size=self.ppo.num_workers,
                                updates=self.updates, switch_rule=rule)
         return {**defaults, **scaled, **self.curriculum_hparams}
