@@ -464,7 +464,7 @@ class PLR(Curriculum):
             "last_sampled": self.last_sampled.tolist(),
             "clock": self.clock,
             "replays": self.replays,
-            "episode_replays": self.episode_replays,
+            **({"episode_replays": self.episode_replays} if self.episode_replays else {}),  # per-episode replay only
             "evictions": self.evictions,
         }
 
