@@ -98,12 +98,18 @@ def budget_notes(specs: list[Any]) -> list[str]:
             continue
         env = get_env(spec.env)
         workers = spec.trainer.get("ppo", {}).get("num_workers")
-        if workers is None:
-            workers = env.trainer_module().PRESETS[spec.preset].ppo.num_workers
+        if workers is None:  # the trainer preset's (a plug-in's trainer may have none: nothing to say then)
+            preset = getattr(env.trainer_module(), "PRESETS", {}).get(spec.preset)
+            workers = getattr(getattr(preset, "ppo", None), "num_workers", None)
+        if not isinstance(workers, int):
+            continue
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            paper_hparams(env.curriculum_column, spec.curriculum, batch_size=int(workers), updates=spec.updates,
-                          warn=True)
+            try:
+                paper_hparams(env.curriculum_column, spec.curriculum, batch_size=workers, updates=spec.updates,
+                              warn=True)
+            except ValueError:  # a column without a paper budget: no rule to hold
+                continue
         for w in caught:
             text = " ".join(str(w.message).split())
             if text.startswith(f"{env.curriculum_column}: "):
