@@ -326,26 +326,30 @@ def test_the_episode_rollout_moves_each_worker_along_its_queue_at_every_episode_
     assert np.allclose(np.asarray(stats.scores), adv.mean(axis=0), rtol=1e-5)
 
 
-def test_per_episode_replay_scores_every_episode_and_resumes_exactly(tmp_path):
+def _count_update_replays(monkeypatch) -> list[int]:
+    """The number of results each ``update_replays`` call delivers (Robust PLR), in order."""
     from pathcl.curricula.plr import RobustPLR
 
-    cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 0.5}, replay_mode="episode")
-    seen = []
+    seen: list[int] = []
     orig = RobustPLR.update_replays
 
     def spy(self, levels, slots, scores):
         seen.append(len(slots))
         return orig(self, levels, slots, scores)
 
-    RobustPLR.update_replays = spy
-    try:
-        full = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "full", progress=False)
-    finally:
-        RobustPLR.update_replays = orig
+    monkeypatch.setattr(RobustPLR, "update_replays", spy)
+    return seen
+
+
+def test_per_episode_replay_scores_every_episode_and_resumes_exactly(tmp_path, monkeypatch):
+    cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 0.5}, replay_mode="episode")
+    seen = _count_update_replays(monkeypatch)
+    full = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "full", progress=False)
+    seen = list(seen)
     stats = full.metrics[-1]["curriculum"]
     # the cpu maze's episodes last up to 250 steps, but a 16-step rollout of a random student ends few: the
     # levels reached after a worker's first are the ones scored through update_replays
-    assert len(seen) == stats["replay_batches"] == 5 and stats["episode_replays"] == sum(seen)
+    assert len(seen) == stats["replay_batches"] == 5 and stats.get("episode_replays", 0) == sum(seen)
     assert full.metrics[-1]["distinct_levels"] >= 1
     train(tiny("robust-plr", updates=3, **cfg), tmp_path / "split", progress=False)
     resumed = train(tiny("robust-plr", updates=5, **cfg), tmp_path / "split", resume=True, progress=False)
@@ -353,29 +357,17 @@ def test_per_episode_replay_scores_every_episode_and_resumes_exactly(tmp_path):
     assert _strip(resumed.metrics) == _strip(full.metrics)
 
 
-def test_per_episode_replay_on_short_levels_switches_levels_inside_the_rollout(tmp_path):
+def test_per_episode_replay_on_short_levels_switches_levels_inside_the_rollout(tmp_path, monkeypatch):
     # levels with a 4-step limit: every worker plays 4 episodes of its 16-step rollout, so a replay batch scores
     # 3 more levels per worker than it drew
-    from pathcl.curricula.plr import RobustPLR
-
     cfg = dict(curriculum_hparams={"buffer_size": 8, "replay_rate": 1.0}, replay_mode="episode",
                maze={"max_steps": 4})
-    seen = []
-    orig = RobustPLR.update_replays
-
-    def spy(self, levels, slots, scores):
-        seen.append((len(slots), self.episode_replays))
-        return orig(self, levels, slots, scores)
-
-    RobustPLR.update_replays = spy
-    try:
-        res = train(tiny("robust-plr", updates=2, **cfg), tmp_path / "run", progress=False)
-    finally:
-        RobustPLR.update_replays = orig
+    seen = _count_update_replays(monkeypatch)
+    res = train(tiny("robust-plr", updates=2, **cfg), tmp_path / "run", progress=False)
     # B = 4 workers, each ending at least 4 episodes (more where a goal is reached early), so each reaches at least
     # 3 levels after its first; and each later level reached is scored once
-    assert len(seen) == 2 and all(n >= 3 * 4 for n, _ in seen)
-    assert res.metrics[-1]["curriculum"]["episode_replays"] == sum(n for n, _ in seen)
+    assert len(seen) == 2 and all(n >= 3 * 4 for n in seen)
+    assert res.metrics[-1]["curriculum"]["episode_replays"] == sum(seen)
     assert res.metrics[-1]["episodes_per_slot"] >= 4.0
 
 
