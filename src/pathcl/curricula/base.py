@@ -282,7 +282,7 @@ class Curriculum(ABC):
         for arr_name, arr in (("returns", returns), ("scores", scores), ("episodes", episodes)):
             if arr.shape != (b,):
                 raise ValueError(f"{arr_name} must have shape ({b},) (one value per slot), got {arr.shape}")
-        if mask is None and entry.clean and not entry.partial:  # the full update, as it always was
+        if mask is None and entry.clean and not entry.partial:  # the full update (no mask, no overlap)
             if not np.isfinite(scores).all():  # (the methods: np.all / np.any add ~2 us of dispatch each)
                 raise ValueError("scores must be finite")
             if (episodes < 0).any():

@@ -32,7 +32,7 @@ Active phase (PATH:Active, Section 3.2). Each iteration is, with probability ``r
 - ``"append"`` (Algorithm 2): B new uniform sources are appended to the buffer (weight: below) with no
   rollout and no training, and the iteration goes on to the next Bernoulli draw, so every batch the
   trainer sees is a replay batch and every PPO update is spent on replayed pointers;
-- ``"rollout"`` (pathcl's earlier behaviour): the B sources are a training batch of their own
+- ``"rollout"``: the B sources are a training batch of their own
   (``batch.kind = "fresh"``), handled as if appended and replayed once in the same iteration (the paper:
   "if a node already meets eps_es, we advance immediately"): inserted with ``w <- S(theta)``, and mastered
   ones spawn successors.
@@ -446,8 +446,8 @@ class PathCurriculum(Curriculum):
 
         O(N): the entries strictly below the m-th smallest weight are all evicted; among the entries *at* that
         weight only the oldest few are, found with one ``partition`` of their insertion times. (A ``lexsort`` of the
-        tied entries, the earlier code, was O(N log N) and dominated PATH:Active's update whenever most weights
-        were tied - the constant new-entry weight 1 makes that the usual case.) The set is the same, so the
+        tied entries would be O(N log N), and would dominate PATH:Active's update whenever most weights
+        are tied - the constant new-entry weight 1 makes that the usual case.) The set is the same, so the
         buffer is the same entry for entry.
         """
         m = len(weights)

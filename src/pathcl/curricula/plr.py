@@ -18,7 +18,7 @@ One rule for every batch: with probability ``replay_rate`` (once the buffer hold
     dcd's comment says "take top 4", its code takes the 4 smallest, and we follow the code), each edited
     B / 4 times (for B < 4: the one level with the largest ``mean return - score``, B times). This is the
     setting of the ACCEL configurations dcd ships for the maze and the walker, so it is the paper's columns' value;
-  - ``"lowest-score"``: the B lowest-score buffer entries (pathcl's earlier ``"easy"``).
+  - ``"lowest-score"``: the B lowest-score buffer entries.
 
 Insertion (dcd's ``level_sampler.py``). A scored new level fills a free slot; once the buffer is full, the
 candidate slot is chosen by ``eviction``:

@@ -243,29 +243,9 @@ class TrainConfig(RunConfig):
 #: 0.2-cell lighter nose (its heading) shows only as a shade at its leading edge. The environment and its 64x64
 #: observation are unchanged (``paper`` keeps ``view="world"``).
 #:
-#: Why this one (2-core x86_64 machine, 2026-12-16, process CPU seconds per update, all threads, measured with
-#: ``benchmark("cpu")`` while other jobs loaded the machine): XLA's CPU convolution gradients at these small
-#: channel counts are slow (1-4 GFLOP/s; convolutions as shifted slices + matrix products were slower still),
-#: so every convolutional student cost too much: one IMPALA stage of 8 channels, 1 block, 64 hidden on 9x9
-#: (18 px pooled by 2): 2.7-2.8 CPU-s per update (rollout 0.24-0.27 s wall, update 1.8-2.1 s); 16 px, stages (8,
-#: 16): 18-21; 32 px, (8, 16, 16): ~210. The MLP on the whole 18x18 picture: 0.59 CPU-s per update (0.42 s wall
-#: on 2 threads). The MLP on the frog's window: ~0.3 s per update pinned to one core with the other core busy
-#: (1000 updates in ~5.5 min).
-#:
-#: Whether it learns (DR, seeds 0 and 1, 1000 updates; ``solved_rate`` = training slots that reached the goal):
-#: the MLP on the whole picture does not - in the 2026-12-16 cpu sweep (``results/leaper-cpu/main`` before this
-#: preset) 7 of 12 runs learned to stay on the safe rows (completed episodes per slot fell from ~1.5 to ~0.01 per
-#: 256-step rollout; dying is the only early end of an episode, and once the critic's values are positive a death
-#: has a negative advantage), e.g. DR seed 0 rose to 0.25 at update 250 and was at 0 from update 550 on; the
-#: others only learned to hop straight up (0.09-0.10 test solved rate, the always-up policy's). With the frog's
-#: window both DR seeds climbed steadily and did not collapse: training solved rate 0.38 / 0.34 at update 50,
-#: 0.40 / 0.56 at 500, 0.54 / 0.56 at 1000; test solved rate 0.40 / 0.435 (sampled, 10 episodes per level;
-#: argmax 0.17 / 0.18), training levels 0.42 / 0.46 (paper, DR with the IMPALA CNN: 0.57 +- 0.13). A full
-#: evaluation of such a student takes 31 s of one core. In the 5-seed cpu ``main`` (``results/leaper-cpu/main``)
-#: 16 of 20 runs learned (test solved rate 0.10-0.44 at update 1000) and 4 still learned to stay put (2 DR, 2
-#: Robust PLR; none of PATH's or ACCEL's): the idle collapse is rarer, not gone. Expect seed-to-seed variance at
-#: least as large as the paper's (its DR and ACCEL standard errors are 0.13 and 0.16).
-#: ``pathcl.train.leaper.benchmark("cpu")`` measures the cost again (wall and CPU seconds) on a quiet machine.
+#: Why this student, and whether it learns (measurements of convolutional students, the MLP on the whole picture
+#: and on the frog's window): ``results/leaper-cpu/student.md``; ``pathcl.train.leaper.benchmark("cpu")`` measures
+#: the cost again.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(
