@@ -237,6 +237,16 @@ def test_dependent_runs_start_from_their_parent_or_are_blocked(tmp_path):
         sweep.run_sweep(no_init, tmp_path / "other", stream=None)
 
 
+def test_the_grid_keeps_its_order_with_each_dependent_run_after_its_parent(tmp_path):
+    # the variants list the dependent runs first; each moves to right after its parent, the rest keep their order
+    variants = [{"label": "b", "curricula": ["path"], "init_from": {"curriculum": "path-random", "update": 3}},
+                {"label": "", "curricula": ["path-random"]}, {"label": "", "curricula": ["dr"]}]
+    cfg = sweep.parse_config({"sweep": {"name": "x", "env": "maze", "curricula": ["path", "path-random", "dr"],
+                                        "seeds": [0, 1], "updates": 4}, "variant": variants}, "x")
+    assert [s.name for s in sweep.expand(cfg)] == [
+        "maze-path-random-s0", "maze-path-b-s0", "maze-path-random-s1", "maze-path-b-s1", "maze-dr-s0", "maze-dr-s1"]
+
+
 def test_conflicting_or_incompatible_run_dirs_are_refused_untouched(tmp_path):
     root = tmp_path / "root"
     cfg = _cfg(tmp_path, sweep={"curricula": ["dr"], "seeds": [0]})
@@ -616,7 +626,10 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     assert {s.curriculum for s in five} == {"dr", "robust-plr", "accel", "path-active", "path-random"}
     assert all(s.eval_episodes is None and s.eval_layouts is None for s in five)
     assert all(s.overrides == ({"switch_rule": "fraction"} if s.curriculum in family else {}) for s in five)
-    assert all(s.trainer == ({"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}) for s in five)
+    # the student's PPO settings for every curriculum; Robust PLR and ACCEL replay per episode, as dcd's runner
+    ppo = {"ppo": {"num_workers": 32, "lr": 1e-4}} if scale == "cpu" else {}
+    assert all(s.trainer == ({**ppo, "replay_mode": "episode"} if s.curriculum in ("robust-plr", "accel") else ppo)
+               for s in five)
     # the whole shortened-horizon table at 10k: PATH branches from PATH:Random at its forced switch (5k)
     ten = n["short-horizon-10k"]
     assert len(ten) == 18 and {s.updates for s in ten} == {10_000} and {s.eval_interval for s in ten} == {1000}
@@ -624,8 +637,10 @@ def test_paper_sweeps_parse_and_have_the_paper_structure(scale):
     assert [s.init_from for s in path] == [f"maze-path-random-s{i}" for i in range(3)]
     assert all(s.init_update == 5000 and s.overrides == {"switch_rule": "fraction", "switch_after": 0,
                                                          "switch_check_interval": 5000} for s in path)
-    assert ten.index(path[0]) > max(ten.index(s) for s in ten if s.curriculum == "path-random")  # parents first
-    assert all(s.trainer == five[0].trainer for s in ten)
+    # the two-phase claim's runs first, each PATH branch right after the PATH:Random runs it starts from
+    assert [s.curriculum for s in ten][::3] == ["path-random", "path", "path-active", "dr", "robust-plr", "accel"]
+    assert {s.name: s.trainer for s in ten if s.seed == 0} == {f"maze-{s.curriculum}-s0": s.trainer for s in five
+                                                               if s.seed == 0} | {"maze-path-s0": ppo}
 
 
 def test_short_horizon_5k_takes_the_papers_values_unscaled_and_is_maze_only():

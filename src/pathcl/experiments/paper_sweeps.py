@@ -241,6 +241,14 @@ def _short_horizon(scale: str, env: str, full: int, run_fn: str) -> dict[str, An
     return cfg
 
 
+#: The paper's baselines are dcd's code (Section 4: "baselines configurations from ACCEL"), whose runner replays per
+#: episode: a worker whose episode ends in a replay batch takes a new draw from the replay distribution, and every
+#: episode scores its level. The maze sweeps of the paper's shortened-horizon table run Robust PLR and ACCEL so
+#: (``replay_mode = "episode"``, :mod:`pathcl.train.maze`); the reasons and the ablations are in
+#: ``docs/baselines.md``. Elsewhere the trainers' default, one level per worker per rollout, stays.
+DCD_BASELINES = ("robust-plr", "accel")
+DCD_BASELINE_TRAINER = {"replay_mode": "episode"}
+
 SHORT_HORIZON_5K = PAPER_UPDATES // 4  # the paper's shortened-horizon table: the 5k column (of 10k)
 
 
@@ -259,6 +267,10 @@ def _short_horizon_5k(scale: str, env: str, full: int, run_fn: str) -> dict[str,
         cfg["sweep"].pop(key, None)
     if scale == "cpu":  # the cpu student (LSTM 64) at the paper's PPO settings (Table tab:hyperparams)
         cfg["trainer"] = {"ppo": {"num_workers": 32, "lr": 1e-4}}
+    curricula = cfg["sweep"]["curricula"]
+    cfg["variant"] = [{"label": "", "curricula": [c for c in curricula if c not in DCD_BASELINES]},
+                      {"label": "", "curricula": [c for c in curricula if c in DCD_BASELINES],
+                       "trainer": dict(DCD_BASELINE_TRAINER)}]
     return cfg
 
 
@@ -278,7 +290,10 @@ def _short_horizon_10k(scale: str, env: str, full: int, run_fn: str) -> dict[str
     else:
         NOTES.append(f"short-horizon-10k/{env}: PATH is trained from scratch (the run function {run_fn} has no "
                      "init_from parameter to branch it from PATH:Random's checkpoint)")
-    cfg["variant"] = [{"label": "", "curricula": ["path-random", "path-active", "dr", "robust-plr", "accel"]}, path]
+    # the order runs start in (issue order: the two-phase claim's runs first, then the baselines)
+    cfg["variant"] = [{"label": "", "curricula": ["path-random"]}, path, {"label": "", "curricula": ["path-active"]},
+                      {"label": "", "curricula": ["dr"]},
+                      {"label": "", "curricula": list(DCD_BASELINES), "trainer": dict(DCD_BASELINE_TRAINER)}]
     return cfg
 
 

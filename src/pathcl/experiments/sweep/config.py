@@ -282,7 +282,24 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
     for s in specs:
         if s.init_from is not None and s.init_from not in names:
             raise ValueError(f"run {s.name} starts from {s.init_from}, which is not in the sweep")
-    return sorted(specs, key=lambda s: s.init_from is not None)
+    return _parents_first(specs)
+
+
+def _parents_first(specs: list[RunSpec]) -> list[RunSpec]:
+    """The grid's order, except that a run starting from another's checkpoint comes right after its parent when the
+    grid lists it before (the driver starts runs in this order, and a dependent run waits for its parent)."""
+    ordered: list[RunSpec] = []
+    waiting: list[RunSpec] = []
+    for spec in specs:
+        (waiting if spec.init_from is not None and spec.init_from not in {o.name for o in ordered}
+         else ordered).append(spec)
+        ready = True
+        while ready:
+            done = {o.name for o in ordered}
+            ready = [w for w in waiting if w.init_from in done]
+            ordered += ready
+            waiting = [w for w in waiting if w not in ready]
+    return ordered + waiting
 
 
 def resolve_run_fn(path: str) -> Callable[..., Any]:
