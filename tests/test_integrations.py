@@ -27,7 +27,8 @@ from pathcl.integrations.feedback import SCORES
 from pathcl.scores import gae, gae_vectorised, masked_slot_scores, positive_value_loss, slot_scores
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cleanrl_path.py"
-README = Path(__file__).resolve().parents[1] / "README.md"
+#: the integrations guide, whose "The loop" section shows the vector env's loop (the README links it)
+INTEGRATIONS_DOC = Path(__file__).resolve().parents[1] / "docs" / "integrations.md"
 
 
 class Steps(gymnasium.Env):
@@ -339,10 +340,12 @@ def _doc_block(text: str, after: str) -> str:
     return textwrap.dedent("\n".join(block)).strip()
 
 
-def _readme_block() -> str:
-    text = README.read_text()
-    section = text[text.index("## Using pathcl in a Gymnasium"):]
-    body = section[section.index("```python") + len("```python"):]
+def _guide_block() -> str:
+    """The loop of ``docs/integrations.md`` ("## The loop": the python block that builds ``envs``; the block above
+    it defines the page's own stand-ins, which these tests replace with theirs)."""
+    text = INTEGRATIONS_DOC.read_text()
+    section = text[text.index("## The loop"):]
+    body = section[section.index("```python\nenvs = CurriculumVectorEnv(") + len("```python"):]
     return body[:body.index("```")].strip()
 
 
@@ -358,11 +361,11 @@ def _loop_namespace(b, curriculum, seed=0):
             "policy": policy, "ppo_update": lambda mask: trained.append(mask)}, trained
 
 
-@pytest.mark.parametrize("where", ["vector.py docstring", "README"])
+@pytest.mark.parametrize("where", ["vector.py docstring", "docs/integrations.md"])
 def test_the_documented_loop_runs_as_written(where):
     import pathcl.integrations.vector as vector
 
-    code = _doc_block(vector.__doc__, "The loop") if where != "README" else _readme_block()
+    code = _doc_block(vector.__doc__, "The loop") if where == "vector.py docstring" else _guide_block()
     for name in ("robust-plr", "path"):
         cur = make_curriculum(name, chain(), batch_size=3, seed=0,
                               **{**paper_hparams("minigrid", name), "buffer_size": 4})
@@ -374,12 +377,12 @@ def test_the_documented_loop_runs_as_written(where):
         assert namespace["envs"].batch.levels == calls[-1]["levels"]  # the batch is readable after end_rollout
 
 
-def test_the_readme_loop_is_the_docstring_loop():
+def test_the_guide_loop_is_the_docstring_loop():
     import pathcl.integrations.vector as vector
 
     doc = [line.split("#")[0].rstrip() for line in _doc_block(vector.__doc__, "The loop").splitlines()]
-    readme = [line.split("#")[0].rstrip() for line in _readme_block().splitlines()]
-    assert [x for x in readme if x] == [x for x in doc if x]
+    guide = [line.split("#")[0].rstrip() for line in _guide_block().splitlines()]
+    assert [x for x in guide if x] == [x for x in doc if x]
 
 
 def test_vectorised_scores_equal_the_per_slot_reference():
