@@ -65,6 +65,30 @@ def test_gae_matches_numpy_reference():
     np.testing.assert_allclose(np.asarray(targets), expected + v, rtol=1e-5, atol=1e-5)
 
 
+def test_gae_bootstraps_at_time_limits_like_dcds_bad_masks():
+    # one worker, an episode that runs out of time at step 2 (no reward), then one that reaches the goal at step 4
+    r = np.array([[0.0], [0.0], [0.0], [0.0], [0.8]], np.float32)
+    v = np.array([[0.5], [0.6], [0.7], [0.2], [0.4]], np.float32)
+    d = np.array([[0], [0], [1], [0], [1]], bool)
+    trunc = d & (r <= 0)
+    gamma, lam = 0.9, 0.5
+    adv, targets = (np.asarray(x) for x in gae(jnp.asarray(r), jnp.asarray(v), jnp.asarray(d), jnp.zeros(1),
+                                               gamma, lam, jnp.asarray(trunc)))
+    terminal, _ = gae(jnp.asarray(r), jnp.asarray(v), jnp.asarray(d), jnp.zeros(1), gamma, lam)
+    # the time-out step learns nothing: advantage 0, its value target its own value (terminal: target 0)
+    assert adv[2, 0] == 0.0 and targets[2, 0] == pytest.approx(0.7) and float(terminal[2, 0]) == pytest.approx(-0.7)
+    # the step before it bootstraps from the last observation's value, and the recursion carries it back
+    assert adv[1, 0] == pytest.approx(gamma * 0.7 - 0.6)
+    assert adv[0, 0] == pytest.approx((gamma * 0.6 - 0.5) + gamma * lam * adv[1, 0])
+    # a goal ends the episode as before; without truncated steps the two forms agree
+    np.testing.assert_allclose(adv[3:], np.asarray(terminal)[3:], rtol=1e-6)
+    r2, v2, d2, last2 = _random_rollout()
+    plain = gae(jnp.asarray(r2), jnp.asarray(v2), jnp.asarray(d2), jnp.asarray(last2), 0.995, 0.95)
+    none = gae(jnp.asarray(r2), jnp.asarray(v2), jnp.asarray(d2), jnp.asarray(last2), 0.995, 0.95,
+               jnp.zeros(d2.shape, bool))
+    np.testing.assert_allclose(np.asarray(plain[0]), np.asarray(none[0]), rtol=1e-6)
+
+
 @pytest.mark.parametrize("aggregate", ["steps", "episodes"])
 def test_positive_value_loss_matches_numpy_reference(aggregate):
     r, v, d, last = _random_rollout(seed=1)

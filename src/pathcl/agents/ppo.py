@@ -99,6 +99,9 @@ class MazePPOConfig(PPOConfigBase):
         normalize_advantages: standardize advantages per minibatch (dcd, JaxUED), True. Not in the table.
         score_aggregate: how the positive value loss is averaged per slot, ``"steps"`` or ``"episodes"``
             (:mod:`pathcl.scores`); ``"steps"`` (the paper's 1/T sum over the rollout). Not in the table.
+        bootstrap_time_limits: an episode that ends at the time limit is truncated, not terminal: GAE bootstraps
+            from the critic there (:func:`gae`'s ``truncated``; dcd's ``handle_timelimits``, true in its shipped
+            MiniGrid configs). False: the time limit is terminal (JaxUED; not in the paper's table).
     """
 
     gamma: float = 0.995
@@ -116,6 +119,7 @@ class MazePPOConfig(PPOConfigBase):
     entropy_coef: float = 0.0
     normalize_advantages: bool = True
     score_aggregate: str = "steps"
+    bootstrap_time_limits: bool = False
 
     def __post_init__(self):
         self._check_common()
@@ -177,23 +181,29 @@ class SlotStats(NamedTuple):
 
 
 # --- GAE and scores ------------------------------------------------------------------------------
-def gae(rewards, values, dones, last_value, gamma: float, gae_lambda: float):
+def gae(rewards, values, dones, last_value, gamma: float, gae_lambda: float, truncated=None):
     """``(advantages, targets)`` of shape ``(T, B)``; ``targets = advantages + values``.
 
     ``delta_t = r_t + gamma V_{t+1} (1 - d_t) - V_t``; ``A_t = delta_t + gamma lambda (1 - d_t) A_{t+1}``,
     ``V_T = last_value`` (the definition of :func:`pathcl.scores.gae`).
+
+    ``truncated`` (bool ``(T, B)``, optional): steps whose episode ended at the time limit rather than in a terminal
+    state. Their advantage is 0 (so their value target is the value itself), and the steps before them bootstrap
+    from the value of the last observation: dcd's ``handle_timelimits`` (its ``bad_masks``), which keeps the time
+    limit from teaching the critic that an unfinished episode is worth 0.
     """
     not_done = 1.0 - dones.astype(jnp.float32)
+    keep = jnp.ones_like(not_done) if truncated is None else 1.0 - truncated.astype(jnp.float32)
 
     def body(carry, inp):
         running, next_value = carry
-        r, v, nd = inp
+        r, v, nd, k = inp
         delta = r + gamma * next_value * nd - v
-        running = delta + gamma * gae_lambda * nd * running
+        running = (delta + gamma * gae_lambda * nd * running) * k
         return (running, v), running
 
     _, adv = jax.lax.scan(
-        body, (jnp.zeros_like(last_value), last_value), (rewards, values, not_done), reverse=True, unroll=8
+        body, (jnp.zeros_like(last_value), last_value), (rewards, values, not_done, keep), reverse=True, unroll=8
     )
     return adv, adv + values
 

@@ -277,6 +277,14 @@ def _init_params(network, key, obs, resets, carry):
     return network.init(key, obs, resets, carry)
 
 
+def time_limited(rewards, dones, ppo):
+    """The steps whose episode ended at the time limit, where ``ppo.bootstrap_time_limits`` (else None: every episode
+    end is terminal). The maze pays a positive reward only at the goal, so an episode that ends on a reward of 0 ran
+    out of time (a goal reached on the very last step at ``reward_penalty`` 1 also pays 0 and counts as a time-out:
+    its value target is then the critic's own, as dcd's ``bad_masks`` would have it for any time-out)."""
+    return (dones & (rewards <= 0)) if ppo.bootstrap_time_limits else None
+
+
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
 def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
     """A jitted ``rollout(params, levels, key) -> (RolloutBatch, SlotStats)``.
@@ -309,7 +317,8 @@ def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) 
         (obs_t, _, carry_t, resets_t), traj = jax.lax.scan(body, init, jax.random.split(key, num_t))
         _, _, last_value = network.apply(params, jax.tree.map(lambda x: x[None], obs_t), resets_t[None], carry_t)
         obs_seq, actions, log_probs, values, rewards, dones, resets = traj
-        advantages, targets = gae(rewards, values, dones, last_value[0], ppo.gamma, ppo.gae_lambda)
+        advantages, targets = gae(rewards, values, dones, last_value[0], ppo.gamma, ppo.gae_lambda,
+                                  time_limited(rewards, dones, ppo))
         stats = slot_stats(rewards, dones, advantages, ppo.score_aggregate)
         batch = RolloutBatch(obs_seq, actions, log_probs, values, resets, advantages, targets, carry0)
         return batch, stats
@@ -368,7 +377,8 @@ def make_episode_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPO
         (obs_t, _, carry_t, resets_t, _), traj = jax.lax.scan(body, init, jax.random.split(key, num_t))
         _, _, last_value = network.apply(params, jax.tree.map(lambda x: x[None], obs_t), resets_t[None], carry_t)
         obs_seq, actions, log_probs, values, rewards, dones, resets, positions = traj
-        advantages, targets = gae(rewards, values, dones, last_value[0], ppo.gamma, ppo.gae_lambda)
+        advantages, targets = gae(rewards, values, dones, last_value[0], ppo.gamma, ppo.gae_lambda,
+                                  time_limited(rewards, dones, ppo))
         stats = slot_stats(rewards, dones, advantages, ppo.score_aggregate)
         segment = (workers[None, :] * num_k + positions).reshape(-1)
 
