@@ -12,7 +12,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 pytest.importorskip("Box2D")
 
-from pathcl.dag import LevelFamily  # noqa: E402
+from pathcl.dag import LevelFamily, check_family  # noqa: E402
 from pathcl.envs import bipedal as bw  # noqa: E402
 from pathcl.envs.bipedal import terrain as tr  # noqa: E402
 from pathcl.envs.bipedal.family import EASY_PARAMS, EDIT_SIZES  # noqa: E402
@@ -139,7 +139,7 @@ def family():
 
 
 def test_family_implements_protocol(family):
-    assert isinstance(family, LevelFamily)
+    assert isinstance(family, LevelFamily) and check_family(family) == []
     level = bw.WalkerLevel(FLAT, 3)
     assert hash(level) == hash(bw.WalkerLevel(list(FLAT), np.int64(3)))
 

@@ -13,8 +13,10 @@ from pathcl.dag import (
     ExplicitDAG,
     KStepFamily,
     LevelFamily,
+    LevelFamilyError,
     OnTheFlyDAG,
     PerturbedFamily,
+    check_family,
 )
 
 
@@ -206,3 +208,200 @@ def test_num_levels_counts_nodes_and_sources():
     assert g.num_levels("uniform") == 6 and g.num_levels() == 6 and g.num_levels("source") == 2
     assert g.num_levels("easy") is None
     assert KStepFamily(g, 2).num_levels("source") == 2  # wrappers forward it: their new levels are the base's
+
+
+# --- check_family: the level-family protocol, exercised -----------------------------------------------------------
+
+
+def test_check_family_passes_the_shipped_families():
+    pytest.importorskip("jax")  # the env packages import the train extra
+    from pathcl.envs.bipedal import BipedalFamily
+    from pathcl.envs.leaper import LeaperFamily
+    from pathcl.envs.maze import MazeFamily
+
+    for family in (MazeFamily(), BipedalFamily(), LeaperFamily(), diamond(), ExplicitDAG([(0, 1), (1, 2)], k_max=3),
+                   AxisBucketDAG((3, 3)), KStepFamily(diamond(), 3), PerturbedFamily(MazeFamily(), 0.5)):
+        assert check_family(family) == [], type(family).__name__
+
+
+class Toy:
+    """A correct family over the chain 0 -> 1 -> ... -> 5 (levels are ints); the tests below break one thing each."""
+
+    def sample_source(self, rng):
+        return int(rng.integers(2))
+
+    def sample_successor(self, level, rng):
+        if self.is_sink(level):
+            raise ValueError("sink")
+        return level + 1
+
+    def is_sink(self, level):
+        return level >= 5
+
+    def sample_uniform(self, rng):
+        return int(rng.integers(6))
+
+    def mutate(self, level, rng):
+        return int(np.clip(level + rng.integers(-1, 2), 0, 5))
+
+    def encode(self, level):
+        return level
+
+    def decode(self, data):
+        if not (isinstance(data, int) and 0 <= data <= 5):
+            raise ValueError(f"not a level: {data!r}")
+        return data
+
+    def complexity(self, level):
+        return {"depth": float(level)}
+
+
+def _only_problem(family, *words):
+    problems = check_family(family, raise_error=False)
+    assert len(problems) == 1, problems
+    assert all(w in problems[0] for w in words), problems[0]
+    return problems[0]
+
+
+def test_the_toy_family_passes():
+    assert check_family(Toy()) == []
+
+
+def test_check_family_raises_one_error_listing_the_problems():
+    class Broken(Toy):
+        def is_sink(self, level):
+            return 1 if level >= 5 else 0  # an int, not a bool
+
+        def encode(self, level):
+            return {level}  # a set: not JSON
+
+    with pytest.raises(LevelFamilyError) as err:
+        check_family(Broken())
+    assert isinstance(err.value, ValueError) and len(err.value.problems) >= 1
+    assert str(err.value).count("\n  - ") == len(err.value.problems)
+    assert "JSON" in str(err.value)
+
+
+def test_a_missing_method_is_named():
+    class NoMutate(Toy):
+        mutate = None
+
+    _only_problem(NoMutate(), "missing protocol method", "mutate")
+
+
+def test_a_generator_with_its_own_random_state_is_not_deterministic():
+    class Global(Toy):
+        def __init__(self):
+            self.own = np.random.default_rng()  # its own stream: not the rng it is given
+
+        def sample_uniform(self, rng):
+            return int(self.own.integers(6))
+
+    _only_problem(Global(), "sample_uniform(rng) is not deterministic")
+
+
+def test_a_mutation_that_leaves_the_family_is_caught():
+    class Escapes(Toy):
+        def mutate(self, level, rng):
+            return level + 10  # decode rejects it
+
+    _only_problem(Escapes(), "mutate(level, rng)", "not a level of the family", "decode")
+
+
+def test_a_successor_that_leaves_the_family_is_caught():
+    class Escapes(Toy):
+        def sample_successor(self, level, rng):
+            if self.is_sink(level):
+                raise ValueError("sink")
+            return str(level + 1)  # decode rejects it
+
+    assert any("sample_successor(level, rng)" in p and "not a level of the family" in p
+               for p in check_family(Escapes(), raise_error=False))
+
+
+def test_an_encode_decode_that_does_not_round_trip_is_caught():
+    class Lossy(Toy):
+        def decode(self, data):
+            return 0  # every level comes back as 0
+
+    assert any("decode does not invert encode" in p for p in check_family(Lossy(), raise_error=False))
+
+
+def test_a_sink_with_a_successor_is_caught():
+    class SinkMoves(Toy):
+        def sample_successor(self, level, rng):
+            return min(level + 1, 5)  # at the sink: returns it again instead of raising
+
+    _only_problem(SinkMoves(), "sample_successor(sink, rng)", "raise ValueError")
+
+
+def test_a_self_loop_is_caught():
+    class Stays(Toy):
+        def sample_successor(self, level, rng):
+            if self.is_sink(level):
+                raise ValueError("sink")
+            return level if level == 0 else level + 1
+
+    _only_problem(Stays(), "self-loop")
+
+
+def test_an_endless_path_is_caught():
+    class Endless(Toy):
+        def is_sink(self, level):
+            return False
+
+        def sample_successor(self, level, rng):
+            return level + 1 if level < 5 else 4  # 4 -> 5 -> 4: never a sink
+
+    assert any("no sink within" in p for p in check_family(Endless(), raise_error=False, max_depth=50))
+
+
+def test_complexity_of_the_wrong_kind_is_caught():
+    class Words(Toy):
+        def complexity(self, level):
+            return {"depth": "deep"}
+
+    assert any("complexity returned" in p for p in check_family(Words(), raise_error=False))
+
+
+def test_a_batch_form_unlike_its_loop_is_caught():
+    class FastButWrong(Toy):
+        def sample_uniform_batch(self, rng, k):
+            return [int(x) for x in rng.integers(6, size=k)][::-1]  # the loop's draws, reversed
+
+    _only_problem(FastButWrong(), "sample_uniform_batch(rng, k) differs from its loop")
+
+
+def test_a_batch_form_that_draws_differently_is_caught():
+    class ExtraDraw(Toy):
+        def sample_source_batch(self, rng, k):
+            out = [self.sample_source(rng) for _ in range(k)]
+            rng.random()  # one draw more than the loop
+            return out
+
+    _only_problem(ExtraDraw(), "sample_source_batch(rng, k) leaves the rng in another state")
+
+
+def test_an_advance_batch_unlike_its_loop_is_caught():
+    class NoRestart(Toy):
+        def advance_batch(self, levels, rng):
+            sinks = np.array([self.is_sink(lv) for lv in levels])
+            return [lv if s else lv + 1 for lv, s in zip(levels, sinks, strict=True)], sinks  # a sink stays
+
+    _only_problem(NoRestart(), "advance_batch(levels, rng) differs from its loop")
+
+
+def test_a_num_levels_below_the_draws_is_caught():
+    class Undercount(Toy):
+        def num_levels(self, kind="uniform"):
+            return 2 if kind == "uniform" else None
+
+    _only_problem(Undercount(), "num_levels('uniform') is 2")
+
+
+def test_a_method_that_raises_is_reported_not_propagated():
+    class Crashes(Toy):
+        def complexity(self, level):
+            raise RuntimeError("boom")
+
+    assert any("complexity raised RuntimeError: boom" in p for p in check_family(Crashes(), raise_error=False))

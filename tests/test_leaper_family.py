@@ -11,7 +11,7 @@ import jax
 import numpy as np
 import pytest
 
-from pathcl.dag import LevelFamily
+from pathcl.dag import LevelFamily, check_family
 from pathcl.envs.leaper import LeaperLevel, LeaperParams, build_level_arrays, reset
 from pathcl.envs.leaper.dataset import (
     DISTRIBUTIONS,
@@ -83,7 +83,7 @@ def test_bucket_dag_on_shipped_data(family):
 
 
 def test_family_protocol(family):
-    assert isinstance(family, LevelFamily)
+    assert isinstance(family, LevelFamily) and check_family(family) == []
     rng = np.random.default_rng(0)
     train = set(paper_dataset().train)
     src = family.sample_source(rng)

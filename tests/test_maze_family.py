@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pathcl.dag import KStepFamily, LevelFamily, PerturbedFamily
+from pathcl.dag import KStepFamily, LevelFamily, PerturbedFamily, check_family
 from pathcl.envs.maze import (
     MazeFamily,
     MazeLevel,
@@ -111,6 +111,7 @@ def test_stack_levels_adds_a_batch_axis():
 # --- the protocol ---------------------------------------------------------------------------------
 def test_family_implements_the_protocol_and_wrappers():
     assert isinstance(FAMILY, LevelFamily)
+    assert check_family(FAMILY) == [] and check_family(PerturbedFamily(FAMILY, 0.5)) == []
     g = rng(1)
     level = FAMILY.sample_source(g)
     assert KStepFamily(FAMILY, 1).sample_successor(level, g).num_blocks == 1

@@ -87,9 +87,9 @@ def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     for attr in ("policy_of_run", "run_suites", "markdown_table"):
         assert callable(getattr(suites, attr, None)), f"{spec.suites} lacks {attr}"
     family = _resolve_or_skip(spec.family)
-    for method in ("sample_source", "sample_successor", "is_sink", "sample_uniform", "mutate", "encode", "decode",
-                   "complexity"):
-        assert callable(getattr(family, method, None)), f"{spec.family} lacks {method}"
+    from pathcl.dag import check_family
+
+    assert check_family(family(), raise_error=False) == [], spec.family  # the protocol's behaviour, with defaults
     assert all(callable(_resolve_or_skip(p)) for p in spec.policies.values())
     assert callable(_resolve_or_skip(spec.bench.function))
     from pathcl.curricula import paper_hparams

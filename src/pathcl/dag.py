@@ -47,6 +47,8 @@ __all__ = [
     "KStepFamily",
     "PerturbedFamily",
     "CycleError",
+    "LevelFamilyError",
+    "check_family",
 ]
 
 
@@ -555,6 +557,9 @@ class KStepFamily(_Wrapper):
     """A transition is ``K ~ U{1..k_max}`` successive one-edge transitions of ``base`` (Appendix B).
 
     Stops early at a sink. ``base.sample_successor`` must follow exactly one edge.
+
+    Raises:
+        ValueError: ``sample_successor`` of a sink (no successor, as for any family).
     """
 
     def __init__(self, base: LevelFamily, k_max: int):
@@ -564,6 +569,8 @@ class KStepFamily(_Wrapper):
         self.k_max = int(k_max)
 
     def sample_successor(self, level, rng):
+        if self.base.is_sink(level):  # the protocol's contract (check_family): a sink has no successor
+            raise ValueError(f"{level!r:.60} is a sink: it has no successor")
         k = int(rng.integers(1, self.k_max + 1))
         for _ in range(k):
             if self.base.is_sink(level):
@@ -586,6 +593,301 @@ class PerturbedFamily(_Wrapper):
         self.p_perturb = float(p_perturb)
 
     def sample_successor(self, level, rng):
+        if self.base.is_sink(level):  # a perturbation must not give a sink a successor (check_family)
+            raise ValueError(f"{level!r:.60} is a sink: it has no successor")
         if rng.random() < self.p_perturb:
             return self.base.sample_uniform(rng)
         return self.base.sample_successor(level, rng)
+
+
+# --- checking a family ---------------------------------------------------------------------------------------------
+#: The methods every level family has (:class:`LevelFamily`); :func:`check_family` calls each.
+PROTOCOL_METHODS = ("sample_source", "sample_successor", "is_sink", "sample_uniform", "mutate", "encode", "decode",
+                    "complexity")
+#: The optional generators :func:`check_family` also exercises where a family has them.
+OPTIONAL_GENERATORS = ("sample_easy",)
+
+
+class LevelFamilyError(ValueError):
+    """:func:`check_family` found problems; ``problems`` lists them, one line each (also the message's lines)."""
+
+    def __init__(self, family: Any, problems: Sequence[str]):
+        self.problems = list(problems)
+        name = type(family).__name__
+        super().__init__(f"{name} breaks the level-family protocol ({len(self.problems)} problem(s)):\n"
+                         + "\n".join(f"  - {p}" for p in self.problems))
+
+
+def check_family(family: Any, *, seed: int = 0, num_levels: int = 8, max_depth: int = 1000,
+                 raise_error: bool = True) -> list[str]:
+    """Exercise a level family's behaviour (Gymnasium's ``check_env``, for :class:`LevelFamily`).
+
+    What it checks, each on ``num_levels`` levels drawn with ``numpy.random.default_rng(seed)``:
+
+    - every protocol method (:data:`PROTOCOL_METHODS`) is there and callable;
+    - seeded determinism: ``sample_source``, ``sample_uniform`` (and ``sample_easy`` where present),
+      ``sample_successor`` and ``mutate`` give the same levels for generators of the same seed (a family keeps no
+      random state of its own, module docstring);
+    - every level they return is a level of the family: ``encode`` gives JSON-safe data that ``decode`` reads back
+      to the same encoding, ``is_sink`` answers a bool, ``complexity`` a dict of finite numbers with the same keys
+      for every level;
+    - ``sample_successor`` never returns its own level (a self-loop: the DAG must be acyclic);
+    - a walk of successors from a source reaches a sink within ``max_depth`` steps, and ``sample_successor`` of
+      that sink raises instead of returning a level (a sink has no successor);
+    - the batch forms the family's class defines (``sample_source_batch``, ``sample_uniform_batch``,
+      ``advance_batch``) return what the loops of one-level calls return and leave the generator in the same
+      state (module docstring, "Batch forms");
+    - ``num_levels(kind)``, where defined, is None or an int >= 0 and no smaller than the distinct levels drawn.
+
+    Numpy only, like this module; a few hundred protocol calls (a fraction of a second for pathcl's families).
+    Where it should run: when an environment's family is registered, on an instance built with its defaults.
+
+    Args:
+        family: the level-family instance to check.
+        seed: seed of the generators it draws with; default 0.
+        num_levels: levels drawn per generator (and per successor / mutation check); default 8.
+        max_depth: longest successor walk it takes to find a sink; default 1000.
+        raise_error: True (default): raise :class:`LevelFamilyError` listing every problem, if there is one.
+            False: return the problems instead.
+
+    Returns:
+        The problems found, one line each saying what is wrong and which method to fix; empty when none.
+
+    Raises:
+        LevelFamilyError: with ``raise_error``, when a problem is found.
+    """
+    problems = _FamilyChecker(family, seed, int(num_levels), int(max_depth)).run()
+    if problems and raise_error:
+        raise LevelFamilyError(family, problems)
+    return problems
+
+
+class _FamilyChecker:
+    """The checks of :func:`check_family`; each problem is one line in ``problems`` (first occurrence only)."""
+
+    def __init__(self, family: Any, seed: int, n: int, max_depth: int):
+        self.family, self.seed, self.n, self.max_depth = family, seed, max(1, n), max_depth
+        self.problems: list[str] = []
+        self._keys: tuple[str, ...] | None = None  # complexity keys of the first level checked
+        self._bad_levels: set[str] = set()  # methods already reported for returning a non-level
+
+    def problem(self, text: str) -> None:
+        if text not in self.problems:
+            self.problems.append(text)
+
+    def rng(self, offset: int = 0) -> np.random.Generator:
+        return np.random.default_rng(self.seed + offset)
+
+    def call(self, what: str, fn: Callable[..., Any], *args: Any) -> tuple[bool, Any]:
+        """``fn(*args)``; an exception is a problem (``what`` names the call), returned as ``(False, None)``."""
+        try:
+            return True, fn(*args)
+        except Exception as err:  # noqa: BLE001 - any exception of a family method is a finding to report
+            self.problem(f"{what} raised {type(err).__name__}: {err}")
+            return False, None
+
+    def key(self, level: Any) -> str:
+        """A level's identity for comparisons: its canonical JSON encoding, else its repr."""
+        try:
+            return json.dumps(self.family.encode(level), sort_keys=True)
+        except Exception:  # noqa: BLE001 - reported by the level check; compare by repr meanwhile
+            return f"repr:{level!r}"
+
+    def run(self) -> list[str]:
+        fam = self.family
+        missing = [m for m in PROTOCOL_METHODS if not callable(getattr(fam, m, None))]
+        if missing:
+            self.problem(f"missing protocol method(s) {', '.join(missing)}: a level family defines all of "
+                         f"{', '.join(PROTOCOL_METHODS)} (pathcl.dag.LevelFamily)")
+            return self.problems
+        generators = [g for g in ("sample_source", "sample_uniform", *OPTIONAL_GENERATORS)
+                      if callable(getattr(fam, g, None))]
+        drawn: dict[str, list[Any]] = {}
+        for g in generators:
+            drawn[g] = self.generator(g)
+        sources = drawn.get("sample_source") or []
+        self.successors_and_mutations(sources + (drawn.get("sample_uniform") or []))
+        sink = self.sink(sources[0]) if sources else None
+        self.batch_forms(sources, sink)
+        self.num_levels(drawn)
+        return self.problems
+
+    # --- the checks ---------------------------------------------------------------------------------------------
+    def generator(self, name: str) -> list[Any]:
+        """``num_levels`` draws of ``family.<name>(rng)``, twice with the same seed: the same levels, each a level."""
+        method = getattr(self.family, name)
+        runs = []
+        for _ in range(2):
+            rng, levels = self.rng(), []
+            for _ in range(self.n):
+                ok, level = self.call(f"{name}(rng)", method, rng)
+                if not ok:
+                    return []
+                levels.append(level)
+            runs.append(levels)
+        if [self.key(a) for a in runs[0]] != [self.key(b) for b in runs[1]]:
+            self.problem(f"{name}(rng) is not deterministic: two generators of seed {self.seed} gave different "
+                         "levels; draw only from the rng argument (no global or stored random state)")
+        for level in runs[0]:
+            self.level(f"{name}(rng)", level)
+        return runs[0]
+
+    def level(self, origin: str, level: Any) -> bool:
+        """Whether ``level`` (returned by ``origin``) is a level of the family; reports why not, once per origin."""
+        fam = self.family
+
+        def bad(why: str) -> bool:
+            if origin not in self._bad_levels:
+                self._bad_levels.add(origin)
+                self.problem(f"{origin} returned {level!r:.60}, which is not a level of the family: {why}")
+            return False
+
+        try:
+            data = fam.encode(level)
+        except Exception as err:  # noqa: BLE001
+            return bad(f"encode raised {type(err).__name__}: {err}")
+        try:
+            text = json.dumps(data, sort_keys=True)
+        except (TypeError, ValueError) as err:
+            return bad(f"encode gave data that is not JSON-safe ({err}); return lists, dicts, str, numbers")
+        try:
+            back = fam.decode(json.loads(text))
+        except Exception as err:  # noqa: BLE001
+            return bad(f"decode(encode(level)) raised {type(err).__name__}: {err}")
+        try:
+            again = json.dumps(fam.encode(back), sort_keys=True)
+        except Exception as err:  # noqa: BLE001
+            return bad(f"encode(decode(encode(level))) raised {type(err).__name__}: {err}")
+        if again != text:
+            return bad(f"decode does not invert encode: {text:.60} came back as {again:.60}")
+        try:
+            sink = fam.is_sink(level)
+        except Exception as err:  # noqa: BLE001
+            return bad(f"is_sink raised {type(err).__name__}: {err}")
+        if not isinstance(sink, bool | np.bool_):
+            return bad(f"is_sink returned {type(sink).__name__} {sink!r}, not a bool")
+        try:
+            cx = fam.complexity(level)
+        except Exception as err:  # noqa: BLE001
+            return bad(f"complexity raised {type(err).__name__}: {err}")
+        if not isinstance(cx, dict) or not all(
+                isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool) and np.isfinite(v)
+                for v in cx.values()):
+            return bad(f"complexity returned {cx!r:.60}, not a dict of finite numbers")
+        keys = tuple(sorted(cx))
+        if self._keys is None:
+            self._keys = keys
+        elif keys != self._keys:
+            self.problem(f"complexity gives keys {list(keys)} for some levels and {list(self._keys)} for others; "
+                         "give every level the same keys (curricula average them per key)")
+        return True
+
+    def successors_and_mutations(self, levels: list[Any]) -> None:
+        fam = self.family
+        for name in ("sample_successor", "mutate"):
+            method = getattr(fam, name)
+            for j, level in enumerate(levels):
+                try:
+                    if name == "sample_successor" and fam.is_sink(level):
+                        continue
+                except Exception:  # noqa: BLE001 - reported by the level check
+                    continue
+                outs = []
+                for _ in range(2):
+                    ok, out = self.call(f"{name}(level, rng)", method, level, self.rng(1 + j))
+                    if not ok:
+                        break
+                    outs.append(out)
+                if len(outs) < 2:
+                    break
+                if self.key(outs[0]) != self.key(outs[1]):
+                    self.problem(f"{name}(level, rng) is not deterministic: two generators of the same seed gave "
+                                 "different levels; draw only from the rng argument")
+                if not self.level(f"{name}(level, rng)", outs[0]):
+                    break
+                if name == "sample_successor" and self.key(outs[0]) == self.key(level):
+                    self.problem("sample_successor(level, rng) returned the level itself (a self-loop): every edge "
+                                 "of the curriculum DAG must lead to another level")
+
+    def sink(self, source: Any) -> Any:
+        """A sink reached by successors from ``source`` (None if none is reached); its successor must raise."""
+        fam, rng, level = self.family, self.rng(2), source
+        for _ in range(self.max_depth + 1):
+            ok, is_sink = self.call("is_sink(level)", fam.is_sink, level)
+            if not ok:
+                return None
+            if is_sink:
+                break
+            ok, level = self.call("sample_successor(level, rng)", fam.sample_successor, level, rng)
+            if not ok or not self.level("sample_successor(level, rng)", level):
+                return None
+        else:
+            self.problem(f"no sink within {self.max_depth} successor steps of a source: the DAG has an endless path "
+                         "(a cycle?), or its paths are longer (pass max_depth=)")
+            return None
+        try:
+            out = fam.sample_successor(level, rng)
+        except Exception:  # noqa: BLE001 - a sink has no successor: raising is the contract
+            return level
+        self.problem(f"sample_successor(sink, rng) returned {out!r:.60}: a level with is_sink True has no "
+                     "successor; raise ValueError there")
+        return level
+
+    def batch_forms(self, sources: list[Any], sink: Any) -> None:
+        """The optional batch forms, where the family's class defines them, against the one-level loops."""
+        fam, cls, n = self.family, type(self.family), self.n
+
+        def compare(name: str, fast: Callable[[np.random.Generator], Any],
+                    slow: Callable[[np.random.Generator], Any]) -> None:
+            r_fast, r_slow = self.rng(3), self.rng(3)
+            ok, got = self.call(name, fast, r_fast)
+            ok2, want = self.call(f"the loop {name} stands for", slow, r_slow)
+            if not (ok and ok2):
+                return
+            if _batch_key(self, got) != _batch_key(self, want):
+                self.problem(f"{name} differs from its loop of one-level calls; it must return exactly what the "
+                             "loop returns, draw for draw")
+            elif r_fast.bit_generator.state != r_slow.bit_generator.state:
+                self.problem(f"{name} leaves the rng in another state than its loop of one-level calls; make the "
+                             "same draws")
+
+        for single in ("sample_source", "sample_uniform"):
+            if getattr(cls, f"{single}_batch", None) is not None:
+                method = getattr(fam, single)
+                compare(f"{single}_batch(rng, k)", lambda r, s=single: getattr(fam, f"{s}_batch")(r, n),
+                        lambda r, m=method: [m(r) for _ in range(n)])
+        if getattr(cls, "advance_batch", None) is not None and sources:
+            levels = list(sources) + ([sink] if sink is not None else [])
+
+            def loop(r: np.random.Generator) -> tuple[list[Any], np.ndarray]:
+                out, sinks = [], np.zeros(len(levels), dtype=bool)
+                for j, lv in enumerate(levels):
+                    sinks[j] = fam.is_sink(lv)
+                    out.append(fam.sample_source(r) if sinks[j] else fam.sample_successor(lv, r))
+                return out, sinks
+
+            compare("advance_batch(levels, rng)", lambda r: fam.advance_batch(levels, r), loop)
+
+    def num_levels(self, drawn: dict[str, list[Any]]) -> None:
+        count = getattr(self.family, "num_levels", None)
+        if not callable(count):
+            return
+        for kind, name in (("uniform", "sample_uniform"), ("source", "sample_source"), ("easy", "sample_easy")):
+            ok, got = self.call(f"num_levels({kind!r})", count, kind)
+            if not ok or got is None:
+                continue
+            if isinstance(got, bool) or not isinstance(got, int | np.integer) or got < 0:
+                self.problem(f"num_levels({kind!r}) returned {got!r}; return an int >= 0, or None where unknown")
+                continue
+            distinct = len({self.key(lv) for lv in drawn.get(name) or []})
+            if distinct > got:
+                self.problem(f"num_levels({kind!r}) is {got} but {name} gave {distinct} distinct levels in "
+                             f"{self.n} draws; count every level it can return")
+
+
+def _batch_key(checker: _FamilyChecker, result: Any) -> Any:
+    """A comparable form of a batch form's result: level keys (and, for ``advance_batch``, the sink flags)."""
+    if isinstance(result, tuple) and len(result) == 2:
+        levels, sinks = result
+        return [checker.key(lv) for lv in levels], np.asarray(sinks, dtype=bool).tolist()
+    return [checker.key(lv) for lv in result]
