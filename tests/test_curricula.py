@@ -67,8 +67,38 @@ def test_every_curriculum_runs_on_an_explicit_dag(name):
         assert all(lv in g.nodes for lv in batch.levels)
         cur.update(batch, **feedback(np.random.default_rng(1), 4))
     stats = cur.stats()
-    assert stats["phase"] in ("random", "active") and "terminated_paths" in stats
+    # only keys that mean something for the curriculum: phases for PATH and the PLR family, paths for PATH
+    assert ("phase" in stats) == (name != "dr") and stats.get("phase") in (None, "random", "active")
+    assert ("terminated_paths" in stats) == name.startswith("path")
+    assert ("buffer_fill" in stats) == (name != "dr")
+    assert {"curriculum", "num_updates", "level_depth_mean"} <= set(stats)
     json.dumps(stats)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_num_updates_counts_completed_training_batches_full_or_partial(name):
+    """One meaning, with or without partial updates: a batch with train True counts once, when its last slot is
+    in; exploratory batches never count."""
+    g = layered_dag()
+    full = make_curriculum(name, g, batch_size=4, seed=0, **small_kwargs(name))
+    trained = 0
+    for _ in range(30):
+        batch = full.sample()
+        full.update(batch, **feedback(np.random.default_rng(1), 4))
+        trained += batch.train
+    assert full.num_updates == full.stats()["num_updates"] == trained
+    assert (trained < 30) == (name in ("robust-plr", "accel"))  # their new levels and edits are exploratory
+    part = make_curriculum(name, g, batch_size=4, seed=0, **small_kwargs(name))
+    completed = 0
+    for _ in range(30):
+        batch = part.sample()
+        fb = feedback(np.random.default_rng(1), 4)
+        first = np.array([True, True, False, False])
+        part.update(batch, **fb, mask=first)
+        assert part.num_updates == completed  # half a batch is no update
+        part.update(batch, **fb, mask=~first)
+        completed += batch.train
+        assert part.num_updates == completed
 
 
 @pytest.mark.parametrize("name", ALL)

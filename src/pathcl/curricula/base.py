@@ -191,8 +191,8 @@ class Curriculum(ABC):
     batches still have slots waiting for results, and ``update(batch, ..., mask=)`` delivers the results of the
     slots where ``mask`` is True (the other entries of the arrays are ignored; those slots stay open for a later
     ``update``). Each slot is updated exactly once; a batch is *complete* when all its slots are, and it counts
-    as one update (``num_updates``; PATH's ``s``, Robust PLR's stall check, ACCEL's edits) then. What a partial
-    update does, per curriculum:
+    as one update (``num_updates``, :meth:`stats`; PATH's ``s``, Robust PLR's stall check, ACCEL's edits) then.
+    What a partial update does, per curriculum:
 
     - DR: nothing (as a full update);
     - PLR, Robust PLR, ACCEL: each delivered replay slot gets its score, each delivered new level is offered to
@@ -224,6 +224,7 @@ class Curriculum(ABC):
         self._open: dict[int, _OpenBatch] = {}  # token -> a batch with slots awaiting update (sampling order)
         self._overlap = False  # sample(overlap=True) or update(mask=) was used: state_dict holds the open batches
         self.stale_results = 0  # partial updates: delivered slots ignored as stale (class docstring)
+        #: completed training batches (:meth:`stats`): the curriculum's clock, not the trainer's
         self.num_updates = 0
         self._last_levels: list[Any] = []
 
@@ -368,7 +369,8 @@ class Curriculum(ABC):
     def load_state_dict(self, state: dict) -> None:
         try:
             if state["curriculum"] != self.name:
-                raise ValueError(f"state_dict is for curriculum {state['curriculum']!r}, not {self.name!r}")
+                raise ValueError(f"state_dict is for curriculum {state['curriculum']!r}, not {self.name!r}; load it "
+                                 f"into make_curriculum({state['curriculum']!r}, ...)")
             set_rng_state(self.rng, state["rng"])
             self._token = int(state["token"])
             self.num_updates = int(state["num_updates"])
@@ -392,7 +394,20 @@ class Curriculum(ABC):
             raise ValueError(f"malformed {self.name} curriculum state_dict: missing or bad field {err}") from None
 
     def stats(self) -> dict[str, Any]:
-        """Numbers for logging. Subclasses add their own; the complexity of the latest batch is common."""
+        """Numbers for logging: only keys that mean something for this curriculum (a curriculum without phases
+        has no ``phase``; one without paths no ``terminated_paths``), so read optional keys with ``.get``.
+
+        Every curriculum reports ``curriculum`` (its name), ``num_updates`` and ``level_<key>_mean`` (the latest
+        batch's mean ``family.complexity``), and ``stale_results`` once partial updates are in use.
+
+        ``num_updates`` has one meaning everywhere: **completed training batches** - batches with ``train`` True
+        whose every slot has had its result (one full ``update``, or the partial update that delivered the last
+        slot); exploratory batches (``train`` False) are not counted. It is the curriculum's clock (PATH's ``s``),
+        not the trainer's update count: where a trainer updates once per batch (``switch="rollout"``, pathcl's
+        trainers) the two agree, up to the exploratory batches it does not train on; with per-episode switching
+        (``switch="episode"``) a batch completes only once all B of its levels have ended an episode, so over
+        episodes longer than a rollout it counts several times fewer.
+        Count trainer updates in the trainer (SB3: its rollouts, ``num_timesteps // (n_envs * n_steps)``)."""
         out: dict[str, Any] = {"curriculum": self.name, "num_updates": self.num_updates}
         if self._overlap:
             out["stale_results"] = self.stale_results

@@ -9,10 +9,13 @@ from pathcl.dag import LevelFamily
 
 
 class DomainRandomization(Curriculum):
-    """``family.sample_uniform`` for every worker; feedback is ignored. No hyperparameters."""
+    """``family.sample_uniform`` for every worker; feedback is ignored. No hyperparameters.
+
+    ``stats()`` has the base keys only (``curriculum``, ``num_updates``, the latest batch's ``level_*_mean``): DR
+    has no phases, no paths and no buffer, so it reports no ``phase``, ``terminated_paths`` or ``buffer_fill``
+    (readers use ``stats().get(...)``, which gives None)."""
 
     name = "dr"
-    phase = "random"  # DR has one phase (stats()["phase"])
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int):
         super().__init__(family, batch_size, seed)
@@ -26,6 +29,3 @@ class DomainRandomization(Curriculum):
 
     def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
         return None
-
-    def stats(self) -> dict:
-        return {**super().stats(), "phase": self.phase, "terminated_paths": 0}

@@ -521,7 +521,8 @@ class PathCurriculum(Curriculum):
     def _load_state(self, state: dict) -> None:
         n = self.buffer_size
         if len(state["levels"]) != n:
-            raise ValueError(f"state_dict buffer has {len(state['levels'])} entries, this curriculum {n}")
+            raise ValueError(f"state_dict buffer has {len(state['levels'])} entries, this curriculum {n}; build the "
+                             f"curriculum with buffer_size={len(state['levels'])} to load it")
         if state["phase"] not in (RANDOM, ACTIVE):
             raise ValueError(f"state_dict phase must be 'random' or 'active', got {state['phase']!r}")
         self.levels = self._decode_levels(state["levels"])

@@ -471,7 +471,8 @@ class PLR(Curriculum):
     def _load_state(self, state: dict) -> None:
         n = self.buffer_size
         if len(state["scores"]) != n:
-            raise ValueError(f"state_dict buffer has {len(state['scores'])} entries, this curriculum {n}")
+            raise ValueError(f"state_dict buffer has {len(state['scores'])} entries, this curriculum {n}; build the "
+                             f"curriculum with buffer_size={len(state['scores'])} to load it")
         self.levels = [None] * n
         self.valid = np.zeros(n, dtype=bool)
         self._index = {}
@@ -488,11 +489,13 @@ class PLR(Curriculum):
         self.episode_replays = int(state.get("episode_replays", 0))
 
     def stats(self) -> dict:
+        """The base keys, ``phase`` (:attr:`phase`), ``buffer_fill`` (0..1), ``replay_batches``, ``evictions``,
+        ``replays_per_slot``, ``score_mean`` / ``score_max`` over the buffer (and ``episode_replays`` with
+        per-episode replay). No ``terminated_paths``: that is PATH's count of ended paths, and PLR has none."""
         s = self.scores[self.valid]
         return {
             **super().stats(),
             "phase": self.phase,
-            "terminated_paths": 0,
             "buffer_fill": self.fill / self.buffer_size,
             "replay_batches": self.replays,
             "evictions": self.evictions,
