@@ -831,3 +831,55 @@ def test_async_vector_env_gives_what_sync_gives(switch, mode):
     assert asyn[0] == sync[0] and len(sync[0]) == 12
     assert asyn[1] == sync[1]
     assert list(asyn[2]) == list(sync[2])
+
+
+# --- what the counters mean ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("switch", ["rollout", "episode"])
+def test_num_updates_is_completed_training_batches_in_both_switch_modes(switch):
+    """One meaning for ``num_updates``: batches with train True whose every slot has its result. Per rollout that
+    is one per trained rollout; per episode a batch completes when its last level's episode ends, so fewer."""
+    b, horizon, rollouts = 3, 4, 30
+    cur = make_curriculum("robust-plr", long_dag(), batch_size=b, seed=1, **_hparams("robust-plr"))
+    calls, sampled = spy(cur), spy_samples(cur)
+    envs = CurriculumVectorEnv(steps_envs(b), cur, switch=switch)
+    rng = np.random.default_rng(0)
+    for _ in range(rollouts):
+        envs.start_rollout()
+        for _ in range(horizon):
+            envs.step(rng.integers(0, 2, size=b))
+        envs.end_rollout(values=np.zeros((horizon, b)), last_value=np.zeros(b))
+    delivered: dict[int, int] = {}
+    for c in calls:
+        delivered[c["token"]] = delivered.get(c["token"], 0) + (b if c["mask"] is None else int(c["mask"].sum()))
+    completed = [tok for tok, n in delivered.items() if n == b]
+    trained = sum(sampled[tok].train for tok in completed)
+    assert cur.num_updates == cur.stats()["num_updates"] == trained
+    assert 0 < trained < len(completed)  # Robust PLR's exploratory batches do not count
+    if switch == "rollout":
+        assert len(completed) == rollouts
+    else:
+        assert len(completed) < rollouts  # episodes of 5-9 steps outlast the 4-step rollouts
+
+
+def test_a_resume_counts_the_episodes_in_flight_as_restarted():
+    b = 3
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 6}
+
+    def make():
+        return CurriculumVectorEnv(steps_envs(b), make_curriculum("path", long_dag(), batch_size=b, seed=5, **hparams),
+                                   switch="episode")
+
+    a = make()
+    _run(a, 4, horizon=3)  # 12 steps into episodes of 5 or more
+    in_flight = sum(e.env.t > 0 for e in a.unwrapped.envs)  # SAME_STEP: an ended episode has reset (t = 0)
+    assert in_flight > 0
+    state = json.loads(json.dumps(a.state_dict()))
+    before = state["restarted_episodes"]
+    c = make()
+    c.load_state_dict(state)
+    assert c.feedback.restarted_episodes == before + in_flight
+    c.start_rollout()  # the reset that restarts them
+    assert all(e.env.t == 0 for e in c.unwrapped.envs)
+    assert c.feedback.restarted_episodes == before + in_flight  # counted once

@@ -53,7 +53,8 @@ Two ways of switching levels (``switch=``):
     depend on the left-out ones. :attr:`train` is False when no step of the rollout is on a training level.
   * Resets. After :meth:`discard` (a rollout cut short; SB3: each new ``learn()``) or :meth:`load_state_dict`
     the next :meth:`begin` needs every sub-env reset onto the level it was playing (:attr:`levels`): those
-    episodes restart from their first step (:attr:`restarted_episodes` counts the ones :meth:`discard` cut), and
+    episodes restart from their first step (:attr:`restarted_episodes` counts them: the ones :meth:`discard` cut,
+    and after a load the ones in flight when the state was saved), and
     the episodes that ended in a discarded rollout are dealt again before any new level, so that every dealt
     level is delivered exactly once.
 
@@ -222,7 +223,8 @@ class RolloutFeedback:
         self._mixed = False  # a level with train=False has been dealt: record the train flags step by step
         # the episode in flight on each sub-env: raw return, score sum, kept steps, over the rollouts before this one
         self._c_ret, self._c_q, self._c_len = np.zeros(b), np.zeros(b), np.zeros(b)
-        #: switch="episode": episodes in flight cut by :meth:`discard` and restarted on their level
+        #: switch="episode": episodes in flight restarted on their level, cut by :meth:`discard` or by a resume
+        #: (:meth:`load_state_dict`: the ones in flight at the save)
         self.restarted_episodes = 0
         #: True when the caller must put :attr:`levels` on the sub-envs and reset them all before stepping (set by
         #: :meth:`begin`; cleared by the first :meth:`record`); with switch="episode" then also set the level
@@ -642,7 +644,8 @@ class RolloutFeedback:
         Saved with ``json``, ``pickle`` or ``torch.save``; :meth:`load_state_dict` of it on a feedback over a
         curriculum built with the same arguments makes the next batches identical. Episodes in flight are not
         saved (the environments are not): after a load the next :meth:`begin` resets every sub-env onto the level
-        it was playing, whose episode restarts.
+        it was playing, whose episode restarts; :meth:`load_state_dict` adds those episodes (the ones in flight at
+        the save, with at least one step played) to :attr:`restarted_episodes`.
         """
         if self._active:
             raise RuntimeError("state_dict() during a rollout; call it after finish() (or end_rollout())")
@@ -660,11 +663,16 @@ class RolloutFeedback:
                 "dealt": self._dealt, "deck": list(self._deck), "requeue": [list(r) for r in self._requeue],
                 "play": [self._play_tok.tolist(), self._play_pos.tolist()],
                 "next": [self._next_tok.tolist(), self._next_pos.tolist()], "mixed": self._mixed,
+                # the episodes a resume from this state restarts (played for a step or more, not ended)
+                "in_flight": int((self._c_len > 0).sum()) if self._dealt else 0,
             }
         return state
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore :meth:`state_dict` (also the curriculum's state); the next :meth:`begin` needs a reset."""
+        """Restore :meth:`state_dict` (also the curriculum's state); the next :meth:`begin` needs a reset.
+
+        With ``switch="episode"``, :attr:`restarted_episodes` becomes the saved count plus the episodes that were in
+        flight at the save (the reset of the next :meth:`begin` restarts them)."""
         if self._active:
             raise RuntimeError("load_state_dict() during a rollout; call it between rollouts")
         try:
@@ -685,6 +693,7 @@ class RolloutFeedback:
             self.restarted_episodes = int(state.get("restarted_episodes", 0))
             if self._episode:
                 self._load_dealer(state["dealer"])
+                self.restarted_episodes += int(state["dealer"].get("in_flight", 0))
             else:
                 self._batch = None
         except (KeyError, TypeError, IndexError) as err:
