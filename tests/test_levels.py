@@ -16,6 +16,7 @@ from pathcl.curricula import make_curriculum
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import (
     CurriculumVectorEnv,
+    DictObservationWarning,
     KwargsLevels,
     LevelIgnoredError,
     StickyLevel,
@@ -216,9 +217,57 @@ def test_minigrid_ids_through_kwargs_levels_and_sticky_level_refusing_them():
     pytest.importorskip("minigrid")
     with pytest.raises(LevelIgnoredError, match="MiniGrid-Empty-5x5-v0"):
         StickyLevel(gymnasium.make("MiniGrid-Empty-5x5-v0")).reset(options={"level": 3})
-    env = KwargsLevels(("MiniGrid-Empty-5x5-v0", 0))
+    with pytest.warns(DictObservationWarning, match="ImgObsWrapper"):  # a bare id: Dict observations
+        env = KwargsLevels(("MiniGrid-Empty-5x5-v0", 0))
     a, _ = env.reset(options={"level": ("MiniGrid-DoorKey-8x8-v0", 3)})
     b, info = env.reset()
     np.testing.assert_array_equal(a["image"], b["image"])  # the level's seed: the same layout again
     assert info["level"] == ("MiniGrid-DoorKey-8x8-v0", 3) and env.unwrapped.env.unwrapped.width == 8
     env.close()
+
+
+def test_minigrid_dict_observations_warn_with_the_factory_that_flattens_them():
+    pytest.importorskip("minigrid")
+    import warnings
+
+    from gymnasium.wrappers import FlattenObservation
+    from minigrid.wrappers import ImgObsWrapper
+
+    with pytest.warns(DictObservationWarning) as got:
+        KwargsLevels(("MiniGrid-Empty-5x5-v0", 0)).close()
+    (message,) = [str(w.message) for w in got if w.category is DictObservationWarning]
+    assert "\n" not in message and "MlpPolicy" in message  # one line, saying who needs what
+    assert "FlattenObservation(minigrid.wrappers.ImgObsWrapper(gymnasium.make(id)))" in message
+    # the factory it shows (examples/cleanrl_minigrid.py's) gives one flat Box, and no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DictObservationWarning)
+        env = KwargsLevels(("MiniGrid-Empty-5x5-v0", 0),
+                           factory=lambda id: FlattenObservation(ImgObsWrapper(gymnasium.make(id))))
+    assert isinstance(env.observation_space, spaces.Box) and env.observation_space.shape == (147,)
+    env.close()
+
+
+class DictCorridor(Corridor):
+    observation_space = spaces.Dict({"pos": spaces.Box(0.0, 1000.0, (3,), np.float32), "dir": spaces.Discrete(4)})
+
+    def _obs(self):
+        return {"pos": super()._obs(), "dir": 0}
+
+
+def test_dict_observations_warn_once_in_one_line_and_box_ones_do_not():
+    import warnings
+
+    with pytest.warns(DictObservationWarning) as got:
+        KwargsLevels(({"length": 3}, 0), factory=DictCorridor).close()
+    (message,) = [str(w.message) for w in got if w.category is DictObservationWarning]
+    assert "\n" not in message and "(dir, pos)" in message
+    # a keyword-dict level: the factory takes keywords
+    assert "lambda **kw: gymnasium.wrappers.FlattenObservation(gymnasium.make(**kw))" in message
+    assert "ImgObsWrapper" not in message
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DictObservationWarning)
+        KwargsLevels((C3, 0)).close()  # a Box: nothing to say
+        flat = KwargsLevels(({"length": 3}, 0), factory=lambda **kw: gymnasium.wrappers.FlattenObservation(
+            DictCorridor(**kw)))
+    assert isinstance(flat.observation_space, spaces.Box)
+    flat.close()

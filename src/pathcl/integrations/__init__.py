@@ -21,6 +21,7 @@ from pathcl.integrations.feedback import SCORES, EpisodeScores, RolloutFeedback
 from pathcl.integrations.levels import (
     LEVEL_ATTR,
     LEVEL_OPTION_FLAG,
+    DictObservationWarning,
     KwargsLevels,
     LevelIgnoredError,
     StickyLevel,
@@ -32,6 +33,7 @@ from pathcl.integrations.vector import CurriculumVectorEnv
 
 __all__ = [
     "CurriculumVectorEnv",
+    "DictObservationWarning",
     "EpisodeScores",
     "KwargsLevels",
     "LEVEL_ATTR",

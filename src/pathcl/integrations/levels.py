@@ -40,14 +40,15 @@ builds ``gymnasium.make(id="MiniGrid-Empty-v0", size=12)``).
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from typing import Any
 
 import gymnasium
 
-__all__ = ["LEVEL_ATTR", "LEVEL_OPTION_FLAG", "KwargsLevels", "LevelIgnoredError", "StickyLevel", "set_levels",
-           "check_level_attribute", "split_kwargs_level"]
+__all__ = ["LEVEL_ATTR", "LEVEL_OPTION_FLAG", "DictObservationWarning", "KwargsLevels", "LevelIgnoredError",
+           "StickyLevel", "set_levels", "check_level_attribute", "split_kwargs_level"]
 
 #: The sub-env attribute (and reset-option key) that holds a level.
 LEVEL_ATTR = "level"
@@ -55,6 +56,26 @@ LEVEL_ATTR = "level"
 #: ``env.metadata[LEVEL_OPTION_FLAG] = True``: the env declares that its ``reset`` reads ``options["level"]``, and
 #: :class:`StickyLevel` does not check it (``False``: it declares that it does not, and StickyLevel refuses it).
 LEVEL_OPTION_FLAG = "takes_level_option"
+
+
+class DictObservationWarning(UserWarning):
+    """:class:`KwargsLevels` over an env with ``Dict`` observations (MiniGrid's image, direction and mission): SB3's
+    ``MlpPolicy`` (and any flat MLP) needs one ``Box``, so the factory should flatten them. The message shows the
+    factory; silence it with ``warnings.filterwarnings("ignore", category=DictObservationWarning)`` where a
+    ``Dict``-aware policy (SB3's ``MultiInputPolicy``) reads them."""
+
+
+def _flattening_hint(space: gymnasium.spaces.Dict, kwargs: bool) -> str:
+    """The one-line advice of :class:`DictObservationWarning` for ``space`` (``kwargs``: the levels are keyword
+    dicts, so the factory takes ``**kwargs`` instead of an id)."""
+    keys = ", ".join(map(str, space.spaces))
+    arg, make = ("**kw", "gymnasium.make(**kw)") if kwargs else ("id", "gymnasium.make(id)")
+    if "image" in space.spaces:  # MiniGrid's: a Text mission cannot be flattened, the image alone is the input
+        fix = f"factory=lambda {arg}: gymnasium.wrappers.FlattenObservation(minigrid.wrappers.ImgObsWrapper({make}))"
+    else:
+        fix = f"factory=lambda {arg}: gymnasium.wrappers.FlattenObservation({make})"
+    return (f"KwargsLevels: the env has Dict observations ({keys}); SB3's MlpPolicy needs one Box, so flatten them "
+            f"in the factory: {fix} (or use a Dict-aware policy: SB3's MultiInputPolicy)")
 
 
 class LevelIgnoredError(ValueError):
@@ -300,7 +321,11 @@ class KwargsLevels(gymnasium.Env):
 
     The observation and action spaces, ``metadata`` and ``render_mode`` are those of the first level's env; every
     other level must build an env with spaces of the same structure (shapes, dtypes, sizes; Box bounds and MiniGrid's
-    mission spaces may differ), as a vector env stacks them into one.
+    mission spaces may differ), as a vector env stacks them into one. Where they are a ``Dict`` (MiniGrid's bare
+    ids), construction warns once, in one line (:class:`DictObservationWarning`), with the flattening factory SB3's
+    ``MlpPolicy`` needs: ``FlattenObservation(ImgObsWrapper(gymnasium.make(id)))`` for MiniGrid (the factory of
+    ``examples/cleanrl_minigrid.py``, which ``examples/sb3_minigrid.py`` uses too), ``FlattenObservation`` alone for
+    other ``Dict`` spaces.
 
     Args:
         level: the first level (required: it defines the spaces).
@@ -325,12 +350,16 @@ class KwargsLevels(gymnasium.Env):
         self._cache: OrderedDict[Hashable, gymnasium.Env] = OrderedDict()
         self.level = level
         self._active = level
-        first = self._env_for(split_kwargs_level(level)[0])
+        ctor = split_kwargs_level(level)[0]
+        first = self._env_for(ctor)
         self.env = first
         self.observation_space = first.observation_space
         self.action_space = first.action_space
         self.metadata = {**(first.metadata or {}), LEVEL_OPTION_FLAG: True}
         self.render_mode = first.render_mode
+        if isinstance(self.observation_space, gymnasium.spaces.Dict):
+            warnings.warn(_flattening_hint(self.observation_space, isinstance(ctor, dict)), DictObservationWarning,
+                          stacklevel=2)
 
     def _env_for(self, ctor: str | dict[str, Any]) -> gymnasium.Env:
         key = ("id", ctor) if isinstance(ctor, str) else ("kwargs", _freeze(ctor))
