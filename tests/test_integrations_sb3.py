@@ -27,7 +27,7 @@ from pathcl.curricula import make_curriculum, paper_hparams  # noqa: E402
 from pathcl.dag import ExplicitDAG  # noqa: E402
 from pathcl.integrations import StickyLevel  # noqa: E402
 from pathcl.integrations.sb3 import CurriculumCallback  # noqa: E402
-from test_integrations import Steps, chain, spy  # noqa: E402
+from test_integrations import Steps, chain, long_dag, spy  # noqa: E402
 
 N_ENVS, N_STEPS, ROLLOUTS = 4, 16, 5
 
@@ -103,8 +103,13 @@ def test_the_docstring_example_runs_as_written(tmp_path):
     from test_integrations import _doc_block
 
     code = _doc_block(sb3.__doc__, "Install the extra")
+    import warnings
+
+    from pathcl.curricula.budget import BudgetWarning
+
     namespace = {"MyLevelEnv": Steps, "family": chain(), "total_timesteps": 2 * 8 * 128}
-    with pytest.warns(Warning):  # the budget is far below the paper's: paper_hparams() says what it clamped
+    with warnings.catch_warnings():  # far below the paper's budget, but a user's own budget is scaled silently
+        warnings.simplefilter("error", BudgetWarning)
         exec(compile(code, "sb3.py docstring", "exec"), namespace)
     cur = namespace["curriculum"]
     assert cur.num_updates == 2 and cur.buffer_size < 4000  # the budget-scaled buffer, not the paper's 4000
@@ -296,3 +301,83 @@ def test_the_sb3_minigrid_example_runs_and_pairs_its_checkpoints(tmp_path):
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["ppo_1024_steps.zip", "ppo_512_steps.zip", "ppo_curriculum_1024_steps.json",
                      "ppo_curriculum_512_steps.json"]
+
+
+# --- issue 25: reports at the right time, with one meaning ------------------------------------------------------
+
+
+def _saved_state(tmp_path, switch="rollout"):
+    """A callback file of a short PATH run (buffer 8) with ``switch``."""
+    hparams = {**paper_hparams("minigrid", "path"), "buffer_size": 8}
+    cur = make_curriculum("path", chain() if switch == "rollout" else long_dag(), batch_size=N_ENVS, seed=0,
+                          **hparams)
+    env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    callback = CurriculumCallback(cur, switch=switch)
+    PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(
+        N_ENVS * N_STEPS * 2, callback=callback)
+    path = tmp_path / f"{switch}.json"
+    callback.save(path)
+    return path, hparams
+
+
+def test_load_refuses_a_state_that_does_not_fit_at_once_saying_what_to_change(tmp_path):
+    path, hparams = _saved_state(tmp_path)
+    fits = make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams)
+    CurriculumCallback(fits).load(path)  # the same build: accepted
+    cases = [
+        (CurriculumCallback(make_curriculum("path", chain(), batch_size=N_ENVS, seed=0, **hparams), switch="episode"),
+         "switch='rollout'"),
+        (CurriculumCallback(make_curriculum("plr", chain(), batch_size=N_ENVS, seed=0, buffer_size=8)),
+         r"make_curriculum\('path'"),
+        (CurriculumCallback(make_curriculum("path", chain(), batch_size=N_ENVS, seed=0,
+                                            **{**hparams, "buffer_size": 16})), "buffer_size=8"),
+        (CurriculumCallback(make_curriculum("path", ExplicitDAG([("a", "b")]), batch_size=N_ENVS, seed=0,
+                                            **hparams)), "does not fit"),  # levels of another family
+    ]
+    for callback, says in cases:
+        with pytest.raises(ValueError, match=says) as err:
+            callback.load(path)  # refused here, before any learn()
+        assert str(err.value).startswith(str(path)) and callback._to_load is None
+        assert "\n" not in str(err.value)
+
+
+def test_a_resume_from_a_file_logs_the_episodes_it_restarted(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    n_steps = 3  # episodes of 5 to 9 steps: the save falls inside episodes
+    cur = make_curriculum("path", long_dag(), batch_size=N_ENVS, seed=0, **{**paper_hparams("minigrid", "path"),
+                                                                        "buffer_size": 8})
+    vec = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    callback = CurriculumCallback(cur, switch="episode")
+    PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=12, n_epochs=1, seed=0, device="cpu").learn(
+        N_ENVS * n_steps * 3, callback=callback)
+    in_flight = sum(e.env.t > 0 for e in vec.envs)  # SB3 autoresets in the step: an ended episode has t = 0
+    assert in_flight > 0
+    callback.save(tmp_path / "state.json")
+    saved = json.loads((tmp_path / "state.json").read_text())["restarted_episodes"]
+    other = make_curriculum("path", long_dag(), batch_size=N_ENVS, seed=0, **{**paper_hparams("minigrid", "path"),
+                                                                          "buffer_size": 8})
+    resumed = CurriculumCallback(other, switch="episode").load(tmp_path / "state.json")
+    vec_b = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    model = PPO("MlpPolicy", vec_b, n_steps=n_steps, batch_size=12, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(N_ENVS * n_steps * 4, callback=resumed)
+    import csv
+
+    rows = [r for r in csv.DictReader(open(tmp_path / "progress.csv")) if r.get("curriculum/restarted_episodes")]
+    assert rows and float(rows[0]["curriculum/restarted_episodes"]) == saved + in_flight
+
+
+def test_dr_logs_no_phase_and_updates_is_the_curriculums_completed_batches(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    cur = make_curriculum("dr", chain(), batch_size=N_ENVS, seed=0)
+    env = DummyVecEnv([lambda: StickyLevel(Steps()) for _ in range(N_ENVS)])
+    model = PPO("MlpPolicy", env, n_steps=N_STEPS, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(N_ENVS * N_STEPS * 3, callback=CurriculumCallback(cur))
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert len(rows) == 3 and "curriculum/phase" not in rows[0]  # DR has no phases
+    assert [int(float(r["curriculum/updates"])) for r in rows] == [1, 2, 3] == list(range(1, cur.num_updates + 1))

@@ -46,23 +46,30 @@ call (SB3 has no hook for it, so it shadows ``model.train`` for the duration of 
 levels only (``feedback.train_mask``; the callback shadows ``rollout_buffer.get`` for that call), or is skipped
 when there are none. Their steps still count towards ``total_timesteps``.
 
-Logged to SB3's logger after every curriculum update: ``curriculum/phase`` (0 random phase, 1 active phase:
-PATH's switch, PLR's first replay), once PATH has switched ``curriculum/switched_at`` (the curriculum update of
-the switch), ``curriculum/mean_return`` (episode-weighted over the batch's completed
-episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``; with ``switch="episode"``
-(after each rollout in which an episode ended) also ``curriculum/restarted_episodes`` and
-``curriculum/untrained_steps``; ``verbose=1`` adds every numeric entry of ``curriculum.stats()``.
+Logged to SB3's logger after every curriculum update: for curricula with phases (PATH, the PLR family; not DR)
+``curriculum/phase`` (0 random phase, 1 active phase: PATH's switch, PLR's first replay), once PATH has switched
+``curriculum/switched_at`` (the curriculum update of the switch), ``curriculum/mean_return`` (episode-weighted
+over the batch's completed episodes), ``curriculum/mean_score``, ``curriculum/episodes``, ``curriculum/updates``
+(``curriculum.num_updates``: completed training batches, :meth:`pathcl.curricula.Curriculum.stats` - one per
+trained rollout with ``switch="rollout"``, fewer than the rollouts with ``switch="episode"``, where a batch
+completes when all its levels have ended an episode); with ``switch="episode"`` (after each rollout in which an
+episode ended) also ``curriculum/restarted_episodes`` (episodes in flight restarted on their level: at each
+``learn()`` call and at a resume from a file) and ``curriculum/untrained_steps``; ``verbose=1`` adds every numeric
+entry of ``curriculum.stats()``.
 
 Checkpoints: ``CurriculumCallback(..., save_freq=F, save_path=DIR, name_prefix=P)`` writes
 ``DIR/P_curriculum_<num_timesteps>_steps.json`` at the calls where SB3's ``CheckpointCallback`` with the same
 three arguments writes ``DIR/P_<num_timesteps>_steps.zip``; each file holds the state as of the last rollout end
 before it (SB3 starts a new rollout after ``PPO.load``). Resume: ``PPO.load(zip, env)`` and
 ``CurriculumCallback(curriculum, ...).load(json)`` before ``learn(..., reset_num_timesteps=False)``; the next
-batches are the ones the saved run would have sampled. ``callback.save(path)`` writes the current state.
+batches are the ones the saved run would have sampled. ``load`` checks the file against the callback at once (the
+same ``switch``, a curriculum of the same name and buffer size; one ``ValueError`` says what to change).
+``callback.save(path)`` writes the current state.
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import os
@@ -160,11 +167,47 @@ class CurriculumCallback(BaseCallback):
         return self.feedback.state_dict()
 
     def load_state_dict(self, state: dict) -> None:
-        """Restore :meth:`state_dict` (when training starts, if it has not yet)."""
+        """Restore :meth:`state_dict` (into the feedback when training starts, if it has not yet).
+
+        The state is checked against this callback at once, not when ``learn()`` starts: its ``switch``, its
+        curriculum's name and buffer size and every other field must fit, else one ``ValueError`` says what to
+        build differently.
+
+        Raises:
+            ValueError: the state does not fit this callback (the message names the argument to change).
+        """
+        self._check_state(state)
         if self.feedback is None:
             self._to_load = state
         else:
             self.feedback.load_state_dict(state)
+
+    def _check_state(self, state: Any) -> None:
+        """Raise the ``ValueError`` of a state this callback cannot resume, before anything is loaded."""
+        if not isinstance(state, dict) or not isinstance(state.get("curriculum"), dict) or "switch" not in state:
+            raise ValueError("not a CurriculumCallback state (a file of save() or of save_freq): it lacks the "
+                             "'switch' and 'curriculum' fields")
+        switch = self._kwargs["switch"]
+        if state["switch"] != switch:
+            raise ValueError(f"the state was saved with switch={state['switch']!r} and this callback has "
+                             f"switch={switch!r}; build it as CurriculumCallback(curriculum, "
+                             f"switch={state['switch']!r}, ...) to resume")
+        name = state["curriculum"].get("curriculum")
+        if name != self.curriculum.name:
+            raise ValueError(f"the state holds a {name!r} curriculum and this callback's is {self.curriculum.name!r}; "
+                             f"build the callback over make_curriculum({name!r}, ...) to resume")
+        saved = _buffer_size(state["curriculum"])
+        have = getattr(self.curriculum, "buffer_size", None)
+        if saved is not None and have is not None and saved != have:
+            raise ValueError(f"the state's curriculum has buffer_size={saved} and this callback's has "
+                             f"buffer_size={have}; build the curriculum with buffer_size={saved} to resume (with "
+                             "paper_hparams: the same batch_size and updates as the saved run)")
+        # everything else (batch size, levels of another family, a malformed field): a trial load into copies
+        trial = copy.deepcopy(self.curriculum, {id(self.curriculum.family): self.curriculum.family})
+        try:
+            RolloutFeedback(trial, **self._kwargs).load_state_dict(state)
+        except ValueError as err:
+            raise ValueError(f"the state does not fit this callback: {err}") from None
 
     def save(self, path: str | os.PathLike) -> None:
         """Write :meth:`state_dict` to ``path`` as JSON."""
@@ -172,9 +215,18 @@ class CurriculumCallback(BaseCallback):
             json.dump(self.state_dict(), f)
 
     def load(self, path: str | os.PathLike) -> CurriculumCallback:
-        """Read a file of :meth:`save` (or of ``save_freq``) into :meth:`load_state_dict`; returns self."""
+        """Read a file of :meth:`save` (or of ``save_freq``) into :meth:`load_state_dict`; returns self.
+
+        Raises:
+            ValueError: the file's state does not fit this callback (:meth:`load_state_dict`); the message starts
+                with the path.
+        """
         with open(path) as f:
-            self.load_state_dict(json.load(f))
+            state = json.load(f)
+        try:
+            self.load_state_dict(state)
+        except ValueError as err:
+            raise ValueError(f"{os.fspath(path)}: {err}") from None
         return self
 
     # --- SB3 hooks ---------------------------------------------------------------------------------------
@@ -303,7 +355,8 @@ class CurriculumCallback(BaseCallback):
         stats = self.curriculum.stats()
         eps = got.episodes
         n = int(eps.sum())
-        self.logger.record("curriculum/phase", float(PHASES.get(stats.get("phase"), -1)))
+        if "phase" in stats:  # curricula with phases only (PATH, PLR family): DR has none
+            self.logger.record("curriculum/phase", float(PHASES.get(stats["phase"], -1)))
         if stats.get("switched_at") is not None:  # PATH: the curriculum update at which it switched (Algorithm 2)
             self.logger.record("curriculum/switched_at", float(stats["switched_at"]))
         self.logger.record("curriculum/mean_return", float((got.returns * eps).sum() / n) if n else float("nan"))
@@ -326,6 +379,19 @@ class CurriculumCallback(BaseCallback):
                 return env.get_original_reward()
             env = getattr(env, "venv", None)
         return None
+
+
+def _buffer_size(state: dict) -> int | None:
+    """The buffer size of a curriculum ``state_dict`` (PATH: its N entries; PLR family: its score slots), or None
+    for a curriculum without a buffer."""
+    inner = state.get("state")
+    if not isinstance(inner, dict):
+        return None
+    if "scores" in inner and "slots" in inner:  # PLR, Robust PLR, ACCEL: one score per slot, valid or not
+        return len(inner["scores"])
+    if "levels" in inner and "weights" in inner:  # PATH: one level and weight per entry
+        return len(inner["levels"])
+    return None
 
 
 def _rows_of(buf: Any, rows: np.ndarray, batch_size: int | None = None):
