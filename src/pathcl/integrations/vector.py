@@ -108,7 +108,8 @@ class CurriculumVectorEnv(VectorWrapper):
 
     Attributes:
         feedback: the :class:`RolloutFeedback` (``feedback.last``: what the curriculum got last;
-            ``feedback.restarted_episodes``: ``switch="episode"`` episodes cut by a reset and replayed).
+            ``feedback.restarted_episodes``: ``switch="episode"`` episodes cut by a reset or a resume from
+            :meth:`load_state_dict` and replayed).
 
     Raises:
         ValueError: the sizes differ, the autoreset mode is ``DISABLED``, or the sub-envs have no ``level``.
