@@ -300,6 +300,7 @@ def test_unreachable_ray_address_is_one_error(tmp_path):
     assert not (tmp_path / "root").exists()
 
 
+@pytest.mark.slow  # ~30 s on a loaded 2-core CPU (pytest --durations), most of it Ray's start
 def test_ray_backend_gives_the_same_runs_and_report(tmp_path):
     pytest.importorskip("ray")
     cfg = _cfg(tmp_path)
@@ -680,6 +681,7 @@ def test_real_run_settings_are_checked_before_anything_runs(tmp_path, table, key
     assert not (tmp_path / "root").exists()
 
 
+@pytest.mark.slow  # ~120 s on a loaded 2-core CPU (pytest --durations): real training runs
 @pytest.mark.skipif(_real_run_fn() is None, reason="pathcl.commands.train_run is not in the tree yet")
 def test_real_tiny_sweep_end_to_end_and_resume(tmp_path):
     real_tiny_sweep(tmp_path, sweep.DEFAULT_RUN_FN)

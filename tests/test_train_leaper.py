@@ -109,6 +109,7 @@ def test_reward_normalization_matches_the_walkers_host_normalizer():
     assert float(norm.var) == pytest.approx(host.var, rel=1e-4)
 
 
+@pytest.mark.slow  # ~140 s on a loaded 2-core CPU (pytest --durations): pytest -m slow runs it
 def test_fresh_run_writes_the_run_directory(tmp_path):
     out = tmp_path / "run"
     res = train(tiny(), out, evaluate_fn=fake_eval, progress=False)
