@@ -154,39 +154,19 @@ class WalkerEnvConfig:
 
 @dataclass(frozen=True)
 class TrainConfig(RunConfig):
-    """Everything that defines a walker training run (written out whole to ``config.json``).
+    """Everything that defines a walker training run: :class:`~pathcl.train.config.RunConfig`'s fields (the
+    paper's 20k updates, evaluation every 1000) and the walker's own.
 
     Attributes:
-        preset: the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
-            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
-            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
-        curriculum: ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr`` or ``accel``.
-        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
-            (``pathcl.curricula.columns``, bipedal) and then the curriculum's own defaults.
-        seed: the one seed of the run.
-        updates: PPO updates in total (paper: 20k).
-        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
-        eval_interval: PPO updates between evaluations (with an ``evaluate_fn``); 0 = never. 1000 (paper).
-        checkpoint_interval: PPO updates between checkpoints, 20 (also at the end and on Ctrl-C).
+        checkpoint_interval: 20 (an update is ~4 s on a CPU; the common default is 100).
         vector: ``"sync"`` (default, see the module docstring for the measurement) or ``"async"``.
-        p_perturb: DAG misspecification (:class:`pathcl.dag.PerturbedFamily`), 0.0 = none.
         ppo: :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
         network: :class:`WalkerNetworkConfig`.
         walker: :class:`WalkerEnvConfig`.
     """
 
-    preset: str = "paper"
-    env: str | None = None
-    curriculum: str = "path"
-    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
-    updates: int = 20_000
-    log_interval: int = 10
-    eval_interval: int = 1000
     checkpoint_interval: int = 20
     vector: str = "sync"
-    p_perturb: float = 0.0
     ppo: WalkerPPOConfig = field(default_factory=WalkerPPOConfig)
     network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
@@ -196,7 +176,7 @@ class TrainConfig(RunConfig):
                                               "walker": WalkerEnvConfig}
 
     def __post_init__(self):
-        self._check_common()
+        super().__post_init__()
         if self.vector not in VECTOR_MODES:
             raise ValueError(f"TrainConfig.vector must be one of {VECTOR_MODES}, got {self.vector!r}")
 

@@ -1,14 +1,14 @@
-"""What the run configurations of the three trainers (maze, walker, Leaper) share: validation, trainer presets,
-resolution, (de)serialization.
+"""What the run configurations of the three trainers (maze, walker, Leaper) share: the common fields, validation,
+trainer presets, resolution, (de)serialization.
 
-:class:`RunConfig` is a mixin for a frozen dataclass with the common top-level fields (``preset``, ``env``,
-``curriculum``, ``curriculum_hparams``, ``seed``, ``updates``, ``log_interval``, ``eval_interval``,
-``checkpoint_interval``, ``p_perturb``) plus sub-config dataclasses. A subclass does not name its environment:
-``env`` is the registry's name (``pathcl.registry.EnvSpec.name``), given by whoever builds the config through the
-registry (:func:`pathcl.commands.run_config`), so that the name is declared once. A subclass names the curriculum
-hyperparameter column it resolves against (``CURRICULUM_COLUMN``, a column of
-:mod:`pathcl.curricula.columns`: ``"minigrid"``, ``"bipedal"`` or ``"leaper"``) and its sub-configs
-(``SUB_CONFIGS``); its module defines ``PRESETS``, the trainer presets: name (``"paper"``, ``"cpu"``) -> config.
+:class:`RunConfig` is a frozen dataclass with the fields every run has (declared and documented once, here); an
+environment's ``TrainConfig`` subclasses it, adds its own fields and sub-config dataclasses (``ppo`` and the
+rest, listed in ``SUB_CONFIGS``) and may change a default (Leaper's 1000 updates). A subclass does not name its
+environment: ``env`` is the registry's name, given by whoever builds the config through the registry
+(:func:`pathcl.commands.run_config`), so that the name is declared once. A subclass names the curriculum
+hyperparameter column it resolves against (``CURRICULUM_COLUMN``, its environment object's ``curriculum_column``:
+a column of :mod:`pathcl.curricula.columns`, ``"minigrid"``, ``"bipedal"`` or ``"leaper"``); its module defines
+``PRESETS``, the trainer presets: name (``"paper"``, ``"cpu"``) -> config.
 """
 
 from __future__ import annotations
@@ -43,12 +43,48 @@ def check_fields(klass: type, values: dict[str, Any]) -> None:
         raise ValueError(f"unknown {klass.__name__} field(s) {bad}; allowed: {sorted(allowed)}")
 
 
+@dataclasses.dataclass(frozen=True)
 class RunConfig:
-    """Shared behaviour of ``pathcl.train.maze.TrainConfig``, ``pathcl.train.bipedal.TrainConfig`` and
-    ``pathcl.train.leaper.TrainConfig``."""
+    """The fields every training run has; the base of ``pathcl.train.maze.TrainConfig``,
+    ``pathcl.train.bipedal.TrainConfig`` and ``pathcl.train.leaper.TrainConfig`` (written out whole, with the
+    subclass's fields, to ``config.json``).
+
+    Attributes:
+        preset: name of the trainer preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
+        env: the environment's registry name (the one place it is declared), written to ``config.json``;
+            :func:`pathcl.commands.run_config` sets it, a trainer never names itself. None (the default) for a
+            config built by hand, which training refuses: give ``env=``.
+        curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``, ``accel``.
+        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the paper's
+            (the column ``CURRICULUM_COLUMN`` of :mod:`pathcl.curricula.columns`) and then the curriculum's own
+            defaults.
+        seed: the one seed of the run, 0.
+        updates: PPO updates to train in total, 20k (the paper's maze and walker, Section 4).
+        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
+        eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never. Default 1000
+            (the paper evaluates every 1k updates).
+        checkpoint_interval: PPO updates between checkpoints, 100 (also at the end and on Ctrl-C).
+        p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges) returns a
+            uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to DAG
+            Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
+    """
+
+    preset: str = "paper"
+    env: str | None = None
+    curriculum: str = "path"
+    curriculum_hparams: dict[str, Any] = dataclasses.field(default_factory=dict)
+    seed: int = 0
+    updates: int = 20_000
+    log_interval: int = 10
+    eval_interval: int = 1000
+    checkpoint_interval: int = 100
+    p_perturb: float = 0.0
 
     CURRICULUM_COLUMN: ClassVar[str]
-    SUB_CONFIGS: ClassVar[dict[str, type]]
+    SUB_CONFIGS: ClassVar[dict[str, type]] = {}
+
+    def __post_init__(self) -> None:
+        self._check_common()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -170,40 +170,21 @@ class LeaperEnvConfig:
 
 @dataclass(frozen=True)
 class TrainConfig(RunConfig):
-    """Everything that defines a Leaper training run (written out whole to ``config.json``).
+    """Everything that defines a Leaper training run: :class:`~pathcl.train.config.RunConfig`'s fields and the
+    Leaper's own.
 
     Attributes:
-        preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
-            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
-            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
-        curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
-            ``accel``.
-        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
-            paper's (``pathcl.curricula.columns``, the ``leaper`` column: buffer 30, eps_es 10, eps_p 20, switch
-            at update 500; the rest MiniGrid's) and then the curriculum's own defaults.
-        seed: the one seed of the run.
-        updates: PPO updates to train in total, 1000 (Appendix "Leaper").
-        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
-        eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never. Default
-            100 (the paper gives no interval for Leaper: ten points over the run).
-        checkpoint_interval: PPO updates between checkpoints, 50 (also at the end and on Ctrl-C).
-        p_perturb: DAG misspecification, 0.0 (:class:`pathcl.dag.PerturbedFamily`, as for the maze).
+        updates: 1000 PPO updates in total (Appendix "Leaper"; the common default is the maze's 20k).
+        eval_interval: 100 (the paper gives no interval for Leaper: ten points over the run).
+        checkpoint_interval: 50.
         ppo: :class:`~pathcl.agents.impala.LeaperPPOConfig`, the PLR paper's Procgen settings.
         network: :class:`LeaperNetworkConfig`.
         leaper: :class:`LeaperEnvConfig`.
     """
 
-    preset: str = "paper"
-    env: str | None = None
-    curriculum: str = "path"
-    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
     updates: int = 1000
-    log_interval: int = 10
     eval_interval: int = 100
     checkpoint_interval: int = 50
-    p_perturb: float = 0.0
     ppo: LeaperPPOConfig = field(default_factory=LeaperPPOConfig)
     network: LeaperNetworkConfig = field(default_factory=LeaperNetworkConfig)
     leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
@@ -216,7 +197,7 @@ class TrainConfig(RunConfig):
     }
 
     def __post_init__(self):
-        self._check_common()
+        super().__post_init__()
         side = self.leaper.obs_size // self.network.downsample
         if self.leaper.obs_size % self.network.downsample or side < 1:
             raise ValueError(

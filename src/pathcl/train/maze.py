@@ -142,47 +142,21 @@ class MazeConfig:
 
 @dataclass(frozen=True)
 class TrainConfig(RunConfig):
-    """Everything that defines a maze training run (written out whole to ``config.json``).
+    """Everything that defines a maze training run: :class:`~pathcl.train.config.RunConfig`'s fields (the paper's
+    20k updates, evaluation every 1000) and the maze's own.
 
     Attributes:
-        preset: name of the preset the other fields started from (``"paper"`` or ``"cpu"``); informative.
-        env: the environment's registry name (``pathcl.registry.EnvSpec.name``, the one place it is declared),
-            written to ``config.json``; :func:`pathcl.commands.run_config` sets it, the trainer never names
-            itself. None (the default) for a config built by hand, which ``train`` refuses: give ``env=``.
-        curriculum: one of ``path``, ``path-random``, ``path-active``, ``dr``, ``plr``, ``robust-plr``,
-            ``accel``.
-        curriculum_hparams: keyword hyperparameters of the curriculum; :meth:`resolved` fills in the
-            paper's (``pathcl.curricula.columns``, MiniGrid) and then the curriculum's own defaults.
-        seed: the one seed of the run.
-        updates: PPO updates to train in total (paper: 20k, Section 4.1).
-        log_interval: PPO updates per ``metrics.jsonl`` line, 10.
-        eval_interval: PPO updates between evaluations (when an ``evaluate_fn`` is given); 0 = never.
-            Default 1000 (the paper evaluates every 1k updates).
-        checkpoint_interval: PPO updates between checkpoints, 100 (also at the end and on Ctrl-C).
         replay_mode: how PLR, Robust PLR and ACCEL replay, ``"rollout"`` (default: each worker plays its drawn
             level for the whole rollout, as JaxUED) or ``"episode"`` (dcd's runner: in a replay batch a worker whose
             episode ends takes a new draw from the replay distribution, and every episode played, the rollout's
             unfinished last one included, scores its level; :func:`pathcl.train.loop.train_loop`'s
             ``episode_rollout``). Exploratory batches (new and edited levels) keep one level per worker in both,
             as in dcd. Other curricula refuse ``"episode"``.
-        p_perturb: DAG misspecification, 0.0: with this probability a successor draw (PATH's DAG edges)
-            returns a uniform DR level instead (:class:`pathcl.dag.PerturbedFamily`; Appendix "Robustness to
-            DAG Misspecification" uses 0.1, 0.3, 0.5). Curricula that never draw successors are unaffected.
         ppo: :class:`~pathcl.agents.ppo.MazePPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
         network: :class:`NetworkConfig`.
         maze: :class:`MazeConfig`.
     """
 
-    preset: str = "paper"
-    env: str | None = None
-    curriculum: str = "path"
-    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
-    updates: int = 20_000
-    log_interval: int = 10
-    eval_interval: int = 1000
-    checkpoint_interval: int = 100
-    p_perturb: float = 0.0
     replay_mode: str = "rollout"
     ppo: MazePPOConfig = field(default_factory=MazePPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
@@ -192,7 +166,7 @@ class TrainConfig(RunConfig):
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": MazePPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 
     def __post_init__(self):
-        self._check_common()
+        super().__post_init__()
         if self.replay_mode not in REPLAY_MODES:
             raise ValueError(f"TrainConfig.replay_mode must be one of {', '.join(map(repr, REPLAY_MODES))}, got "
                              f"{self.replay_mode!r}")
