@@ -1,13 +1,15 @@
-"""An environment from outside pathcl: everything it needs lives in this file, it is registered with the public
-``pathcl.register_env`` (its own curriculum column and paper budget included), and ``pathcl train``, ``pathcl eval``
-and ``pathcl sweep --dry-run`` run it through the command-line code path."""
+"""An environment from outside pathcl: everything it needs lives in this file - its environment object, the parts
+of its trainer (config, presets, level family, network, rollout, update) and its suites - it is registered with the
+public ``pathcl.register_env`` (its own curriculum column and paper budget included), and ``pathcl train``,
+``pathcl eval`` and ``pathcl sweep --dry-run`` run it through the command-line code path; training, loading and
+benchmarking are pathcl's own (:mod:`pathcl.train.generic`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -19,14 +21,26 @@ from pathcl import registry
 from pathcl.agents.ppo import SlotStats
 from pathcl.cli import main
 from pathcl.dag import ExplicitDAG
+from pathcl.environments import Environment
+from pathcl.train import generic
 from pathcl.train.config import RunConfig
+from pathcl.train.loop import Hooks
 
 # --- the environment: a chain of rooms, room k solved once the policy's skill exceeds k -----------------------
 ROOMS = [f"room{k}" for k in range(6)]
 
 
-def family():
-    return _StackingDAG()
+class ToyRooms(Environment):
+    """The environment object: what only this environment knows, its parts named by dotted paths."""
+
+    title = "a chain of toy rooms"
+    trainer = suites = "test_plugin_env"
+    curriculum_column = "toyrooms"
+    curriculum_table = "test_plugin_env:TABLE"  # its own column, for a budget of 4 workers x 40 updates
+    paper_budget = (4, 40)
+    eval_sizes = (1, 6)
+    eval_size_names = ("episodes per room", "rooms")
+    policies = {"zero": "test_plugin_env:zero_policy"}
 
 
 def _level_index(levels) -> np.ndarray:
@@ -41,28 +55,18 @@ class ToyPPO:
 
 
 @dataclass(frozen=True)
-class TrainConfig(RunConfig):
-    preset: str = "paper"
-    env: str | None = None  # the registry's name for it, given by pathcl.commands.run_config: never written here
-    curriculum: str = "path"
-    curriculum_hparams: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
+class TrainConfig(RunConfig):  # RunConfig's fields (env: the registry's name, given by pathcl.commands.run_config)
     updates: int = 40
     log_interval: int = 2
     eval_interval: int = 0
     checkpoint_interval: int = 2
-    p_perturb: float = 0.0
     ppo: ToyPPO = field(default_factory=ToyPPO)
 
-    CURRICULUM_COLUMN: ClassVar[str] = "toyrooms"
+    CURRICULUM_COLUMN: ClassVar[str] = ToyRooms.curriculum_column
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": ToyPPO}
-
-    def __post_init__(self):
-        self._check_common()
 
 
 PRESETS = {"paper": TrainConfig(), "cpu": TrainConfig(preset="cpu", updates=8)}
-#: the column of curriculum hyperparameters this environment brings, for a budget of 4 workers x 40 updates
 TABLE = {"path": {"buffer_size": 16, "eps_es": 0.7, "eps_p": 3, "switch_after": 4, "switch_check_interval": 10},
          "robust-plr": {"buffer_size": 16}, "dr": {}}
 
@@ -70,6 +74,10 @@ TABLE = {"path": {"buffer_size": 16, "eps_es": 0.7, "eps_p": 3, "switch_after": 
 class State(NamedTuple):
     params: jax.Array  # the policy's skill
     step: jax.Array
+
+
+def make_family(config):
+    return generic.perturbed(_StackingDAG(), config.p_perturb)
 
 
 def make_network(config):
@@ -89,21 +97,8 @@ def _update(state, traj, key):
     return State(state.params + 0.25, state.step + 1), {"loss": jnp.zeros(())}
 
 
-def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
-    from pathcl.curricula import make_curriculum
-    from pathcl.train.loop import Hooks, train_loop
-    from pathcl.train.rundir import RunDir
-
-    config = config.resolved()
-    fam = _StackingDAG()
-    curriculum = make_curriculum(config.curriculum, fam, batch_size=config.ppo.num_workers, seed=config.seed,
-                                 **config.curriculum_hparams)
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume)
-    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
-    state = init_train_state(config, None, init_key)
-    return train_loop(config, run, family=fam, curriculum=curriculum, train_state=state, loop_key=loop_key,
-                      hooks=Hooks(rollout=_rollout, update=_update), resume=resume, evaluate_fn=evaluate_fn,
-                      progress=progress)
+def make_hooks(config, network, curriculum):
+    return Hooks(rollout=_rollout, update=_update)
 
 
 class _StackingDAG(ExplicitDAG):
@@ -112,14 +107,6 @@ class _StackingDAG(ExplicitDAG):
 
     def stack(self, levels):
         return jnp.asarray(_level_index(levels))
-
-
-def load_policy(run_dir):
-    from pathcl.train.checkpoint import load_checkpoint
-
-    run, config = TrainConfig.from_run_dir(run_dir)
-    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=init_train_state(config, None, None))
-    return config, None, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
 
 
 # --- the suites module -------------------------------------------------------------------------------------------
@@ -151,12 +138,8 @@ def toyrooms():
     from pathcl.curricula.budget import PAPER_BUDGETS
     from pathcl.curricula.columns import COLUMNS
 
-    spec = pathcl.register_env(
-        name="toyrooms", title="a chain of toy rooms", family="test_plugin_env:family", trainer="test_plugin_env",
-        suites="test_plugin_env", curriculum_column="toyrooms", curriculum_table="test_plugin_env:TABLE",
-        paper_budget=(4, 40), eval_sizes=(1, 6), eval_size_names=("episodes per room", "rooms"),
-        policies={"zero": "test_plugin_env:zero_policy"})
-    yield spec
+    env = pathcl.register_env("toyrooms", "test_plugin_env:ToyRooms")
+    yield env
     registry.unregister("toyrooms")
     COLUMNS.pop("toyrooms", None)
     PAPER_BUDGETS.pop("toyrooms", None)
@@ -167,7 +150,7 @@ def test_the_trainer_satisfies_the_protocol(toyrooms):
 
     assert isinstance(test_plugin_env, registry.TrainerModule)
     assert registry.check_trainer(test_plugin_env, toyrooms) == []
-    assert "missing load_policy" in registry.check_trainer(json)  # any module: says what it lacks
+    assert "missing make_hooks" in registry.check_trainer(json)  # any module: says what it lacks
 
 
 @pytest.mark.parametrize("name", registry.env_names())
@@ -206,10 +189,10 @@ def test_the_env_name_comes_from_the_registry(toyrooms, tmp_path):
     assert TrainConfig().env is None and not hasattr(TrainConfig, "ENV")  # the trainer never names itself
     assert run_config("toyrooms", "dr", 4, 0).env == "toyrooms"  # the registry's EnvSpec.name
     with pytest.raises(ValueError, match=r"names no environment \(env=None\); build it with pathcl.commands"):
-        train(TrainConfig.from_preset("cpu", curriculum="dr"), tmp_path / "run", progress=False)
+        generic.train(toyrooms, TrainConfig.from_preset("cpu", curriculum="dr"), tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
-    run = train(TrainConfig.from_preset("cpu", env="toyrooms", curriculum="dr", updates=2), tmp_path / "ok",
-                progress=False)
+    run = generic.train(toyrooms, TrainConfig.from_preset("cpu", env="toyrooms", curriculum="dr", updates=2),
+                        tmp_path / "ok", progress=False)
     assert run.counters["update"] == 2
     assert json.loads((tmp_path / "ok" / "config.json").read_text())["config"]["env"] == "toyrooms"
 
@@ -234,8 +217,9 @@ def test_pathcl_train_resolves_the_configuration_once(toyrooms, tmp_path, monkey
 
 
 def test_register_env_refuses_what_would_run_wrong(toyrooms):
-    base = dict(title="t", family="test_plugin_env:family", trainer="test_plugin_env", suites="test_plugin_env",
-                eval_sizes=(1, 1), eval_size_names=("a", "b"), policies={"zero": "test_plugin_env:zero_policy"})
+    # the keyword form: an environment class made of the attributes
+    base = dict(title="t", trainer="test_plugin_env", suites="test_plugin_env", eval_sizes=(1, 1),
+                eval_size_names=("a", "b"), policies={"zero": "test_plugin_env:zero_policy"})
     with pytest.raises(ValueError, match="already registered"):
         pathcl.register_env(name="toyrooms", curriculum_column="minigrid", **base)
     with pytest.raises(ValueError, match="curriculum column 'nocolumn' does not exist"):
@@ -244,6 +228,8 @@ def test_register_env_refuses_what_would_run_wrong(toyrooms):
         pathcl.register_env(name="other", curriculum_column="newcol", curriculum_table="test_plugin_env:TABLE", **base)
     with pytest.raises(ValueError, match="environment name"):
         pathcl.register_env(name="Bad Name", curriculum_column="minigrid", **base)
+    with pytest.raises(ValueError, match="is not a pathcl.environments.Environment subclass"):
+        pathcl.register_env("other", "test_plugin_env:TABLE")
     assert "other" not in registry.env_names()
 
 

@@ -15,7 +15,8 @@ import pytest
 
 from pathcl import registry
 from pathcl.cli import main
-from pathcl.registry import BenchSpec, EnvSpec, ReportSpec, SweepKnobs, env_names, get_env
+from pathcl.environments import INIT_FROM_MODES, Environment
+from pathcl.registry import BenchSpec, ReportSpec, SweepKnobs, env_names, get_env
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "pathcl"
 
@@ -38,10 +39,12 @@ def test_registered_envs():
 @pytest.mark.parametrize("name", env_names())
 def test_every_field_is_given_and_well_formed(name):
     spec = get_env(name)
-    assert spec.name == name and spec.title
-    for f in dataclasses.fields(EnvSpec):
-        if f.name not in ("curriculum_table", "paper_budget"):  # optional: the paper's columns need neither
-            assert getattr(spec, f.name) not in (None, "", (), {}), f.name
+    assert isinstance(spec, Environment) and spec.name == name and spec.title and get_env(name) is spec
+    for attr in ("title", "trainer", "suites", "curriculum_column", "eval_sizes", "eval_size_names", "policies",
+                 "bench", "sweep", "report"):  # curriculum_table and paper_budget: the paper's columns need neither
+        assert getattr(spec, attr) not in (None, "", (), {}), attr
+    assert spec.init_from in (None, *INIT_FROM_MODES)
+    assert all(isinstance(s, float) and s > 0 for s in spec.seconds_per_update.values())
     from pathcl.curricula.budget import PAPER_BUDGETS
     from pathcl.curricula.columns import COLUMNS
 
@@ -73,23 +76,28 @@ def test_every_field_is_given_and_well_formed(name):
 def test_every_dotted_path_resolves_to_what_the_commands_call(name):
     spec = get_env(name)
     trainer = _resolve_or_skip(spec.trainer)
-    for attr in ("TrainConfig", "PRESETS", "make_network", "train", "load_policy"):
-        assert hasattr(trainer, attr), f"{spec.trainer} lacks {attr}"
+    assert registry.check_trainer(trainer, spec) == []
+    # the public entry points of each built-in trainer are the generic ones with the environment filled in
+    for attr in ("train", "load_policy", "benchmark"):
+        assert callable(getattr(trainer, attr, None)), f"{spec.trainer} lacks {attr}"
     # the name is declared once, here in the registry: the trainer's config leaves env None and the commands fill it
     assert not hasattr(trainer.TrainConfig, "ENV")
     assert {f.name: f.default for f in dataclasses.fields(trainer.TrainConfig)}["env"] is None
     from pathcl.commands import run_config
 
     assert run_config(name, "dr", 1, 0).env == name
-    assert trainer.TrainConfig.CURRICULUM_COLUMN == spec.curriculum_column
-    assert set(trainer.PRESETS) == set(spec.presets)
+    assert trainer.TrainConfig.CURRICULUM_COLUMN == spec.curriculum_column  # the environment's, referred to
+    assert spec.presets == tuple(trainer.PRESETS) and spec.presets[0] == "paper"
     suites = _resolve_or_skip(spec.suites)
     for attr in ("policy_of_run", "run_suites", "markdown_table"):
         assert callable(getattr(suites, attr, None)), f"{spec.suites} lacks {attr}"
-    family = _resolve_or_skip(spec.family)
+    try:
+        family = trainer.make_family(trainer.PRESETS["cpu"])
+    except ModuleNotFoundError as err:
+        pytest.skip(f"{name}: {err.name} is not installed")
     for method in ("sample_source", "sample_successor", "is_sink", "sample_uniform", "mutate", "encode", "decode",
-                   "complexity"):
-        assert callable(getattr(family, method, None)), f"{spec.family} lacks {method}"
+                   "complexity", "stack"):
+        assert callable(getattr(family, method, None)), f"{spec.trainer}.make_family's family lacks {method}"
     assert all(callable(_resolve_or_skip(p)) for p in spec.policies.values())
     assert callable(_resolve_or_skip(spec.bench.function))
     from pathcl.curricula import paper_hparams
@@ -131,6 +139,21 @@ def test_unknown_env_in_every_command_exits_2(capsys, argv):
 
 # --- (c) a new entry reaches the commands without touching them ------------------------------------------------
 # A fake environment whose trainer, suites, policy and benchmark live in this module.
+class Toy(Environment):
+    title = "a toy environment"
+    trainer = suites = "test_registry"
+    curriculum_column = "minigrid"
+    eval_sizes = (3, 5)
+    eval_size_names = ("episodes per task", "generalization levels")
+    policies = {"const": "test_registry:const_policy"}
+    bench = BenchSpec("test_registry:toy_benchmark", "toy throughput", 1, "timed updates",
+                      options=(registry.BenchOption("--speed", "speed", ("slow", "fast"), "how fast"),))
+    sweep = SweepKnobs(cpu_updates=40, cpu_evals=4, early_stop=(("es1-p3", 1.0, 3, "PATH^3_1"),),
+                       cpu_eval_sizes={"eval_episodes": 2})
+    report = ReportSpec(task_key="score", task_name="score", task_noun="task", digits=3, normalized_scores=False,
+                        score_name="score", robustness_label="tab:toy_rob", generalization_label="tab:toy_gen")
+
+
 class TrainConfig:
     """A stand-in for a trainer's TrainConfig: validates the preset and the curriculum's hyperparameters only."""
 
@@ -158,14 +181,6 @@ def make_network(config):
     return None
 
 
-def train(config, out_dir, *, resume=False, evaluate_fn=None, progress=True):
-    raise NotImplementedError("the fake env is never trained")
-
-
-def load_policy(run_dir):
-    raise FileNotFoundError(f"run directory {run_dir} has no checkpoint")
-
-
 def policy_of_run(config, network, params):
     return "trained"
 
@@ -191,23 +206,9 @@ def toy_benchmark(preset="paper", updates=1, **options):
     return {"preset": preset, "updates": updates, **options}
 
 
-TOY = EnvSpec(
-    name="toy", title="a toy environment", family="pathcl.dag:ExplicitDAG", trainer="test_registry",
-    curriculum_column="minigrid", suites="test_registry", eval_sizes=(3, 5),
-    eval_size_names=("episodes per task", "generalization levels"), policies={"const": "test_registry:const_policy"},
-    bench=BenchSpec("test_registry:toy_benchmark", "toy throughput", 1, "timed updates",
-                    options=(registry.BenchOption("--speed", "speed", ("slow", "fast"), "how fast"),)),
-    sweep=SweepKnobs(cpu_updates=40, cpu_evals=4, early_stop=(("es1-p3", 1.0, 3, "PATH^3_1"),),
-                     cpu_eval_sizes={"eval_episodes": 2}),
-    report=ReportSpec(task_key="score", task_name="score", task_noun="task", digits=3, normalized_scores=False,
-                      score_name="score", robustness_label="tab:toy_rob", generalization_label="tab:toy_gen"),
-)
-
-
 @pytest.fixture
 def toy():
-    registry.register(TOY)
-    yield TOY
+    yield registry.register_env("toy", Toy)
     registry.unregister("toy")
 
 
@@ -264,18 +265,15 @@ def test_fake_env_bench_and_eval(toy, capsys):
     assert "choose trained, const" in capsys.readouterr().err
 
 
-def test_a_plug_in_trainer_with_the_old_load_run_still_loads_with_a_warning():
-    import types
+def test_capabilities_are_attributes_not_signatures(tmp_path):
+    """``init_from`` is what the environment object says (Environment.init_from), refused before anything runs."""
+    from pathcl.commands import train_run
 
-    from pathcl.commands import policy_loader
-
-    legacy = types.ModuleType("legacy_trainer")
-    legacy.load_run = lambda run_dir: ("config", None, 1.0, {"update": 3})
-    with pytest.warns(DeprecationWarning, match="legacy_trainer.load_run is deprecated: rename it load_policy"):
-        assert policy_loader(legacy)("run") == ("config", None, 1.0, {"update": 3})
-    assert "missing load_policy (load_run is its deprecated old name: rename it)" in registry.check_trainer(legacy)
-    with pytest.raises(AttributeError, match="has no load_policy"):
-        policy_loader(types.ModuleType("empty"))
+    assert get_env("leaper").init_from is None and get_env("maze").init_from == "branch"
+    with pytest.raises(ValueError, match=r"init_from is not supported for the Procgen Leaper \(leaper\)"):
+        train_run("leaper", "dr", 2, 0, tmp_path / "run", init_from=str(tmp_path / "parent"))
+    assert not (tmp_path / "run").exists()
+    assert not any("signature(" in p.read_text() for p in (SRC / "commands.py", *(SRC / "train").rglob("*.py")))
 
 
 def test_the_old_names_of_a_column_still_work_with_a_warning():
@@ -324,7 +322,7 @@ def test_one_meaning_per_name():
     trainers = {"pathcl.train.maze", "pathcl.train.bipedal", "pathcl.train.leaper"}
     # loading a trained policy (the trainers) vs reading a run directory for a report
     assert "load_run" not in defs and "load_runs" not in defs
-    assert defs["load_policy"] == trainers
+    assert defs["load_policy"] == trainers | {"pathcl.train.generic"}  # the trainers': generic's, env filled in
     assert defs["read_run"] == defs["read_runs"] == {"pathcl.experiments.report"}
     # "preset" is a trainer preset; the curriculum columns and the paper sweeps have their own names
     assert defs["PRESETS"] == trainers
@@ -427,12 +425,16 @@ def test_imports_point_one_way():
         if m.startswith(("pathcl.envs", "pathcl.curricula", "pathcl.dag")):
             assert not any(d.startswith(("pathcl.commands", "pathcl.train", "pathcl.evaluate")) for d in deps), m
     # only dotted paths, imported when used; register_env reaches the curriculum core to add a column
-    assert graph["pathcl.registry"] <= {"pathcl.entrypoints", "pathcl.curricula", "pathcl.curricula.budget",
-                                        "pathcl.curricula.columns"}
+    assert graph["pathcl.registry"] <= {"pathcl.entrypoints", "pathcl.environments", "pathcl.curricula",
+                                        "pathcl.curricula.budget", "pathcl.curricula.columns"}
     assert graph["pathcl.entrypoints"] == set()
+    # the environment objects are plain data: they name their trainer and suites by dotted paths, import neither
+    for m, deps in graph.items():
+        if m.startswith("pathcl.environments"):
+            assert deps <= {"pathcl.entrypoints", "pathcl.environments"}, (m, deps)
     # the registry is the composition root: only the commands above it look environments up
     below = ("pathcl.train", "pathcl.evaluate", "pathcl.agents", "pathcl.envs", "pathcl.curricula", "pathcl.dag",
-             "pathcl.scores", "pathcl.sim", "pathcl.integrations", "pathcl.entrypoints")
+             "pathcl.scores", "pathcl.sim", "pathcl.integrations", "pathcl.entrypoints", "pathcl.environments")
     for m, deps in graph.items():
         if m.startswith(below):
             assert "pathcl.registry" not in deps, f"{m} imports the registry, which sits above it"

@@ -75,10 +75,11 @@ def _add_bench(sub) -> None:
         "curricula", help="simulated-student testbed: coverage vs budget for all seven curricula"))
     add_bench_overhead_arguments(which.add_parser(
         "overhead", help="time one sample()+update() per curriculum (N=4000, B=32)"))
-    for name in env_names():  # one subcommand per registered environment (EnvSpec.bench)
+    for name in env_names():  # one subcommand per registered environment (Environment.bench)
         spec = get_env(name)
         env = which.add_parser(name, help=spec.bench.help)
-        env.add_argument("--preset", choices=spec.presets, default=spec.presets[0])
+        # the trainer's PRESETS are the one list of names (the trainer is imported only when the command runs)
+        env.add_argument("--preset", default=None, help="a trainer preset, paper or cpu (default: paper)")
         env.add_argument("--updates", type=_positive_int, default=spec.bench.updates, help=spec.bench.updates_help)
         for opt in spec.bench.options:
             env.add_argument(opt.flag, choices=opt.choices, default=None, help=opt.help)
@@ -93,7 +94,7 @@ def _sizes_help(index: int) -> str:
 
 
 def _add_train(sub) -> None:
-    from pathcl.registry import env_names, get_env
+    from pathcl.registry import env_names
 
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
     train.add_argument("env", help=f"environment: {_one_of(env_names())}")
@@ -103,7 +104,7 @@ def _add_train(sub) -> None:
                        help="total PPO updates (required unless --resume; may grow on resume to extend a run)")
     train.add_argument("--seed", type=_nonneg_int, default=None, help="default 0")
     train.add_argument("--out", required=True, help="run directory (must not exist, unless --resume)")
-    train.add_argument("--preset", default=None, choices=sorted({p for n in env_names() for p in get_env(n).presets}),
+    train.add_argument("--preset", default=None,
                        help="paper (default): Table 7 hyperparameters; cpu: a smaller student for a laptop CPU")
     train.add_argument("--resume", action="store_true",
                        help="continue the run in --out (up to --updates): flags not given are taken from its saved "

@@ -2,14 +2,13 @@
 :mod:`pathcl.registry`.
 
 ``train_run`` is the one run function used by the CLI, the demo and the sweeps (local processes or Ray
-tasks): it builds the configuration (the environment's trainer module, ``EnvSpec.trainer``), trains with
-periodic evaluation (``EnvSpec.suites``), always evaluates the final policy, and marks a finished run with
-``done.json``. Nothing here depends on which environment it is.
+tasks): it builds the configuration (the environment's trainer module, ``Environment.trainer``), trains with
+periodic evaluation (``Environment.suites``) through :func:`pathcl.train.generic.train`, always evaluates the
+final policy, and marks a finished run with ``done.json``. Nothing here depends on which environment it is.
 """
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 import sys
@@ -43,7 +42,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 # --- configurations ---------------------------------------------------------------------------------
 def run_config(env: str, curriculum: str, updates: int, seed: int, preset: str = "cpu",
                overrides: dict[str, Any] | None = None, eval_interval: int | None = None, **fields: Any):
-    """The resolved ``TrainConfig`` of a run of ``env`` (its trainer's, ``EnvSpec.trainer``), its ``env`` the
+    """The resolved ``TrainConfig`` of a run of ``env`` (its trainer's, ``Environment.trainer``), its ``env`` the
     registry's name (a trainer never names itself); validates everything and raises ``ValueError`` naming the
     problem."""
     from pathcl.curricula import check_curriculum
@@ -71,7 +70,7 @@ def run_evaluator(env: str, config: Any, *, episodes: int | None = None, layouts
                   max_steps: int | None = None):
     """``evaluate(params) -> {"env", "robustness", "generalization", ...}``: every suite of ``env`` on the
     trained policy of a run with ``config``, in this process (sweeps already run one training process per core).
-    ``episodes`` / ``layouts``: the suite sizes (default: ``EnvSpec.eval_sizes``)."""
+    ``episodes`` / ``layouts``: the suite sizes (default: ``Environment.eval_sizes``)."""
     spec = get_env(env)
     suites = spec.suites_module()
     network = spec.trainer_module().make_network(config)
@@ -97,17 +96,16 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     run asked for the same number of updates is left as it is.
 
     ``eval_episodes`` / ``eval_layouts``: the evaluation sizes, robustness episodes (or terrains) per task and
-    generalization levels (default: ``EnvSpec.eval_sizes``). ``eval_max_steps``: an episode limit for the
+    generalization levels (default: ``Environment.eval_sizes``). ``eval_max_steps``: an episode limit for the
     evaluation (default: each suite's own). ``init_from``: start from another run's checkpoint, a run directory
-    or ``{"run_dir": ..., "update": N}``, for trainers whose ``train`` takes it.
+    or ``{"run_dir": ..., "update": N}``, for environments with an ``init_from`` mode.
     """
     from pathcl.train.rundir import write_json_atomic
 
     spec = get_env(env)
-    trainer = spec.trainer_module()
-    if init_from is not None and "init_from" not in inspect.signature(trainer.train).parameters:
-        raise ValueError(f"init_from is not supported for {spec.title} ({env}): {spec.trainer}.train has no "
-                         f"init_from parameter")
+    if init_from is not None and spec.init_from is None:
+        raise ValueError(f"init_from is not supported for {spec.title} ({env}): its trainer cannot start from "
+                         "another run (Environment.init_from is None)")
     out = Path(out)
     config = run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
     done = out / DONE_FILE
@@ -130,9 +128,10 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
                   f"(the partial directory is now {aside})", file=sys.stderr)
             resume = False
     evaluate = run_evaluator(env, config, episodes=eval_episodes, layouts=eval_layouts, max_steps=eval_max_steps)
-    extra = {} if init_from is None else {"init_from": init_from}
+    from pathcl.train.generic import train as train_env
+
     start = time.time()
-    result = trainer.train(config, out, resume=resume, evaluate_fn=evaluate, progress=progress, **extra)
+    result = train_env(spec, config, out, resume=resume, evaluate_fn=evaluate, progress=progress, init_from=init_from)
     final = out / "eval" / f"update_{result.counters['update']}.json"
     if not final.exists():
         if progress:
@@ -181,35 +180,15 @@ def checkpoint_dirs(run_dir: str | Path) -> dict[int, Path]:
     return dict(sorted(out.items()))
 
 
-def policy_loader(trainer: Any) -> Any:
-    """The trainer module's ``load_policy``; a plug-in trainer that still has ``load_run`` (its old name, which the
-    reports' reader of run directories also had) gets it with a ``DeprecationWarning``."""
-    loader = getattr(trainer, "load_policy", None)
-    if loader is None and hasattr(trainer, "load_run"):
-        import warnings
-
-        warnings.warn(f"{trainer.__name__}.load_run is deprecated: rename it load_policy "
-                      "(pathcl.registry.TrainerModule)", DeprecationWarning, stacklevel=2)
-        loader = trainer.load_run
-    if loader is None:
-        raise AttributeError(f"trainer module {trainer.__name__} has no load_policy (pathcl.registry.TrainerModule)")
-    return loader
-
-
 def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tuple[Any, Any, Any, dict[str, Any]]:
     """``(config, network, params, which)`` of the latest checkpoint of ``run_dir`` or the one kept at update
     ``checkpoint``; ``which``: ``{"update", "checkpoint"}`` (the file evaluated, relative to the run)."""
-    import jax
-
-    from pathcl.train.checkpoint import load_checkpoint
+    from pathcl.train.generic import load_policy
     from pathcl.train.rundir import CHECKPOINT_NAME
 
-    trainer = spec.trainer_module()
     run_dir = Path(run_dir)
     if checkpoint is None:
-        config, network, params, counters = policy_loader(trainer)(run_dir)
         where = run_dir / "ckpt"
-        update = counters.get("update")
     else:
         available = checkpoint_dirs(run_dir)
         if checkpoint not in available:
@@ -217,11 +196,8 @@ def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tup
             raise ValueError(f"{run_dir} has no checkpoint at update {checkpoint}; available: {kept} (a run keeps "
                              "its latest checkpoint, and the walker also one at every evaluation)")
         where = available[checkpoint]
-        _, config = trainer.TrainConfig.from_run_dir(run_dir)
-        network = trainer.make_network(config)
-        template = trainer.init_train_state(config, network, jax.random.key(0))
-        ckpt = load_checkpoint(where, train_state_template=template)
-        params, update = ckpt.train_state.params, ckpt.meta.get("counters", {}).get("update", checkpoint)
+    config, network, params, counters = load_policy(spec, run_dir, checkpoint_dir=where)
+    update = counters.get("update", checkpoint)
     return config, network, params, {"update": update,
                                      "checkpoint": str((where / CHECKPOINT_NAME).relative_to(run_dir))}
 
@@ -254,13 +230,13 @@ def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suit
                     workers: int | None = None, checkpoint: int | None = None) -> dict[str, Any]:
     """Results of ``suite`` ("robustness", "generalization" or "all") for policy ``policy_name``: ``"trained"``
     (the latest checkpoint of ``run_dir``, or the one kept at update ``checkpoint``; never modified) or one of
-    ``EnvSpec.policies``.
+    ``Environment.policies``.
 
     With a ``run_dir`` every evaluation is kept (none replaces another unless its policy, checkpoint and
     settings are the same): ``run_dir/eval/<stem>.json`` and ``.md`` and ``<stem>_<suite>.png``, ``<stem>`` from
     :func:`eval_stem`; the JSON records the update and checkpoint evaluated and the settings. The returned
     results hold the same plus ``"files"``: the paths written. ``episodes`` / ``layouts``: suite sizes (default
-    ``EnvSpec.eval_sizes``); ``workers``: evaluation processes (default: the suites' own choice)."""
+    ``Environment.eval_sizes``); ``workers``: evaluation processes (default: the suites' own choice)."""
     spec = get_env(env)
     suites = spec.suites_module()
     episodes = spec.eval_sizes[0] if episodes is None else episodes
@@ -512,11 +488,13 @@ def no_benchmark(preset: str, updates: int, **options: Any) -> dict[str, Any]:
 
 
 def bench(args) -> int:
-    """``pathcl bench <env>``: the environment's benchmark (``EnvSpec.bench``), printed or as one JSON object."""
+    """``pathcl bench <env>``: the environment's benchmark (``Environment.bench``), printed or as one JSON object;
+    ``--preset`` defaults to the trainer's first preset."""
     spec = get_env(args.bench)
     options = {o.kwarg: getattr(args, _dest(o.flag)) for o in spec.bench.options
                if getattr(args, _dest(o.flag), None) is not None}
-    return _print_figures(resolve(spec.bench.function)(args.preset, args.updates, **options), args.json)
+    preset = args.preset or spec.presets[0]
+    return _print_figures(resolve(spec.bench.function)(preset, args.updates, **options), args.json)
 
 
 def _dest(flag: str) -> str:

@@ -1,1 +1,3 @@
-"""Training loops, one module per environment (``pathcl.train.maze``), checkpoints and run directories."""
+"""Training: the trainer modules, one per environment (``pathcl.train.maze``), the one generic ``train`` /
+``load_policy`` / ``benchmark`` built on the shared loop (``pathcl.train.generic``, ``pathcl.train.loop``), checkpoints
+and run directories."""

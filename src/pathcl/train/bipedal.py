@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
@@ -76,11 +75,11 @@ import numpy as np
 from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
-from pathcl.train.checkpoint import load_checkpoint
+from pathcl.environments.bipedal import Bipedal
+from pathcl.train import generic
 from pathcl.train.config import RunConfig
-from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
-from pathcl.train.rundir import RunDir, init_checkpoint_dir
 
 __all__ = [
     "WalkerNetworkConfig",
@@ -96,6 +95,7 @@ __all__ = [
     "make_vector_env",
     "init_train_state",
     "collect_rollout",
+    "make_hooks",
     "train",
     "load_policy",
     "benchmark",
@@ -171,7 +171,7 @@ class TrainConfig(RunConfig):
     network: WalkerNetworkConfig = field(default_factory=WalkerNetworkConfig)
     walker: WalkerEnvConfig = field(default_factory=WalkerEnvConfig)
 
-    CURRICULUM_COLUMN: ClassVar[str] = "bipedal"
+    CURRICULUM_COLUMN: ClassVar[str] = Bipedal.curriculum_column
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": WalkerPPOConfig, "network": WalkerNetworkConfig,
                                               "walker": WalkerEnvConfig}
 
@@ -212,11 +212,6 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
-#: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU (~3.8 s on the loaded
-#: machine of the ``cpu`` note above). Read by ``pathcl sweep --dry-run`` for its estimated wall time; presets
-#: without a figure are left out of it.
-SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 3.8}
-
 
 # --- building blocks -------------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> MLPGaussianActorCritic:
@@ -234,11 +229,7 @@ def make_family(config: TrainConfig):
     from pathcl.envs.bipedal import BipedalFamily
 
     family = BipedalFamily(k_max=config.walker.k_max, dr_params=config.walker.dr_params)
-    if config.p_perturb > 0:
-        from pathcl.dag import PerturbedFamily
-
-        family = PerturbedFamily(family, config.p_perturb)
-    return family
+    return generic.perturbed(family, config.p_perturb)
 
 
 def make_vector_env(num_workers: int, mode: str = "sync", max_episode_steps: int = 2000):
@@ -395,51 +386,12 @@ def _load_normalizer(normalizer: ReturnNormalizer, saved: dict[str, Any]) -> Ret
     return normalizer
 
 
-def train(
-    config: TrainConfig,
-    out_dir: str | Path,
-    *,
-    resume: bool = False,
-    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
-    progress: bool = True,
-    init_from: str | Path | dict[str, Any] | None = None,
-) -> TrainResult:
-    """Train (or resume) a walker run; write the run directory ``out_dir``.
-
-    Args:
-        config: the run's :class:`TrainConfig` (resolved here; the resolved form goes to ``config.json``).
-        out_dir: the run directory. Without ``resume`` it must not exist or be empty.
-        resume: continue the run in ``out_dir`` from its checkpoint up to ``config.updates`` PPO updates in
-            total; the result equals an uninterrupted run with the same config (exactly, on the same CPU).
-        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
-            updates; results go to ``eval/update_<N>.json`` and TensorBoard.
-        progress: show a tqdm progress bar.
-        init_from: start a *new* run from another run's checkpoint: a run directory (its latest checkpoint) or
-            ``{"run_dir": ..., "update": N}`` (its checkpoint kept at update N). Taken over: parameters,
-            optimizer state, return normalizer, counters (the run continues from update N), the loop key,
-            and the curriculum state when compatible (:func:`pathcl.train.loop.adopt_curriculum`; else a fresh
-            curriculum). Ignored when resuming (the run's own checkpoint already contains it).
-
-    Raises:
-        RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
-        FileNotFoundError: resuming without a run or checkpoint; ``init_from`` without its checkpoint.
-        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
-            checkpoint.
-        KeyboardInterrupt: after Ctrl-C, once a checkpoint of the last finished batch is written.
-    """
-    from pathcl.curricula import make_curriculum
-
-    config = config.resolved()
+def make_hooks(config: TrainConfig, network: MLPGaussianActorCritic, curriculum: Any = None) -> Hooks:
+    """The walker's rollout (B Gymnasium workers on the host, opened now and closed by the hooks' ``close``) and
+    PPO update for :func:`pathcl.train.loop.train_loop`; the return normalizer is the rollout state, checkpointed
+    under ``"return_normalizer"`` and logged as ``return_norm_std``; ``solved_rate`` is Appendix B.2's rule, and a
+    checkpoint is kept at every evaluation and phase change (for ``init_from``)."""
     ppo = config.ppo
-    family = make_family(config)
-    curriculum = make_curriculum(
-        config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
-    )
-    init_dir = None if (init_from is None or resume) else init_checkpoint_dir(init_from)[1]
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
-    network = make_network(config)
-    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
-    train_state = init_train_state(config, network, init_key)
     envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
 
     def rollout(params, normalizer, levels, key):
@@ -447,7 +399,7 @@ def train(
         traj, stats, _ = collect_rollout(envs, network, params, levels, key, ppo, normalizer)
         return traj, stats, normalizer
 
-    hooks = Hooks(
+    return Hooks(
         rollout=rollout,
         update=update_mlp,
         rollout_state=ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns),
@@ -456,131 +408,76 @@ def train(
         state_from_meta=_load_normalizer,
         metrics=lambda normalizer: {"return_norm_std": normalizer.std},
         is_solved=_solved,
-        keep_checkpoints=True,  # for init_from
+        keep_checkpoints=True,
+        close=envs.close,
     )
-    try:
-        return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
-                          loop_key=loop_key, hooks=hooks, resume=resume, init_dir=init_dir,
-                          evaluate_fn=evaluate_fn, progress=progress)
-    finally:
-        envs.close()
+
+
+def train(config: TrainConfig, out_dir: str | Path, **options: Any) -> TrainResult:
+    """Train (or resume) a walker run into ``out_dir``: :func:`pathcl.train.generic.train` of the walker, whose
+    ``init_from`` continues another run's kept checkpoint (any settings; the curriculum when compatible)."""
+    return generic.train(Bipedal, config, out_dir, **options)
 
 
 def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MLPGaussianActorCritic, Any, dict[str, Any]]:
-    """``(config, network, params, counters)`` of the latest checkpoint in a walker run directory.
-
-    ``pathcl.evaluate.bipedal.mlp_mean_policy(params, config.network.hidden)`` is the trained policy.
-
-    Raises:
-        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
-    """
-    run, config = TrainConfig.from_run_dir(run_dir)
-    network = make_network(config)
-    template = init_train_state(config, network, jax.random.key(0))
-    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
-    return config, network, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+    """``(config, network, params, counters)`` of the latest checkpoint in a walker run directory
+    (:func:`pathcl.train.generic.load_policy`); ``pathcl.evaluate.bipedal.mlp_mean_policy(params,
+    config.network.hidden)`` is the trained policy."""
+    return generic.load_policy(Bipedal, run_dir)
 
 
 # --- throughput ------------------------------------------------------------------------------------------
 def benchmark(preset: str = "paper", updates: int = 2, *, seed: int = 0, raw_steps: int | None = None,
               **overrides: Any) -> dict[str, Any]:
-    """Throughput of the walker trainer on DR levels, in one run.
+    """Throughput of the walker trainer on DR levels (:func:`pathcl.train.generic.benchmark`:
+    ``train_env_steps_per_s``, ``rollout_s``, ``update_s``, ...), plus ``raw_env_steps_per_s`` (uniform random
+    actions, no policy, the preset's vector env and worker count) and ``update_s_32k`` (one paper-sized PPO update
+    - 5 epochs x 32 minibatches on 16 x 2000 = 32,000 samples - on synthetic data, median of 3).
 
     Args:
         preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`); ``overrides`` as :meth:`TrainConfig.from_preset`.
-        updates: timed rollout + PPO updates after one untimed warm-up (compilation).
+        updates: timed rollout + PPO updates after one untimed warm-up (compilation), 2.
         raw_steps: steps per worker of the random-action measurement (default ``min(rollout_len, 500)``).
-
-    Returns:
-        ``raw_env_steps_per_s`` (uniform random actions, no policy, the preset's vector env and worker count),
-        ``train_env_steps_per_s`` (B*T steps per rollout + update, wall clock, median), ``rollout_s`` and
-        ``update_s`` (median seconds), ``update_s_32k`` (one paper-sized PPO update - 5 epochs x 32 minibatches
-        on 16 x 2000 = 32,000 samples - on synthetic data, median of 3), ``compile_s``, the settings.
     """
-    config = TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
-    ppo = config.ppo
-    family = make_family(config)
-    network = make_network(config)
-    rng = np.random.default_rng(seed)
-    key = jax.random.key(seed)
-    train_state = init_train_state(config, network, key)
-    normalizer = ReturnNormalizer(ppo.num_workers, ppo.gamma, ppo.reward_clip, enabled=ppo.normalize_returns)
 
-    def levels():
-        return family.stack([family.sample_uniform(rng) for _ in range(ppo.num_workers)])
-
-    envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
-    try:
-        # raw environment throughput: random actions, the same vector setup (autoreset onto the same levels)
-        steps = raw_steps or min(ppo.rollout_len, 500)
-        envs.set_attr("level", levels())
-        envs.reset(seed=list(range(ppo.num_workers)))
-        actions = rng.uniform(-1, 1, (steps, ppo.num_workers, ACTION_DIM)).astype(np.float32)
-        t0 = time.perf_counter()
-        for a in actions:
-            envs.step(a)
-        raw = steps * ppo.num_workers / (time.perf_counter() - t0)
-
-        t0 = time.perf_counter()
-        traj, _, _ = collect_rollout(envs, network, train_state.params, levels(), key, ppo, normalizer)
-        train_state, losses = update_mlp(train_state, traj, key)
-        jax.block_until_ready(losses)
-        compile_s = time.perf_counter() - t0
-
-        rollout_times, update_times, totals = [], [], []
-        for i in range(updates):
-            k = jax.random.fold_in(key, i)
-            lv = levels()
+    def raw(run: generic.BenchRun) -> dict[str, Any]:
+        config, ppo = run.config, run.config.ppo
+        envs = make_vector_env(ppo.num_workers, config.vector, config.walker.max_episode_steps)
+        try:  # random actions in the same vector setup (autoreset onto the same levels)
+            steps = raw_steps or min(ppo.rollout_len, 500)
+            envs.set_attr("level", run.levels())
+            envs.reset(seed=list(range(ppo.num_workers)))
+            actions = run.rng.uniform(-1, 1, (steps, ppo.num_workers, ACTION_DIM)).astype(np.float32)
             t0 = time.perf_counter()
-            traj, _, _ = collect_rollout(envs, network, train_state.params, lv, k, ppo, normalizer)
-            jax.block_until_ready(traj)
-            t1 = time.perf_counter()
-            train_state, losses = update_mlp(train_state, traj, k)
-            jax.block_until_ready(losses)
-            t2 = time.perf_counter()
-            rollout_times.append(t1 - t0)
-            update_times.append(t2 - t1)
-            totals.append(t2 - t0)
-    finally:
-        envs.close()
+            for a in actions:
+                envs.step(a)
+            raw = steps * ppo.num_workers / (time.perf_counter() - t0)
+        finally:
+            envs.close()
+        return {"vector": config.vector, "minibatches": ppo.minibatches, "epochs": ppo.epochs,
+                "raw_env_steps_per_s": raw}
 
-    # one paper-sized update on synthetic data (16 x 2000 samples, 5 epochs x 32 minibatches)
-    paper = WalkerPPOConfig()
-    state32 = create_mlp_train_state(network.apply, train_state.params, paper)
-    shape = (paper.rollout_len, paper.num_workers)
-    r = np.random.default_rng(seed + 1)
-    synthetic = MLPBatch(
-        obs=jnp.asarray(r.normal(size=(*shape, OBS_DIM)), jnp.float32),
-        actions=jnp.asarray(r.normal(size=(*shape, ACTION_DIM)), jnp.float32),
-        log_probs=jnp.asarray(r.normal(size=shape) - 5.0, jnp.float32),
-        values=jnp.asarray(r.normal(size=shape), jnp.float32),
-        advantages=jnp.asarray(r.normal(size=shape), jnp.float32),
-        targets=jnp.asarray(r.normal(size=shape), jnp.float32),
-    )
-    state32, losses = update_mlp(state32, synthetic, key)  # compile
-    jax.block_until_ready(losses)
-    times32 = []
-    for i in range(3):
-        t0 = time.perf_counter()
-        state32, losses = update_mlp(state32, synthetic, jax.random.fold_in(key, i))
+    def paper_sized_update(run: generic.BenchRun) -> dict[str, Any]:
+        paper = WalkerPPOConfig()
+        state32 = create_mlp_train_state(run.network.apply, run.train_state.params, paper)
+        shape = (paper.rollout_len, paper.num_workers)
+        r = np.random.default_rng(seed + 1)
+        synthetic = MLPBatch(
+            obs=jnp.asarray(r.normal(size=(*shape, OBS_DIM)), jnp.float32),
+            actions=jnp.asarray(r.normal(size=(*shape, ACTION_DIM)), jnp.float32),
+            log_probs=jnp.asarray(r.normal(size=shape) - 5.0, jnp.float32),
+            values=jnp.asarray(r.normal(size=shape), jnp.float32),
+            advantages=jnp.asarray(r.normal(size=shape), jnp.float32),
+            targets=jnp.asarray(r.normal(size=shape), jnp.float32),
+        )
+        state32, losses = update_mlp(state32, synthetic, run.key)  # compile
         jax.block_until_ready(losses)
-        times32.append(time.perf_counter() - t0)
+        times = []
+        for i in range(3):
+            t0 = time.perf_counter()
+            state32, losses = update_mlp(state32, synthetic, jax.random.fold_in(run.key, i))
+            jax.block_until_ready(losses)
+            times.append(time.perf_counter() - t0)
+        return {"update_s_32k": float(np.median(times))}
 
-    samples = ppo.num_workers * ppo.rollout_len
-    return {
-        "preset": preset,
-        "device": str(jax.devices()[0]),
-        "vector": config.vector,
-        "num_workers": ppo.num_workers,
-        "rollout_len": ppo.rollout_len,
-        "minibatches": ppo.minibatches,
-        "epochs": ppo.epochs,
-        "steps_per_update": samples,
-        "updates_timed": updates,
-        "raw_env_steps_per_s": raw,
-        "train_env_steps_per_s": samples / float(np.median(totals)),
-        "rollout_s": float(np.median(rollout_times)),
-        "update_s": float(np.median(update_times)),
-        "update_s_32k": float(np.median(times32)),
-        "compile_s": compile_s,
-    }
+    return generic.benchmark(Bipedal, preset, updates, seed=seed, before=raw, after=paper_sized_update, **overrides)

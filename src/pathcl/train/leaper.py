@@ -69,11 +69,11 @@ from pathcl.agents.impala import (
 )
 from pathcl.agents.networks import categorical_log_prob, categorical_sample
 from pathcl.agents.ppo import TrainState, gae, slot_stats
-from pathcl.train.checkpoint import load_checkpoint
+from pathcl.environments.leaper import Leaper
+from pathcl.train import generic
 from pathcl.train.config import RunConfig
-from pathcl.train.loop import Hooks, TrainResult, train_loop
+from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
-from pathcl.train.rundir import RunDir
 
 __all__ = [
     "LeaperNetworkConfig",
@@ -87,6 +87,7 @@ __all__ = [
     "make_family",
     "init_train_state",
     "make_rollout",
+    "make_hooks",
     "train",
     "load_policy",
     "benchmark",
@@ -189,7 +190,7 @@ class TrainConfig(RunConfig):
     network: LeaperNetworkConfig = field(default_factory=LeaperNetworkConfig)
     leaper: LeaperEnvConfig = field(default_factory=LeaperEnvConfig)
 
-    CURRICULUM_COLUMN: ClassVar[str] = "leaper"
+    CURRICULUM_COLUMN: ClassVar[str] = Leaper.curriculum_column
     SUB_CONFIGS: ClassVar[dict[str, type]] = {
         "ppo": LeaperPPOConfig,
         "network": LeaperNetworkConfig,
@@ -238,15 +239,6 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
-#: Measured wall-clock seconds per PPO update of one run, by preset, one run pinned to each of the 2 cores of the
-#: shared CPU machine (the cpu-scale ``main`` sweep of 2026-12-16 with the frog-window student: 3.2-3.6 updates/s,
-#: 1000 updates in ~4.7-5.5 min; Robust PLR's exploratory batches add ~20%). Read by ``pathcl sweep --dry-run``.
-SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
-#: Wall seconds of one evaluation (100 test + 300 training levels x 11 episodes, one core) of a student that
-#: solves ~30% of its episodes: ~25 s inside that sweep (a run's 440 s = ~45 s start-up, ~280 s training, five
-#: evaluations); a student that idles plays every episode to the 1000-step limit and takes ~60 s.
-SECONDS_PER_EVALUATION = 25.0
-
 
 # --- building blocks -------------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> ImpalaActorCritic:
@@ -274,11 +266,7 @@ def make_family(config: TrainConfig):
     from pathcl.envs.leaper import LeaperFamily
 
     family = LeaperFamily(k_max=config.leaper.k_max, mutation=config.leaper.mutation)
-    if config.p_perturb > 0:
-        from pathcl.dag import PerturbedFamily
-
-        family = PerturbedFamily(family, config.p_perturb)
-    return family
+    return generic.perturbed(family, config.p_perturb)
 
 
 def init_train_state(config: TrainConfig, network: ImpalaActorCritic, key: jax.Array) -> TrainState:
@@ -350,71 +338,32 @@ def _norm_metrics(norm: RewardNormState) -> dict[str, float]:
 
 
 # --- training --------------------------------------------------------------------------------------------
-def train(
-    config: TrainConfig,
-    out_dir: str | Path,
-    *,
-    resume: bool = False,
-    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
-    progress: bool = True,
-) -> TrainResult:
-    """Train (or resume) a Leaper run; write the run directory ``out_dir``.
-
-    Args:
-        config: the run's :class:`TrainConfig` (resolved here; the resolved form goes to ``config.json``).
-        out_dir: the run directory. Without ``resume`` it must not exist or be empty.
-        resume: continue the run in ``out_dir`` from its checkpoint up to ``config.updates`` PPO updates in
-            total; the result equals an uninterrupted run with the same config (exactly, on the same CPU).
-        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
-            updates; results go to ``eval/update_<N>.json`` and TensorBoard.
-        progress: show a tqdm progress bar.
-
-    Raises:
-        RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
-        FileNotFoundError: resuming without a run or checkpoint in ``out_dir``.
-        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
-            checkpoint.
-        KeyboardInterrupt: after Ctrl-C or SIGTERM, once a checkpoint of the last finished batch is written.
-    """
-    from pathcl.curricula import make_curriculum
-
-    config = config.resolved()
-    ppo = config.ppo
-    family = make_family(config)
-    curriculum = make_curriculum(  # validates the hyperparameters before anything is written
-        config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
-    )
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=type(config)().to_dict())
-    network = make_network(config)
-    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
-    train_state = init_train_state(config, network, init_key)
-    hooks = Hooks(
-        rollout=make_rollout(network, make_env_params(config), ppo),  # (params, norm, levels, key), as the loop's
+def make_hooks(config: TrainConfig, network: ImpalaActorCritic, curriculum: Any = None) -> Hooks:
+    """The Leaper's rollout and PPO update for :func:`pathcl.train.loop.train_loop`: the jitted rollout takes
+    ``(params, norm, levels, key)`` as the loop's hook, carrying the reward scaling statistics from rollout to
+    rollout (checkpointed under ``"reward_norm"``, logged as ``return_norm_std``)."""
+    return Hooks(
+        rollout=make_rollout(network, make_env_params(config), config.ppo),
         update=update_impala,
-        rollout_state=init_reward_norm(),  # the reward scaling statistics, carried from rollout to rollout
+        rollout_state=init_reward_norm(),
         state_key="reward_norm",
         state_to_meta=_norm_to_meta,
         state_from_meta=lambda _, saved: _norm_from_meta(saved),
         metrics=_norm_metrics,
     )
-    return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
-                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress)
+
+
+def train(config: TrainConfig, out_dir: str | Path, **options: Any) -> TrainResult:
+    """Train (or resume) a Leaper run into ``out_dir``: :func:`pathcl.train.generic.train` of Leaper (no
+    ``init_from``)."""
+    return generic.train(Leaper, config, out_dir, **options)
 
 
 def load_policy(run_dir: str | Path) -> tuple[TrainConfig, ImpalaActorCritic, Any, dict[str, Any]]:
-    """``(config, network, params, counters)`` of the latest checkpoint in a Leaper run directory.
-
-    ``network.apply(params, obs) -> (logits, value)`` is the trained policy, on observations rendered with
-    :func:`make_env_params` of ``config`` (its ``obs_size``).
-
-    Raises:
-        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
-    """
-    run, config = TrainConfig.from_run_dir(run_dir)
-    network = make_network(config)
-    template = init_train_state(config, network, jax.random.key(0))
-    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
-    return config, network, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+    """``(config, network, params, counters)`` of the latest checkpoint in a Leaper run directory
+    (:func:`pathcl.train.generic.load_policy`); ``network.apply(params, obs) -> (logits, value)`` is the trained
+    policy, on observations rendered with :func:`make_env_params` of ``config`` (its ``obs_size``)."""
+    return generic.load_policy(Leaper, run_dir)
 
 
 # --- throughput ------------------------------------------------------------------------------------------
@@ -443,85 +392,27 @@ def _raw_rollout(env_params: Any, num_t: int) -> Callable:
 
 
 def benchmark(preset: str = "paper", updates: int = 3, *, seed: int = 0, **overrides: Any) -> dict[str, Any]:
-    """Throughput of the Leaper trainer on DR levels (after compilation), in one run.
+    """Throughput of the Leaper trainer on DR levels after compilation (:func:`pathcl.train.generic.benchmark`:
+    ``train_env_steps_per_s``, ``seconds_per_update``, ``cpu_s_per_update``, ...), plus ``raw_env_steps_per_s``
+    (B workers, uniformly random actions, rendering included, no policy) and the student's settings.
 
     Args:
         preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`).
-        updates: timed rollout + PPO updates after one untimed warm-up (compilation).
+        updates: timed rollout + PPO updates after one untimed warm-up (compilation), 3.
         overrides: :meth:`TrainConfig.from_preset` overrides (e.g. ``ppo={"num_workers": 8}``).
-
-    Returns:
-        ``raw_env_steps_per_s`` (B workers, uniformly random actions, rendering included, no policy),
-        ``train_env_steps_per_s`` (B*T steps per rollout + update, wall clock, median; also as the maze's
-        ``env_steps_per_s``), ``seconds_per_update``, ``rollout_s`` and ``update_s`` (median wall seconds),
-        ``cpu_s_per_update`` (median process CPU seconds of rollout + update, all threads: on a shared machine
-        the cost that does not depend on the other jobs), ``compile_s``, the settings and the device.
     """
-    config = TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
-    ppo = config.ppo
-    family = make_family(config)
-    network = make_network(config)
-    env_params = make_env_params(config)
-    rng = np.random.default_rng(seed)
-    key = jax.random.key(seed)
-    train_state = init_train_state(config, network, key)
-    rollout_fn = make_rollout(network, env_params, ppo)
-    norm = init_reward_norm()
 
-    def levels():
-        return family.stack([family.sample_uniform(rng) for _ in range(ppo.num_workers)])
+    def raw(run: generic.BenchRun) -> dict[str, Any]:
+        config, ppo = run.config, run.config.ppo
+        raw_fn = _raw_rollout(make_env_params(config), ppo.rollout_len)
+        jax.block_until_ready(raw_fn(run.levels(), run.key))  # compile
+        lv = run.levels()
+        t0 = time.perf_counter()
+        jax.block_until_ready(raw_fn(lv, jax.random.fold_in(run.key, 1)))
+        net = config.network
+        return {"epochs": ppo.epochs, "minibatches": ppo.minibatches, "channels": list(net.channels),
+                "hidden": net.hidden, "blocks": net.blocks, "downsample": net.downsample,
+                "obs_size": config.leaper.obs_size, "view": config.leaper.view,
+                "raw_env_steps_per_s": ppo.num_workers * ppo.rollout_len / (time.perf_counter() - t0)}
 
-    raw_fn = _raw_rollout(env_params, ppo.rollout_len)
-    jax.block_until_ready(raw_fn(levels(), key))  # compile
-    lv = levels()
-    t0 = time.perf_counter()
-    jax.block_until_ready(raw_fn(lv, jax.random.fold_in(key, 1)))
-    raw = ppo.num_workers * ppo.rollout_len / (time.perf_counter() - t0)
-
-    t0 = time.perf_counter()
-    traj, stats, norm = rollout_fn(train_state.params, norm, levels(), key)
-    jax.block_until_ready(stats)
-    train_state, losses = update_impala(train_state, traj, key)
-    jax.block_until_ready(losses)
-    compile_s = time.perf_counter() - t0
-
-    rollout_times, update_times, totals, cpu = [], [], [], []
-    for i in range(updates):
-        lv = levels()
-        k = jax.random.fold_in(key, i)
-        c0, t0 = time.process_time(), time.perf_counter()
-        traj, stats, norm = rollout_fn(train_state.params, norm, lv, k)
-        jax.block_until_ready(stats)
-        t1 = time.perf_counter()
-        train_state, losses = update_impala(train_state, traj, k)
-        jax.block_until_ready(losses)
-        t2 = time.perf_counter()
-        cpu.append(time.process_time() - c0)
-        rollout_times.append(t1 - t0)
-        update_times.append(t2 - t1)
-        totals.append(t2 - t0)
-    steps = ppo.num_workers * ppo.rollout_len
-    return {
-        "preset": preset,
-        "device": str(jax.devices()[0]),
-        "num_workers": ppo.num_workers,
-        "rollout_len": ppo.rollout_len,
-        "epochs": ppo.epochs,
-        "minibatches": ppo.minibatches,
-        "channels": list(config.network.channels),
-        "hidden": config.network.hidden,
-        "blocks": config.network.blocks,
-        "downsample": config.network.downsample,
-        "obs_size": config.leaper.obs_size,
-        "view": config.leaper.view,
-        "steps_per_update": steps,
-        "updates_timed": updates,
-        "compile_s": compile_s,
-        "raw_env_steps_per_s": raw,
-        "rollout_s": float(np.median(rollout_times)),
-        "update_s": float(np.median(update_times)),
-        "seconds_per_update": float(np.median(totals)),
-        "cpu_s_per_update": float(np.median(cpu)),
-        "train_env_steps_per_s": steps / float(np.median(totals)),
-        "env_steps_per_s": steps / float(np.median(totals)),
-    }
+    return generic.benchmark(Leaper, preset, updates, seed=seed, before=raw, **overrides)

@@ -100,6 +100,10 @@ def _no_metrics(rollout_state: Any) -> dict[str, Any]:
     return {}
 
 
+def _no_close() -> None:
+    """Nothing to release (the default of :attr:`Hooks.close`)."""
+
+
 @dataclass(frozen=True)
 class Hooks:
     """What one environment gives :func:`train_loop` (see the module docstring for the contract).
@@ -122,6 +126,8 @@ class Hooks:
             ``b`` starts on ``queue[0, b]`` and moves to ``queue[k + 1, b]`` when an episode ends. ``segments``:
             :class:`Segments` ``(B, T + 1)``. The curriculum must have ``draw_replays`` / ``update_replays``
             (:class:`pathcl.curricula.plr.PLR`); its other batches go through ``rollout``.
+        close: releases what the rollout holds (the walker's vector envs), called once when the run ends; by
+            default nothing.
     """
 
     rollout: Callable[[Any, Any, Any, jax.Array], tuple[Any, SlotStats, Any]]
@@ -134,6 +140,7 @@ class Hooks:
     is_solved: Callable[[np.ndarray], np.ndarray] = positive_return
     keep_checkpoints: bool = False
     episode_rollout: Callable[..., tuple[Any, SlotStats, Segments, Any]] | None = None
+    close: Callable[[], None] = _no_close
 
 
 class Segments(NamedTuple):

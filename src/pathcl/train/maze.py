@@ -49,7 +49,6 @@ interval is checkpointed too, so a run stopped between two log lines resumes to 
 from __future__ import annotations
 
 import functools
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +56,6 @@ from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from pathcl.agents.networks import (
     MazeActorCritic,
@@ -66,16 +64,16 @@ from pathcl.agents.networks import (
 )
 from pathcl.agents.ppo import MazePPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
-from pathcl.train.checkpoint import load_checkpoint
+from pathcl.environments.maze import Maze
+from pathcl.train import generic
 from pathcl.train.config import RunConfig
-from pathcl.train.loop import Hooks, TrainResult, branch_mismatch, train_loop
+from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
 
 # Defined here before the shared loop and imported from here elsewhere: still importable (explicit re-exports).
 from pathcl.train.metrics import write_eval_tb as write_eval_tb
 from pathcl.train.progress import COMPILE_NOTICE as COMPILE_NOTICE
 from pathcl.train.progress import Progress as Progress
-from pathcl.train.rundir import RunDir, init_checkpoint_dir, read_config
 
 __all__ = [
     "NetworkConfig",
@@ -90,6 +88,7 @@ __all__ = [
     "init_train_state",
     "make_rollout",
     "make_episode_rollout",
+    "make_hooks",
     "train",
     "load_policy",
     "benchmark",
@@ -162,7 +161,7 @@ class TrainConfig(RunConfig):
     network: NetworkConfig = field(default_factory=NetworkConfig)
     maze: MazeConfig = field(default_factory=MazeConfig)
 
-    CURRICULUM_COLUMN: ClassVar[str] = "minigrid"
+    CURRICULUM_COLUMN: ClassVar[str] = Maze.curriculum_column
     SUB_CONFIGS: ClassVar[dict[str, type]] = {"ppo": MazePPOConfig, "network": NetworkConfig, "maze": MazeConfig}
 
     def __post_init__(self):
@@ -195,11 +194,6 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
-#: Measured wall-clock seconds per PPO update of one run, by preset, on a shared 2-core CPU with one run per core
-#: (~0.2-0.32 s, :mod:`pathcl.experiments.paper_sweeps`). Read by ``pathcl sweep --dry-run`` for its estimated wall
-#: time; presets without a figure are left out of it.
-SECONDS_PER_UPDATE: dict[str, float] = {"cpu": 0.3}
-
 
 # --- building blocks -------------------------------------------------------------------------------
 def make_network(config: TrainConfig) -> MazeActorCritic:
@@ -228,11 +222,10 @@ def make_env_params(config: TrainConfig):
 
 def make_family(config: TrainConfig):
     """The maze level family, wrapped in :class:`pathcl.dag.PerturbedFamily` when ``config.p_perturb > 0``."""
-    from pathcl.dag import PerturbedFamily
     from pathcl.envs.maze import MazeFamily
 
     family = MazeFamily(max_blocks=config.maze.max_blocks, k_max=config.maze.k_max, max_steps=config.maze.max_steps)
-    return PerturbedFamily(family, config.p_perturb) if config.p_perturb > 0 else family
+    return generic.perturbed(family, config.p_perturb)
 
 
 def init_train_state(config: TrainConfig, network: MazeActorCritic, key: jax.Array) -> TrainState:
@@ -359,165 +352,54 @@ def make_episode_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPO
 
 
 # --- training -----------------------------------------------------------------------------------------
-def train(
-    config: TrainConfig,
-    out_dir: str | Path,
-    *,
-    resume: bool = False,
-    evaluate_fn: Callable[[Any], dict[str, Any]] | None = None,
-    progress: bool = True,
-    init_from: str | Path | dict[str, Any] | None = None,
-) -> TrainResult:
-    """Train (or resume) a maze run; write the run directory ``out_dir``.
+def make_hooks(config: TrainConfig, network: MazeActorCritic, curriculum: Any) -> Hooks:
+    """The maze's rollout (``replay_mode="episode"``: also the per-episode replay rollout) and PPO update for
+    :func:`pathcl.train.loop.train_loop`; ``curriculum`` (None in a benchmark) is checked against the replay mode.
 
-    Args:
-        config: the run's :class:`TrainConfig` (resolved here; the resolved form goes to ``config.json``).
-        out_dir: the run directory. Without ``resume`` it must not exist or be empty.
-        resume: continue the run in ``out_dir`` from its checkpoint up to ``config.updates`` PPO updates in
-            total; the result equals an uninterrupted run with the same config (exactly, on the same CPU).
-        evaluate_fn: ``evaluate_fn(params) -> dict`` (JSON-safe), called every ``config.eval_interval`` PPO
-            updates; results go to ``eval/update_<N>.json`` and TensorBoard.
-        progress: show a tqdm progress bar.
-        init_from: *branch* the new run from another run's checkpoint: a run directory (its latest checkpoint)
-            or ``{"run_dir": ..., "update": N}`` (the checkpoint kept at update N; the maze keeps one at every
-            evaluation and curriculum phase change). The branch is the run this config would have trained from
-            scratch, so it must have the parent's curriculum, or be PATH from PATH:Random (PATH draws as
-            PATH:Random until its switch: the branch then makes the switch check due at N), and every other
-            setting but ``updates`` (and PATH's switch settings) equal to the parent's; it takes the parent's
-            parameters, optimizer state, loop key, counters, curriculum state and partial log interval, and
-            starts with the parent's ``metrics.jsonl`` lines and evaluations up to N (``config.json`` records
-            ``branched_from``). On the same machine and cores it equals the from-scratch run line for line.
-            Ignored when resuming.
-
-    Raises:
-        RunDirExistsError (a ValueError): ``out_dir`` holds a run and ``resume`` is False.
-        FileNotFoundError: resuming without a run or checkpoint in ``out_dir``; ``init_from`` without its
-            checkpoint.
-        ValueError: a bad config; resuming with a different config (other than ``updates``); a corrupt
-            checkpoint; a branch whose state would not carry over (the message says why).
-        KeyboardInterrupt: after Ctrl-C, once a checkpoint of the last finished batch is written.
+    The maze carries nothing from one batch to the next (every rollout starts from a reset and a zero LSTM carry),
+    and keeps a checkpoint at every evaluation and phase change: the points other runs branch from (``init_from``).
     """
-    from pathcl.curricula import make_curriculum
-
-    config = config.resolved()
-    ppo = config.ppo
-    family = make_family(config)
-    curriculum = make_curriculum(  # validates the hyperparameters before anything is written
-        config.curriculum, family, batch_size=ppo.num_workers, seed=config.seed, **config.curriculum_hparams
-    )
-    if config.replay_mode == "episode" and not hasattr(curriculum, "draw_replays"):
+    if config.replay_mode == "episode" and curriculum is not None and not hasattr(curriculum, "draw_replays"):
         raise ValueError(f"replay_mode='episode' is per-episode replay from a PLR buffer (plr, robust-plr, accel); "
                          f"curriculum {config.curriculum!r} has none: leave replay_mode at 'rollout'")
-    defaults = type(config)().to_dict()
-    parent = None
-    if init_from is not None and not resume:
-        parent_dir, init_dir, at = init_checkpoint_dir(init_from)
-        problem = branch_mismatch(read_config(parent_dir), config.to_dict(), defaults=defaults)
-        if problem is not None:
-            raise ValueError(f"cannot branch from {parent_dir}: {problem}")
-        parent = (parent_dir, init_dir, at)
-    run = RunDir.open(out_dir, config.to_dict(), resume=resume, defaults=defaults)
-    if parent is not None:
-        run.copy_history(parent[0], parent[2], config.curriculum)
-    network = make_network(config)
-    init_key, loop_key = jax.random.split(jax.random.key(config.seed))
-    train_state = init_train_state(config, network, init_key)
-    rollout_fn = make_rollout(network, make_env_params(config), ppo)
+    rollout_fn = make_rollout(network, make_env_params(config), config.ppo)
 
     def rollout(params, rollout_state, levels, key):
-        # the maze carries nothing from one batch to the next: every rollout starts from a reset, zero carry
         traj, stats = rollout_fn(params, levels, key)
         return traj, stats, rollout_state
 
     episode_rollout = None
     if config.replay_mode == "episode":
-        episode_fn = make_episode_rollout(network, make_env_params(config), ppo)
+        episode_fn = make_episode_rollout(network, make_env_params(config), config.ppo)
 
         def episode_rollout(params, rollout_state, levels, queue, key):
             traj, stats, segments = episode_fn(params, levels, jnp.asarray(queue, jnp.int32), key)
             return traj, stats, segments, rollout_state
 
-    # checkpoints kept at every evaluation and phase change: the points other runs branch from (init_from)
-    hooks = Hooks(rollout=rollout, update=ppo_update, episode_rollout=episode_rollout, keep_checkpoints=True)
-    return train_loop(config, run, family=family, curriculum=curriculum, train_state=train_state,
-                      loop_key=loop_key, hooks=hooks, resume=resume, evaluate_fn=evaluate_fn, progress=progress,
-                      init_dir=None if parent is None else parent[1], branch=parent is not None)
+    return Hooks(rollout=rollout, update=ppo_update, episode_rollout=episode_rollout, keep_checkpoints=True)
+
+
+def train(config: TrainConfig, out_dir: str | Path, **options: Any) -> TrainResult:
+    """Train (or resume) a maze run into ``out_dir``: :func:`pathcl.train.generic.train` of the maze, whose
+    ``init_from`` branches (the branch equals the run trained from scratch)."""
+    return generic.train(Maze, config, out_dir, **options)
 
 
 def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
-    """``(config, network, params, counters)`` of the latest checkpoint in a run directory.
-
-    ``network.apply(params, obs, resets, carry)`` is the trained policy (e.g. for
-    ``pathcl.evaluate.maze.trained_policy(network, params, network.initial_carry)``).
-
-    Raises:
-        FileNotFoundError: no directory, ``config.json`` or checkpoint; ValueError: a damaged one.
-    """
-    run, config = TrainConfig.from_run_dir(run_dir)
-    network = make_network(config)
-    template = init_train_state(config, network, jax.random.key(0))
-    ckpt = load_checkpoint(run.ckpt_dir, train_state_template=template)
-    return config, network, ckpt.train_state.params, dict(ckpt.meta.get("counters", {}))
+    """``(config, network, params, counters)`` of the latest checkpoint in a run directory
+    (:func:`pathcl.train.generic.load_policy`); ``pathcl.evaluate.maze.trained_policy(network, params,
+    network.initial_carry)`` is the trained policy."""
+    return generic.load_policy(Maze, run_dir)
 
 
-# --- throughput ------------------------------------------------------------------------------------------
 def benchmark(preset: str = "paper", updates: int = 5, *, seed: int = 0, **overrides: Any) -> dict[str, Any]:
-    """Throughput of rollout + PPO update on DR levels (after compilation).
+    """Throughput of rollout + PPO update on DR levels after compilation (:func:`pathcl.train.generic.benchmark`:
+    ``env_steps_per_s``, ``rollout_s``, ``update_s``, ...), plus ``lstm_features``.
 
     Args:
         preset: ``"paper"`` or ``"cpu"`` (:data:`PRESETS`).
-        updates: timed PPO updates after one untimed warm-up update.
+        updates: timed PPO updates after one untimed warm-up update, 5.
         overrides: :meth:`TrainConfig.from_preset` overrides (e.g. ``ppo={"num_workers": 8}``).
-
-    Returns:
-        ``env_steps_per_s`` (B*T steps per rollout+update, wall clock), ``rollout_s`` and ``update_s``
-        (median seconds per update), ``compile_s``, ``steps_per_update``, the device and the preset.
     """
-    config = TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
-    ppo = config.ppo
-    family = make_family(config)
-    network = make_network(config)
-    rng = np.random.default_rng(seed)
-    key = jax.random.key(seed)
-    train_state = init_train_state(config, network, key)
-    rollout_fn = make_rollout(network, make_env_params(config), ppo)
-
-    def levels():
-        return family.stack([family.sample_uniform(rng) for _ in range(ppo.num_workers)])
-
-    t0 = time.perf_counter()
-    traj, stats = rollout_fn(train_state.params, levels(), key)
-    jax.block_until_ready(stats)
-    train_state, losses = ppo_update(train_state, traj, key)
-    jax.block_until_ready(losses)
-    compile_s = time.perf_counter() - t0
-
-    rollout_times, update_times, totals = [], [], []
-    for i in range(updates):
-        lv = levels()
-        k = jax.random.fold_in(key, i)
-        t0 = time.perf_counter()
-        traj, stats = rollout_fn(train_state.params, lv, k)
-        jax.block_until_ready(stats)
-        t1 = time.perf_counter()
-        train_state, losses = ppo_update(train_state, traj, k)
-        jax.block_until_ready(losses)
-        t2 = time.perf_counter()
-        rollout_times.append(t1 - t0)
-        update_times.append(t2 - t1)
-        totals.append(t2 - t0)
-    steps = ppo.num_workers * ppo.rollout_len
-    return {
-        "preset": preset,
-        "device": str(jax.devices()[0]),
-        "num_workers": ppo.num_workers,
-        "rollout_len": ppo.rollout_len,
-        "lstm_features": config.network.lstm_features,
-        "steps_per_update": steps,
-        "updates_timed": updates,
-        "compile_s": compile_s,
-        "rollout_s": float(np.median(rollout_times)),
-        "update_s": float(np.median(update_times)),
-        "env_steps_per_s": steps / float(np.median(totals)),
-        "env_steps_per_s_best": steps / float(np.min(totals)),
-    }
+    return generic.benchmark(Maze, preset, updates, seed=seed,
+                             before=lambda run: {"lstm_features": run.config.network.lstm_features}, **overrides)

@@ -65,9 +65,9 @@ START_S, EVAL_S = 45.0, 5.0
 
 
 def seconds_per_update(env: str, preset: str) -> float | None:
-    """Measured wall-clock seconds per PPO update of one run of ``env``'s trainer preset: the trainer module's
-    ``SECONDS_PER_UPDATE`` (preset -> seconds; see its ``PRESETS`` notes), None where it has no figure."""
-    figures = getattr(get_env(env).trainer_module(), "SECONDS_PER_UPDATE", None) or {}
+    """Measured wall-clock seconds per PPO update of one run of ``env``'s trainer preset: the environment's
+    ``seconds_per_update`` (preset -> seconds), None where it has no figure."""
+    figures = get_env(env).seconds_per_update
     value = figures.get(preset)
     return None if value is None else float(value)
 
@@ -96,7 +96,7 @@ def estimate_wall_s(planned: list[Planned], parallel: int) -> tuple[float | None
             continue
         known = True
         evals = (p.spec.updates // p.spec.eval_interval if p.spec.eval_interval else 0) + 1
-        eval_s = getattr(get_env(p.spec.env).trainer_module(), "SECONDS_PER_EVALUATION", EVAL_S)
+        eval_s = get_env(p.spec.env).seconds_per_evaluation or EVAL_S
         total += START_S + (p.spec.updates - p.at) * per * _workers_ratio(p.spec) + evals * eval_s
     return (total / max(parallel, 1) if known else None), sorted(set(unknown))
 
