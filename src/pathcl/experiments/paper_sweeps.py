@@ -42,21 +42,10 @@ Scales (maze; the walker uses the same structure):
 - ``paper``: 20k PPO updates, 5 seeds, evaluation every 1k updates (the paper's budgets), trainer preset
   ``paper``.
 - ``cpu``: trainer preset ``cpu`` (16 workers x 256 steps, LSTM 64, Adam 3e-4), 5 seeds, 1600 PPO updates, 5
-  evaluations per run; ``main`` on the maze finishes on a 2-core machine in about an hour and ten minutes:
-  measured 2026-12-15, 19 runs in 69 min with the local backend pinning each of its two workers to one core
-  (``results/maze-cpu/main``; ~0.2 s per PPO update per run, 6-8 min per run including compilation and the 5
-  evaluations), while helper jobs also used the machine. The curricula's buffers, T_switch, switch checks and
-  top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no paper sweep overrides them.
-
-  Earlier measurement, before the workers were pinned (2 runs at once sharing both cores): a run spends
-  ~45 s starting and compiling, then ~0.32 s per PPO update (PATH 1000 updates in 337 s, PLR alike; DR and
-  ACCEL 300 updates in 140-154 s including the start; one process alone does ~0.1 s per update, but two
-  share the two cores), and ~5 s per evaluation (both suites). ``main`` is 4 curricula x 5 seeds = 20 runs,
-  10 rounds of 2: 10 x (45 + 1600 x 0.32 + 5 x 5) s = 5820 s, about 1 h 40 min. A check with the
-  sweep itself, ``main``'s 4 curricula x 1 seed x 400 updates while other jobs loaded the machine (load
-  average 5), took 204-264 s per run (~0.47 s per update; ACCEL's 1.5 exploratory batches per update cost
-  little), which gives 10 x (45 + 1600 x 0.47 + 25) s = 8200 s, about 2 h 15 min. 1600 also divides into
-  the budgets below (1/2, 1/4, 2/5, 1/20).
+  evaluations per run (``main`` on the maze: about an hour and ten minutes on a 2-core machine with the local backend
+  pinning each of its two workers to one core; the measured times are in ``results/maze-cpu/main``). The
+  curricula's buffers, T_switch, switch checks and top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no
+  paper sweep overrides them. 1600 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
 
 A forced switch at update S uses PATH's own hyperparameters: ``switch_after = 0`` (no terminated paths
 required) and ``switch_check_interval = S`` (the first check is at update S).
