@@ -3,8 +3,9 @@
 What :class:`pathcl.curricula.base.Curriculum` documents: an all-True mask is the full update; each slot is
 updated once and a batch counts as one update when its last slot is in; overlapping batches run for all seven
 curricula and resume exactly from ``state_dict``; stale results (an entry that no longer holds the level drawn
-there) are ignored; PATH:Random moves a pointer at most once, PATH:Active spawns one successor per delivered
-entry, ACCEL edits a replay batch once all of it is in, Robust PLR keeps ``train`` per batch.
+there) go to the entry that holds their level now (issue 25 item 2; ignored with ``late_results = "ignore"``);
+PATH:Random moves a pointer at most once, PATH:Active spawns one successor per delivered entry, ACCEL edits a
+replay batch once all of it is in, Robust PLR keeps ``train`` per batch.
 """
 
 from __future__ import annotations
@@ -109,6 +110,8 @@ def test_overlapping_batches_run_and_resume_exactly(name):
         assert {cur.levels[s]: s for s in np.flatnonzero(cur.valid).tolist()} == cur._index
     if name.startswith("path"):
         assert len(cur.levels) == cur.buffer_size and cur.steps == cur.num_updates
+        if cur._where is not None:  # the level -> slots index of late results matches the buffer
+            assert cur._where == {lv: {i for i, x in enumerate(cur.levels) if x == lv} for lv in set(cur.levels)}
     state = json.loads(json.dumps(cur.state_dict()))
     assert "open" in state and state["pending"] is None
     other = make(name, seed=9)
@@ -126,7 +129,8 @@ def test_sequential_state_dict_keeps_its_format():
     assert "open" not in cur.state_dict() and "stale_results" not in cur.stats()
 
 
-def test_plr_ignores_a_replay_result_for_an_evicted_entry():
+def _plr_with_evicted_replay():
+    """A PLR whose replay batch's two entries were both evicted by a later batch of new levels (score 5)."""
     cur = make("plr", b=2, buffer_size=2, replay_rate=1.0, min_fill=1.0, eviction="score")
     while not cur.can_replay():
         batch = cur.sample()
@@ -139,6 +143,12 @@ def test_plr_ignores_a_replay_result_for_an_evicted_entry():
     cur.update(new, returns=np.zeros(2), scores=np.full(2, 5.0), episodes=np.ones(2))
     evicted = [s for s, lv in zip(replay.slots.tolist(), replay.levels, strict=True) if cur.levels[s] != lv]
     assert evicted
+    return cur, replay, evicted
+
+
+def test_plr_ignores_a_replay_result_for_an_evicted_entry_with_late_results_ignored():
+    cur, replay, evicted = _plr_with_evicted_replay()
+    cur.late_results = "ignore"
     before = cur.scores.copy()
     cur.update(replay, returns=np.zeros(2), scores=np.full(2, 0.5), episodes=np.ones(2))
     for s in evicted:
@@ -148,7 +158,44 @@ def test_plr_ignores_a_replay_result_for_an_evicted_entry():
     assert cur.stats()["stale_results"] == cur.stale_results
 
 
+def test_plr_offers_a_late_replay_result_to_the_buffer_with_its_score():
+    """The replayed levels were evicted on their old score 0; the late episode scored 9, above the buffer's minimum
+    (5), so the level is back in the buffer with its new score. A late score below the minimum is offered too and
+    loses (PLR's insertion rule): used, not stale, and the buffer keeps the newcomers."""
+    cur, replay, evicted = _plr_with_evicted_replay()
+    level = replay.levels[replay.slots.tolist().index(evicted[0])]
+    cur.update(replay, returns=np.zeros(2), scores=np.full(2, 9.0), episodes=np.ones(2))
+    assert level in cur._index and cur.scores[cur._index[level]] == 9.0
+    assert cur.stale_results == 0 and cur.stats()["late_results_used"] == 2
+    low, replay, _ = _plr_with_evicted_replay()
+    before = (list(low.levels), low.scores.copy())
+    low.update(replay, returns=np.zeros(2), scores=np.full(2, 0.5), episodes=np.ones(2))
+    assert low.levels == before[0] and np.array_equal(low.scores, before[1])
+    assert low.stale_results == 0 and low.late_results_used == 2
+
+
+def test_plr_scores_a_late_replay_result_where_its_level_is_now():
+    cur = make("plr", b=2, buffer_size=4, replay_rate=1.0, min_fill=0.5, eviction="score")
+    while not cur.can_replay():
+        batch = cur.sample()
+        cur.update(batch, returns=np.zeros(2), scores=np.ones(2), episodes=np.ones(2))
+    replay = cur.sample(overlap=True)
+    level, slot = replay.levels[0], int(replay.slots[0])
+    # the entry moves: its level leaves slot `slot` and is back in the buffer at another one
+    other = next(s for s in np.flatnonzero(cur.valid).tolist() if s != slot)
+    moved_out = cur.levels[other]
+    del cur._index[level], cur._index[moved_out]
+    cur.levels[slot], cur.levels[other] = moved_out, level
+    cur._index[level], cur._index[moved_out] = other, slot
+    cur.update(replay, returns=np.zeros(2), scores=np.array([7.0, 7.0]), episodes=np.ones(2),
+               mask=np.array([True, False]))
+    assert cur.scores[other] == 7.0 and cur.scores[slot] == 1.0  # the level's entry, not the slot's newcomer
+    assert cur.late_results_used == 1 and cur.stale_results == 0
+
+
 def test_path_random_moves_a_pointer_once_across_overlapping_batches():
+    """A late return on the level the pointer left is about that level only: it does not count towards the
+    successor's early stop (and with no other pointer on level 0 it is stale)."""
     dag = ExplicitDAG([(i, i + 1) for i in range(10)])
     cur = make("path-random", dag, b=1, buffer_size=1, eps_es=0.5, eps_p=5)
     a = cur.sample(overlap=True)
@@ -157,8 +204,42 @@ def test_path_random_moves_a_pointer_once_across_overlapping_batches():
     cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # mastered: moves to 1
     assert cur.levels[0] == 1 and cur.advances == 1
     cur.update(b, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # about level 0: stale
-    assert cur.levels[0] == 1 and cur.advances == 1 and cur.stale_results == 1
+    assert cur.levels[0] == 1 and cur.advances == 1 and cur.stale_results == 1 and cur.late_results_used == 0
     assert cur.steps == 2 and cur.counters[0] == 0  # both batches count as updates
+
+
+def _path_random_drawn_twice(eps_p=5):
+    """PATH:Random on a chain with two pointers, both on the source 0, and two open batches that drew the same one."""
+    dag = ExplicitDAG([(i, i + 1) for i in range(10)])
+    for seed in range(100):
+        cur = make("path-random", dag, b=1, seed=seed, buffer_size=2, eps_es=0.5, eps_p=eps_p)
+        a, b = cur.sample(overlap=True), cur.sample(overlap=True)
+        if a.slots[0] == b.slots[0]:
+            return cur, a, b, int(a.slots[0])
+    raise AssertionError("no seed draws the same pointer twice")
+
+
+def test_path_random_late_return_counts_for_the_pointer_on_its_level_not_the_successor():
+    cur, a, b, i = _path_random_drawn_twice()
+    other = 1 - i
+    cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # mastered: i moves to 1
+    assert cur.levels[i] == 1 and cur.levels[other] == 0
+    cur.update(b, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # level 0 mastered, late
+    assert cur.levels[i] == 1 and cur.counters[i] == 0  # the successor is untouched: no early stop from level 0
+    assert cur.levels[other] == 1 and cur.advances == 2  # the pointer on level 0 took the early stop
+    assert cur.late_results_used == 1 and cur.stale_results == 0
+    ignoring, a, b, i = _path_random_drawn_twice()
+    ignoring.late_results = "ignore"
+    ignoring.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    ignoring.update(b, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    assert ignoring.levels[1 - i] == 0 and ignoring.advances == 1 and ignoring.stale_results == 1
+
+
+def test_path_random_late_failure_counts_towards_the_patience_of_the_pointer_on_its_level():
+    cur, a, b, i = _path_random_drawn_twice(eps_p=2)
+    cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    cur.update(b, returns=[0.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # not mastered: a sample of 0
+    assert cur.counters[1 - i] == 1 and cur.counters[i] == 0 and cur.levels[1 - i] == 0
 
 
 def test_path_active_spawns_one_successor_per_delivered_entry():
@@ -174,17 +255,102 @@ def test_path_active_spawns_one_successor_per_delivered_entry():
     assert cur.advances <= 4  # at most B successors for the batch, as one full update
 
 
-def test_path_random_results_after_the_switch_are_stale():
+def _path_switching_with_an_open_random_batch():
     cur = make("path", b=2, buffer_size=4, switch_after=0, switch_check_interval=1)
     a = cur.sample(overlap=True)
     b = cur.sample(overlap=True)
     assert a.kind == b.kind == "random"
     cur.update(a, returns=np.zeros(2), scores=np.zeros(2), episodes=np.ones(2, dtype=int), mask=np.ones(2, bool))
     assert cur.phase == "active"  # the first check switched
+    return cur, b
+
+
+def test_path_random_results_after_the_switch_are_stale_with_late_results_ignored():
+    cur, b = _path_switching_with_an_open_random_batch()
+    cur.late_results = "ignore"
     counters = cur.counters.copy()
     cur.update(b, returns=np.zeros(2), scores=np.zeros(2), episodes=np.ones(2, dtype=int), mask=np.ones(2, bool))
     assert cur.stale_results == 2 and np.array_equal(cur.counters, counters) and cur.steps == 2
     assert cur.phase == "active" and cur.switched_at == 1
+
+
+def test_path_random_results_after_the_switch_score_the_entries_that_hold_their_levels():
+    cur, b = _path_switching_with_an_open_random_batch()
+    held = [i for i, lv in zip(b.slots.tolist(), b.levels, strict=True) if cur.levels[i] == lv]
+    assert held and (cur.weights == 1.0).all()
+    cur.update(b, returns=np.zeros(2), scores=np.full(2, 0.25), episodes=np.ones(2, dtype=int),
+               mask=np.ones(2, bool))
+    assert (cur.weights[held] == 0.25).all() and cur.scored[held].all()  # w <- S(theta), an active-phase update
+    assert cur.stale_results + cur.late_results_used == 2 and cur.late_results_used >= len(held)
+    assert cur.steps == 2 and cur.phase == "active"
+
+
+def test_path_active_late_score_reaches_the_entry_that_holds_the_level():
+    dag = ExplicitDAG([(i, i + 1) for i in range(20)])
+    cur = make("path-active", dag, b=2, buffer_size=4, eps_es=0.5, replay_rate=1.0)
+    batch = cur.sample(overlap=True)
+    slot, level = int(batch.slots[0]), batch.levels[0]
+    cur._set_level(slot, 7)  # the entry moved on (another result, an eviction) while its episode ran
+    holder = next(i for i in range(4) if cur.levels[i] == level)
+    cur.update(batch, returns=np.zeros(2), scores=np.full(2, 0.4), episodes=np.ones(2, dtype=int),
+               mask=np.array([True, False]))
+    assert cur.weights[holder] == 0.4 and cur.scored[holder]  # the level's entry got S(theta)
+    assert cur.levels[slot] == 7 and cur.weights[slot] == 1.0 and not cur.scored[slot]  # the slot's new level not
+    assert cur.late_results_used == 1 and cur.stale_results == 0
+    cur.update(batch, returns=np.ones(2), scores=np.full(2, 0.4), episodes=np.ones(2, dtype=int),
+               mask=np.array([False, True]))
+    assert cur.num_updates == 1
+
+
+def _episode_dealing(cur, b, episodes, rollout, seed):
+    """The dealing and delivery of ``switch="episode"`` (:mod:`pathcl.integrations.feedback`) without an env:
+    each of ``b`` workers plays one dealt level per episode (length 1..3 rollouts' worth of steps, at random) and
+    the episodes that ended are delivered, oldest batch first, every ``rollout`` steps. Returns: 1 on levels
+    below depth 2 (so PATH's pointers advance), else 0. Returns the share of delivered results that are stale."""
+    rng = np.random.default_rng(seed)
+    queue: list[tuple] = []  # (batch, slot) still to deal
+
+    def deal():
+        if not queue:
+            batch = cur.sample(overlap=True)
+            queue.extend((batch, j) for j in range(len(batch.levels)))
+        return queue.pop(0)
+
+    playing = [deal() for _ in range(b)]
+    left = rng.integers(1, 3 * rollout, size=b)
+    delivered, ended = 0, []
+    for t in range(10**6):
+        left -= 1
+        for w in np.flatnonzero(left == 0).tolist():
+            ended.append(playing[w])
+            playing[w], left[w] = deal(), rng.integers(1, 3 * rollout)
+        if (t + 1) % rollout == 0:
+            by_batch: dict = {}
+            for batch, j in ended:
+                by_batch.setdefault(batch.token, (batch, []))[1].append(j)
+            for token in sorted(by_batch):
+                batch, slots = by_batch[token]
+                mask = np.zeros(len(batch.levels), dtype=bool)
+                mask[slots] = True
+                ret = np.array([1.0 if cur.family.depth(lv) < 2 else 0.0 for lv in batch.levels])
+                cur.update(batch, returns=ret, scores=rng.random(len(ret)), episodes=np.ones(len(ret), int),
+                           mask=mask)
+            delivered += len(ended)
+            ended = []
+            if delivered >= episodes:
+                return cur.stale_results / delivered
+
+
+@pytest.mark.parametrize("name", ["path", "path-random", "path-active", "robust-plr"])
+def test_per_episode_dealing_discards_a_smaller_share(name):
+    shares = {}
+    for rule in ("ignore", "use"):
+        cur = make(name, layered(layers=8, width=3), b=8, buffer_size=32, eps_es=0.5) if name.startswith("path") \
+            else make(name, b=8, buffer_size=32)
+        cur.late_results = rule
+        shares[rule] = _episode_dealing(cur, 8, 1500, rollout=16, seed=0)
+    assert shares["use"] < shares["ignore"] or shares["ignore"] == 0.0
+    assert shares["use"] < 0.10, shares
 
 
 @pytest.mark.parametrize("edit_base", ["batch", "easy", "lowest-score"])

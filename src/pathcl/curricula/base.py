@@ -205,13 +205,36 @@ class Curriculum(ABC):
     - a curriculum that implements only ``_update`` (e.g. a plug-in's): the delivered results are held, and its
       full update runs once, with all B results, when the batch's last slot is in.
 
-    While batches overlap, a buffer entry may change between the ``sample`` that drew it and the ``update`` that
-    reports it (evicted by another batch's insertions; a PATH pointer moved on by another result). Such a result
-    is *stale*: it describes a level the entry no longer holds, and it is ignored (counted in
-    ``stats()["stale_results"]``), which is PATH's rule for a pointer drawn twice in one batch. So are the results
-    of PATH:Random batches that arrive after the switch to the active phase. A full update of a batch that was
-    sampled without overlap, with no ``mask`` (every trainer of pathcl), is exactly the update it always was.
+    **Late results.** While batches overlap, a buffer entry may change between the ``sample`` that drew it and the
+    ``update`` that reports it (evicted by another batch's insertions; a PATH pointer moved on by another result).
+    Such a result is *late*: its entry no longer holds the level it was drawn at. The level played is still known
+    (``batch.levels``), so the result is evidence about that level, and it goes wherever the algorithm keeps state
+    about that level - never to what the entry holds now (a PATH pointer that advanced to a successor must not
+    count its predecessor's return towards its own early stop):
+
+    - PLR, Robust PLR, ACCEL (a late replay result): the level's score goes to the entry that holds the level now,
+      if it is again in the buffer (PLR's buffer holds each level once); else the level is offered to the buffer
+      with that score, by the insertion rule every new level meets (a measured score is what PLR ranks by; the
+      level was evicted on the score it had before this episode);
+    - PATH:Random: the result counts for a pointer that sits on the played level now (the drawn one if it is back
+      there, else the lowest such slot): ``c += 1``, early stop and patience as for its own draws. Algorithm 2's
+      counters and early stop are about the node ``theta = b_i`` a pointer is on, and a rollout on ``theta``
+      is a sample of ``theta`` whichever pointer drew it;
+    - PATH:Active (and PATH:Random results that arrive after PATH's switch): the entry that holds the level now
+      gets the active-phase update of a replayed entry (``w <- S(theta)``, mastery, successors of ``theta``);
+    - a result whose level no pointer or entry holds any more is *stale*: nothing the algorithm keeps is about
+      that level, and it is ignored.
+
+    ``stats()["late_results_used"]`` counts the late results used so, ``stats()["stale_results"]`` the ignored
+    ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead,
+    the rule before late results were used (benchmarks/episode_feedback.py compares the two). A full update of a
+    batch that was sampled without overlap, with no ``mask`` (every trainer of pathcl), is exactly the update it
+    always was: there a pointer drawn twice in one batch moves at most once (Algorithm 2's rule, ``path.py``).
     """
+
+    #: ``"use"`` (default): late results go to the entry that holds their level now; ``"ignore"``: every late
+    #: result is stale (class docstring). Not part of ``state_dict``.
+    late_results = "use"
 
     name = "base"
 
@@ -224,6 +247,7 @@ class Curriculum(ABC):
         self._open: dict[int, _OpenBatch] = {}  # token -> a batch with slots awaiting update (sampling order)
         self._overlap = False  # sample(overlap=True) or update(mask=) was used: state_dict holds the open batches
         self.stale_results = 0  # partial updates: delivered slots ignored as stale (class docstring)
+        self.late_results_used = 0  # partial updates: late results given to the entry now holding their level
         #: completed training batches (:meth:`stats`): the curriculum's clock, not the trainer's
         self.num_updates = 0
         self._last_levels: list[Any] = []
@@ -349,7 +373,7 @@ class Curriculum(ABC):
         """JSON-safe state; ``load_state_dict`` of it makes the next samples identical.
 
         With partial updates in use (class docstring) it also holds every open batch and the results its updated
-        slots got (key ``"open"``), and ``stale_results``."""
+        slots got (key ``"open"``), ``stale_results`` and ``late_results_used``."""
         latest = self._open.get(self._token)
         state = {
             "curriculum": self.name,
@@ -364,6 +388,7 @@ class Curriculum(ABC):
                               "returns": e.returns.tolist(), "scores": e.scores.tolist(),
                               "episodes": e.episodes.tolist(), "clean": e.clean} for e in self._open.values()]
             state["stale_results"] = self.stale_results
+            state["late_results_used"] = self.late_results_used
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -377,6 +402,7 @@ class Curriculum(ABC):
             self._open = {}
             self._overlap = "open" in state
             self.stale_results = int(state.get("stale_results", 0))
+            self.late_results_used = int(state.get("late_results_used", 0))
             if self._overlap:
                 for data in state["open"]:
                     entry = _OpenBatch(self._decode_batch(data["batch"]))
@@ -398,7 +424,8 @@ class Curriculum(ABC):
         has no ``phase``; one without paths no ``terminated_paths``), so read optional keys with ``.get``.
 
         Every curriculum reports ``curriculum`` (its name), ``num_updates`` and ``level_<key>_mean`` (the latest
-        batch's mean ``family.complexity``), and ``stale_results`` once partial updates are in use.
+        batch's mean ``family.complexity``), and ``stale_results`` and ``late_results_used`` (class docstring: late
+        results) once partial updates are in use.
 
         ``num_updates`` has one meaning everywhere: **completed training batches** - batches with ``train`` True
         whose every slot has had its result (one full ``update``, or the partial update that delivered the last
@@ -411,6 +438,7 @@ class Curriculum(ABC):
         out: dict[str, Any] = {"curriculum": self.name, "num_updates": self.num_updates}
         if self._overlap:
             out["stale_results"] = self.stale_results
+            out["late_results_used"] = self.late_results_used
         out.update(self._complexity_summary(self._last_levels))
         return out
 
@@ -470,13 +498,17 @@ class Curriculum(ABC):
         if type(self)._update_slots is Curriculum._update_slots:
             self._update(batch, returns, scores, episodes)
 
-    def _held(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
+    def _holds(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
         """Bool over ``idx``: whether the buffer entries ``held`` (what ``batch.slots[idx]`` hold now) are still the
-        levels ``batch`` drew there (class docstring: stale results); counts the stale ones."""
+        levels ``batch`` drew there (False: a late result, class docstring)."""
         fam = self.family
-        now = np.fromiter(((h is lv) or level_key(fam, h) == level_key(fam, lv)
-                           for h, lv in zip(held, (batch.levels[j] for j in idx.tolist()), strict=True)),
-                          dtype=bool, count=len(idx))
+        return np.fromiter(((h is lv) or level_key(fam, h) == level_key(fam, lv)
+                            for h, lv in zip(held, (batch.levels[j] for j in idx.tolist()), strict=True)),
+                           dtype=bool, count=len(idx))
+
+    def _held(self, batch: Batch, idx: np.ndarray, held: list[Any]) -> np.ndarray:
+        """:meth:`_holds`, counting every late result as stale (for a curriculum that does not use them)."""
+        now = self._holds(batch, idx, held)
         self.stale_results += int(len(idx) - now.sum())
         return now
 

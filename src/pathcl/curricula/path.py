@@ -73,13 +73,22 @@ coefficient, so by default the replay distribution is PLR's: rank transform with
 staleness=0`` gives Algorithm 2's literal ``p(i) = w_i / sum_j w_j``.
 
 *Partial updates* (``sample(overlap=True)``, ``update(..., mask=)``; :class:`~pathcl.curricula.base.Curriculum`,
-for trainers whose workers finish their levels at different times). Random phase: each delivered pointer follows
-the rule above; a result for a pointer that has left the level it was drawn at (moved by another result) is stale
-and ignored - the "drawn twice" rule across batches - and so are random-phase results that arrive after the
-switch. Active phase: the delivered entries are updated as a batch of their own (weights, E, top-k, L cycled to
-the number of delivered entries, so a batch delivered in pieces spawns at most B successors in all), and a replay
-result for an entry evicted or moved since its draw is stale. ``s`` (and the switch check) counts complete
-batches.
+for trainers whose workers finish their levels at different times). Random phase: each delivered result, in
+order, follows the rule above. Active phase: the delivered entries are updated as a batch of their own (weights,
+E, top-k, L cycled to the number of delivered entries, so a batch delivered in pieces spawns at most B successors
+in all). ``s`` (and the switch check) counts complete batches.
+
+*Late results* (:class:`~pathcl.curricula.base.Curriculum`): a result whose pointer has left the level ``theta`` it
+was drawn at (moved by another result: early stop, patience, a mastered pointer's advance; or evicted) is evidence
+about ``theta`` only. It counts for the pointer that sits on ``theta`` now - the drawn one if it is back there
+(a restart onto the same source), else the lowest slot holding ``theta`` - and never for the drawn pointer's
+successor, whose early stop is about another node. Random phase: that pointer takes the sample (``c += 1``, early
+stop, patience); so do later results of a pointer delivered twice in one partial update, once the first has moved
+it. Active phase: that entry is updated as a replayed one (``w <- S(theta)``, mastery, successors); so are
+random-phase results that arrive after the switch (the switch keeps every level, so the drawn entry usually still
+holds it). A result whose level no pointer holds any more is stale and ignored (``stats()["stale_results"]``);
+``stats()["late_results_used"]`` counts the others. The level -> slots index this needs is built at the first late
+result (O(N)) and kept on every pointer move after that; a full update never builds it.
 
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
@@ -102,6 +111,7 @@ from pathcl.curricula.base import (
     advance_levels,
     check_choice,
     check_number,
+    level_key,
     sample_sources,
 )
 from pathcl.curricula.budget import SWITCH_RULES
@@ -199,6 +209,8 @@ class PathCurriculum(Curriculum):
         self.depth = np.zeros(n, dtype=np.int64)  # DAG steps from the entry's source (instrument)
         self.scored = np.zeros(n, dtype=bool)  # weight is a measured score, not a newcomer's (instrument)
         self._rank_hint: dict = {}  # the last sort order of the weights: a speed hint, never changes a result
+        # level key -> the slots holding it, for late results (built at the first one: full updates never need it)
+        self._where: dict[Any, set[int]] | None = None
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -242,12 +254,43 @@ class PathCurriculum(Curriculum):
         w = self.new_weight if self.new_weight_rule == "constant" else float(np.median(self.weights))
         self._insert_and_evict(levels, np.full(b, w), np.zeros(b, dtype=np.int64))
 
+    def _set_level(self, i: int, level: Any) -> None:
+        """Point entry ``i`` at ``level`` (every write of ``self.levels[i]`` goes here, to keep ``_where``)."""
+        where = self._where
+        if where is not None:
+            fam = self.family
+            old_key = level_key(fam, self.levels[i])
+            held = where.get(old_key)
+            if held is not None:
+                held.discard(i)
+                if not held:
+                    del where[old_key]
+            where.setdefault(level_key(fam, level), set()).add(i)
+        self.levels[i] = level
+
+    def _holder(self, level: Any) -> int | None:
+        """The lowest buffer slot that holds ``level`` now, or None (late results: module docstring)."""
+        fam = self.family
+        if self._where is None:
+            self._where = {}
+            for i, lv in enumerate(self.levels):
+                self._where.setdefault(level_key(fam, lv), set()).add(i)
+        key = level_key(fam, level)
+        held = self._where.get(key)
+        if not held:
+            return None
+        # checked against the buffer, so that a write of self.levels from outside cannot route a result wrongly
+        for i in sorted(held):
+            if level_key(fam, self.levels[i]) == key:
+                return i
+        return None
+
     def _mastered(self, mean_return: float, episodes: int) -> bool:
         return self.eps_es is not None and episodes > 0 and mean_return >= self.eps_es
 
     # --- random phase -----------------------------------------------------------------------------
     def _restart(self, i: int, terminated: bool) -> None:
-        self.levels[i] = self.family.sample_source(self.rng)
+        self._set_level(i, self.family.sample_source(self.rng))
         self.depth[i] = 0
         self.terminated_paths += int(terminated)
 
@@ -271,7 +314,7 @@ class PathCurriculum(Curriculum):
                 self.instruments["sink_endings"] += 1
                 self._restart(i, terminated=True)
             elif mastered or self.eps_es is None:
-                self.levels[i] = self.family.sample_successor(level, self.rng)
+                self._set_level(i, self.family.sample_successor(level, self.rng))
                 self.depth[i] += 1
                 self.advances += 1
             else:
@@ -400,7 +443,7 @@ class PathCurriculum(Curriculum):
         if kind == "replay":
             slots = uniq[mastered]
             for slot, level in zip(slots.tolist(), nxt, strict=True):
-                self.levels[slot] = level
+                self._set_level(slot, level)
             self.depth[slots] = depths
             self.weights[slots] = weights
             self.scored[slots] = False
@@ -430,7 +473,7 @@ class PathCurriculum(Curriculum):
         ins["evicted_depth_sum"] += int(self.depth[freed].sum())
         new_scored = np.arange(m) < n_scored
         for slot, j in zip(freed.tolist(), kept_new.tolist(), strict=True):
-            self.levels[slot] = levels[j]
+            self._set_level(slot, levels[j])
         self.weights[freed] = weights[kept_new]
         self.depth[freed] = depths[kept_new]
         self.scored[freed] = new_scored[kept_new]
@@ -471,8 +514,61 @@ class PathCurriculum(Curriculum):
 
     def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
         """A partial update (:class:`~pathcl.curricula.base.Curriculum`): the random phase's rule per pointer, the
-        active phase's on the delivered entries as a batch of their own. A buffer entry that no longer holds the
-        level drawn there is stale (ignored), and so are random-phase results that arrive after the switch."""
+        active phase's on the delivered entries as a batch of their own. A late result (its entry no longer holds
+        the level drawn there; a random-phase result after the switch) goes to the entry that holds its level now,
+        and is stale only where none does (module docstring)."""
+        if self.late_results == "ignore":
+            self._update_slots_ignoring_late(batch, idx, returns, scores, episodes)
+            return
+        if batch.kind == "fresh":  # new sources, not in the buffer before this update: never late
+            self._active_entries("fresh", batch.slots[idx], [batch.levels[j] for j in idx.tolist()], returns,
+                                 np.maximum(scores, 0.0), episodes)
+            return
+        if batch.kind == "random" and self.phase == RANDOM:
+            # one result at a time: each may move a pointer, which decides where the next result of its level goes;
+            # a pointer drawn twice in this delivery moves at most once (Algorithm 2's rule for one batch, so that an
+            # all-True mask is the full update): its later results here are stale once it has moved
+            moved: set[int] = set()
+            for k, j in enumerate(idx.tolist()):
+                drawn = int(batch.slots[j])
+                if drawn in moved:
+                    self.stale_results += 1
+                    continue
+                target = self._late_target(batch, j)
+                if target is None:
+                    continue
+                self._random_moves(np.array([target]), returns[k:k + 1], episodes[k:k + 1])
+                if target == drawn and self.counters[target] == 0:  # it moved (a sample that does not, counts)
+                    moved.add(drawn)
+            return
+        # the active phase (a replay batch, or a random batch drawn before the switch): the delivered entries as one
+        # batch, each result on the entry that holds its level when the delivery comes
+        targets = [self._late_target(batch, j) for j in idx.tolist()]
+        keep = np.fromiter((t is not None for t in targets), dtype=bool, count=len(targets))
+        if not keep.any():
+            return
+        slots = np.asarray([t for t in targets if t is not None], dtype=np.int64)
+        levels = [self.levels[t] for t in slots.tolist()]
+        self._active_entries("replay", slots, levels, returns[keep], np.maximum(scores[keep], 0.0), episodes[keep])
+
+    def _late_target(self, batch: Batch, j: int) -> int | None:
+        """The buffer slot that slot ``j`` of ``batch``'s result is about now: the drawn slot while it holds the
+        level drawn there, else a slot holding that level (a late result, counted used), else None (stale)."""
+        slot, level = int(batch.slots[j]), batch.levels[j]
+        held = self.levels[slot]
+        fam = self.family
+        holds = held is level or level_key(fam, held) == level_key(fam, level)
+        if holds and not (batch.kind == "random" and self.phase == ACTIVE):
+            return slot
+        target = slot if holds else self._holder(level)
+        if target is None:
+            self.stale_results += 1
+        else:
+            self.late_results_used += 1
+        return target
+
+    def _update_slots_ignoring_late(self, batch, idx, returns, scores, episodes) -> None:
+        """``late_results = "ignore"``: every late result is stale (:class:`~pathcl.curricula.base.Curriculum`)."""
         if batch.kind == "random" and self.phase == ACTIVE:
             self.stale_results += len(idx)
             return
@@ -526,6 +622,7 @@ class PathCurriculum(Curriculum):
         if state["phase"] not in (RANDOM, ACTIVE):
             raise ValueError(f"state_dict phase must be 'random' or 'active', got {state['phase']!r}")
         self.levels = self._decode_levels(state["levels"])
+        self._where = None
         self.weights = np.asarray(state["weights"], dtype=np.float64)
         self.counters = np.asarray(state["counters"], dtype=np.int64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)

@@ -43,10 +43,13 @@ uses the worker's mean over its whole rollout). pathcl's maze trainer does this 
 (:mod:`pathcl.train.maze`); new and edited levels keep one level per worker for the whole rollout, as in dcd.
 
 Partial updates (``update(..., mask=)``, :class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered
-level and at once (the eviction candidates are computed once per update call); a replay result for an entry
-evicted since its draw is stale and ignored. A batch's ``train`` stays its own (Robust PLR: replay batches only),
-the stall check runs once per complete batch, and ACCEL chooses the levels to edit when a replay batch's last
-result is in; when several replay batches complete before the next sample, their edits come out B at a time.
+level and at once (the eviction candidates are computed once per update call). A late replay result (its entry
+evicted since its draw) scores its level where the level is now, if it is back in the buffer, and is otherwise
+offered to the buffer with that score, as a new level is (:class:`~pathcl.curricula.base.Curriculum`, late
+results; it is stale only with ``late_results = "ignore"``). A batch's ``train`` stays its own (Robust PLR:
+replay batches only), the stall check runs once per complete batch, and ACCEL chooses the levels to edit when a
+replay batch's last result is in; when several replay batches complete before the next sample, their edits come
+out B at a time.
 """
 
 from __future__ import annotations
@@ -442,12 +445,34 @@ class PLR(Curriculum):
                 self._insert(level, score, support)
 
     def _update_slots(self, batch, idx, returns, scores, episodes) -> None:
-        """A partial update (:class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered level; a
-        replayed entry evicted since it was drawn is stale (its result is ignored)."""
+        """A partial update (:class:`~pathcl.curricula.base.Curriculum`): the same rules, per delivered level. A
+        replayed entry evicted since it was drawn: its level's score goes to the slot that holds the level now, or
+        the level is offered to the buffer as a new one (module docstring)."""
         slots = batch.slots[idx]
         if batch.kind == "replay":
-            now = self._held(batch, idx, [self.levels[s] for s in slots.tolist()])
+            if self.late_results == "ignore":
+                now = self._held(batch, idx, [self.levels[s] for s in slots.tolist()])
+                self._score("replay", [], slots[now], scores[now])
+                return
+            now = self._holds(batch, idx, [self.levels[s] for s in slots.tolist()])
             self._score("replay", [], slots[now], scores[now])
+            late = np.flatnonzero(~now)
+            if not len(late):
+                return
+            self.late_results_used += len(late)
+            offered: list[Any] = []
+            offered_scores: list[float] = []
+            for k in late.tolist():
+                level = batch.levels[int(idx[k])]
+                slot = self._index.get(level_key(self.family, level))
+                if slot is None:
+                    offered.append(level)
+                    offered_scores.append(float(scores[k]))
+                else:  # back in the buffer at another slot: scored and replayed there
+                    self.scores[slot] = scores[k]
+                    self.last_sampled[slot] = self.clock
+            if offered:
+                self._score("new", offered, np.full(len(offered), NOT_IN_BUFFER), np.asarray(offered_scores))
         else:
             self._score(batch.kind, [batch.levels[j] for j in idx.tolist()], slots, scores)
 
