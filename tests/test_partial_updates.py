@@ -302,6 +302,30 @@ def test_path_active_late_score_reaches_the_entry_that_holds_the_level():
     assert cur.num_updates == 1
 
 
+def test_path_active_re_offers_a_level_evicted_while_in_flight_and_resumes_with_it():
+    dag = ExplicitDAG([(i, 100 + i) for i in range(10)])  # sources 0..9
+    cur = make("path-active", dag, b=2, buffer_size=4, eps_es=0.5, replay_rate=1.0)
+    for i in range(4):
+        cur._set_level(i, i)  # four distinct levels, so that no other entry holds the evicted one
+    batch = cur.sample(overlap=True)
+    slot, level = int(batch.slots[0]), batch.levels[0]
+    cur.weights[:] = 0.1
+    cur.weights[slot], cur.depth[slot] = 0.0, 3
+    cur._insert_and_evict([9], np.array([2.0]), np.array([0]))  # another batch's newcomer evicts the drawn entry
+    assert level not in cur.levels and level in cur._evicted
+    state = json.loads(json.dumps(cur.state_dict()))
+    other = make("path-active", dag, b=2, buffer_size=4, eps_es=0.5, replay_rate=1.0, seed=5)
+    other.load_state_dict(state)
+    assert other._evicted == cur._evicted
+    mask = batch.slots == slot
+    for c in (cur, other):
+        c.update(batch, returns=np.zeros(2), scores=np.full(2, 0.6), episodes=np.ones(2, dtype=int), mask=mask)
+        back = c.levels.index(level)  # re-offered with its fresh score, which outranks the 0.1 entries
+        assert c.weights[back] == 0.6 and c.scored[back] and c.depth[back] == 3
+        assert c.late_results_used == int(mask.sum()) and c.stale_results == 0 and level not in c._evicted
+    assert json.dumps(cur.state_dict(), sort_keys=True) == json.dumps(other.state_dict(), sort_keys=True)
+
+
 def _episode_dealing(cur, b, episodes, rollout, seed):
     """The dealing and delivery of ``switch="episode"`` (:mod:`pathcl.integrations.feedback`) without an env:
     each of ``b`` workers plays one dealt level per episode (length 1..3 rollouts' worth of steps, at random) and

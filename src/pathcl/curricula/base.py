@@ -221,9 +221,11 @@ class Curriculum(ABC):
       counters and early stop are about the node ``theta = b_i`` a pointer is on, and a rollout on ``theta``
       is a sample of ``theta`` whichever pointer drew it;
     - PATH:Active (and PATH:Random results that arrive after PATH's switch): the entry that holds the level now
-      gets the active-phase update of a replayed entry (``w <- S(theta)``, mastery, successors of ``theta``);
-    - a result whose level no pointer or entry holds any more is *stale*: nothing the algorithm keeps is about
-      that level, and it is ignored.
+      gets the active-phase update of a replayed entry (``w <- S(theta)``, mastery, successors of ``theta``); a
+      level evicted while in flight is re-offered with its result, as a rolled-out new entry (``path.py``);
+    - a result whose level no pointer or entry holds any more (PATH: a pointer that moved on, a level the buffer
+      left because it was mastered) is *stale*: nothing the algorithm keeps is about that level, and it is
+      ignored.
 
     ``stats()["late_results_used"]`` counts the late results used so, ``stats()["stale_results"]`` the ignored
     ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead,

@@ -86,9 +86,17 @@ successor, whose early stop is about another node. Random phase: that pointer ta
 stop, patience); so do later results of a pointer delivered twice in one partial update, once the first has moved
 it. Active phase: that entry is updated as a replayed one (``w <- S(theta)``, mastery, successors); so are
 random-phase results that arrive after the switch (the switch keeps every level, so the drawn entry usually still
-holds it). A result whose level no pointer holds any more is stale and ignored (``stats()["stale_results"]``);
-``stats()["late_results_used"]`` counts the others. The level -> slots index this needs is built at the first late
-result (O(N)) and kept on every pointer move after that; a full update never builds it.
+holds it). An active-phase entry *evicted* while its draw was in flight was evicted on the weight it had before
+this result: its level is re-offered with the result, as a rolled-out new entry (the ``"rollout"`` fresh branch's
+rule: inserted with ``w <- S(theta)`` at its old depth, successors if mastered, then the minimum-weight
+evictions), which is the update it would have had had the result come before the eviction. What stays stale and
+ignored (``stats()["stale_results"]``): a random-phase result whose level no pointer is on any more (its pointer
+moved on and Algorithm 2 keeps nothing about the node it left), and an active-phase result for a level that the
+buffer left because it was mastered (its successors were spawned already; counting the same mastery again would
+dispatch a second set). ``stats()["late_results_used"]`` counts the others. The level -> slots index this needs is
+built at the first late result (O(N)) and kept on every pointer move after that; the evicted in-flight levels
+(``state_dict``: ``evicted_in_flight``) are cut to the levels of open batches at every completed batch. A full
+update never builds either.
 
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
@@ -211,6 +219,9 @@ class PathCurriculum(Curriculum):
         self._rank_hint: dict = {}  # the last sort order of the weights: a speed hint, never changes a result
         # level key -> the slots holding it, for late results (built at the first one: full updates never need it)
         self._where: dict[Any, set[int]] | None = None
+        # level key -> (level, depth) of entries evicted while batches overlap, whose draws may still be in flight
+        # (late results: module docstring); cut to the levels of open batches at each completed batch
+        self._evicted: dict[Any, tuple[Any, int]] = {}
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -359,7 +370,7 @@ class PathCurriculum(Curriculum):
         self._end_active()
 
     def _active_entries(self, kind: str, slots: np.ndarray, levels: list[Any], returns: np.ndarray,
-                        scores: np.ndarray, episodes: np.ndarray) -> None:
+                        scores: np.ndarray, episodes: np.ndarray, depths: np.ndarray | None = None) -> None:
         """Algorithm 2's active-phase update of the rolled-out entries ``slots`` / ``levels`` (a whole batch, or the
         entries of a partial update): weights, mastered entries, successors (L has one entry per rolled-out
         entry: B for a whole batch), evictions."""
@@ -384,10 +395,10 @@ class PathCurriculum(Curriculum):
             entry_depths = self.depth[uniq]
         else:
             entry_levels = list(levels)  # uniq is 0..B-1
-            entry_depths = np.zeros(len(uniq), dtype=np.int64)
+            entry_depths = np.zeros(len(uniq), dtype=np.int64) if depths is None else depths
             new_levels.extend(entry_levels)
             new_weights.extend(score.tolist())
-            new_depths.extend([0] * len(uniq))
+            new_depths.extend(entry_depths.tolist())
         mastered = self._mastered_mask(mean_ret, n_eps).nonzero()[0]
         if len(mastered):
             m = min(len(mastered), self.top_k)
@@ -467,6 +478,12 @@ class PathCurriculum(Curriculum):
         keep = np.ones(m, dtype=bool)
         keep[evict[evict >= n] - n] = False
         kept_new = keep.nonzero()[0]  # the new entries that stay, in batch order
+        if self._overlap and self.late_results == "use":  # in-flight draws of these levels may still report
+            fam = self.family
+            for slot in freed.tolist():
+                self._evicted[level_key(fam, self.levels[slot])] = (self.levels[slot], int(self.depth[slot]))
+            for j in (evict[evict >= n] - n).tolist():  # new entries that go at once (a re-offered level among them)
+                self._evicted[level_key(fam, levels[j])] = (levels[j], int(depths[j]))
         ins = self.instruments
         ins["evicted"] += len(freed)
         ins["evicted_scored"] += int(self.scored[freed].sum())
@@ -542,18 +559,32 @@ class PathCurriculum(Curriculum):
                     moved.add(drawn)
             return
         # the active phase (a replay batch, or a random batch drawn before the switch): the delivered entries as one
-        # batch, each result on the entry that holds its level when the delivery comes
+        # batch, each result on the entry that holds its level when the delivery comes; the results of evicted
+        # entries are then re-offered as rolled-out new entries (the "rollout" fresh branch's rule)
         targets = [self._late_target(batch, j) for j in idx.tolist()]
-        keep = np.fromiter((t is not None for t in targets), dtype=bool, count=len(targets))
-        if not keep.any():
-            return
-        slots = np.asarray([t for t in targets if t is not None], dtype=np.int64)
-        levels = [self.levels[t] for t in slots.tolist()]
-        self._active_entries("replay", slots, levels, returns[keep], np.maximum(scores[keep], 0.0), episodes[keep])
+        held = np.fromiter((t is not None and t >= 0 for t in targets), dtype=bool, count=len(targets))
+        offered = np.fromiter((t is not None and t < 0 for t in targets), dtype=bool, count=len(targets))
+        scores = np.maximum(scores, 0.0)
+        if held.any():
+            slots = np.asarray([t for t, h in zip(targets, held.tolist(), strict=True) if h], dtype=np.int64)
+            self._active_entries("replay", slots, [self.levels[t] for t in slots.tolist()], returns[held],
+                                 scores[held], episodes[held])
+        if offered.any():  # one entry per level, as a level drawn twice in a replay batch is one entry
+            groups: dict[Any, list[int]] = {}
+            for k in np.flatnonzero(offered).tolist():
+                groups.setdefault(level_key(self.family, batch.levels[int(idx[k])]), []).append(k)
+            back = [self._evicted.pop(key) for key in groups]
+            eps = np.asarray([episodes[ks].sum() for ks in groups.values()], dtype=np.int64)
+            ret = np.asarray([(returns[ks] * episodes[ks]).sum() / max(int(episodes[ks].sum()), 1)
+                              for ks in groups.values()])
+            self._active_entries("fresh", np.full(len(back), NOT_IN_BUFFER), [lv for lv, _ in back], ret,
+                                 np.asarray([scores[ks].mean() for ks in groups.values()]), eps,
+                                 depths=np.asarray([d for _, d in back], dtype=np.int64))
 
     def _late_target(self, batch: Batch, j: int) -> int | None:
         """The buffer slot that slot ``j`` of ``batch``'s result is about now: the drawn slot while it holds the
-        level drawn there, else a slot holding that level (a late result, counted used), else None (stale)."""
+        level drawn there, else a slot holding that level (a late result, counted used), else in the active phase
+        ``NOT_IN_BUFFER`` for a level evicted while in flight (re-offered, counted used), else None (stale)."""
         slot, level = int(batch.slots[j]), batch.levels[j]
         held = self.levels[slot]
         fam = self.family
@@ -561,6 +592,8 @@ class PathCurriculum(Curriculum):
         if holds and not (batch.kind == "random" and self.phase == ACTIVE):
             return slot
         target = slot if holds else self._holder(level)
+        if target is None and self.phase == ACTIVE and level_key(fam, level) in self._evicted:
+            target = NOT_IN_BUFFER  # evicted on its weight before this result: re-offered with it
         if target is None:
             self.stale_results += 1
         else:
@@ -588,6 +621,10 @@ class PathCurriculum(Curriculum):
 
     def _complete(self, batch, returns, scores, episodes) -> None:
         """The batch's last result is in: it counts as one update (``s``, the switch check)."""
+        if self._evicted:  # only levels that an open batch drew can still get a late result
+            fam = self.family
+            flight = {level_key(fam, lv) for e in self._open.values() for lv in e.batch.levels}
+            self._evicted = {k: v for k, v in self._evicted.items() if k in flight}
         if batch.kind == "random":
             self._end_random()
         else:
@@ -612,6 +649,8 @@ class PathCurriculum(Curriculum):
             "advances": self.advances,
             "fresh_batches": self.fresh_batches,
             "replay_batches": self.replay_batches,
+            **({"evicted_in_flight": [[self.family.encode(lv), d] for lv, d in self._evicted.values()]}
+               if self._evicted else {}),
         }
 
     def _load_state(self, state: dict) -> None:
@@ -623,6 +662,9 @@ class PathCurriculum(Curriculum):
             raise ValueError(f"state_dict phase must be 'random' or 'active', got {state['phase']!r}")
         self.levels = self._decode_levels(state["levels"])
         self._where = None
+        fam = self.family
+        self._evicted = {level_key(fam, lv): (lv, int(d)) for lv, d in
+                         ((fam.decode(e), d) for e, d in state.get("evicted_in_flight", []))}
         self.weights = np.asarray(state["weights"], dtype=np.float64)
         self.counters = np.asarray(state["counters"], dtype=np.int64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
