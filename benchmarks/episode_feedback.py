@@ -33,6 +33,9 @@ niced; discarded = ``stale_results`` / delivered episodes, old rule -> new):
 - B = 8, 60 rollouts (budget rule: 32-entry buffers): PATH (switches to its active phase) 100 of 282 (35.5%) ->
   29 of 301 (9.6%), 121 late results used; PATH:Active 299 of 524 (57.1%) -> 29 of 355 (8.2%), 221 used; Robust
   PLR 0 of 274 either way (24 levels in a 32-entry buffer: nothing is ever evicted, so no result is late).
+- B = 32, 20 rollouts (``--envs 32 --rollouts 20``; 128-entry buffers): PATH 153 of 574 (26.7%) -> 67 of 515
+  (13.0%), 107 used; PATH:Active 396 of 710 (55.8%) -> 42 of 642 (6.5%), 389 used. (Robust PLR not run: a
+  128-entry buffer over 24 levels never evicts either.)
 
 What stays discarded under the new rule is what Algorithm 2 keeps no state about: PATH:Random results whose
 pointer moved on with no other pointer on their level, and PATH:Active results for levels the buffer left because
