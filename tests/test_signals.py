@@ -203,3 +203,86 @@ def test_sigterm_ends_a_long_leaper_evaluation_within_seconds(tmp_path, monkeypa
     assert code == 128 + signal.SIGTERM, text
     assert time.monotonic() - sent < 20, "the evaluation did not stop within a chunk"
     assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text
+
+
+# The main thread blocks both signals and sleeps in C, as if inside an XLA compilation: Python's handler cannot
+# run until the call returns. The kernel hands the signal to the other thread, where Python's C-level handler
+# writes the wakeup pipe, as it would on the main thread in the middle of a compilation.
+_STUCK_IN_C = """
+import contextlib, ctypes, signal, sys
+from pathcl.train import interrupts
+sleep = ctypes.CDLL(None).sleep
+try:
+    with interrupts.SigtermAsInterrupt():
+        interrupts.keep("the checkpoint of PPO update 7 in somewhere/ckpt")
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        with interrupts.writing() if sys.argv[1] == "write" else contextlib.nullcontext():
+            print("ready", flush=True)
+            sleep(int(sys.argv[2]))
+            print("write done", flush=True)
+        sleep(60)
+        print("not interrupted", flush=True)
+except KeyboardInterrupt as err:  # the graceful path, as the CLI takes it
+    sys.exit(128 + err.signum)
+"""
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_command_stuck_in_a_c_call_ends_after_the_grace_period_saying_what_is_kept(tmp_path, signum):
+    from pathcl.train.interrupts import GRACE_S
+
+    script = tmp_path / "stuck.py"
+    script.write_text(_STUCK_IN_C)
+    proc = subprocess.Popen([sys.executable, str(script), "none", "60"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "ready\n"
+    time.sleep(0.3)  # into the C call: a signal before it would be handled the ordinary way
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=TIMEOUT_S)
+    took = time.monotonic() - sent
+    assert proc.returncode == 128 + signum, err
+    assert GRACE_S - 0.5 < took < 10, took
+    name = signal.Signals(signum).name
+    assert err.startswith(f"pathcl: interrupted ({name}): not stopped {GRACE_S:g} s later"), err
+    assert err.rstrip().endswith("Kept: the checkpoint of PPO update 7 in somewhere/ckpt"), err
+    assert out == ""  # still in the C call when it ended
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_the_hard_exit_waits_for_a_write_under_way(tmp_path):
+    from pathcl.train.interrupts import GRACE_S, WRITE_WAIT_S
+
+    script = tmp_path / "stuck.py"
+    script.write_text(_STUCK_IN_C)
+    write_s = int(GRACE_S) + 2  # ends after the grace period, within the wait for writes
+    assert write_s < GRACE_S + WRITE_WAIT_S
+    proc = subprocess.Popen([sys.executable, str(script), "write", str(write_s)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "ready\n"
+    time.sleep(0.3)  # into the C call: a signal before it would be handled the ordinary way
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=TIMEOUT_S)
+    took = time.monotonic() - sent
+    # once the write is over, the main thread runs Python again: the graceful path or the hard exit, whichever
+    # comes first, but never before the write ends
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "not interrupted" not in out
+    assert write_s - 0.5 < took < 10, took
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_the_watchdog_is_disarmed_when_the_command_ends():
+    import threading
+
+    from pathcl.train.interrupts import SigtermAsInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        with SigtermAsInterrupt(grace_s=0.2):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+    time.sleep(0.5)  # past the grace period: this process (pytest) is still alive
+    assert not any(t.name == "pathcl-signal-watchdog" for t in threading.enumerate())
+    assert signal.set_wakeup_fd(-1) == -1  # the wakeup fd is restored too

@@ -270,12 +270,13 @@ def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suit
                **suites.run_suites(policy, suite, episodes=episodes, layouts=layouts, max_steps=max_steps, png=png,
                                    workers=workers)}
     if out_dir is not None:
-        from pathcl.train.rundir import write_json_atomic
+        from pathcl.train.rundir import write_atomic, write_json_atomic
 
         files = {"json": out_dir / f"{stem}.json", "markdown": out_dir / f"{stem}.md",
                  "png": [p for p in pngs if p.exists()]}
         write_json_atomic(files["json"], results)
-        files["markdown"].write_text(suites.markdown_table(results))
+        table = suites.markdown_table(results)
+        write_atomic(files["markdown"], lambda f: f.write(table))  # whole or absent, even after a hard exit
         results = {**results, "files": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
                                         for k, v in files.items()}}
     return results

@@ -8,18 +8,62 @@ callback (JAX registers one): an exception raised there is printed as "Exception
 command would run on to the end. So every handler first *records* the signal (:func:`pending`), and the
 places that matter (a trainer's batch boundary, the end of a command) read the record as well as catching
 the exception. Stdlib only; main thread only (elsewhere both context managers are no-ops).
+
+Python handlers never run while the main thread is inside one long C call (an XLA compilation, a jitted
+rollout, a blocking wait on a device result): a signal sent then would wait for it, tens of seconds. So the
+command's block (:class:`SigtermAsInterrupt`) also arms a watchdog: the C-level signal handler writes the
+signal number to a pipe (:func:`signal.set_wakeup_fd`) whatever the main thread is doing, and a daemon thread
+reading it gives the command :data:`GRACE_S` seconds to end on its own (the graceful path: finish the batch,
+checkpoint). Past that it waits for a file write under way (:func:`writing`, at most :data:`WRITE_WAIT_S`),
+prints one line saying what is kept (:func:`keep`) and ends the process with ``os._exit(128 + signum)``. Every
+file the runs write goes through an atomic rename or is marked with :func:`writing`, so the hard exit leaves
+each file either as it was or whole.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import sys
 import threading
+import time
+from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["DeferredInterrupt", "SigtermAsInterrupt", "pending", "raise_pending"]
+__all__ = ["DeferredInterrupt", "SigtermAsInterrupt", "pending", "raise_pending", "writing", "keep", "GRACE_S",
+           "WRITE_WAIT_S"]
+
+#: seconds a command has after SIGINT/SIGTERM to end by itself before the watchdog ends it
+GRACE_S = 5.0
+#: seconds the watchdog then waits at most for a file write under way (:func:`writing`): an atomic write cut
+#: later still leaves the old file, so the bound only costs the write's own result. GRACE_S + WRITE_WAIT_S
+#: stays under the 10 s in which every command ends after a signal.
+WRITE_WAIT_S = 4.0
 
 _pending: list[int] = []
+_writes = [0]  # file writes under way (a list: mutated under _lock from any thread)
+_lock = threading.Lock()
+_kept: list[str] = []  # what a hard exit keeps, as said by keep()
+
+
+@contextlib.contextmanager
+def writing() -> Iterator[None]:
+    """Mark a file write the watchdog must not cut: it waits for the block to end (at most :data:`WRITE_WAIT_S`
+    seconds) before a hard exit. Nests; any thread."""
+    with _lock:
+        _writes[0] += 1
+    try:
+        yield
+    finally:
+        with _lock:
+            _writes[0] -= 1
+
+
+def keep(what: str | None) -> None:
+    """Say what a hard exit keeps from now on, for its message: e.g. ``"the checkpoint of PPO update 40 in
+    runs/x/ckpt"``; ``None``: nothing. Reset when the command's block ends."""
+    _kept[:] = [] if what is None else [what]
 
 
 def pending() -> int | None:
@@ -56,19 +100,28 @@ class SigtermAsInterrupt:
     the command (start-up, JIT compilation, evaluation). Both signals are recorded (:func:`pending`), and a
     ``KeyboardInterrupt`` that Python could not raise (it landed in a GC callback) is not printed as an
     "Exception ignored" traceback: the record stands for it.
+
+    ``grace_s`` (default :data:`GRACE_S`; ``None``: no watchdog): the watchdog of the module docstring ends the
+    process that long after the first signal if the block has not ended by then (POSIX).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
+    def __init__(self, grace_s: float | None = GRACE_S):
+        self.grace_s = grace_s
+
     def __enter__(self):
         self._old: dict[int, Any] = {}
         self._old_hook = None
+        self._watchdog: _Watchdog | None = None
         if threading.current_thread() is threading.main_thread():
             for signum in self.SIGNALS:
                 self._old[signum] = signal.getsignal(signum)
                 signal.signal(signum, self._raise)
             self._old_hook = sys.unraisablehook
             sys.unraisablehook = self._unraisable
+            if self.grace_s is not None:
+                self._watchdog = _Watchdog.start(self.grace_s)
         return self
 
     @staticmethod
@@ -82,13 +135,85 @@ class SigtermAsInterrupt:
         self._old_hook(unraisable)
 
     def __exit__(self, *exc):
+        if self._watchdog is not None:
+            self._watchdog.stop()
+            self._watchdog = None
         for signum, old in self._old.items():
             signal.signal(signum, signal.SIG_DFL if old is None else old)
         self._old = {}
         if self._old_hook is not None:
             sys.unraisablehook = self._old_hook
         _pending.clear()  # the command is over: acted on or not, the record ends with it
+        keep(None)
         return False
+
+
+class _Watchdog:
+    """The daemon thread of the module docstring, reading the signal numbers of the wakeup pipe."""
+
+    def __init__(self, grace_s: float, read_fd: int, write_fd: int):
+        self.grace_s = grace_s
+        self._r, self._w = read_fd, write_fd
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="pathcl-signal-watchdog", daemon=True)
+
+    @classmethod
+    def start(cls, grace_s: float) -> _Watchdog | None:
+        """Arm it (main thread); ``None`` off POSIX or when another wakeup fd is set (an event loop reads that
+        one, and there is only one)."""
+        if os.name != "posix":
+            return None
+        r, w = os.pipe()
+        os.set_blocking(w, False)  # the C handler must never block on a full pipe
+        try:
+            old = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        except ValueError:
+            old = None
+        if old != -1:
+            if old is not None:
+                signal.set_wakeup_fd(old)
+            os.close(r)
+            os.close(w)
+            return None
+        dog = cls(grace_s, r, w)
+        dog._thread.start()
+        return dog
+
+    def stop(self) -> None:
+        signal.set_wakeup_fd(-1)  # first, so that no handler writes to the pipe being closed
+        self._stop.set()
+        os.close(self._w)  # the thread's read sees end of file
+        self._thread.join(timeout=1.0)
+        if not self._thread.is_alive():
+            os.close(self._r)
+
+    def _watch(self) -> None:
+        signums: list[int] = []
+        while not signums:
+            try:
+                data = os.read(self._r, 64)
+            except OSError:
+                return
+            if not data or self._stop.is_set():
+                return
+            signums = [b for b in data if b in (signal.SIGINT, signal.SIGTERM)]
+        if self._stop.wait(self.grace_s):
+            return  # the command ended by itself
+        deadline = time.monotonic() + WRITE_WAIT_S
+        while _writes[0] and time.monotonic() < deadline:
+            if self._stop.wait(0.02):
+                return
+        if self._stop.is_set():
+            return
+        signum = signums[0]
+        kept = _kept[0] if _kept else "nothing"
+        line = (f"pathcl: interrupted ({signal.Signals(signum).name}): not stopped {self.grace_s:g} s later (a long C "
+                f"call, such as an XLA compilation, holds off Python's handler); exiting now. Kept: {kept}\n")
+        # os.write, not print: the main thread may hold sys.stderr's lock; stdout's buffer is dropped, so no
+        # half-printed result reaches a pipe
+        with contextlib.suppress(OSError):
+            os.write(2, (("\n" if os.isatty(2) else "") + line).encode())
+        os._exit(128 + signum)
 
 
 class DeferredInterrupt:

@@ -58,7 +58,7 @@ import numpy as np
 from pathcl.agents.ppo import SlotStats, TrainState
 from pathcl.curricula.base import level_key
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
-from pathcl.train.interrupts import DeferredInterrupt, raise_pending
+from pathcl.train.interrupts import DeferredInterrupt, keep, raise_pending, writing
 from pathcl.train.metrics import (
     ComplexityCache,
     Interval,
@@ -356,7 +356,11 @@ def train_loop(
         if hooks.state_key is not None:
             meta[hooks.state_key] = hooks.state_to_meta(rollout_state)
         meta.update(metrics_size=run.metrics_size(), interval=interval.state(), config=config.to_dict())
-        save_checkpoint(run.ckpt_dir if where is None else where, train_state=train_state, rng=loop_key, meta=meta)
+        with writing():  # the checkpoint and what a hard exit says it keeps change together
+            save_checkpoint(run.ckpt_dir if where is None else where, train_state=train_state, rng=loop_key,
+                            meta=meta)
+            if where is None:
+                keep(f"the checkpoint of PPO update {counters.update} in {run.ckpt_dir} (--resume continues it)")
 
     def log(interval: Interval) -> None:
         row = log_row(counters, interval, curriculum.stats(), time.perf_counter() - run_start,
@@ -368,6 +372,10 @@ def train_loop(
     from tensorboardX import SummaryWriter
 
     raise_pending()  # a signal during start-up whose exception was swallowed ends the run here
+    if resume:
+        keep(f"the checkpoint of PPO update {counters.update} in {run.ckpt_dir} (--resume continues it)")
+    else:
+        keep(f"no checkpoint of {run.path} yet")
     writer = SummaryWriter(str(run.tb_dir), purge_step=counters.update + 1 if resume else None)
     bar = Progress(config.updates, counters.update, enabled=progress)
     if progress and counters.update < config.updates:

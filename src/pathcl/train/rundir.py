@@ -26,6 +26,8 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
+from pathcl.train.interrupts import writing
+
 __all__ = [
     "RunDir",
     "checkpoint_update",
@@ -126,16 +128,19 @@ def write_atomic(path: str | os.PathLike, write: Callable[[IO[Any]], None], *, b
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = _create_temp(path)
-    try:
-        with os.fdopen(fd, "wb" if binary else "w") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    # marked as a write under way: a hard exit after a signal (pathcl.train.interrupts) waits for it rather
+    # than leave the temporary file behind
+    with writing():
+        try:
+            with os.fdopen(fd, "wb" if binary else "w") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
     try:  # make the rename itself durable
         dir_fd = os.open(path.parent, os.O_RDONLY)
         try:
@@ -400,8 +405,9 @@ class RunDir:
 
     # --- metrics ---------------------------------------------------------------------------------
     def append_metrics(self, row: Mapping[str, Any]) -> None:
-        """Append one JSON line (flushed and fsynced, so a checkpoint's recorded size is on disk)."""
-        with open(self.metrics_path, "a") as f:
+        """Append one JSON line (flushed and fsynced, so a checkpoint's recorded size is on disk; marked as a write
+        under way, so that a hard exit after a signal never leaves half a line)."""
+        with writing(), open(self.metrics_path, "a") as f:
             f.write(json.dumps(row, allow_nan=True) + "\n")
             f.flush()
             os.fsync(f.fileno())
@@ -424,7 +430,7 @@ class RunDir:
                 f"{self.metrics_path} is shorter ({current} bytes) than when the checkpoint was written "
                 f"({size} bytes): the run directory was modified"
             )
-        with open(self.metrics_path, "r+") as f:
+        with writing(), open(self.metrics_path, "r+") as f:
             f.truncate(size)
 
     def read_metrics(self) -> list[dict[str, Any]]:
