@@ -223,8 +223,27 @@ try:
         sleep(60)
         print("not interrupted", flush=True)
 except KeyboardInterrupt as err:  # the graceful path, as the CLI takes it
+    print("handled in Python", file=sys.stderr, flush=True)
     sys.exit(128 + err.signum)
 """
+
+
+def _signal_stuck(script: Path, signum: int, *args: str) -> tuple[subprocess.CompletedProcess, float]:
+    """Run ``script`` and send ``signum`` once it is in its C call; ``(result, seconds from signal to exit)``. On
+    a loaded machine the signal can still beat the script into the call (then Python handles it at once): try
+    again, at most 3 times."""
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, str(script), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        assert proc.stdout.readline() == "ready\n"
+        time.sleep(1.0)  # into the C call
+        sent = time.monotonic()
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=TIMEOUT_S)
+        took = time.monotonic() - sent
+        if not (err.startswith("handled in Python") and took < 1.0):
+            break
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), took
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
@@ -234,14 +253,8 @@ def test_a_command_stuck_in_a_c_call_ends_after_the_grace_period_saying_what_is_
 
     script = tmp_path / "stuck.py"
     script.write_text(_STUCK_IN_C)
-    proc = subprocess.Popen([sys.executable, str(script), "none", "60"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    assert proc.stdout.readline() == "ready\n"
-    time.sleep(0.3)  # into the C call: a signal before it would be handled the ordinary way
-    sent = time.monotonic()
-    proc.send_signal(signum)
-    out, err = proc.communicate(timeout=TIMEOUT_S)
-    took = time.monotonic() - sent
+    proc, took = _signal_stuck(script, signum, "none", "60")
+    out, err = proc.stdout, proc.stderr
     assert proc.returncode == 128 + signum, err
     assert GRACE_S - 0.5 < took < 10, took
     name = signal.Signals(signum).name
@@ -258,19 +271,13 @@ def test_the_hard_exit_waits_for_a_write_under_way(tmp_path):
     script.write_text(_STUCK_IN_C)
     write_s = int(GRACE_S) + 2  # ends after the grace period, within the wait for writes
     assert write_s < GRACE_S + WRITE_WAIT_S
-    proc = subprocess.Popen([sys.executable, str(script), "write", str(write_s)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    assert proc.stdout.readline() == "ready\n"
-    time.sleep(0.3)  # into the C call: a signal before it would be handled the ordinary way
-    sent = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=TIMEOUT_S)
-    took = time.monotonic() - sent
+    proc, took = _signal_stuck(script, signal.SIGTERM, "write", str(write_s))
+    out, err = proc.stdout, proc.stderr
     # once the write is over, the main thread runs Python again: the graceful path or the hard exit, whichever
-    # comes first, but never before the write ends
+    # comes first, but never before the write ends (write_s after "ready", 1 s before the signal)
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "not interrupted" not in out
-    assert write_s - 0.5 < took < 10, took
+    assert write_s - 1.5 < took < 10, took
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
@@ -286,3 +293,29 @@ def test_the_watchdog_is_disarmed_when_the_command_ends():
     time.sleep(0.5)  # past the grace period: this process (pytest) is still alive
     assert not any(t.name == "pathcl-signal-watchdog" for t in threading.enumerate())
     assert signal.set_wakeup_fd(-1) == -1  # the wakeup fd is restored too
+
+
+_FORKED_CHILD_GETS_SIGTERM = """
+import os, signal, time
+from pathcl.train import interrupts
+with interrupts.SigtermAsInterrupt(grace_s=0.5):
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+        os._exit(0)
+    os.waitpid(pid, 0)
+    time.sleep(2)  # well past the grace period
+print("parent alive", flush=True)
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork")
+def test_a_forked_childs_signal_does_not_end_the_parent(tmp_path):
+    script = tmp_path / "fork.py"
+    script.write_text(_FORKED_CHILD_GETS_SIGTERM)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert out.returncode == 0 and out.stdout == "parent alive\n", out.stderr

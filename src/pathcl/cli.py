@@ -9,6 +9,7 @@ one line on stderr and exit code 2, and prints each warning of a command once, a
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import warnings
@@ -290,7 +291,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         # 128 + signal number, as a shell reports a signal's death: 130 for Ctrl-C, 143 for SIGTERM
         signum = getattr(err, "signum", signal.SIGINT)
         print(f"pathcl: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        if argv is None:  # the program (``pathcl``, ``python -m pathcl``), not a call from Python
+            _exit_now(128 + int(signum))
         return 128 + int(signum)
+
+
+def _exit_now(code: int) -> None:
+    """End an interrupted command's process at once, past the interpreter's teardown: that waits for an XLA
+    compilation still under way (tens of seconds after a SIGTERM during start-up) and has crashed in it (exit
+    -11). The command has closed what it wrote by now; only the standard streams are flushed."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

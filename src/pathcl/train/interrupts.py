@@ -15,9 +15,10 @@ command's block (:class:`SigtermAsInterrupt`) also arms a watchdog: the C-level 
 signal number to a pipe (:func:`signal.set_wakeup_fd`) whatever the main thread is doing, and a daemon thread
 reading it gives the command :data:`GRACE_S` seconds to end on its own (the graceful path: finish the batch,
 checkpoint). Past that it waits for a file write under way (:func:`writing`, at most :data:`WRITE_WAIT_S`),
-prints one line saying what is kept (:func:`keep`) and ends the process with ``os._exit(128 + signum)``. Every
-file the runs write goes through an atomic rename or is marked with :func:`writing`, so the hard exit leaves
-each file either as it was or whole.
+prints one line saying what is kept (:func:`keep`) and ends the process with ``os._exit(128 + signum)``. The
+run directory's own files (checkpoints, JSON, ``metrics.jsonl`` lines, evaluation results) go through an atomic
+rename or are marked with :func:`writing`, so the hard exit leaves each either as it was or whole; TensorBoard's
+event file may lose its last, buffered records (its readers skip a truncated record).
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ __all__ = ["DeferredInterrupt", "SigtermAsInterrupt", "pending", "raise_pending"
 #: seconds a command has after SIGINT/SIGTERM to end by itself before the watchdog ends it
 GRACE_S = 5.0
 #: seconds the watchdog then waits at most for a file write under way (:func:`writing`): an atomic write cut
-#: later still leaves the old file, so the bound only costs the write's own result. GRACE_S + WRITE_WAIT_S
-#: stays under the 10 s in which every command ends after a signal.
+#: after that still leaves the old file (and a stray ``.<name>.<random>.tmp`` beside it), so the bound only
+#: costs the write's own result. GRACE_S + WRITE_WAIT_S stays under the 10 s in which every command ends after
+#: a signal.
 WRITE_WAIT_S = 4.0
 
 _pending: list[int] = []
@@ -148,6 +150,24 @@ class SigtermAsInterrupt:
         return False
 
 
+_armed: list[_Watchdog] = []
+
+
+def _after_fork_in_child() -> None:
+    # A forked child inherits the wakeup fd: a SIGTERM it gets (a pool's terminate()) would reach the parent's
+    # watchdog and end the parent. The child's copy of the pipe is pointed at /dev/null instead (dup2 works
+    # from any thread, set_wakeup_fd only from the main one).
+    for dog in _armed:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, dog._w)
+        os.close(null)
+    _armed.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 class _Watchdog:
     """The daemon thread of the module docstring, reading the signal numbers of the wakeup pipe."""
 
@@ -177,10 +197,12 @@ class _Watchdog:
             return None
         dog = cls(grace_s, r, w)
         dog._thread.start()
+        _armed[:] = [dog]
         return dog
 
     def stop(self) -> None:
         signal.set_wakeup_fd(-1)  # first, so that no handler writes to the pipe being closed
+        _armed.clear()
         self._stop.set()
         os.close(self._w)  # the thread's read sees end of file
         self._thread.join(timeout=1.0)
