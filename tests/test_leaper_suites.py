@@ -27,6 +27,24 @@ def test_scripted_planner_solves_the_source_bucket_and_random_is_a_floor():
     assert rnd["mean_return"] == pytest.approx(10 * rnd["solved_rate"])
 
 
+def test_the_scripted_planner_plays_one_episode_per_level_with_the_numbers_of_all():
+    """Its episodes on a level are all the same one, so the evaluation plays one per level (issue 25 item 6)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from pathcl.envs.leaper import paper_dataset
+
+    levels = list(paper_dataset().test[:2])
+    planner = L.scripted_policy(LeaperParams(max_episode_steps=60))
+    assert planner.same_every_episode and not L.random_policy().same_every_episode
+    once = L.play(planner, levels, 3)
+    every = L.play(replace(planner, same_every_episode=False), levels, 3)  # 3 sampled + 1 argmax per level
+    assert once.keys() == every.keys() and once["success"].shape == (2, 3)
+    for k in once:
+        np.testing.assert_array_equal(once[k], every[k], err_msg=k)
+
+
 def test_results_shape_json_markdown_and_png(tmp_path):
     res = L.run_suites(L.random_policy(), "all", episodes=1, layouts=2, max_steps=50,
                        png=lambda name: tmp_path / f"{name}.png")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -195,13 +196,31 @@ def test_sigterm_ends_a_long_leaper_evaluation_within_seconds(tmp_path, monkeypa
     with open(log, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "pathcl.cli", "eval", "--env", "leaper", "--policy", "scripted",
                                  "--json"], stdout=f, stderr=subprocess.STDOUT, env=env)
-    # a progress line: compiled, and inside the chunked loop (compilation itself holds off signals)
-    _wait_for(lambda: "leaper evaluation (scripted):" in log.read_text(), proc, "the first progress line")
+    # a progress line ("N/M episodes"): compiled, and inside the chunked loop
+    _wait_for(lambda: re.search(r"leaper evaluation \(scripted\): \d+/\d+ episodes", log.read_text()), proc,
+              "the first progress line")
     sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     code, text = _finish(proc, log)
     assert code == 128 + signal.SIGTERM, text
     assert time.monotonic() - sent < 20, "the evaluation did not stop within a chunk"
+    assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text
+
+
+def test_sigterm_during_compilation_ends_the_leaper_evaluation_within_10_s(tmp_path):
+    """Issue 25 item 6: SIGTERM during the first XLA compilation waited for it (33 s). The command prints a line
+    before compiling; a signal a few seconds later (tracing or compiling: either way) ends it within 10 s."""
+    log = tmp_path / "eval.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "pathcl.cli", "eval", "--env", "leaper", "--policy", "scripted",
+                                 "--json"], stdout=f, stderr=subprocess.STDOUT)
+    _wait_for(lambda: "leaper evaluation (scripted) started" in log.read_text(), proc, "the start line")
+    time.sleep(3)  # into tracing or compiling the planner's loop
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    code, text = _finish(proc, log)
+    assert code == 128 + signal.SIGTERM, text
+    assert time.monotonic() - sent < 10, text
     assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text
 
 

@@ -22,7 +22,13 @@ Episodes run batched in a jitted ``while_loop`` over a pool of environment slots
 one episode after another from a queue, so a long episode costs its own steps, not the whole batch's; the sampled
 and the argmax episodes of every level asked for share one compiled loop, run in chunks of :data:`CHUNK_STEPS`
 pool steps so that a signal ends a long evaluation within a chunk and progress lines can be printed (the
-results are those of one uninterrupted loop). Policies are :class:`LeaperPolicy`:
+results are those of one uninterrupted loop). A reference policy's evaluation (no parameters: it runs from the
+command line, not inside training) prints a line before compiling, and every evaluation prints progress lines
+(:data:`PROGRESS_EVERY_S`). A policy whose episode on a level is always the same
+(:attr:`LeaperPolicy.same_every_episode`: the scripted planner) plays one episode per level, which stands for
+its sampled and argmax episodes alike: the same numbers, at 1/11 of the cost with 10 sampled episodes per level
+(the full evaluation of 400 levels takes minutes on a CPU instead of the best part of an hour). Policies are
+:class:`LeaperPolicy`:
 ``act(params, key, obs, states, deterministic) -> actions`` over a batch (``deterministic``: bool per environment,
 argmax instead of sampling), with ``obs`` rendered only for policies that need it. Reference policies:
 :func:`random_policy` (uniform actions, the floor) and :func:`scripted_policy`
@@ -59,13 +65,17 @@ DEFAULT_SLOTS = 512  # environments stepped at once
 class LeaperPolicy:
     """A batched policy: ``act(params, key, obs, states, deterministic) -> int32[B]`` (static, hashable);
     ``params`` is traced; ``env_params`` the environment it plays (observation size, time limit); ``needs_obs``:
-    render observations for it."""
+    render observations for it; ``same_every_episode``: its actions are a function of the state alone (neither
+    the key nor ``deterministic`` matter), so, a Leaper episode being a function of its level and its actions
+    (the start state and the traffic come from the level), every episode it plays on a level is the same one:
+    :func:`play` plays one per level."""
 
     name: str
     act: Callable[..., jax.Array]
     params: Any = None
     env_params: LeaperParams = field(default_factory=LeaperParams)
     needs_obs: bool = False
+    same_every_episode: bool = False
 
 
 def _random_act(params, key, obs, states, deterministic):
@@ -82,9 +92,11 @@ def _scripted_act(env_params, params, key, obs, states, deterministic):
 
 
 def scripted_policy(env_params: LeaperParams | None = None) -> LeaperPolicy:
-    """The scripted planner (full state, receding-horizon search on the true simulator): the ceiling."""
+    """The scripted planner (full state, receding-horizon search on the true simulator): the ceiling. It ignores
+    the key: every episode on a level is the same (:attr:`LeaperPolicy.same_every_episode`)."""
     env_params = env_params or LeaperParams()
-    return LeaperPolicy("scripted", partial(_scripted_act, env_params), env_params=env_params)
+    return LeaperPolicy("scripted", partial(_scripted_act, env_params), env_params=env_params,
+                        same_every_episode=True)
 
 
 @lru_cache(maxsize=16)
@@ -206,18 +218,32 @@ def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, ma
     (:class:`~pathcl.envs.leaper.LeaperLevel`), in one pool of environments compiled in chunks
     (:data:`CHUNK_STEPS`: interruptible, with progress). Numpy arrays ``success``, ``returns``,
     ``lengths`` of shape ``(len(levels), episodes)`` (sampled) and ``argmax_success`` ``(len(levels),)``.
-    ``max_steps``: the episode time limit (default: the policy's environment's, 1000)."""
+    ``max_steps``: the episode time limit (default: the policy's environment's, 1000). A policy with
+    ``same_every_episode`` plays one episode per level, repeated in every column and in ``argmax_success``.
+    A reference policy (``params is None``) prints a line to stderr before compilation."""
+    import os
+    import sys
+
     env_params = policy.env_params
     if max_steps is not None:
         env_params = replace(env_params, max_episode_steps=int(max_steps))
     n = len(levels)
     arrays = _stacked(tuple(levels))
-    per = episodes + 1  # the last episode of each level is the argmax one
+    once = policy.same_every_episode
+    per = 1 if once else episodes + 1  # the last episode of each level is the argmax one
     level_idx = jnp.repeat(jnp.arange(n, dtype=jnp.int32), per)
-    argmax = jnp.tile(jnp.arange(per) == episodes, n)
+    argmax = jnp.tile(jnp.arange(per) == per - 1, n)
+    if policy.params is None:  # from the command line, a silent minute of compilation looks like a hang
+        every = float(os.environ.get("PATHCL_LEAPER_PROGRESS_EVERY_S", PROGRESS_EVERY_S))
+        why = f" (one per level: every {policy.name} episode on a level is the same)" if once else ""
+        print(f"leaper evaluation ({policy.name}) started: {n * per} episodes on {n} levels{why}; compiling first "
+              f"(a minute or more on a CPU), then a progress line about every {every:g} s", file=sys.stderr,
+              flush=True)
     success, returns, lengths = _run_pool(policy, arrays, level_idx, argmax, jax.random.PRNGKey(seed), env_params,
                                           min(slots, n * per))
     success, returns, lengths = (np.asarray(x).reshape(n, per) for x in (success, returns, lengths))
+    if once:
+        success, returns, lengths = (np.repeat(x, episodes + 1, axis=1) for x in (success, returns, lengths))
     return {"success": success[:, :episodes], "returns": returns[:, :episodes], "lengths": lengths[:, :episodes],
             "argmax_success": success[:, episodes]}
 
@@ -265,11 +291,13 @@ def _save_png(levels: list, solved: list[float], path: Path, size: int = 96) -> 
     """The test levels at the start of an episode in a grid, each framed green (solved in at least half the
     sampled episodes) or red (:mod:`pathcl.envs.leaper.render`'s frame and grid)."""
     from pathcl.envs.leaper import render, save_png
+    from pathcl.train.interrupts import writing
 
     images = np.asarray(_draw_starts(_stacked(tuple(levels)), size))
     frames = [render._frame(img, render.SOLVED if s >= 0.5 else render.FAILED) for img, s in zip(images, solved,
                                                                                                    strict=True)]
-    save_png(render._grid(frames, 10), path)
+    with writing():  # not cut half-written by a hard exit after a signal
+        save_png(render._grid(frames, 10), path)
 
 
 @partial(jax.jit, static_argnums=1)
