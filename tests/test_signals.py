@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -195,11 +196,145 @@ def test_sigterm_ends_a_long_leaper_evaluation_within_seconds(tmp_path, monkeypa
     with open(log, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "pathcl.cli", "eval", "--env", "leaper", "--policy", "scripted",
                                  "--json"], stdout=f, stderr=subprocess.STDOUT, env=env)
-    # a progress line: compiled, and inside the chunked loop (compilation itself holds off signals)
-    _wait_for(lambda: "leaper evaluation (scripted):" in log.read_text(), proc, "the first progress line")
+    # a progress line ("N/M episodes"): compiled, and inside the chunked loop
+    _wait_for(lambda: re.search(r"leaper evaluation \(scripted\): \d+/\d+ episodes", log.read_text()), proc,
+              "the first progress line")
     sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     code, text = _finish(proc, log)
     assert code == 128 + signal.SIGTERM, text
     assert time.monotonic() - sent < 20, "the evaluation did not stop within a chunk"
     assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text
+
+
+def test_sigterm_during_compilation_ends_the_leaper_evaluation_within_10_s(tmp_path):
+    """Issue 25 item 6: SIGTERM during the first XLA compilation waited for it (33 s). The command prints a line
+    before compiling; a signal a few seconds later (tracing or compiling: either way) ends it within 10 s."""
+    log = tmp_path / "eval.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "pathcl.cli", "eval", "--env", "leaper", "--policy", "scripted",
+                                 "--json"], stdout=f, stderr=subprocess.STDOUT)
+    _wait_for(lambda: "leaper evaluation (scripted) started" in log.read_text(), proc, "the start line")
+    time.sleep(3)  # into tracing or compiling the planner's loop
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    code, text = _finish(proc, log)
+    assert code == 128 + signal.SIGTERM, text
+    assert time.monotonic() - sent < 10, text
+    assert "pathcl: interrupted (SIGTERM)" in text and '"generalization"' not in text
+
+
+# The main thread blocks both signals and sleeps in C, as if inside an XLA compilation: Python's handler cannot
+# run until the call returns. The kernel hands the signal to the other thread, where Python's C-level handler
+# writes the wakeup pipe, as it would on the main thread in the middle of a compilation.
+_STUCK_IN_C = """
+import contextlib, ctypes, signal, sys
+from pathcl.train import interrupts
+sleep = ctypes.CDLL(None).sleep
+try:
+    with interrupts.SigtermAsInterrupt():
+        interrupts.keep("the checkpoint of PPO update 7 in somewhere/ckpt")
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        with interrupts.writing() if sys.argv[1] == "write" else contextlib.nullcontext():
+            print("ready", flush=True)
+            sleep(int(sys.argv[2]))
+            print("write done", flush=True)
+        sleep(60)
+        print("not interrupted", flush=True)
+except KeyboardInterrupt as err:  # the graceful path, as the CLI takes it
+    print("handled in Python", file=sys.stderr, flush=True)
+    sys.exit(128 + err.signum)
+"""
+
+
+def _signal_stuck(script: Path, signum: int, *args: str) -> tuple[subprocess.CompletedProcess, float]:
+    """Run ``script`` and send ``signum`` once it is in its C call; ``(result, seconds from signal to exit)``. On
+    a loaded machine the signal can still beat the script into the call (then Python handles it at once): try
+    again, at most 3 times."""
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, str(script), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        assert proc.stdout.readline() == "ready\n"
+        time.sleep(1.0)  # into the C call
+        sent = time.monotonic()
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=TIMEOUT_S)
+        took = time.monotonic() - sent
+        if not (err.startswith("handled in Python") and took < 1.0):
+            break
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), took
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_command_stuck_in_a_c_call_ends_after_the_grace_period_saying_what_is_kept(tmp_path, signum):
+    from pathcl.train.interrupts import GRACE_S
+
+    script = tmp_path / "stuck.py"
+    script.write_text(_STUCK_IN_C)
+    proc, took = _signal_stuck(script, signum, "none", "60")
+    out, err = proc.stdout, proc.stderr
+    assert proc.returncode == 128 + signum, err
+    assert GRACE_S - 0.5 < took < 10, took
+    name = signal.Signals(signum).name
+    assert err.startswith(f"pathcl: interrupted ({name}): not stopped {GRACE_S:g} s later"), err
+    assert err.rstrip().endswith("Kept: the checkpoint of PPO update 7 in somewhere/ckpt"), err
+    assert out == ""  # still in the C call when it ended
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_the_hard_exit_waits_for_a_write_under_way(tmp_path):
+    from pathcl.train.interrupts import GRACE_S, WRITE_WAIT_S
+
+    script = tmp_path / "stuck.py"
+    script.write_text(_STUCK_IN_C)
+    write_s = int(GRACE_S) + 2  # ends after the grace period, within the wait for writes
+    assert write_s < GRACE_S + WRITE_WAIT_S
+    proc, took = _signal_stuck(script, signal.SIGTERM, "write", str(write_s))
+    out, err = proc.stdout, proc.stderr
+    # once the write is over, the main thread runs Python again: the graceful path or the hard exit, whichever
+    # comes first, but never before the write ends (write_s after "ready", 1 s before the signal)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "not interrupted" not in out
+    assert write_s - 1.5 < took < 10, took
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_the_watchdog_is_disarmed_when_the_command_ends():
+    import threading
+
+    from pathcl.train.interrupts import SigtermAsInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        with SigtermAsInterrupt(grace_s=0.2):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+    time.sleep(0.5)  # past the grace period: this process (pytest) is still alive
+    assert not any(t.name == "pathcl-signal-watchdog" for t in threading.enumerate())
+    assert signal.set_wakeup_fd(-1) == -1  # the wakeup fd is restored too
+
+
+_FORKED_CHILD_GETS_SIGTERM = """
+import os, signal, time
+from pathcl.train import interrupts
+with interrupts.SigtermAsInterrupt(grace_s=0.5):
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+        os._exit(0)
+    os.waitpid(pid, 0)
+    time.sleep(2)  # well past the grace period
+print("parent alive", flush=True)
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork")
+def test_a_forked_childs_signal_does_not_end_the_parent(tmp_path):
+    script = tmp_path / "fork.py"
+    script.write_text(_FORKED_CHILD_GETS_SIGTERM)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert out.returncode == 0 and out.stdout == "parent alive\n", out.stderr
