@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from pathcl.registry import DEFAULT_ENV, get_env, resolve
-
-DONE_FILE = "done.json"
+from pathcl.train.rundir import DONE_NAME as DONE_FILE  # noqa: F401 - the name the demo and older callers import
+from pathcl.train.rundir import RunDir
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -100,7 +100,7 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
     evaluation (default: each suite's own). ``init_from``: start from another run's checkpoint, a run directory
     or ``{"run_dir": ..., "update": N}``, for environments with an ``init_from`` mode.
     """
-    from pathcl.train.rundir import write_json_atomic
+    from pathcl.train.rundir import read_done, write_json_atomic
 
     spec = get_env(env)
     if init_from is not None and spec.init_from is None:
@@ -108,19 +108,16 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
                          "another run (Environment.init_from is None)")
     out = Path(out)
     config = run_config(env, curriculum, updates, seed, preset, overrides, eval_interval, **(config_fields or {}))
-    done = out / DONE_FILE
+    run = RunDir(out)
+    done = run.done_path
     if resume and done.exists():
-        from pathcl.train.rundir import RunDir
-
         # a finished run is checked like any other; writes nothing
         RunDir.open(out, config.to_dict(), resume=True, defaults=type(config)().to_dict())
-        info = json.loads(done.read_text())
+        info = read_done(out)
         if info.get("updates") == updates:
             return out
         done.unlink()  # asked for more updates: continue
     if resume:
-        from pathcl.train.rundir import RunDir
-
         # stopped before its first checkpoint (e.g. SIGTERM while compiling): nothing to resume, start again
         aside = RunDir.restart_unstarted(out, config.to_dict())
         if aside is not None:
@@ -132,7 +129,7 @@ def train_run(env: str, curriculum: str, updates: int, seed: int, out: str | Pat
 
     start = time.time()
     result = train_env(spec, config, out, resume=resume, evaluate_fn=evaluate, progress=progress, init_from=init_from)
-    final = out / "eval" / f"update_{result.counters['update']}.json"
+    final = run.eval_path(result.counters["update"])
     if not final.exists():
         if progress:
             print(f"evaluating the final policy (update {result.counters['update']}) on the test suites ...",
@@ -152,7 +149,7 @@ def _final_eval_tb(out: Path, results: dict[str, Any], counters: dict[str, Any])
 
     from pathcl.train.metrics import write_eval_tb
 
-    writer = SummaryWriter(str(out / "tb"))
+    writer = SummaryWriter(str(RunDir(out).tb_dir))
     try:
         write_eval_tb(writer, results, counters["update"], counters.get("env_steps"))
     finally:
@@ -164,16 +161,10 @@ def checkpoint_dirs(run_dir: str | Path) -> dict[int, Path]:
     """The checkpoints of a run directory that ``pathcl eval --checkpoint`` can evaluate: update -> the
     directory holding its ``latest.npz`` (``ckpt/`` for the latest checkpoint, ``ckpt/update_<N>/`` for those a
     trainer keeps, e.g. the walker's at every evaluation)."""
-    from pathcl.train.rundir import CHECKPOINT_NAME
+    from pathcl.train.rundir import checkpoint_update, kept_checkpoint_dirs
 
-    ckpt = Path(run_dir) / "ckpt"
-    out: dict[int, Path] = {}
-    for d in ckpt.glob("update_*"):
-        n = d.name.split("_", 1)[1]
-        if n.isdigit() and (d / CHECKPOINT_NAME).is_file():
-            out[int(n)] = d
-    from pathcl.train.rundir import checkpoint_update
-
+    ckpt = RunDir(run_dir).ckpt_dir
+    out = kept_checkpoint_dirs(ckpt)
     latest = checkpoint_update(ckpt)
     if latest is not None:
         out[latest] = ckpt
@@ -188,7 +179,7 @@ def _load_trained(spec: Any, run_dir: str | Path, checkpoint: int | None) -> tup
 
     run_dir = Path(run_dir)
     if checkpoint is None:
-        where = run_dir / "ckpt"
+        where = RunDir(run_dir).ckpt_dir
     else:
         available = checkpoint_dirs(run_dir)
         if checkpoint not in available:
@@ -254,10 +245,10 @@ def evaluate_policy(env: str, policy_name: str, run_dir: str | Path | None, suit
     out_dir = stem = None
     pngs: list[Path] = []
     if run_dir is not None:
-        out_dir = Path(run_dir) / "eval"
+        run = RunDir(run_dir)
+        out_dir = run.eval_dir
         out_dir.mkdir(exist_ok=True)
-        stem = eval_stem(policy_name, suite, episodes, layouts, max_steps, which,
-                         finished=(Path(run_dir) / DONE_FILE).exists())
+        stem = eval_stem(policy_name, suite, episodes, layouts, max_steps, which, finished=run.done_path.exists())
 
     def png(name: str) -> Path | None:
         if out_dir is None:
@@ -427,7 +418,7 @@ def train(args) -> int:
     if kwargs is not None and kwargs["env"] != get_env(args.env).name:
         raise ValueError(f"cannot resume {args.out}: it is a {kwargs['env']} run, not {args.env}")
     if kwargs is None and args.resume:
-        raise FileNotFoundError(f"cannot resume: {Path(args.out) / 'config.json'} does not exist (is {args.out} a "
+        raise FileNotFoundError(f"cannot resume: {RunDir(args.out).config_path} does not exist (is {args.out} a "
                                 "pathcl run directory?)")
     if kwargs is None:
         missing = [f"--{flag}" for flag in ("curriculum", "updates") if given[flag] is None]

@@ -7,7 +7,6 @@ so and where the report is, and trains nothing.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -55,28 +54,23 @@ def learning_curve_png(metrics: list[dict[str, Any]], evals: list[dict[str, Any]
     return path
 
 
-def _read_evals(run: Path) -> list[dict[str, Any]]:
-    evals = []
-    for p in (run / "eval").glob("update_*.json"):
-        evals.append(json.loads(p.read_text()))
-    return sorted(evals, key=lambda e: e["update"])
-
-
 def write_report(run: Path, trained: dict, references: dict[str, dict]) -> Path:
     from pathcl.experiments.paper_numbers import reference
-    from pathcl.train.rundir import read_metrics
+    from pathcl.train.rundir import DONE_NAME, read_config_json, read_done, read_evals, read_metrics
 
     # the paper's PATH after 20k updates with the paper preset: a reference, not a result of this run
     labels = get_env(DEFAULT_ENV).report
     paper_rob = reference(labels.robustness_label)["values"]["path"]["Mean"][0]
     paper_gen = reference(labels.generalization_label)["values"]["path"]["solved_rate"][0]
 
-    config = json.loads((run / "config.json").read_text())
-    metrics = read_metrics(run / "metrics.jsonl")
-    evals = _read_evals(run)
+    config = read_config_json(run)
+    metrics = read_metrics(run)
+    evals = sorted(read_evals(run).values(), key=lambda e: e["update"])
     learning_curve_png(metrics, evals, run / "learning_curve.png")
     last = metrics[-1] if metrics else {}
-    done = json.loads((run / "done.json").read_text())
+    done = read_done(run)
+    if done is None:
+        raise FileNotFoundError(f"{run} has not finished (no {DONE_NAME}): train it before writing its report")
     cfg = config["config"]
     rob = {"trained": trained["robustness"], **{k: v["robustness"] for k, v in references.items()}}
     gen = {"trained": trained["generalization"], **{k: v["generalization"] for k, v in references.items()}}
@@ -128,12 +122,14 @@ def finished_demo(out: Path, updates: int | None, seed: int) -> int | None:
     """The PPO updates of the finished demo in ``out`` when it is the run that ``pathcl demo`` asks for (same
     seed, and ``updates`` None or equal to them), else None (nothing there yet, a run to continue or extend, or
     one that differs, whose resume then says how)."""
-    from pathcl.commands import DONE_FILE
+    from pathcl.train.rundir import read_config_json, read_done
 
     try:
-        done = json.loads((out / DONE_FILE).read_text())
-        config = json.loads((out / "config.json").read_text())["config"]
+        done = read_done(out)
+        config = read_config_json(out)["config"]
     except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if done is None:
         return None
     finished = done.get("updates")
     if not isinstance(finished, int) or config.get("seed") != seed or config.get("curriculum") != "path":

@@ -18,7 +18,6 @@ normalized from [-100, 300] (walker).
 from __future__ import annotations
 
 import json
-import os
 import re
 import sys
 from dataclasses import dataclass, field
@@ -30,6 +29,17 @@ import numpy as np
 from pathcl import __version__
 from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
+from pathcl.train.rundir import (
+    CONFIG_NAME,
+    DONE_NAME,
+    EVAL_DIR,
+    METRICS_NAME,
+    is_run_dir,
+    last_update,
+    read_evals,
+    read_json,
+    read_metrics,
+)
 
 __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
            "copy_run_files", "find_run_dirs", "count_rule_settings", "count_rule_switch", "generalization_table",
@@ -43,17 +53,10 @@ _ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "pat
 
 
 # --- reading run directories (docs/design.md: reports read only these files) --------------------------------
-CONFIG, METRICS, EVAL_DIR, CKPT_DIR = "config.json", "metrics.jsonl", "eval", "ckpt"
+# the files' names and readers are pathcl.train.rundir's (the one module that names them); kept here under the
+# names reports and sweeps import
+CONFIG, METRICS = CONFIG_NAME, METRICS_NAME
 REQUEST = "run.json"  # written by a sweep: the group label
-_EVAL_NAME = re.compile(r"^update_(\d+)\.json$")
-
-
-def read_json(path: Path) -> Any:
-    """Parse a JSON file; a corrupt one is a ValueError naming the file."""
-    try:
-        return json.loads(Path(path).read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
 
 
 def _version_key(version: str) -> tuple[int, ...]:
@@ -87,57 +90,8 @@ def read_config(run_dir: Path) -> dict:
 
 
 def read_metrics_tolerant(run_dir: Path) -> list[dict]:
-    """The lines of ``metrics.jsonl`` (a torn last line of a killed run is dropped)."""
-    path = Path(run_dir) / METRICS
-    if not path.is_file():
-        return []
-    lines = path.read_text().splitlines()
-    rows = []
-    for i, line in enumerate(lines):
-        if not line.strip():
-            continue
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            if i == len(lines) - 1:
-                break  # written while the run was killed: every earlier line is whole
-            raise ValueError(f"{path}: line {i + 1} is not valid JSON") from None
-    return rows
-
-
-def read_evals(run_dir: Path) -> dict[int, dict]:
-    """``eval/update_<N>.json`` files by N, sorted."""
-    folder = Path(run_dir) / EVAL_DIR
-    out: dict[int, dict] = {}
-    if folder.is_dir():
-        for path in folder.iterdir():
-            m = _EVAL_NAME.match(path.name)
-            if m:
-                out[int(m.group(1))] = read_json(path)
-    return dict(sorted(out.items()))
-
-
-def last_update(run_dir: Path) -> int:
-    """The last ``update`` in ``metrics.jsonl`` (0 when there is none), read from the file's tail."""
-    path = Path(run_dir) / METRICS
-    try:
-        with open(path, "rb") as fh:
-            fh.seek(0, os.SEEK_END)
-            size = fh.tell()
-            fh.seek(max(0, size - 8192))
-            tail = fh.read().decode("utf-8", "replace").splitlines()
-    except OSError:
-        return 0
-    for line in reversed(tail):
-        try:
-            return int(json.loads(line)["update"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            continue
-    return 0
-
-
-
-
+    """The lines of ``metrics.jsonl`` (a torn last line of a killed run is dropped; no file: none)."""
+    return read_metrics(Path(run_dir), tolerant=True)
 
 
 # --- loading ----------------------------------------------------------------------------------------------
@@ -157,10 +111,10 @@ class RunData:
 
 def _find_runs(path: Path) -> list[Path]:
     path = Path(path)
-    if (path / CONFIG).is_file():
+    if is_run_dir(path):
         return [path]
     if path.is_dir():
-        found = sorted(p for p in path.iterdir() if (p / CONFIG).is_file())
+        found = sorted(p for p in path.iterdir() if is_run_dir(p))
         if found:
             return found
     read_config(path)  # raises FileNotFoundError naming what is missing
@@ -848,8 +802,8 @@ def add_report_arguments(parser: Any) -> None:
                         help="add the paper's published numbers next to ours, labelled as reference values")
     parser.add_argument("--no-plots", action="store_true", help="tables only")
     parser.add_argument("--run-files", action="store_true",
-                        help="also copy each run's config.json, run.json, done.json, metrics.jsonl and eval/*.json to "
-                             "OUT/runs/<run>/ (what a published report carries, so a re-run can be compared)")
+                        help=f"also copy each run's {', '.join(RUN_FILES)} and {EVAL_DIR}/*.json to OUT/runs/<run>/ "
+                             "(what a published report carries, so a re-run can be compared)")
 
 
 def report_main(args: Any) -> int:
@@ -866,7 +820,7 @@ def report_main(args: Any) -> int:
 #: the small files of every published run, copied beside its report (``runs/<name>/``) so that a re-run can be
 #: compared line by line and a sweep root can be rebuilt from them (``done.json`` + ``run.json``: the sweep skips
 #: the run); checkpoints and TensorBoard events stay out (large, and nothing reads them to compare)
-RUN_FILES = ("config.json", "run.json", "done.json", "metrics.jsonl")
+RUN_FILES = (CONFIG_NAME, REQUEST, DONE_NAME, METRICS_NAME)
 
 
 def check_run_names(run_dirs: list[Path]) -> None:
@@ -890,12 +844,12 @@ def copy_run_files(run_dirs: list[Path], out: Path) -> list[str]:
     copied = []
     for d in map(Path, run_dirs):
         dest = out / "runs" / d.name
-        (dest / "eval").mkdir(parents=True, exist_ok=True)
+        (dest / EVAL_DIR).mkdir(parents=True, exist_ok=True)
         for name in RUN_FILES:
             if (d / name).is_file():
                 shutil.copy2(d / name, dest / name)
                 copied.append(str(dest / name))
-        for f in sorted((d / "eval").glob("*.json")):
-            shutil.copy2(f, dest / "eval" / f.name)
-            copied.append(str(dest / "eval" / f.name))
+        for f in sorted((d / EVAL_DIR).glob("*.json")):
+            shutil.copy2(f, dest / EVAL_DIR / f.name)
+            copied.append(str(dest / EVAL_DIR / f.name))
     return copied

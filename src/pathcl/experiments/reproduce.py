@@ -18,6 +18,7 @@ from pathcl.experiments.paper_sweeps import SCALES, paper_sweep
 from pathcl.experiments.report import copy_run_files
 from pathcl.experiments.sweep import add_backend_arguments
 from pathcl.registry import DEFAULT_ENV, env_names
+from pathcl.train.rundir import RunDir, is_run_dir, read_config_json
 
 __all__ = ["REPRODUCE_SWEEPS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
 
@@ -68,14 +69,14 @@ def reproduce_main(args: Any) -> int:
                                                  address=args.address), root)
     wanted = {spec.name for spec in sweep.expand(cfg)}
     # finished runs only: a run still training (or stopped) would be reported at whatever update it reached
-    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and (d / "config.json").is_file()
-                      and (d / sweep.DONE).is_file()) if root.is_dir() else []
+    run_dirs = sorted(d for d in root.iterdir() if d.name in wanted and is_run_dir(d)
+                      and RunDir(d).done_path.is_file()) if root.is_dir() else []
     if not run_dirs:
         raise FileNotFoundError(f"no runs of paper sweep {name!r} under {root}: run without --report-only first")
     out = results_dir(args.results, args.env, args.scale, name)
     md = report.write_report(run_dirs, out, paper=True)
     copy_run_files(run_dirs, out)
-    commits = sorted({str(report.read_json(d / "config.json").get("git_commit")) for d in run_dirs})
+    commits = sorted({str(read_config_json(d).get("git_commit")) for d in run_dirs})
     provenance = {
         "command": " ".join(shlex.quote(a) for a in [
             "pathcl", "reproduce", "--env", args.env, "--scale", args.scale, "--preset", name, "--out", str(root),

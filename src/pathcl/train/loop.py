@@ -69,7 +69,7 @@ from pathcl.train.metrics import (
     write_tb,
 )
 from pathcl.train.progress import COMPILE_NOTICE, Progress, postfix
-from pathcl.train.rundir import RunDir
+from pathcl.train.rundir import RunDir, kept_checkpoint_dir
 
 __all__ = ["Counters", "TrainResult", "Hooks", "Segments", "BRANCHES", "adopt_curriculum", "branch_mismatch",
            "train_loop"]
@@ -438,7 +438,7 @@ def train_loop(
                         record_evaluation(evaluate_fn, train_state.params, counters.update, counters.env_steps,
                                           run, writer)
                     if hooks.keep_checkpoints and (evaluated or _phase(curriculum) != phase):
-                        checkpoint(run.ckpt_dir / f"update_{counters.update}")
+                        checkpoint(kept_checkpoint_dir(run.ckpt_dir, counters.update))
                     if _due(counters.update, config.checkpoint_interval):
                         checkpoint()
                 if interrupt.requested:

@@ -8,16 +8,20 @@
     <run>/eval/update_<N>.json
     <run>/tb/             TensorBoard event files (tensorboardX)
     <run>/ckpt/latest.npz the latest checkpoint (pathcl.train.checkpoint), replaced atomically
+    <run>/ckpt/update_<N>/latest.npz   checkpoints kept at evaluations and curriculum phase changes
+    <run>/done.json       {"updates", "counters", "wall_s"}: the run finished (pathcl.commands.train_run)
 
-Reports and sweeps read only these files. Every file written here is written whole to a temporary file
-and moved into place with ``os.replace`` (atomic on POSIX), except ``metrics.jsonl``, which is appended
-line by line; a checkpoint records its size so a resumed run can cut off lines logged after it.
+This module is the one that names these files: every other module reads and writes them through the constants,
+paths and readers here. Reports and sweeps read only these files. Every file written here is written whole to a
+temporary file and moved into place with ``os.replace`` (atomic on POSIX), except ``metrics.jsonl``, which is
+appended line by line; a checkpoint records its size so a resumed run can cut off lines logged after it.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import secrets
 import shutil
 import subprocess
@@ -29,7 +33,22 @@ from typing import IO, Any
 from pathcl.train.interrupts import writing
 
 __all__ = [
+    "CONFIG_NAME",
+    "METRICS_NAME",
+    "DONE_NAME",
+    "EVAL_DIR",
+    "CKPT_DIR",
+    "TB_DIR",
     "RunDir",
+    "eval_name",
+    "eval_update",
+    "is_run_dir",
+    "kept_checkpoint_dir",
+    "kept_checkpoint_dirs",
+    "read_done",
+    "read_evals",
+    "read_json",
+    "last_update",
     "checkpoint_update",
     "init_checkpoint_dir",
     "RunDirExistsError",
@@ -45,6 +64,89 @@ __all__ = [
 _MISSING = object()
 #: File name of the latest checkpoint in ``ckpt/`` (written by :mod:`pathcl.train.checkpoint`).
 CHECKPOINT_NAME = "latest.npz"
+#: The names inside a run directory (the layout in this module's docstring).
+CONFIG_NAME, METRICS_NAME, DONE_NAME = "config.json", "metrics.jsonl", "done.json"
+EVAL_DIR, CKPT_DIR, TB_DIR = "eval", "ckpt", "tb"
+_EVAL_NAME = re.compile(r"^update_(\d+)\.json$")
+_KEPT_NAME = re.compile(r"^update_(\d+)$")
+
+
+def eval_name(update: int) -> str:
+    """The file name of the training-time evaluation at ``update`` in ``eval/`` (what reports read)."""
+    return f"update_{update}.json"
+
+
+def eval_update(name: str) -> int | None:
+    """The update of a training-time evaluation's file name (:func:`eval_name`); None for any other name (e.g. what
+    ``pathcl eval`` keeps beside them)."""
+    m = _EVAL_NAME.match(name)
+    return int(m.group(1)) if m else None
+
+
+def is_run_dir(path: str | os.PathLike) -> bool:
+    """Whether ``path`` holds a run (its ``config.json``, the first file a run writes)."""
+    return (Path(path) / CONFIG_NAME).is_file()
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """Parse a JSON file; a corrupt one is a ValueError naming the file."""
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+
+def read_done(path: str | os.PathLike) -> dict[str, Any] | None:
+    """``done.json`` of run directory ``path`` (None when the run has not finished); a corrupt one is a ValueError."""
+    done = Path(path) / DONE_NAME
+    return read_json(done) if done.is_file() else None
+
+
+def read_evals(path: str | os.PathLike) -> dict[int, Any]:
+    """The training-time evaluations ``eval/update_<N>.json`` of run directory ``path`` by N, sorted (other files in
+    ``eval/``, e.g. ``pathcl eval``'s, are not among them)."""
+    folder = Path(path) / EVAL_DIR
+    out: dict[int, Any] = {}
+    if folder.is_dir():
+        for p in folder.iterdir():
+            n = eval_update(p.name)
+            if n is not None:
+                out[n] = read_json(p)
+    return dict(sorted(out.items()))
+
+
+def last_update(path: str | os.PathLike) -> int:
+    """The last ``update`` in ``metrics.jsonl`` of run directory ``path`` (0 when there is none), read from the
+    file's tail so that a long run's file is not read whole."""
+    try:
+        with open(Path(path) / METRICS_NAME, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 8192))
+            tail = fh.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return 0
+    for line in reversed(tail):
+        try:
+            return int(json.loads(line)["update"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            continue
+    return 0
+
+
+def kept_checkpoint_dir(ckpt_dir: str | os.PathLike, update: int) -> Path:
+    """Where the checkpoint kept at ``update`` goes: ``ckpt/update_<N>/``."""
+    return Path(ckpt_dir) / f"update_{update}"
+
+
+def kept_checkpoint_dirs(ckpt_dir: str | os.PathLike) -> dict[int, Path]:
+    """The kept checkpoints ``ckpt/update_<N>/`` that hold a checkpoint file, by N, sorted."""
+    out = {}
+    for d in Path(ckpt_dir).glob("update_*"):
+        m = _KEPT_NAME.match(d.name)
+        if m and (d / CHECKPOINT_NAME).is_file():
+            out[int(m.group(1))] = d
+    return dict(sorted(out.items()))
 
 
 def checkpoint_update(ckpt_dir: str | os.PathLike) -> int | None:
@@ -80,7 +182,7 @@ def init_checkpoint_dir(init_from: Any) -> tuple[Path, Path, int | None]:
         raise FileNotFoundError(f"init_from: run directory {run_dir} does not exist")
     if update is None:
         return run_dir, ckpt, checkpoint_update(ckpt)
-    kept = ckpt / f"update_{update}"
+    kept = kept_checkpoint_dir(ckpt, update)
     if (kept / CHECKPOINT_NAME).is_file():
         return run_dir, kept, update
     if checkpoint_update(ckpt) == update:  # the latest checkpoint is the one asked for
@@ -213,7 +315,7 @@ def read_config_json(path: str | os.PathLike) -> dict[str, Any]:
     reports call this). Raises ``FileNotFoundError`` naming the directory when it does not exist or has no
     ``config.json``, and ``ValueError`` naming the file when it is not a JSON object."""
     run_dir = Path(path)
-    config_path = run_dir / "config.json"
+    config_path = run_dir / CONFIG_NAME
     if not config_path.is_file():
         what = "does not exist" if not run_dir.exists() else "has no config.json (not a pathcl run directory)"
         raise FileNotFoundError(f"run directory {run_dir} {what}")
@@ -241,15 +343,34 @@ def read_config(path: str | os.PathLike, *, missing_ok: bool = False) -> dict[st
     return config
 
 
-def read_metrics(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """All lines of a ``metrics.jsonl`` (a run directory or the file itself) as dicts."""
+def read_metrics(path: str | os.PathLike, *, tolerant: bool = False) -> list[dict[str, Any]]:
+    """All lines of a ``metrics.jsonl`` (a run directory or the file itself) as dicts.
+
+    ``tolerant`` (for reports and sweeps, which read runs that may be killed or still writing): a missing file is
+    no lines, and a torn last line is dropped (a run killed mid-write; every earlier line is whole); an invalid
+    line before it is still a ValueError naming it. Otherwise a missing file is a FileNotFoundError."""
     path = Path(path)
     if path.is_dir():
-        path = path / "metrics.jsonl"
+        path = path / METRICS_NAME
     if not path.exists():
+        if tolerant:
+            return []
         raise FileNotFoundError(f"no metrics file at {path}")
-    with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+    if not tolerant:
+        with open(path) as f:
+            return [json.loads(line) for line in f if line.strip()]
+    lines = path.read_text().splitlines()
+    rows = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                break
+            raise ValueError(f"{path}: line {i + 1} is not valid JSON") from None
+    return rows
 
 
 class RunDir:
@@ -257,11 +378,12 @@ class RunDir:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        self.config_path = self.path / "config.json"
-        self.metrics_path = self.path / "metrics.jsonl"
-        self.eval_dir = self.path / "eval"
-        self.ckpt_dir = self.path / "ckpt"
-        self.tb_dir = self.path / "tb"
+        self.config_path = self.path / CONFIG_NAME
+        self.metrics_path = self.path / METRICS_NAME
+        self.done_path = self.path / DONE_NAME
+        self.eval_dir = self.path / EVAL_DIR
+        self.ckpt_dir = self.path / CKPT_DIR
+        self.tb_dir = self.path / TB_DIR
 
     @classmethod
     def open(cls, path: str | os.PathLike, config: Mapping[str, Any], *, resume: bool,
@@ -392,9 +514,9 @@ class RunDir:
                 row["curriculum"] = {**row["curriculum"], "curriculum": curriculum}
             self.append_metrics(row)
         for p in sorted(RunDir(parent).eval_dir.glob("update_*.json")):
-            n = p.stem.split("_", 1)[1]
-            if n.isdigit() and int(n) <= update:
-                shutil.copyfile(p, self.eval_path(int(n)))
+            n = eval_update(p.name)
+            if n is not None and n <= update:
+                shutil.copyfile(p, self.eval_path(n))
         outer = read_config_json(parent)
         with open(self.config_path) as f:
             saved = json.load(f)
@@ -438,7 +560,7 @@ class RunDir:
 
     # --- evaluation ------------------------------------------------------------------------------
     def eval_path(self, update: int) -> Path:
-        return self.eval_dir / f"update_{update}.json"
+        return self.eval_dir / eval_name(update)
 
     def write_eval(self, update: int, results: Mapping[str, Any]) -> Path:
         path = self.eval_path(update)
@@ -448,11 +570,8 @@ class RunDir:
     def remove_evals_after(self, update: int) -> None:
         """Delete evaluation files of updates after ``update`` (written after the checkpoint resumed)."""
         for p in self.eval_dir.glob("update_*.json"):
-            try:
-                n = int(p.stem.split("_", 1)[1])
-            except ValueError:
-                continue
-            if n > update:
+            n = eval_update(p.name)
+            if n is not None and n > update:
                 p.unlink()
 
 

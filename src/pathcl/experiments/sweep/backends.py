@@ -14,10 +14,9 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from pathcl.experiments.report import CONFIG, read_json
 from pathcl.experiments.sweep.config import RunSpec, resolve_run_fn
-from pathcl.experiments.sweep.locks import DONE, JAX_CACHE, LOG, REQUEST
-from pathcl.train.rundir import write_json_atomic
+from pathcl.experiments.sweep.locks import JAX_CACHE, LOG, REQUEST
+from pathcl.train.rundir import RunDir, is_run_dir, read_done, write_json_atomic
 
 
 # --- executing one run (in a worker process) -------------------------------------------------------------
@@ -66,7 +65,7 @@ class _Adopter:
 
     def _watch(self) -> None:
         while not self.done.wait(0.2):
-            if (self.run_dir / CONFIG).is_file():
+            if is_run_dir(self.run_dir):
                 self.adopt()
 
     def adopt(self) -> Path:
@@ -141,9 +140,9 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
         fn(**kwargs)
         adopter.stop()
         wall = time.time() - start
-        done = run_dir / DONE
-        if not done.is_file() or read_json(done).get("updates") != spec.updates:  # train_run writes its own
-            write_json_atomic(done, {"updates": spec.updates, "wall_s": round(wall, 3),
+        done = read_done(run_dir)
+        if done is None or done.get("updates") != spec.updates:  # train_run writes its own
+            write_json_atomic(RunDir(run_dir).done_path, {"updates": spec.updates, "wall_s": round(wall, 3),
                                      "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
         print(f"=== pathcl sweep: {spec.name} done in {wall:.1f} s", flush=True)
         result.update(status="done")

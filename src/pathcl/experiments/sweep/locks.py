@@ -9,10 +9,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pathcl.train.rundir import write_json_atomic
+from pathcl.train.rundir import DONE_NAME as DONE  # noqa: F401 - re-exported by pathcl.experiments.sweep
+from pathcl.train.rundir import RunDir, write_json_atomic
 
 # --- the per-run lock and the sweep's files in a run directory ------------------------------------------
-REQUEST, DONE, LOG = "run.json", "done.json", "log.txt"  # what a sweep itself writes into a run directory
+# what a sweep itself writes into a run directory; ``done.json`` (DONE) is the run directory's own
+REQUEST, LOG = "run.json", "log.txt"
 ABORTED = ".aborted"  # ROOT/.aborted/: partial run directories without a checkpoint, moved aside
 JAX_CACHE = ".jax_cache"  # ROOT/.jax_cache/: XLA's persistent compilation cache, shared by the runs
 STALE_AFTER_S = 600.0  # a lock from another host is stale once its holder stopped touching it this long
@@ -131,7 +133,7 @@ class RunLock:
 
 def has_checkpoint(run_dir: Path) -> bool:
     """Whether the trainer left a checkpoint to resume from (``ckpt/`` holds a file)."""
-    ckpt = Path(run_dir) / "ckpt"
+    ckpt = RunDir(run_dir).ckpt_dir
     return ckpt.is_dir() and any(not p.name.startswith(".") for p in ckpt.iterdir())
 
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from pathcl.experiments.report import CONFIG, last_update, read_config, read_json
+from pathcl.experiments.report import read_config
 from pathcl.experiments.sweep.config import RunSpec, SweepConfig, expand
-from pathcl.experiments.sweep.locks import DONE, REQUEST, has_checkpoint
+from pathcl.experiments.sweep.locks import REQUEST, has_checkpoint
 from pathcl.registry import get_env
+from pathcl.train.rundir import is_run_dir, last_update, read_done, read_json
 
 
 # --- state of each run directory --------------------------------------------------------------------------
@@ -36,14 +37,14 @@ def inspect_run(root: Path, spec: RunSpec) -> Planned:
             diff = ", ".join(f"{k}: {theirs[k]!r} there, {mine[k]!r} here" for k in mine if theirs[k] != mine[k])
             raise ValueError(f"run directory {d} holds another configuration ({diff}); "
                              f"use another --out or remove it")
-    if (d / CONFIG).is_file():
+    if is_run_dir(d):
         config = read_config(d)  # refuses incompatible versions
         for key in ("env", "curriculum", "seed", "preset"):
             if key in config and config[key] != getattr(spec, key):
                 raise ValueError(f"run directory {d} holds {key}={config[key]!r}, this sweep asks for "
                                  f"{getattr(spec, key)!r}; use another --out or remove it")
-    done = d / DONE
-    if done.is_file() and int(read_json(done).get("updates", 0)) >= spec.updates:
+    done = read_done(d)
+    if done is not None and int(done.get("updates", 0)) >= spec.updates:
         return Planned(spec, "done", spec.updates)
     if has_checkpoint(d):
         return Planned(spec, "resume", last_update(d))
