@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pathcl.registry import DEFAULT_ENV, get_env, resolve
-from pathcl.train.rundir import DONE_NAME as DONE_FILE  # noqa: F401 - the name the demo and older callers import
+from pathcl.train.rundir import DONE_NAME as DONE_FILE  # noqa: F401 - public name of pathcl.commands
 from pathcl.train.rundir import RunDir
 
 
