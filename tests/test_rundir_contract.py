@@ -24,14 +24,7 @@ FILE_NAMES = re.compile(r"config\.json|done\.json|metrics\.jsonl|update_(\*|\{[^
 FOLDERS = re.compile(r"""/\s*["'](eval|ckpt|tb)["']""")
 
 
-def _docstrings(tree: ast.AST) -> set[int]:
-    ids = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef) and node.body:
-            first = node.body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
-                ids.add(id(first.value))
-    return ids
+from test_registry import _docstrings  # noqa: E402 - the same docstring finder as the env-name scan
 
 
 def _modules() -> list[Path]:
