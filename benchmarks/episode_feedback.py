@@ -45,9 +45,12 @@ they were mastered (:mod:`pathcl.curricula.path`, late results). The figures mov
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import gymnasium
 import minigrid  # noqa: F401 - registers the MiniGrid ids
@@ -57,30 +60,25 @@ from gymnasium.wrappers import FlattenObservation
 from minigrid.wrappers import ImgObsWrapper
 
 from pathcl.curricula import make_curriculum, paper_hparams
-from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, KwargsLevels
 
-SIZES = (5, 6, 8)
-SEEDS = (0, 1, 2, 3)
 #: action probabilities of the scripted policy: left, right, forward, pickup, drop, toggle, done
 ACTION_P = np.array([0.2, 0.2, 0.5, 0.05, 0.0, 0.05, 0.0])
 
 
-def minigrid_id(kind: str, size: int) -> str:
-    return f"MiniGrid-{kind}-{size}x{size}-v0"
+def _example(name: str):
+    """``examples/<name>.py`` as a module (the examples are scripts, not a package)."""
+    path = Path(__file__).resolve().parents[1] / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
-def minigrid_dag() -> ExplicitDAG:
-    """``examples/cleanrl_minigrid.py``'s ladder: Empty n -> Empty n' and DoorKey n; DoorKey n -> DoorKey n'."""
-    edges = []
-    for i, n in enumerate(SIZES):
-        for s in SEEDS:
-            for s2 in SEEDS:
-                edges.append(((minigrid_id("Empty", n), s), (minigrid_id("DoorKey", n), s2)))
-                if i + 1 < len(SIZES):
-                    edges.append(((minigrid_id("Empty", n), s), (minigrid_id("Empty", SIZES[i + 1]), s2)))
-                    edges.append(((minigrid_id("DoorKey", n), s), (minigrid_id("DoorKey", SIZES[i + 1]), s2)))
-    return ExplicitDAG(edges)
+# the ladder of examples/cleanrl_minigrid.py: Empty n -> Empty n' and DoorKey n; DoorKey n -> DoorKey n'
+_LADDER = _example("cleanrl_minigrid")
+SIZES, SEEDS, minigrid_id, minigrid_dag = _LADDER.SIZES, _LADDER.SEEDS, _LADDER.minigrid_id, _LADDER.minigrid_dag
 
 
 def make_minigrid(env_id: str) -> gymnasium.Env:
