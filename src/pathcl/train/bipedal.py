@@ -76,6 +76,7 @@ from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
 from pathcl.environments.bipedal import Bipedal
+from pathcl.envs.bipedal import SOLVED_THRESHOLD
 from pathcl.train import generic
 from pathcl.train.config import RunConfig
 from pathcl.train.loop import Hooks, TrainResult
@@ -103,8 +104,6 @@ __all__ = [
 
 VECTOR_MODES = ("sync", "async")
 OBS_DIM, ACTION_DIM = 24, 4
-#: Appendix B.2: a terrain counts as solved at a return of at least 230.
-SOLVED_THRESHOLD = 230.0
 
 
 @dataclass(frozen=True)
