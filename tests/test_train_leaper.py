@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from pathcl.agents.impala import ImpalaActorCritic, LeaperPPOConfig, init_reward_norm, normalize_rewards
+from pathcl.agents.impala import ImpalaActorCritic, LeaperPPOConfig
+from pathcl.agents.reward_norm import init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
 from pathcl.train.leaper import (
     PRESETS,

@@ -20,11 +20,8 @@ not per minibatch; the loss is :func:`pathcl.agents.ppo.clipped_objective` (clip
 ``0.5 max(clipped, unclipped)``). One call is one *PPO update*: ``epochs x minibatches`` gradient steps
 (paper: 3 x 8 on 32 x 256 = 8,192 samples, minibatches of 1,024).
 
-Reward normalization (:class:`RewardNormState`, :func:`normalize_rewards`): baselines'
-``VecNormalize(ob=False, ret=True)`` as LR uses it (``envs.py`` L297) and as the walker trainer does on the host
-(:class:`pathcl.train.bipedal.ReturnNormalizer`), here as pure JAX so it runs inside the jitted rollout:
-``G <- gamma_r G + r`` per worker, the running mean/variance absorb the B values of ``G`` each step, the reward is
-divided by ``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``, then ``G`` is zeroed where an episode ended.
+Reward normalization (baselines' ``VecNormalize(ob=False, ret=True)`` as LR uses it, ``envs.py`` L297) is
+:mod:`pathcl.agents.reward_norm`'s, run in JAX inside the jitted rollout.
 """
 
 from __future__ import annotations
@@ -48,9 +45,6 @@ __all__ = [
     "ImpalaActorCritic",
     "LeaperPPOConfig",
     "ImpalaBatch",
-    "RewardNormState",
-    "init_reward_norm",
-    "normalize_rewards",
     "create_impala_train_state",
     "categorical_ppo_loss",
     "update_impala",
@@ -186,46 +180,6 @@ class LeaperPPOConfig(PPOConfigBase):
 def create_impala_train_state(apply_fn, params, ppo: LeaperPPOConfig) -> TrainState:
     """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
     return create_train_state(apply_fn, params, ppo)
-
-
-# --- reward normalization ------------------------------------------------------------------------------------
-class RewardNormState(NamedTuple):
-    """Running mean / variance / count of the discounted return (float32 scalars; baselines ``RunningMeanStd``).
-
-    ``count`` starts at 1e-4 (baselines' epsilon). float32 holds the count exactly up to 2^24 returns, ~16.8M:
-    the paper's run feeds it 32 x 256 x 1000 = 8.2M (one per worker and step).
-    """
-
-    mean: jax.Array
-    var: jax.Array
-    count: jax.Array
-
-
-def init_reward_norm() -> RewardNormState:
-    """The fresh statistics: mean 0, variance 1, count 1e-4 (baselines)."""
-    return RewardNormState(jnp.zeros((), jnp.float32), jnp.ones((), jnp.float32), jnp.full((), 1e-4, jnp.float32))
-
-
-def _absorb(norm: RewardNormState, x: jax.Array) -> RewardNormState:
-    """Chan et al.'s parallel mean/variance update with the batch ``x`` (baselines ``update_from_moments``)."""
-    batch_mean, batch_var, batch_count = x.mean(), x.var(), jnp.float32(x.size)
-    delta = batch_mean - norm.mean
-    total = norm.count + batch_count
-    m2 = norm.var * norm.count + batch_var * batch_count + delta * delta * norm.count * batch_count / total
-    return RewardNormState(norm.mean + delta * batch_count / total, m2 / total, total)
-
-
-def normalize_rewards(norm: RewardNormState, ret: jax.Array, rewards: jax.Array, dones: jax.Array, gamma: float,
-                      clip: float, epsilon: float = 1e-8):
-    """One step of return-based reward scaling for B workers: ``(norm, ret, scaled)``.
-
-    ``ret <- gamma ret + rewards``; the statistics absorb ``ret``; ``scaled = clip(rewards / sqrt(var + epsilon),
-    -clip, clip)``; then ``ret`` is zeroed where ``dones`` (baselines ``VecNormalize.step_wait``).
-    """
-    ret = ret * gamma + rewards
-    norm = _absorb(norm, ret)
-    scaled = jnp.clip(rewards / jnp.sqrt(norm.var + epsilon), -clip, clip)
-    return norm, jnp.where(dones, 0.0, ret), scaled
 
 
 # --- the PPO loss and update ---------------------------------------------------------------------------------

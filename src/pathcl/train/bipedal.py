@@ -33,9 +33,9 @@ measured here.
 
 Return normalization (dcd ``VecNormalize(ob=False, ret=True)``, i.e. baselines'): a running discounted return
 ``G <- gamma G + r`` per worker (zeroed at episode ends and at each rollout's fresh reset) feeds a running
-mean/variance (:class:`ReturnNormalizer`, count initialized to 1e-4); each reward is divided by
-``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``. The statistics are part of the checkpoint. The critic, GAE
-and hence the regret score (positive value loss, :func:`pathcl.agents.ppo.slot_stats`) live on this
+mean/variance (:class:`ReturnNormalizer`, on :mod:`pathcl.agents.reward_norm`; count initialized to 1e-4); each
+reward is divided by ``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``. The statistics are part of the checkpoint.
+The critic, GAE and hence the regret score (positive value loss, :func:`pathcl.agents.ppo.slot_stats`) live on this
 normalized scale - the scale the critic sees, as in dcd. The curriculum and the metrics receive *raw*
 episodic returns (Gymnasium's rewards summed), so thresholds such as PATH's ``eps_es = 150`` and the solved
 threshold 230 are in raw return units. A time-limit truncation bootstraps: the normalized reward of the last
@@ -75,6 +75,7 @@ import numpy as np
 from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
 from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
+from pathcl.agents.reward_norm import RewardNormState, absorb, normalize_rewards
 from pathcl.environments.bipedal import Bipedal
 from pathcl.envs.bipedal import SOLVED_THRESHOLD
 from pathcl.train import generic
@@ -260,12 +261,10 @@ def _init_params(network, key, obs):
 
 
 class ReturnNormalizer:
-    """Reward scaling by the running std of the discounted return (baselines/dcd ``VecNormalize(ret=True)``).
-
-    ``scale(rewards, dones)``: ``G <- gamma G + r``; the running mean/variance absorb the B values of ``G``
-    (Chan et al.'s parallel update, as baselines' ``RunningMeanStd``); returns
-    ``clip(r / sqrt(var + epsilon), -clip, clip)``; then ``G`` is zeroed where ``dones``. Host-side float64, so
-    it is exact and deterministic. With ``enabled=False`` it returns the rewards unchanged.
+    """The walker's reward scaling (baselines/dcd ``VecNormalize(ret=True)``) on the host: one step of
+    ``scale(rewards, dones)`` is :func:`pathcl.agents.reward_norm.normalize_rewards` over numpy, the statistics
+    Python floats and the B discounted returns float64, so it is exact and deterministic. With ``enabled=False``
+    it returns the rewards unchanged.
     """
 
     def __init__(self, num_workers: int, gamma: float, clip: float = 10.0, epsilon: float = 1e-8,
@@ -282,24 +281,20 @@ class ReturnNormalizer:
         """A fresh episode in every worker (start of a rollout): zero the discounted returns."""
         self.ret[:] = 0.0
 
+    def _store(self, norm: RewardNormState) -> None:
+        self.mean, self.var, self.count = (float(v) for v in norm)
+
     def update(self, x: np.ndarray) -> None:
-        x = np.asarray(x, np.float64)
-        batch_mean, batch_var, batch_count = float(x.mean()), float(x.var()), x.size
-        delta = batch_mean - self.mean
-        total = self.count + batch_count
-        m2 = self.var * self.count + batch_var * batch_count + delta * delta * self.count * batch_count / total
-        self.mean = self.mean + delta * batch_count / total
-        self.var = m2 / total
-        self.count = total
+        """Absorb the values ``x`` into the running mean and variance."""
+        self._store(absorb(RewardNormState(self.mean, self.var, self.count), np.asarray(x, np.float64)))
 
     def scale(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
         rewards = np.asarray(rewards, np.float64)
         if not self.enabled:
             return rewards
-        self.ret = self.ret * self.gamma + rewards
-        self.update(self.ret)
-        out = np.clip(rewards / self.std, -self.clip, self.clip)
-        self.ret[np.asarray(dones, bool)] = 0.0
+        norm, self.ret, out = normalize_rewards(RewardNormState(self.mean, self.var, self.count), self.ret, rewards,
+                                                np.asarray(dones, bool), self.gamma, self.clip, self.epsilon, xp=np)
+        self._store(norm)
         return out
 
     def state_dict(self) -> dict[str, Any]:

@@ -23,7 +23,7 @@ every rollout starts from a fresh reset (the levels change from one batch to the
 are treated as terminal, as LR does (``storage.py`` L90-102: no bootstrap). The traffic of a level is a
 function of the level and the step (spec section 7), so the environment holds no randomness of its own.
 
-Reward scaling (:func:`pathcl.agents.impala.normalize_rewards`, baselines' ``VecNormalize(ret=True)``): the
+Reward scaling (:func:`pathcl.agents.reward_norm.normalize_rewards`, baselines' ``VecNormalize(ret=True)``): the
 running return statistics are carried from rollout to rollout and are part of the checkpoint; the per-worker
 discounted return is zeroed at each rollout's fresh reset (as the walker's
 :class:`pathcl.train.bipedal.ReturnNormalizer`). The critic, GAE and hence the regret score (positive value
@@ -61,14 +61,12 @@ from pathcl.agents.impala import (
     ImpalaActorCritic,
     ImpalaBatch,
     LeaperPPOConfig,
-    RewardNormState,
     create_impala_train_state,
-    init_reward_norm,
-    normalize_rewards,
     update_impala,
 )
 from pathcl.agents.networks import categorical_log_prob, categorical_sample
 from pathcl.agents.ppo import TrainState, gae, slot_stats
+from pathcl.agents.reward_norm import RewardNormState, init_reward_norm, normalize_rewards
 from pathcl.environments.leaper import Leaper
 from pathcl.train import generic
 from pathcl.train.config import RunConfig
@@ -287,7 +285,7 @@ def make_rollout(network: ImpalaActorCritic, env_params: Any, ppo: LeaperPPOConf
 
     B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level from a fresh
     reset, sampling actions from the policy; rewards are scaled by the running return statistics ``norm`` (a
-    :class:`~pathcl.agents.impala.RewardNormState`, returned updated) when ``ppo.normalize_rewards``; then GAE
+    :class:`~pathcl.agents.reward_norm.RewardNormState`, returned updated) when ``ppo.normalize_rewards``; then GAE
     (``ppo.gamma``, ``ppo.gae_lambda``) on the scaled rewards and the per-slot positive value loss, mean *raw*
     return and completed-episode count, all on the device.
     """
