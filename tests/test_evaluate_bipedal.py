@@ -9,8 +9,10 @@ import pytest
 
 import pathcl.evaluate.bipedal as ev
 from pathcl.envs.bipedal import (
+    ACTION_DIM,
     ENV_ID,
     GENERALIZATION_UPPER,
+    OBS_DIM,
     SOLVABLE_UPPER,
     WalkerLevel,
     generalization_suite,
@@ -190,12 +192,12 @@ def mlp_policy():
     jax = pytest.importorskip("jax")
     from pathcl.agents.networks import MLPGaussianActorCritic
 
-    params = MLPGaussianActorCritic().init(jax.random.PRNGKey(0), np.zeros((1, ev.OBS_DIM), np.float32))
+    params = MLPGaussianActorCritic().init(jax.random.PRNGKey(0), np.zeros((1, OBS_DIM), np.float32))
     return ev.mlp_mean_policy(params)
 
 
 def test_jax_mlp_policy_pickles_via_its_spec_and_ignores_batching(mlp_policy):
-    obs = np.random.default_rng(0).normal(size=(ev.POLICY_ROWS, ev.OBS_DIM)).astype(np.float32)
+    obs = np.random.default_rng(0).normal(size=(ev.POLICY_ROWS, OBS_DIM)).astype(np.float32)
     restored = pickle.loads(pickle.dumps(mlp_policy))  # only the spec travels: rebuilt and re-jitted
     assert restored.name == "trained" and restored.spec is not None
     np.testing.assert_array_equal(restored(obs), mlp_policy(obs))
@@ -217,9 +219,9 @@ def test_workers_with_a_jax_mlp_policy(mlp_policy):
 
 
 def test_policy_helpers_and_validation():
-    obs = np.zeros((ev.POLICY_ROWS, ev.OBS_DIM), np.float32)
-    assert ev.zero_policy()(obs).shape == (ev.POLICY_ROWS, ev.ACTION_DIM)
-    big = ev.random_policy(0)(np.random.default_rng(0).normal(size=(4000, ev.OBS_DIM)).astype(np.float32))
+    obs = np.zeros((ev.POLICY_ROWS, OBS_DIM), np.float32)
+    assert ev.zero_policy()(obs).shape == (ev.POLICY_ROWS, ACTION_DIM)
+    big = ev.random_policy(0)(np.random.default_rng(0).normal(size=(4000, OBS_DIM)).astype(np.float32))
     assert big.min() >= -1.0 and big.max() <= 1.0 and abs(big.mean()) < 0.03 and abs(big.std() - 3**-0.5) < 0.02
     assert pickle.loads(pickle.dumps(ev.random_policy(5)))(obs[:2]).tolist() == ev.random_policy(5)(obs[:2]).tolist()
 

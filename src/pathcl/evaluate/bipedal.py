@@ -46,8 +46,10 @@ from typing import Any
 import numpy as np
 
 from pathcl.envs.bipedal import (
+    ACTION_DIM,
     ENV_ID,
     GENERALIZATION_UPPER,
+    OBS_DIM,
     SOLVABLE_UPPER,
     SOLVED_THRESHOLD,
     EvalTerrain,
@@ -60,8 +62,6 @@ from pathcl.envs.bipedal.suites import RETURN_MAX, RETURN_MIN
 from pathcl.evaluate.metrics import iqm, mean_and_se, normalized_return, solved_rate
 
 __all__ = [
-    "OBS_DIM",
-    "ACTION_DIM",
     "ROBUSTNESS_TERRAINS",
     "GENERALIZATION_TERRAINS",
     "DEFAULT_BATCH",
@@ -84,8 +84,6 @@ __all__ = [
     "run_suites",
 ]
 
-OBS_DIM = 24  # BipedalWalker observation: hull (4) + joints and contacts (10) + 10 lidar readings
-ACTION_DIM = 4  # hip and knee torques of both legs, in [-1, 1]
 ROBUSTNESS_TERRAINS = 128  # Appendix C.2: 128 terrains (distinct seeds) per class
 GENERALIZATION_TERRAINS = 1000  # Appendix C.2: 1000 fixed (theta, seed) terrains
 DEFAULT_BATCH = 16  # environments stepped in lockstep per process (see play_episodes)

@@ -77,7 +77,7 @@ from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
 from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
 from pathcl.agents.reward_norm import RewardNormState, absorb, normalize_rewards
 from pathcl.environments.bipedal import Bipedal
-from pathcl.envs.bipedal import SOLVED_THRESHOLD
+from pathcl.envs.bipedal import ACTION_DIM, OBS_DIM, SOLVED_THRESHOLD
 from pathcl.train import generic
 from pathcl.train.config import RunConfig
 from pathcl.train.loop import Hooks, TrainResult
@@ -104,7 +104,6 @@ __all__ = [
 ]
 
 VECTOR_MODES = ("sync", "async")
-OBS_DIM, ACTION_DIM = 24, 4
 
 
 @dataclass(frozen=True)

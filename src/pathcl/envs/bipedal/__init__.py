@@ -16,11 +16,13 @@ from __future__ import annotations
 from typing import Any
 
 from .family import (
+    ACTION_DIM,
     DEFAULT_LEVEL,
     EASY_PARAMS,
     EDIT_SIZES,
     ENV_ID,
     MAX_EPISODE_STEPS,
+    OBS_DIM,
     BipedalFamily,
     WalkerLevel,
     level_from_dict,
@@ -53,6 +55,8 @@ from .terrain import (
 __all__ = [
     "ENV_ID",
     "MAX_EPISODE_STEPS",
+    "OBS_DIM",
+    "ACTION_DIM",
     "BipedalWalkerTerrain",
     "register",
     "WalkerLevel",

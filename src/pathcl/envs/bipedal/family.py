@@ -42,6 +42,8 @@ from .terrain import (
 __all__ = [
     "ENV_ID",
     "MAX_EPISODE_STEPS",
+    "OBS_DIM",
+    "ACTION_DIM",
     "WalkerLevel",
     "BipedalFamily",
     "EASY_PARAMS",
@@ -55,6 +57,10 @@ __all__ = [
 ENV_ID = "pathcl/BipedalWalkerTerrain-v0"
 #: Episode limit: Appendix B.2 "within the 2000 step horizon" (dcd registers the same TimeLimit).
 MAX_EPISODE_STEPS = 2000
+#: Gymnasium's BipedalWalker observation: hull (4) + joints and contacts (10) + 10 lidar readings.
+OBS_DIM = 24
+#: Its action: hip and knee torques of both legs, in [-1, 1].
+ACTION_DIM = 4
 
 #: Source / ACCEL-easy values (Table tab:env_parameters "Initiated Value"; dcd PARAM_RANGES_EASY).
 #: The roughness entry is the upper end of its Unif(0, 0.6) draw; the others are fixed.
