@@ -7,14 +7,14 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import make_curriculum, paper_hparams
+from pathcl.curricula import NAMES, make_curriculum, paper_hparams
 from pathcl.curricula.budget import BudgetWarning, budget_fraction, budget_invariants
 from pathcl.curricula.columns import COLUMNS
 from pathcl.dag import ExplicitDAG
 
 
 @pytest.mark.parametrize("env", ["minigrid", "bipedal", "leaper"])
-@pytest.mark.parametrize("curriculum", ["dr", "plr", "robust-plr", "accel", "path", "path-random", "path-active"])
+@pytest.mark.parametrize("curriculum", NAMES)
 def test_paper_values_untouched_without_or_at_the_paper_budget(env, curriculum):
     paper = COLUMNS[env][curriculum]
     assert paper_hparams(env, curriculum) == paper

@@ -8,7 +8,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pathcl.curricula import COLUMNS, CURRICULA, NOT_IN_BUFFER, hyperparameters, make_curriculum, paper_hparams
+from pathcl.curricula import (
+    COLUMNS,
+    CURRICULA,
+    NAMES,
+    NOT_IN_BUFFER,
+    PATH_FAMILY,
+    hyperparameters,
+    make_curriculum,
+    paper_hparams,
+)
 from pathcl.dag import ExplicitDAG
 
 ALL = list(CURRICULA)
@@ -170,6 +179,14 @@ def test_update_needs_the_latest_batch_and_right_shapes():
 def test_bad_hyperparameters_raise_naming_the_parameter(name, kwargs, param):
     with pytest.raises(ValueError, match=param):
         make_curriculum(name, chain(), batch_size=4, seed=0, **kwargs)
+
+
+def test_the_names_are_declared_once_in_two_orders():
+    # the name table's order is the command line's and the errors'; NAMES is the paper's (sim, overhead, reports)
+    assert tuple(CURRICULA) == ("path", "path-random", "path-active", "dr", "plr", "robust-plr", "accel")
+    assert NAMES == ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+    assert PATH_FAMILY == ("path", "path-random", "path-active")
+    assert all(cls.name == name for name, cls in CURRICULA.items())
 
 
 def test_unknown_curriculum_name_lists_the_choices():

@@ -17,11 +17,11 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import make_curriculum, paper_hparams
+from pathcl.curricula import NAMES, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.sim import LayeredDAG
 
-ALL = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+ALL = NAMES
 
 
 def layered(layers, width, children, seed, k_max=1, names=False):

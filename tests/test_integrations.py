@@ -20,7 +20,7 @@ import pytest
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from pathcl.curricula import make_curriculum, paper_hparams
+from pathcl.curricula import NAMES, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import CurriculumVectorEnv, RolloutFeedback, StickyLevel, set_levels
 from pathcl.integrations.feedback import SCORES
@@ -537,7 +537,7 @@ def spy_samples(curriculum):
     return batches
 
 
-ALL_CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+ALL_CURRICULA = NAMES
 
 
 def _hparams(name):

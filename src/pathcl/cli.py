@@ -95,12 +95,13 @@ def _sizes_help(index: int) -> str:
 
 
 def _add_train(sub) -> None:
+    from pathcl.curricula import CURRICULA
     from pathcl.registry import env_names
 
     train = sub.add_parser("train", help="train a student with a curriculum; writes a run directory")
     train.add_argument("env", help=f"environment: {_one_of(env_names())}")
     train.add_argument("--curriculum", default=None,
-                       help="path, path-random, path-active, dr, plr, robust-plr or accel (required unless --resume)")
+                       help=f"{_one_of(tuple(CURRICULA))} (required unless --resume)")
     train.add_argument("--updates", type=_positive_int, default=None,
                        help="total PPO updates (required unless --resume; may grow on resume to extend a run)")
     train.add_argument("--seed", type=_nonneg_int, default=None, help="default 0")

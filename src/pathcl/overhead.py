@@ -32,11 +32,13 @@ from typing import Any
 
 import numpy as np
 
+from pathcl.curricula import NAMES, hyperparameters, make_curriculum, paper_hparams
+
 __all__ = ["OVERHEAD_CURRICULA", "OVERHEAD_FAMILIES", "explicit_overhead_dag", "overhead_family", "measure_overhead",
            "format_overhead_table", "add_bench_overhead_arguments", "bench_overhead_main"]
 
 #: What ``pathcl bench overhead`` measures by default: every curriculum, PATH in both phases.
-OVERHEAD_CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+OVERHEAD_CURRICULA = NAMES
 
 #: The level families ``pathcl bench overhead`` times the curricula on (module docstring): name -> description.
 OVERHEAD_FAMILIES = {
@@ -87,8 +89,6 @@ def overhead_family(name: str):
 
 
 def _make(name: str, family: Any, buffer_size: int, batch_size: int, seed: int):
-    from pathcl.curricula import hyperparameters, make_curriculum, paper_hparams
-
     allowed = hyperparameters(name)
     hp = {k: v for k, v in paper_hparams("minigrid", name).items() if k in allowed}
     if "buffer_size" in allowed:

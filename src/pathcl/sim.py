@@ -70,6 +70,8 @@ from typing import Any
 
 import numpy as np
 
+from pathcl.curricula import NAMES, hyperparameters, make_curriculum, paper_hparams
+
 __all__ = [
     "CURRICULA",
     "LayeredDAG",
@@ -85,8 +87,8 @@ __all__ = [
     "curriculum_hparams",
 ]
 
-#: The seven curricula of the paper, in the order tables and plots list them.
-CURRICULA = ("dr", "plr", "robust-plr", "accel", "path-random", "path-active", "path")
+#: The seven curricula of the paper, in the order tables and plots list them (the curricula core's).
+CURRICULA = NAMES
 
 _MASK64 = (1 << 64) - 1
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -776,8 +778,6 @@ def curriculum_hparams(name: str, hparams: dict[str, Any] | None = None, *, batc
     (``pathcl.curricula.paper_hparams``), then :data:`DEFAULT_HPARAMS`, then ``hparams``; ``None`` values are dropped
     and only the keys the curriculum takes are kept, so one shared dict serves all seven.
     """
-    from pathcl.curricula import hyperparameters, paper_hparams
-
     allowed = hyperparameters(name)
     out = {k: v for k, v in paper_hparams("minigrid", name, batch_size=batch_size, updates=updates, warn=False).items()
            if k in allowed}
@@ -856,8 +856,6 @@ def run_coverage(
     Returns:
         a :class:`CoverageCurve`.
     """
-    from pathcl.curricula import make_curriculum  # lazy: keeps the graphs and the student importable alone
-
     budget = _check_int("budget", budget, 0)
     cps = _checkpoints(budget, checkpoints)
     cur = make_curriculum(curriculum_name, family, batch_size=batch_size, seed=seed, **hparams)

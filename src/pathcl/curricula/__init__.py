@@ -32,15 +32,16 @@ from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
 from pathcl.curricula.plr import ACCEL, PLR, RobustPLR
 from pathcl.dag import LevelFamily
 
+#: The name table: each curriculum under its class's ``name``, PATH's family first (the order ``pathcl train
+#: --curriculum``, the sweeps and the errors list them).
 CURRICULA: dict[str, type[Curriculum]] = {
-    "path": PathCurriculum,
-    "path-random": PathRandom,
-    "path-active": PathActive,
-    "dr": DomainRandomization,
-    "plr": PLR,
-    "robust-plr": RobustPLR,
-    "accel": ACCEL,
+    cls.name: cls for cls in (PathCurriculum, PathRandom, PathActive, DomainRandomization, PLR, RobustPLR, ACCEL)
 }
+#: PATH and its two phases run alone: one state format, so a run of one can start from another's checkpoint.
+PATH_FAMILY: tuple[str, ...] = tuple(name for name, cls in CURRICULA.items() if issubclass(cls, PathCurriculum))
+#: All seven in the paper's order, as its tables and plots (and the simulation and overhead figures) list them: the
+#: baselines, then PATH:Random, PATH:Active and PATH.
+NAMES: tuple[str, ...] = (*(n for n in CURRICULA if n not in PATH_FAMILY), *PATH_FAMILY[1:], PATH_FAMILY[0])
 
 
 def hyperparameters(name: str) -> dict[str, Any]:
@@ -93,6 +94,6 @@ def preset(env: str, curriculum: str, **budget: Any) -> dict[str, Any]:
 
 __all__ = [
     "ACCEL", "PLR", "Batch", "COLUMNS", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization",
-    "NOT_IN_BUFFER", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR", "hyperparameters",
-    "make_curriculum", "paper_hparams", "register_column", "check_curriculum",
+    "NAMES", "NOT_IN_BUFFER", "PATH_FAMILY", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR",
+    "hyperparameters", "make_curriculum", "paper_hparams", "register_column", "check_curriculum",
 ]

@@ -56,6 +56,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
+from pathcl.curricula import PATH_FAMILY
 from pathcl.registry import DEFAULT_ENV, get_env
 
 __all__ = ["PAPER_SWEEPS", "SCALES", "NOTES", "paper_sweep", "budget_notes"]
@@ -147,9 +148,6 @@ def paper_sweep(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
     return _reported_switch_points(PAPER_SWEEPS[name](scale, env, full, run_fn))
 
 
-PATH_FAMILY = ("path", "path-random", "path-active")
-
-
 def _reported_switch_points(cfg: dict[str, Any]) -> dict[str, Any]:
     """The sweep with ``switch_rule = "fraction"`` for its PATH-family runs: a paper sweep reproduces the paper's
     runs, so PATH switches where the paper's did (:data:`pathcl.curricula.budget.PAPER_SWITCH_POINTS`; a forced
@@ -177,7 +175,7 @@ def _main(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
 
 
 def _components(scale: str, env: str, full: int, run_fn: str) -> dict[str, Any]:
-    cfg = _base("components", scale, env, ["path", "path-random", "path-active"], full)
+    cfg = _base("components", scale, env, list(PATH_FAMILY), full)
     from_switch = get_env(env).sweep.components_from_switch
     if from_switch is not None:
         switch = int(full * from_switch)  # the paper's walker: PATH switches at 8k of 20k

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from pathcl import __version__
+from pathcl.curricula import NAMES
 from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 from pathcl.train.rundir import (
@@ -49,7 +50,8 @@ __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "
 #: Column names as the paper writes them.
 DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
            "path-random": "PATH:Random", "path-active": "PATH:Active"}
-_ORDER = ("dr", "plr", "robust-plr", "accel", "path-active", "path-random", "path")
+_PATH_COLUMNS = ("path-active", "path-random", "path")  # the paper's tables put PATH:Active before PATH:Random
+_ORDER = (*(n for n in NAMES if n not in _PATH_COLUMNS), *_PATH_COLUMNS)
 
 
 # --- reading run directories (docs/design.md: reports read only these files) --------------------------------

@@ -56,6 +56,7 @@ import jax
 import numpy as np
 
 from pathcl.agents.ppo import SlotStats, TrainState
+from pathcl.curricula import PATH_FAMILY
 from pathcl.curricula.base import level_key
 from pathcl.train.checkpoint import load_checkpoint, save_checkpoint
 from pathcl.train.interrupts import DeferredInterrupt, keep, raise_pending, writing
@@ -208,11 +209,10 @@ def adopt_curriculum(state: dict[str, Any], curriculum: Any) -> dict[str, Any] |
     PATH:Random), a PATH:Active child in the active phase, a PATH child in the parent's phase (from PATH:Random:
     random, and the loop then runs the switch check due at that update, ``PathCurriculum.switch_check``).
     """
-    family = {"path", "path-random", "path-active"}
     name = state.get("curriculum")
     if name == curriculum.name:
         return state
-    if name in family and curriculum.name in family:
+    if name in PATH_FAMILY and curriculum.name in PATH_FAMILY:
         state = dict(state, curriculum=curriculum.name)
         inner = dict(state["state"])
         if curriculum.name == "path-random":
