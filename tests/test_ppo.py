@@ -18,7 +18,6 @@ from pathcl.agents.networks import (
     lstm_scan,
 )
 from pathcl.agents.ppo import (
-    MazePPOConfig,
     create_train_state,
     episode_stats,
     gae,
@@ -27,6 +26,7 @@ from pathcl.agents.ppo import (
     slot_stats,
     update,
 )
+from pathcl.train.maze import MazePPOConfig
 
 
 def _random_rollout(seed=0, num_t=40, num_b=6, p_done=0.15):

@@ -331,9 +331,12 @@ def test_one_meaning_per_name():
     assert defs["PAPER_SWEEPS"] == defs["paper_sweep"] == {"pathcl.experiments.paper_sweeps"}
     assert not [p for p in SRC.rglob("presets.py")]
     assert not [n for n in defs if n.endswith((".CURRICULUM_PRESET", ".ENV"))]  # CURRICULUM_COLUMN; env: the registry
-    # one PPO config per student, named like its trainer's other sub-configs
+    # one PPO config per student, named like its trainer's other sub-configs and declared beside them: the agents
+    # read settings and name no environment
     assert sorted(n for n in defs if n.endswith("PPOConfig")) == ["LeaperPPOConfig", "MazePPOConfig",
                                                                   "WalkerPPOConfig"]
+    assert (defs["MazePPOConfig"], defs["WalkerPPOConfig"], defs["LeaperPPOConfig"]) == (
+        {"pathcl.train.maze"}, {"pathcl.train.bipedal"}, {"pathcl.train.leaper"})
 
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------

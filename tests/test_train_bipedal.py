@@ -10,7 +10,7 @@ from flax import serialization
 
 pytest.importorskip("Box2D")
 
-from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, gaussian_ppo_loss, update_mlp  # noqa: E402
+from pathcl.agents.ppo_mlp import MLPBatch, gaussian_ppo_loss, update_mlp  # noqa: E402
 from pathcl.cli import main  # noqa: E402
 from pathcl.commands import train_run  # noqa: E402
 from pathcl.train.bipedal import (  # noqa: E402
@@ -18,6 +18,7 @@ from pathcl.train.bipedal import (  # noqa: E402
     TIMING_KEYS,
     ReturnNormalizer,
     TrainConfig,
+    WalkerPPOConfig,
     load_policy,
     train,
 )

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from pathcl.agents.impala import ImpalaActorCritic, LeaperPPOConfig
+from pathcl.agents.impala import ImpalaActorCritic
 from pathcl.agents.reward_norm import init_reward_norm, normalize_rewards
 from pathcl.train.checkpoint import checkpoint_path, load_checkpoint
 from pathcl.train.leaper import (
     PRESETS,
     TIMING_KEYS,
     LeaperEnvConfig,
+    LeaperPPOConfig,
     TrainConfig,
     load_policy,
     make_env_params,

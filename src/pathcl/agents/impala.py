@@ -27,7 +27,6 @@ Reward normalization (baselines' ``VecNormalize(ob=False, ret=True)`` as LR uses
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import partial
 from typing import NamedTuple
 
@@ -43,7 +42,6 @@ from pathcl.agents.ppo_mlp import flat_minibatch_epochs
 
 __all__ = [
     "ImpalaActorCritic",
-    "LeaperPPOConfig",
     "ImpalaBatch",
     "create_impala_train_state",
     "categorical_ppo_loss",
@@ -113,71 +111,7 @@ class ImpalaActorCritic(nn.Module):
         return logits.reshape(*lead, self.num_actions), value.reshape(lead)
 
 
-# --- PPO settings --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class LeaperPPOConfig(PPOConfigBase):
-    """PPO hyperparameters of the Leaper student; defaults are the PLR paper's Procgen settings (spec section 8).
-
-    Attributes:
-        gamma: discount, 0.999 (LR ``arguments.py``).
-        gae_lambda: GAE lambda, 0.95.
-        num_workers: parallel workers B (one level each per rollout), 32 (paper Appendix "Leaper").
-        rollout_len: steps per worker per rollout T, 256 (Appendix "Leaper"). One PPO update uses ``B * T`` =
-            8,192 env steps.
-        epochs: PPO epochs per update, 3.
-        minibatches: minibatches per epoch over the flattened ``B * T`` samples, 8 (of 1,024; must divide them).
-        clip_eps: PPO ratio clip range, 0.2; also the value-clipping range when ``clip_value``.
-        lr: Adam learning rate, 5e-4 (constant).
-        adam_eps: Adam epsilon, 1e-5.
-        max_grad_norm: global gradient-norm clip, 0.5.
-        clip_value: PPO value clipping, True (LR ``use_clipped_value_loss``).
-        value_coef: value loss coefficient, 0.5.
-        entropy_coef: entropy coefficient, 0.01.
-        normalize_advantages: standardize the advantages once over the whole batch, True (LR ``algo/ppo.py``).
-        normalize_rewards: divide rewards by the running std of a discounted return, True (LR ``envs.py`` L297).
-        reward_norm_gamma: the discount of that return, 0.99 (baselines ``VecNormalize``'s default, which LR does
-            not override; not the PPO ``gamma``).
-        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
-        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
-    """
-
-    gamma: float = 0.999
-    gae_lambda: float = 0.95
-    num_workers: int = 32
-    rollout_len: int = 256
-    epochs: int = 3
-    minibatches: int = 8
-    clip_eps: float = 0.2
-    lr: float = 5e-4
-    adam_eps: float = 1e-5
-    max_grad_norm: float = 0.5
-    clip_value: bool = True
-    value_coef: float = 0.5
-    entropy_coef: float = 0.01
-    normalize_advantages: bool = True
-    normalize_rewards: bool = True
-    reward_norm_gamma: float = 0.99
-    reward_clip: float = 10.0
-    score_aggregate: str = "steps"
-
-    def __post_init__(self):
-        self._check_common(positive=("reward_clip",))
-        if not 0.0 <= self.reward_norm_gamma <= 1.0:
-            raise ValueError(f"LeaperPPOConfig.reward_norm_gamma must be in [0.0, 1.0], got {self.reward_norm_gamma!r}")
-        samples = self.num_workers * self.rollout_len
-        if samples % self.minibatches:
-            raise ValueError(
-                f"LeaperPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
-                f"({samples}): minibatches split the flattened samples"
-            )
-
-    @property
-    def samples(self) -> int:
-        """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
-        return self.num_workers * self.rollout_len
-
-
-def create_impala_train_state(apply_fn, params, ppo: LeaperPPOConfig) -> TrainState:
+def create_impala_train_state(apply_fn, params, ppo: PPOConfigBase) -> TrainState:
     """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
     return create_train_state(apply_fn, params, ppo)
 
@@ -207,12 +141,12 @@ class _Objective(NamedTuple):
     entropy_coef: float
 
 
-def _objective(ppo: LeaperPPOConfig) -> _Objective:
+def _objective(ppo: PPOConfigBase) -> _Objective:
     # The batch-level standardization happens in update_impala, so the per-minibatch one is off.
     return _Objective(False, ppo.clip_eps, ppo.clip_value, ppo.value_coef, ppo.entropy_coef)
 
 
-def categorical_ppo_loss(params, apply_fn, mb: ImpalaBatch, ppo: LeaperPPOConfig):
+def categorical_ppo_loss(params, apply_fn, mb: ImpalaBatch, ppo: PPOConfigBase):
     """PPO loss of a categorical policy ``apply_fn(params, obs) -> (logits, value)`` on a flat minibatch.
 
     ``loss = policy_loss + value_coef * value_loss - entropy_coef * entropy`` with the clipped surrogate and
@@ -229,7 +163,8 @@ def update_impala(train_state: TrainState, batch: ImpalaBatch, rng: jax.Array):
     """One PPO update: ``epochs`` x ``minibatches`` gradient steps on the flattened ``batch``.
 
     Args:
-        train_state: a :class:`TrainState` whose ``ppo`` is an :class:`LeaperPPOConfig` (donated).
+        train_state: a :class:`TrainState` whose ``ppo`` (a :class:`~pathcl.agents.ppo.PPOConfigBase`) gives the
+            settings (donated).
         batch: :class:`ImpalaBatch`, time-major ``(T, B, ...)``; ``T * B`` must be divisible by ``minibatches``.
         rng: key for the per-epoch permutations of the samples.
 

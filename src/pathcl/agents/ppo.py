@@ -12,7 +12,7 @@ minibatch re-runs the LSTM over the whole rollout of its workers from their stor
 from __future__ import annotations
 
 import functools
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, fields
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -26,7 +26,7 @@ from pathcl.agents.networks import LSTMState, categorical_entropy, categorical_l
 from pathcl.scores import AGGREGATES
 
 __all__ = [
-    "MazePPOConfig",
+    "PPOConfigBase",
     "TrainState",
     "RolloutBatch",
     "SlotStats",
@@ -43,10 +43,9 @@ __all__ = [
 
 
 class PPOConfigBase:
-    """Checks and (de)serialization shared by the PPO configs of the three students: :class:`MazePPOConfig`,
-    the walker's :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` and Leaper's
-    :class:`~pathcl.agents.impala.LeaperPPOConfig` (one ``<Env>PPOConfig`` per trainer, like its other
-    sub-configs)."""
+    """Checks and (de)serialization shared by the students' PPO configs: frozen dataclasses with at least the
+    fields :meth:`_check_common` reads, each declared beside its trainer's other sub-configs (one
+    ``<Env>PPOConfig`` per trainer module), so that the updates here read settings and name no environment."""
 
     def _check_common(self, positive: tuple[str, ...] = ()) -> None:
         name = type(self).__name__
@@ -66,6 +65,28 @@ class PPOConfigBase:
         if self.score_aggregate not in AGGREGATES:
             raise ValueError(f"{name}.score_aggregate must be one of {AGGREGATES}, got {self.score_aggregate!r}")
 
+    def _check_minibatches_split_workers(self) -> None:
+        """:func:`update`'s rule: its minibatches are groups of whole workers."""
+        if self.num_workers % self.minibatches:
+            raise ValueError(
+                f"{type(self).__name__}.minibatches ({self.minibatches}) must divide num_workers "
+                f"({self.num_workers}): minibatches split the workers"
+            )
+
+    def _check_minibatches_split_samples(self) -> None:
+        """The feed-forward updates' rule (:func:`pathcl.agents.ppo_mlp.flat_minibatch_epochs`): their minibatches
+        split the flattened ``num_workers * rollout_len`` samples."""
+        if self.samples % self.minibatches:
+            raise ValueError(
+                f"{type(self).__name__}.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
+                f"({self.samples}): minibatches split the flattened samples"
+            )
+
+    @property
+    def samples(self) -> int:
+        """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
+        return self.num_workers * self.rollout_len
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
@@ -78,62 +99,10 @@ class PPOConfigBase:
         return cls(**data)
 
 
-@dataclass(frozen=True)
-class MazePPOConfig(PPOConfigBase):
-    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (MiniGrid column) of the paper.
-
-    Attributes:
-        gamma: discount, 0.995.
-        gae_lambda: GAE lambda, 0.95.
-        num_workers: parallel workers B (one level each per rollout), 32.
-        rollout_len: steps per worker per rollout T, 256. One PPO update uses ``B * T`` = 8192 env steps.
-        epochs: PPO epochs per update, 5.
-        minibatches: minibatches per epoch, 1; they split the *workers* (``num_workers`` must divide).
-        clip_eps: PPO ratio clip range, 0.2; also the value-clipping range when ``clip_value``.
-        lr: Adam learning rate, 1e-4 (constant).
-        adam_eps: Adam epsilon, 1e-5.
-        max_grad_norm: global gradient-norm clip, 0.5.
-        clip_value: PPO value clipping, True ("yes").
-        value_coef: value loss coefficient, 0.5.
-        entropy_coef: student entropy coefficient, 0.0.
-        normalize_advantages: standardize advantages per minibatch (dcd, JaxUED), True. Not in the table.
-        score_aggregate: how the positive value loss is averaged per slot, ``"steps"`` or ``"episodes"``
-            (:mod:`pathcl.scores`); ``"steps"`` (the paper's 1/T sum over the rollout). Not in the table.
-        bootstrap_time_limits: an episode that ends at the time limit is truncated, not terminal: GAE bootstraps
-            from the critic there (:func:`gae`'s ``truncated``; dcd's ``handle_timelimits``, true in its shipped
-            MiniGrid configs). False: the time limit is terminal (JaxUED; not in the paper's table).
-    """
-
-    gamma: float = 0.995
-    gae_lambda: float = 0.95
-    num_workers: int = 32
-    rollout_len: int = 256
-    epochs: int = 5
-    minibatches: int = 1
-    clip_eps: float = 0.2
-    lr: float = 1e-4
-    adam_eps: float = 1e-5
-    max_grad_norm: float = 0.5
-    clip_value: bool = True
-    value_coef: float = 0.5
-    entropy_coef: float = 0.0
-    normalize_advantages: bool = True
-    score_aggregate: str = "steps"
-    bootstrap_time_limits: bool = False
-
-    def __post_init__(self):
-        self._check_common()
-        if self.num_workers % self.minibatches:
-            raise ValueError(
-                f"MazePPOConfig.minibatches ({self.minibatches}) must divide num_workers ({self.num_workers}): "
-                "minibatches split the workers"
-            )
-
-
 class TrainState(_FlaxTrainState):
     """Flax ``TrainState`` (``step``, ``params``, ``opt_state``) plus the static PPO settings."""
 
-    ppo: PPOConfigBase = flax.struct.field(pytree_node=False, default=MazePPOConfig())
+    ppo: PPOConfigBase | None = flax.struct.field(pytree_node=False, default=None)  # create_train_state gives it
 
 
 @functools.lru_cache(maxsize=16)
@@ -267,7 +236,7 @@ def slot_stats(rewards, dones, advantages, aggregate: str = "steps") -> SlotStat
 
 
 # --- the PPO loss and update ---------------------------------------------------------------------
-def ppo_loss(params, apply_fn, mb: RolloutBatch, ppo: MazePPOConfig):
+def ppo_loss(params, apply_fn, mb: RolloutBatch, ppo: PPOConfigBase):
     """Clipped-surrogate PPO loss with optional value clipping (dcd / JaxUED form).
 
     ``loss = policy_loss + value_coef * value_loss - entropy_coef * entropy`` where

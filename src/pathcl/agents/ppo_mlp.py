@@ -12,7 +12,6 @@ steps (walker defaults: 5 x 32 on 16 x 2000 = 32,000 samples, minibatches of 100
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -23,67 +22,7 @@ import optax
 from pathcl.agents.networks import gaussian_entropy, gaussian_log_prob
 from pathcl.agents.ppo import PPOConfigBase, TrainState, clipped_objective, create_train_state
 
-__all__ = ["WalkerPPOConfig", "MLPBatch", "create_mlp_train_state", "gaussian_ppo_loss", "update_mlp"]
-
-
-@dataclass(frozen=True)
-class WalkerPPOConfig(PPOConfigBase):
-    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (BipedalWalker column) of the paper.
-
-    Attributes:
-        gamma: discount, 0.99.
-        gae_lambda: GAE lambda, 0.9.
-        num_workers: parallel workers B (one level each per rollout), 16.
-        rollout_len: steps per worker per rollout T, 2000 (one full episode horizon). One PPO update uses
-            ``B * T`` = 32,000 env steps.
-        epochs: PPO epochs per update, 5.
-        minibatches: minibatches per epoch, 32, over the flattened ``B * T`` samples (must divide them).
-        clip_eps: PPO ratio clip range, 0.2 (also the value-clipping range when ``clip_value``).
-        lr: Adam learning rate, 3e-4 (constant).
-        adam_eps: Adam epsilon, 1e-5.
-        max_grad_norm: global gradient-norm clip, 0.5.
-        clip_value: PPO value clipping, False ("no" in the table's walker column).
-        value_coef: value loss coefficient, 0.5.
-        entropy_coef: student entropy coefficient, 1e-3.
-        normalize_advantages: standardize advantages per minibatch (CleanRL; dcd standardizes once per
-            rollout, which is the same up to minibatch noise), True. Not in the table.
-        normalize_returns: divide rewards by the running std of the discounted return (dcd
-            ``VecNormalize(ob=False, ret=True)``), True ("return normalization: yes").
-        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
-        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
-    """
-
-    gamma: float = 0.99
-    gae_lambda: float = 0.9
-    num_workers: int = 16
-    rollout_len: int = 2000
-    epochs: int = 5
-    minibatches: int = 32
-    clip_eps: float = 0.2
-    lr: float = 3e-4
-    adam_eps: float = 1e-5
-    max_grad_norm: float = 0.5
-    clip_value: bool = False
-    value_coef: float = 0.5
-    entropy_coef: float = 1e-3
-    normalize_advantages: bool = True
-    normalize_returns: bool = True
-    reward_clip: float = 10.0
-    score_aggregate: str = "steps"
-
-    def __post_init__(self):
-        self._check_common(positive=("reward_clip",))
-        samples = self.num_workers * self.rollout_len
-        if samples % self.minibatches:
-            raise ValueError(
-                f"WalkerPPOConfig.minibatches ({self.minibatches}) must divide num_workers * rollout_len "
-                f"({samples}): minibatches split the flattened samples"
-            )
-
-    @property
-    def samples(self) -> int:
-        """Samples (env steps) per PPO update, ``num_workers * rollout_len``."""
-        return self.num_workers * self.rollout_len
+__all__ = ["MLPBatch", "create_mlp_train_state", "gaussian_ppo_loss", "update_mlp"]
 
 
 class MLPBatch(NamedTuple):
@@ -100,12 +39,12 @@ class MLPBatch(NamedTuple):
     targets: jax.Array  # (T, B) value targets, advantages + values
 
 
-def create_mlp_train_state(apply_fn, params, ppo: WalkerPPOConfig) -> TrainState:
+def create_mlp_train_state(apply_fn, params, ppo: PPOConfigBase) -> TrainState:
     """A :class:`~pathcl.agents.ppo.TrainState` (Adam after global-norm clipping) carrying ``ppo``."""
     return create_train_state(apply_fn, params, ppo)
 
 
-def gaussian_ppo_loss(params, apply_fn, mb: MLPBatch, ppo: WalkerPPOConfig):
+def gaussian_ppo_loss(params, apply_fn, mb: MLPBatch, ppo: PPOConfigBase):
     """Clipped-surrogate PPO loss for a diagonal Gaussian policy ``apply_fn(params, obs) -> (mean, log_std, V)``.
 
     On a flat minibatch (``obs (N, obs_dim)``, the rest ``(N, ...)``)::
@@ -128,7 +67,8 @@ def update_mlp(train_state: TrainState, batch: MLPBatch, rng: jax.Array):
     """One PPO update: ``epochs`` x ``minibatches`` gradient steps on the flattened ``batch``.
 
     Args:
-        train_state: a :class:`TrainState` whose ``ppo`` is a :class:`WalkerPPOConfig` (donated).
+        train_state: a :class:`TrainState` whose ``ppo`` (a :class:`~pathcl.agents.ppo.PPOConfigBase`) gives the
+            settings (donated).
         batch: :class:`MLPBatch`, time-major ``(T, B, ...)``; ``T * B`` must be divisible by ``minibatches``.
         rng: key for the per-epoch permutations of the samples.
 

@@ -11,7 +11,7 @@ walker's rollout and PPO update, one trip per batch::
 
 Student and PPO: :class:`~pathcl.agents.networks.MLPGaussianActorCritic` (dcd's 64x64 tanh towers,
 state-independent log std) trained by :func:`pathcl.agents.ppo_mlp.update_mlp`. Defaults are Table
-``tab:hyperparams``, BipedalWalker column (:class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig`): gamma 0.99,
+``tab:hyperparams``, BipedalWalker column (:class:`WalkerPPOConfig`): gamma 0.99,
 GAE lambda 0.9, 16 workers x 2000 steps (32,000 samples per update), 5 epochs x 32 minibatches over the
 flattened, shuffled samples, clip 0.2, Adam 3e-4 (eps 1e-5), gradient norm 0.5, no value clipping, value
 coefficient 0.5, entropy 1e-3, return normalization.
@@ -73,8 +73,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
-from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
-from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
+from pathcl.agents.ppo import PPOConfigBase, SlotStats, TrainState, gae, slot_stats
+from pathcl.agents.ppo_mlp import MLPBatch, create_mlp_train_state, update_mlp
 from pathcl.agents.reward_norm import RewardNormState, absorb, normalize_rewards
 from pathcl.environments.bipedal import Bipedal
 from pathcl.envs.bipedal import ACTION_DIM, OBS_DIM, SOLVED_THRESHOLD
@@ -84,6 +84,7 @@ from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
 
 __all__ = [
+    "WalkerPPOConfig",
     "WalkerNetworkConfig",
     "WalkerEnvConfig",
     "TrainConfig",
@@ -104,6 +105,56 @@ __all__ = [
 ]
 
 VECTOR_MODES = ("sync", "async")
+
+
+@dataclass(frozen=True)
+class WalkerPPOConfig(PPOConfigBase):
+    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (BipedalWalker column) of the paper.
+
+    Attributes:
+        gamma: discount, 0.99.
+        gae_lambda: GAE lambda, 0.9.
+        num_workers: parallel workers B (one level each per rollout), 16.
+        rollout_len: steps per worker per rollout T, 2000 (one full episode horizon). One PPO update uses
+            ``B * T`` = 32,000 env steps.
+        epochs: PPO epochs per update, 5.
+        minibatches: minibatches per epoch, 32, over the flattened ``B * T`` samples (must divide them).
+        clip_eps: PPO ratio clip range, 0.2 (also the value-clipping range when ``clip_value``).
+        lr: Adam learning rate, 3e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, False ("no" in the table's walker column).
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: student entropy coefficient, 1e-3.
+        normalize_advantages: standardize advantages per minibatch (CleanRL; dcd standardizes once per
+            rollout, which is the same up to minibatch noise), True. Not in the table.
+        normalize_returns: divide rewards by the running std of the discounted return (dcd
+            ``VecNormalize(ob=False, ret=True)``), True ("return normalization: yes").
+        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
+        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
+    """
+
+    gamma: float = 0.99
+    gae_lambda: float = 0.9
+    num_workers: int = 16
+    rollout_len: int = 2000
+    epochs: int = 5
+    minibatches: int = 32
+    clip_eps: float = 0.2
+    lr: float = 3e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = False
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-3
+    normalize_advantages: bool = True
+    normalize_returns: bool = True
+    reward_clip: float = 10.0
+    score_aggregate: str = "steps"
+
+    def __post_init__(self):
+        self._check_common(positive=("reward_clip",))
+        self._check_minibatches_split_samples()
 
 
 @dataclass(frozen=True)
@@ -159,7 +210,7 @@ class TrainConfig(RunConfig):
     Attributes:
         checkpoint_interval: 20 (an update is ~4 s on a CPU; the common default is 100).
         vector: ``"sync"`` (default, see the module docstring for the measurement) or ``"async"``.
-        ppo: :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
+        ppo: :class:`WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
         network: :class:`WalkerNetworkConfig`.
         walker: :class:`WalkerEnvConfig`.
     """

@@ -12,7 +12,7 @@ Leaper's rollout and PPO update, one trip per batch::
 
 Student and PPO: :class:`~pathcl.agents.impala.ImpalaActorCritic` (IMPALA CNN 16-32-32, 256 hidden units) trained
 by :func:`pathcl.agents.impala.update_impala` with the PLR paper's Procgen settings
-(:class:`~pathcl.agents.impala.LeaperPPOConfig`, spec ``docs/leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
+(:class:`LeaperPPOConfig`, spec ``docs/leaper.md`` section 8): gamma 0.999, GAE lambda 0.95,
 32 workers x 256 steps, 3 epochs x 8 minibatches over the flattened samples, clip 0.2 for the policy and the
 value, Adam 5e-4 (eps 1e-5), gradient norm 0.5, entropy 0.01, batch advantage standardization, reward scaling.
 
@@ -60,12 +60,11 @@ import numpy as np
 from pathcl.agents.impala import (
     ImpalaActorCritic,
     ImpalaBatch,
-    LeaperPPOConfig,
     create_impala_train_state,
     update_impala,
 )
 from pathcl.agents.networks import categorical_log_prob, categorical_sample
-from pathcl.agents.ppo import TrainState, gae, slot_stats
+from pathcl.agents.ppo import PPOConfigBase, TrainState, gae, slot_stats
 from pathcl.agents.reward_norm import RewardNormState, init_reward_norm, normalize_rewards
 from pathcl.environments.leaper import Leaper
 from pathcl.train import generic
@@ -74,6 +73,7 @@ from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
 
 __all__ = [
+    "LeaperPPOConfig",
     "LeaperNetworkConfig",
     "LeaperEnvConfig",
     "TrainConfig",
@@ -95,6 +95,59 @@ __all__ = [
 def _positive_int(owner: str, name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{owner}.{name} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LeaperPPOConfig(PPOConfigBase):
+    """PPO hyperparameters of the Leaper student; defaults are the PLR paper's Procgen settings (spec section 8).
+
+    Attributes:
+        gamma: discount, 0.999 (LR ``arguments.py``).
+        gae_lambda: GAE lambda, 0.95.
+        num_workers: parallel workers B (one level each per rollout), 32 (paper Appendix "Leaper").
+        rollout_len: steps per worker per rollout T, 256 (Appendix "Leaper"). One PPO update uses ``B * T`` =
+            8,192 env steps.
+        epochs: PPO epochs per update, 3.
+        minibatches: minibatches per epoch over the flattened ``B * T`` samples, 8 (of 1,024; must divide them).
+        clip_eps: PPO ratio clip range, 0.2; also the value-clipping range when ``clip_value``.
+        lr: Adam learning rate, 5e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, True (LR ``use_clipped_value_loss``).
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: entropy coefficient, 0.01.
+        normalize_advantages: standardize the advantages once over the whole batch, True (LR ``algo/ppo.py``).
+        normalize_rewards: divide rewards by the running std of a discounted return, True (LR ``envs.py`` L297).
+        reward_norm_gamma: the discount of that return, 0.99 (baselines ``VecNormalize``'s default, which LR does
+            not override; not the PPO ``gamma``).
+        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
+        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
+    """
+
+    gamma: float = 0.999
+    gae_lambda: float = 0.95
+    num_workers: int = 32
+    rollout_len: int = 256
+    epochs: int = 3
+    minibatches: int = 8
+    clip_eps: float = 0.2
+    lr: float = 5e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 0.01
+    normalize_advantages: bool = True
+    normalize_rewards: bool = True
+    reward_norm_gamma: float = 0.99
+    reward_clip: float = 10.0
+    score_aggregate: str = "steps"
+
+    def __post_init__(self):
+        self._check_common(positive=("reward_clip",))
+        if not 0.0 <= self.reward_norm_gamma <= 1.0:
+            raise ValueError(f"LeaperPPOConfig.reward_norm_gamma must be in [0.0, 1.0], got {self.reward_norm_gamma!r}")
+        self._check_minibatches_split_samples()
 
 
 @dataclass(frozen=True)
@@ -176,7 +229,7 @@ class TrainConfig(RunConfig):
         updates: 1000 PPO updates in total (Appendix "Leaper"; the common default is the maze's 20k).
         eval_interval: 100 (the paper gives no interval for Leaper: ten points over the run).
         checkpoint_interval: 50.
-        ppo: :class:`~pathcl.agents.impala.LeaperPPOConfig`, the PLR paper's Procgen settings.
+        ppo: :class:`LeaperPPOConfig`, the PLR paper's Procgen settings.
         network: :class:`LeaperNetworkConfig`.
         leaper: :class:`LeaperEnvConfig`.
     """

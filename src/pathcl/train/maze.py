@@ -62,7 +62,7 @@ from pathcl.agents.networks import (
     categorical_log_prob,
     categorical_sample,
 )
-from pathcl.agents.ppo import MazePPOConfig, RolloutBatch, TrainState, create_train_state, gae, slot_stats
+from pathcl.agents.ppo import PPOConfigBase, RolloutBatch, TrainState, create_train_state, gae, slot_stats
 from pathcl.agents.ppo import update as ppo_update
 from pathcl.environments.maze import Maze
 from pathcl.train import generic
@@ -76,6 +76,7 @@ from pathcl.train.progress import COMPILE_NOTICE as COMPILE_NOTICE
 from pathcl.train.progress import Progress as Progress
 
 __all__ = [
+    "MazePPOConfig",
     "NetworkConfig",
     "MazeConfig",
     "TrainConfig",
@@ -93,6 +94,54 @@ __all__ = [
     "load_policy",
     "benchmark",
 ]
+
+
+@dataclass(frozen=True)
+class MazePPOConfig(PPOConfigBase):
+    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (MiniGrid column) of the paper.
+
+    Attributes:
+        gamma: discount, 0.995.
+        gae_lambda: GAE lambda, 0.95.
+        num_workers: parallel workers B (one level each per rollout), 32.
+        rollout_len: steps per worker per rollout T, 256. One PPO update uses ``B * T`` = 8192 env steps.
+        epochs: PPO epochs per update, 5.
+        minibatches: minibatches per epoch, 1; they split the *workers* (``num_workers`` must divide).
+        clip_eps: PPO ratio clip range, 0.2; also the value-clipping range when ``clip_value``.
+        lr: Adam learning rate, 1e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, True ("yes").
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: student entropy coefficient, 0.0.
+        normalize_advantages: standardize advantages per minibatch (dcd, JaxUED), True. Not in the table.
+        score_aggregate: how the positive value loss is averaged per slot, ``"steps"`` or ``"episodes"``
+            (:mod:`pathcl.scores`); ``"steps"`` (the paper's 1/T sum over the rollout). Not in the table.
+        bootstrap_time_limits: an episode that ends at the time limit is truncated, not terminal: GAE bootstraps
+            from the critic there (:func:`gae`'s ``truncated``; dcd's ``handle_timelimits``, true in its shipped
+            MiniGrid configs). False: the time limit is terminal (JaxUED; not in the paper's table).
+    """
+
+    gamma: float = 0.995
+    gae_lambda: float = 0.95
+    num_workers: int = 32
+    rollout_len: int = 256
+    epochs: int = 5
+    minibatches: int = 1
+    clip_eps: float = 0.2
+    lr: float = 1e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = True
+    value_coef: float = 0.5
+    entropy_coef: float = 0.0
+    normalize_advantages: bool = True
+    score_aggregate: str = "steps"
+    bootstrap_time_limits: bool = False
+
+    def __post_init__(self):
+        self._check_common()
+        self._check_minibatches_split_workers()
 
 
 @dataclass(frozen=True)
@@ -151,7 +200,7 @@ class TrainConfig(RunConfig):
             unfinished last one included, scores its level; :func:`pathcl.train.loop.train_loop`'s
             ``episode_rollout``). Exploratory batches (new and edited levels) keep one level per worker in both,
             as in dcd. Other curricula refuse ``"episode"``.
-        ppo: :class:`~pathcl.agents.ppo.MazePPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
+        ppo: :class:`MazePPOConfig`, Table ``tab:hyperparams`` MiniGrid column.
         network: :class:`NetworkConfig`.
         maze: :class:`MazeConfig`.
     """
