@@ -1,6 +1,7 @@
 """The run directory's files are named by one module (issue 26, item 2): ``pathcl.train.rundir`` names
-``config.json``, ``done.json``, ``metrics.jsonl``, ``eval/update_<N>.json`` and the ``eval``/``ckpt``/``tb``
-folders; every other module goes through its constants and readers, so the layout changes in one place."""
+``config.json``, ``done.json``, ``metrics.jsonl``, ``eval/update_<N>.json``, the ``eval``/``ckpt``/``tb``
+folders and what a sweep adds (``run.json``, ``log.txt``); every other module goes through its constants and
+readers, so the layout changes in one place."""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ from pathcl.train import rundir
 SRC = Path(__file__).resolve().parents[1] / "src" / "pathcl"
 OWNER = SRC / "train" / "rundir.py"
 #: the file names, and the evaluation file pattern however it is spelled (a glob, an f-string, a number)
-FILE_NAMES = re.compile(r"config\.json|done\.json|metrics\.jsonl|update_(\*|\{[^}]*\}|\d+)?\.json")
+FILE_NAMES = re.compile(r"config\.json|done\.json|metrics\.jsonl|\brun\.json|\blog\.txt"
+                        r"|update_(\*|\{[^}]*\}|\d+)?\.json")
 #: a path joined with one of the run directory's folders
 FOLDERS = re.compile(r"""/\s*["'](eval|ckpt|tb)["']""")
 
@@ -54,6 +56,8 @@ def test_no_module_but_rundir_names_the_run_directory_files(path):
 def test_the_check_sees_what_it_looks_for():
     assert FILE_NAMES.search("config.json") and FILE_NAMES.search("f'update_{n}.json'")
     assert FILE_NAMES.search("update_*.json") and not FILE_NAMES.search("checkpoint_update_3_ep100")
+    assert FILE_NAMES.search("run.json") and FILE_NAMES.search("d / 'log.txt'")
+    assert not FILE_NAMES.search("dry_run.json") and not FILE_NAMES.search("catalog.txt")
     assert FOLDERS.search('run / "eval"') and not FOLDERS.search('{"eval": commands.evaluate}')
     # rundir itself spells them, so the check would catch the same text anywhere else
     assert FILE_NAMES.search(OWNER.read_text()) and FOLDERS.search('Path(x) / "ckpt"')

@@ -35,6 +35,7 @@ from pathcl.train.rundir import (
     DONE_NAME,
     EVAL_DIR,
     METRICS_NAME,
+    REQUEST_NAME,
     is_run_dir,
     last_update,
     read_evals,
@@ -57,8 +58,7 @@ _ORDER = (*(n for n in NAMES if n not in _PATH_COLUMNS), *_PATH_COLUMNS)
 # --- reading run directories (docs/design.md: reports read only these files) --------------------------------
 # the files' names and readers are pathcl.train.rundir's (the one module that names them); kept here under the
 # names reports and sweeps import
-CONFIG, METRICS = CONFIG_NAME, METRICS_NAME
-REQUEST = "run.json"  # written by a sweep: the group label
+CONFIG, METRICS, REQUEST = CONFIG_NAME, METRICS_NAME, REQUEST_NAME  # REQUEST, a sweep's: the group label
 
 
 def _version_key(version: str) -> tuple[int, ...]:

@@ -10,6 +10,8 @@
     <run>/ckpt/latest.npz the latest checkpoint (pathcl.train.checkpoint), replaced atomically
     <run>/ckpt/update_<N>/latest.npz   checkpoints kept at evaluations and curriculum phase changes
     <run>/done.json       {"updates", "counters", "wall_s"}: the run finished (pathcl.commands.train_run)
+    <run>/run.json        written by a sweep: its request (label, overrides; pathcl.experiments.sweep)
+    <run>/log.txt         written by a sweep: the run's stdout, stderr and progress
 
 This module is the one that names these files: every other module reads and writes them through the constants,
 paths and readers here. Reports and sweeps read only these files. Every file written here is written whole to a
@@ -36,6 +38,8 @@ __all__ = [
     "CONFIG_NAME",
     "METRICS_NAME",
     "DONE_NAME",
+    "REQUEST_NAME",
+    "LOG_NAME",
     "EVAL_DIR",
     "CKPT_DIR",
     "TB_DIR",
@@ -66,6 +70,7 @@ _MISSING = object()
 CHECKPOINT_NAME = "latest.npz"
 #: The names inside a run directory (the layout in this module's docstring).
 CONFIG_NAME, METRICS_NAME, DONE_NAME = "config.json", "metrics.jsonl", "done.json"
+REQUEST_NAME, LOG_NAME = "run.json", "log.txt"  # a sweep's: what it asked for, what the run printed
 EVAL_DIR, CKPT_DIR, TB_DIR = "eval", "ckpt", "tb"
 _EVAL_NAME = re.compile(r"^update_(\d+)\.json$")
 _KEPT_NAME = re.compile(r"^update_(\d+)$")

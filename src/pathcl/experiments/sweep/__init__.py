@@ -80,8 +80,10 @@ from pathcl.experiments.sweep.config import (
 )
 from pathcl.experiments.sweep.driver import run_sweep
 from pathcl.experiments.sweep.live import LiveView, Outcome, format_eta, status_line, summarize
-from pathcl.experiments.sweep.locks import ABORTED, DONE, JAX_CACHE, LOG, REQUEST, RunLock, has_checkpoint
+from pathcl.experiments.sweep.locks import ABORTED, DONE, JAX_CACHE, RunLock, has_checkpoint
 from pathcl.experiments.sweep.plan import Planned, estimate_wall_s, inspect_run, plan, seconds_per_update
+from pathcl.train.rundir import LOG_NAME as LOG
+from pathcl.train.rundir import REQUEST_NAME as REQUEST
 
 __all__ = ["LiveView", "format_eta", "status_line", "inspect_run", "SweepConfig", "Variant", "InitFrom", "RunSpec",
            "Outcome", "Planned", "RunLock", "LocalBackend", "RayBackend", "load_config", "parse_config", "expand",

@@ -15,7 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from pathcl.experiments.sweep.config import RunSpec, resolve_run_fn
-from pathcl.experiments.sweep.locks import JAX_CACHE, LOG, REQUEST
+from pathcl.experiments.sweep.locks import JAX_CACHE
+from pathcl.train.rundir import LOG_NAME as LOG
+from pathcl.train.rundir import REQUEST_NAME as REQUEST
 from pathcl.train.rundir import RunDir, is_run_dir, read_done, write_json_atomic
 
 

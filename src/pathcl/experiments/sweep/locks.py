@@ -13,8 +13,7 @@ from pathcl.train.rundir import DONE_NAME as DONE  # noqa: F401 - re-exported by
 from pathcl.train.rundir import RunDir, write_json_atomic
 
 # --- the per-run lock and the sweep's files in a run directory ------------------------------------------
-# what a sweep itself writes into a run directory; ``done.json`` (DONE) is the run directory's own
-REQUEST, LOG = "run.json", "log.txt"
+# what a sweep writes into a run directory (its request and the run's log) is named by pathcl.train.rundir
 ABORTED = ".aborted"  # ROOT/.aborted/: partial run directories without a checkpoint, moved aside
 JAX_CACHE = ".jax_cache"  # ROOT/.jax_cache/: XLA's persistent compilation cache, shared by the runs
 STALE_AFTER_S = 600.0  # a lock from another host is stale once its holder stopped touching it this long

@@ -7,8 +7,9 @@ from pathlib import Path
 
 from pathcl.experiments.report import read_config
 from pathcl.experiments.sweep.config import RunSpec, SweepConfig, expand
-from pathcl.experiments.sweep.locks import REQUEST, has_checkpoint
+from pathcl.experiments.sweep.locks import has_checkpoint
 from pathcl.registry import get_env
+from pathcl.train.rundir import REQUEST_NAME as REQUEST
 from pathcl.train.rundir import is_run_dir, last_update, read_done, read_json
 
 
