@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
+import types
 from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
@@ -181,6 +183,39 @@ def test_train_eval_and_sweep_dry_run_through_the_cli(toyrooms, tmp_path, capsys
     assert main(["sweep", "--preset", "main", "--env", "toyrooms", "--scale", "cpu", "--seeds", "1", "--dry-run"]) == 0
     listed = capsys.readouterr().out
     assert "toyrooms-path-s0" in listed and "toyrooms-dr-s0" in listed
+
+
+class _SelfLoopDAG(_StackingDAG):
+    """Breaks the level-family protocol: a room's successor is the room itself."""
+
+    def sample_successor(self, level, rng):
+        return level
+
+
+def test_a_broken_plug_in_family_is_refused_in_one_line(toyrooms, tmp_path, capsys, monkeypatch):
+    import test_plugin_env
+
+    broken = types.ModuleType("broken_rooms")  # this file's trainer, but for its level family
+    for name in ("TrainConfig", "PRESETS", "make_network", "init_train_state", "make_hooks"):
+        setattr(broken, name, getattr(test_plugin_env, name))
+    broken.make_family = lambda config: _SelfLoopDAG()
+    monkeypatch.setitem(sys.modules, "broken_rooms", broken)
+    pathcl.register_env(name="brokenrooms", title="broken rooms", trainer="broken_rooms", suites="test_plugin_env",
+                        curriculum_column="toyrooms", eval_sizes=(1, 6), eval_size_names=("a", "b"))
+    try:
+        out = tmp_path / "run"
+        capsys.readouterr()
+        assert main(["train", "brokenrooms", "--curriculum", "dr", "--updates", "2", "--out", str(out),
+                     "--preset", "cpu"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1, err
+        assert err[0].startswith("pathcl: error: environment 'brokenrooms': its level family _SelfLoopDAG "
+                                 "(broken_rooms.make_family) breaks the level-family protocol"), err
+        assert "returned the level itself (a self-loop)" in err[0]
+        assert not out.exists()  # refused before the run directory is written
+    finally:
+        registry.unregister("brokenrooms")
+    assert "broken_rooms" not in generic._CHECKED  # a refused family is checked again next time
 
 
 def test_the_env_name_comes_from_the_registry(toyrooms, tmp_path):

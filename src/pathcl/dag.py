@@ -639,8 +639,9 @@ def check_family(family: Any, *, seed: int = 0, num_levels: int = 8, max_depth: 
       state (module docstring, "Batch forms");
     - ``num_levels(kind)``, where defined, is None or an int >= 0 and no smaller than the distinct levels drawn.
 
-    Numpy only, like this module; a few hundred protocol calls (a fraction of a second for pathcl's families).
-    Where it should run: when an environment's family is registered, on an instance built with its defaults.
+    Numpy only, like this module; a few hundred protocol calls (a fraction of a second to a second for pathcl's
+    families). Where it runs: on the first family a plug-in environment's trainer makes in a process
+    (:func:`pathcl.train.generic.checked_family`, before ``pathcl train`` or ``pathcl bench`` writes anything).
 
     Args:
         family: the level-family instance to check.

@@ -124,7 +124,8 @@ def register_env(name: str, entry_point: str | type[Environment] | None = None, 
     A ``curriculum_column`` that is not one of the paper's needs ``curriculum_table`` and ``paper_budget``
     (registered with :func:`pathcl.curricula.register_column`). Raises ValueError naming the problem: a taken name
     (unless ``replace``), a malformed name, an entry point that is no environment, an unknown column without a
-    table, a missing paper budget.
+    table, a missing paper budget. The level family is checked later, when a command first makes one
+    (:func:`pathcl.train.generic.checked_family`): making it here would import the trainer module.
     """
     if entry_point is None:
         if not attributes:

@@ -24,7 +24,10 @@ from pathcl.train.checkpoint import load_checkpoint
 from pathcl.train.loop import TrainResult, branch_mismatch, train_loop
 from pathcl.train.rundir import RunDir, init_checkpoint_dir, read_config
 
-__all__ = ["train", "load_policy", "benchmark", "perturbed", "BenchRun"]
+__all__ = ["train", "load_policy", "benchmark", "perturbed", "checked_family", "BenchRun"]
+
+#: the plug-in trainer modules (dotted paths) whose level family passed check_family in this process
+_CHECKED: set[str] = set()
 
 
 def perturbed(family: Any, p_perturb: float) -> Any:
@@ -34,6 +37,33 @@ def perturbed(family: Any, p_perturb: float) -> Any:
         from pathcl.dag import PerturbedFamily
 
         return PerturbedFamily(family, p_perturb)
+    return family
+
+
+def checked_family(env: Any, config: Any) -> Any:
+    """``env``'s level family for ``config`` (its trainer's ``make_family``), the first one of a plug-in checked.
+
+    The first family a plug-in's trainer module (one outside pathcl) makes in a process goes through
+    :func:`pathcl.dag.check_family`, so a family that breaks the protocol is refused before a run directory is
+    written, not found out mid-run. The registry cannot check at :func:`pathcl.register_env`: it names the trainer
+    by a dotted path and would have to import it (and JAX). pathcl's own families are not checked here: the tests
+    check them (``tests/test_registry.py``, ``tests/test_dag.py``), and the check costs up to a second (the maze's,
+    on a loaded 2-core machine) that every ``pathcl train`` would pay.
+
+    Raises:
+        ValueError: one line naming the environment, the family and every problem the check found.
+    """
+    family = env.trainer_module().make_family(config)
+    if env.trainer.startswith("pathcl.") or env.trainer in _CHECKED:
+        return family
+    from pathcl.dag import check_family
+
+    problems = check_family(family, raise_error=False)
+    if problems:
+        raise ValueError(f"environment {getattr(env, 'name', env.trainer)!r}: its level family "
+                         f"{type(family).__name__} ({env.trainer}.make_family) breaks the level-family protocol "
+                         f"(pathcl.dag.check_family): {'; '.join(problems)}")
+    _CHECKED.add(env.trainer)
     return family
 
 
@@ -87,7 +117,7 @@ def train(
     if init_from is not None and mode is None:
         raise ValueError(f"init_from is not supported for {env.title}: its trainer cannot start from another run")
     config = config.resolved()
-    family = trainer.make_family(config)
+    family = checked_family(env, config)
     curriculum = make_curriculum(  # validates the hyperparameters before anything is written
         config.curriculum, family, batch_size=config.ppo.num_workers, seed=config.seed, **config.curriculum_hparams
     )
@@ -172,7 +202,7 @@ def benchmark(env: Any, preset: str = "paper", updates: int = 3, *, seed: int = 
     trainer = env.trainer_module()
     config = trainer.TrainConfig.from_preset(preset, curriculum="dr", seed=seed, **overrides)
     ppo = config.ppo
-    family = trainer.make_family(config)
+    family = checked_family(env, config)
     network = trainer.make_network(config)
     rng = np.random.default_rng(seed)
     key = jax.random.key(seed)
