@@ -11,7 +11,7 @@ walker's rollout and PPO update, one trip per batch::
 
 Student and PPO: :class:`~pathcl.agents.networks.MLPGaussianActorCritic` (dcd's 64x64 tanh towers,
 state-independent log std) trained by :func:`pathcl.agents.ppo_mlp.update_mlp`. Defaults are Table
-``tab:hyperparams``, BipedalWalker column (:class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig`): gamma 0.99,
+``tab:hyperparams``, BipedalWalker column (:class:`WalkerPPOConfig`): gamma 0.99,
 GAE lambda 0.9, 16 workers x 2000 steps (32,000 samples per update), 5 epochs x 32 minibatches over the
 flattened, shuffled samples, clip 0.2, Adam 3e-4 (eps 1e-5), gradient norm 0.5, no value clipping, value
 coefficient 0.5, entropy 1e-3, return normalization.
@@ -33,9 +33,9 @@ measured here.
 
 Return normalization (dcd ``VecNormalize(ob=False, ret=True)``, i.e. baselines'): a running discounted return
 ``G <- gamma G + r`` per worker (zeroed at episode ends and at each rollout's fresh reset) feeds a running
-mean/variance (:class:`ReturnNormalizer`, count initialized to 1e-4); each reward is divided by
-``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``. The statistics are part of the checkpoint. The critic, GAE
-and hence the regret score (positive value loss, :func:`pathcl.agents.ppo.slot_stats`) live on this
+mean/variance (:class:`ReturnNormalizer`, on :mod:`pathcl.agents.reward_norm`; count initialized to 1e-4); each
+reward is divided by ``sqrt(var + 1e-8)`` and clipped to ``[-10, 10]``. The statistics are part of the checkpoint.
+The critic, GAE and hence the regret score (positive value loss, :func:`pathcl.agents.ppo.slot_stats`) live on this
 normalized scale - the scale the critic sees, as in dcd. The curriculum and the metrics receive *raw*
 episodic returns (Gymnasium's rewards summed), so thresholds such as PATH's ``eps_es = 150`` and the solved
 threshold 230 are in raw return units. A time-limit truncation bootstraps: the normalized reward of the last
@@ -73,15 +73,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from pathcl.agents.networks import MLPGaussianActorCritic, gaussian_log_prob
-from pathcl.agents.ppo import SlotStats, TrainState, gae, slot_stats
-from pathcl.agents.ppo_mlp import MLPBatch, WalkerPPOConfig, create_mlp_train_state, update_mlp
+from pathcl.agents.ppo import PPOConfigBase, SlotStats, TrainState, gae, slot_stats
+from pathcl.agents.ppo_mlp import MLPBatch, create_mlp_train_state, update_mlp
+from pathcl.agents.reward_norm import RewardNormState, absorb, normalize_rewards
 from pathcl.environments.bipedal import Bipedal
+from pathcl.envs.bipedal import ACTION_DIM, OBS_DIM, SOLVED_THRESHOLD
 from pathcl.train import generic
 from pathcl.train.config import RunConfig
 from pathcl.train.loop import Hooks, TrainResult
 from pathcl.train.metrics import TIMING_KEYS
 
 __all__ = [
+    "WalkerPPOConfig",
     "WalkerNetworkConfig",
     "WalkerEnvConfig",
     "TrainConfig",
@@ -102,9 +105,56 @@ __all__ = [
 ]
 
 VECTOR_MODES = ("sync", "async")
-OBS_DIM, ACTION_DIM = 24, 4
-#: Appendix B.2: a terrain counts as solved at a return of at least 230.
-SOLVED_THRESHOLD = 230.0
+
+
+@dataclass(frozen=True)
+class WalkerPPOConfig(PPOConfigBase):
+    """PPO hyperparameters; defaults are Table ``tab:hyperparams`` (BipedalWalker column) of the paper.
+
+    Attributes:
+        gamma: discount, 0.99.
+        gae_lambda: GAE lambda, 0.9.
+        num_workers: parallel workers B (one level each per rollout), 16.
+        rollout_len: steps per worker per rollout T, 2000 (one full episode horizon). One PPO update uses
+            ``B * T`` = 32,000 env steps.
+        epochs: PPO epochs per update, 5.
+        minibatches: minibatches per epoch, 32, over the flattened ``B * T`` samples (must divide them).
+        clip_eps: PPO ratio clip range, 0.2 (also the value-clipping range when ``clip_value``).
+        lr: Adam learning rate, 3e-4 (constant).
+        adam_eps: Adam epsilon, 1e-5.
+        max_grad_norm: global gradient-norm clip, 0.5.
+        clip_value: PPO value clipping, False ("no" in the table's walker column).
+        value_coef: value loss coefficient, 0.5.
+        entropy_coef: student entropy coefficient, 1e-3.
+        normalize_advantages: standardize advantages per minibatch (CleanRL; dcd standardizes once per
+            rollout, which is the same up to minibatch noise), True. Not in the table.
+        normalize_returns: divide rewards by the running std of the discounted return (dcd
+            ``VecNormalize(ob=False, ret=True)``), True ("return normalization: yes").
+        reward_clip: the normalized rewards are clipped to ``[-reward_clip, reward_clip]``, 10.0 (baselines).
+        score_aggregate: how the positive value loss is averaged per slot (:mod:`pathcl.scores`), ``"steps"``.
+    """
+
+    gamma: float = 0.99
+    gae_lambda: float = 0.9
+    num_workers: int = 16
+    rollout_len: int = 2000
+    epochs: int = 5
+    minibatches: int = 32
+    clip_eps: float = 0.2
+    lr: float = 3e-4
+    adam_eps: float = 1e-5
+    max_grad_norm: float = 0.5
+    clip_value: bool = False
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-3
+    normalize_advantages: bool = True
+    normalize_returns: bool = True
+    reward_clip: float = 10.0
+    score_aggregate: str = "steps"
+
+    def __post_init__(self):
+        self._check_common(positive=("reward_clip",))
+        self._check_minibatches_split_samples()
 
 
 @dataclass(frozen=True)
@@ -160,7 +210,7 @@ class TrainConfig(RunConfig):
     Attributes:
         checkpoint_interval: 20 (an update is ~4 s on a CPU; the common default is 100).
         vector: ``"sync"`` (default, see the module docstring for the measurement) or ``"async"``.
-        ppo: :class:`~pathcl.agents.ppo_mlp.WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
+        ppo: :class:`WalkerPPOConfig` (Table ``tab:hyperparams``, BipedalWalker).
         network: :class:`WalkerNetworkConfig`.
         walker: :class:`WalkerEnvConfig`.
     """
@@ -261,12 +311,10 @@ def _init_params(network, key, obs):
 
 
 class ReturnNormalizer:
-    """Reward scaling by the running std of the discounted return (baselines/dcd ``VecNormalize(ret=True)``).
-
-    ``scale(rewards, dones)``: ``G <- gamma G + r``; the running mean/variance absorb the B values of ``G``
-    (Chan et al.'s parallel update, as baselines' ``RunningMeanStd``); returns
-    ``clip(r / sqrt(var + epsilon), -clip, clip)``; then ``G`` is zeroed where ``dones``. Host-side float64, so
-    it is exact and deterministic. With ``enabled=False`` it returns the rewards unchanged.
+    """The walker's reward scaling (baselines/dcd ``VecNormalize(ret=True)``) on the host: one step of
+    ``scale(rewards, dones)`` is :func:`pathcl.agents.reward_norm.normalize_rewards` over numpy, the statistics
+    Python floats and the B discounted returns float64, so it is exact and deterministic. With ``enabled=False``
+    it returns the rewards unchanged.
     """
 
     def __init__(self, num_workers: int, gamma: float, clip: float = 10.0, epsilon: float = 1e-8,
@@ -283,24 +331,20 @@ class ReturnNormalizer:
         """A fresh episode in every worker (start of a rollout): zero the discounted returns."""
         self.ret[:] = 0.0
 
+    def _store(self, norm: RewardNormState) -> None:
+        self.mean, self.var, self.count = (float(v) for v in norm)
+
     def update(self, x: np.ndarray) -> None:
-        x = np.asarray(x, np.float64)
-        batch_mean, batch_var, batch_count = float(x.mean()), float(x.var()), x.size
-        delta = batch_mean - self.mean
-        total = self.count + batch_count
-        m2 = self.var * self.count + batch_var * batch_count + delta * delta * self.count * batch_count / total
-        self.mean = self.mean + delta * batch_count / total
-        self.var = m2 / total
-        self.count = total
+        """Absorb the values ``x`` into the running mean and variance."""
+        self._store(absorb(RewardNormState(self.mean, self.var, self.count), np.asarray(x, np.float64)))
 
     def scale(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
         rewards = np.asarray(rewards, np.float64)
         if not self.enabled:
             return rewards
-        self.ret = self.ret * self.gamma + rewards
-        self.update(self.ret)
-        out = np.clip(rewards / self.std, -self.clip, self.clip)
-        self.ret[np.asarray(dones, bool)] = 0.0
+        norm, self.ret, out = normalize_rewards(RewardNormState(self.mean, self.var, self.count), self.ret, rewards,
+                                                np.asarray(dones, bool), self.gamma, self.clip, self.epsilon, xp=np)
+        self._store(norm)
         return out
 
     def state_dict(self) -> dict[str, Any]:
