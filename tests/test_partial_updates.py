@@ -326,6 +326,125 @@ def test_path_active_re_offers_a_level_evicted_while_in_flight_and_resumes_with_
     assert json.dumps(cur.state_dict(), sort_keys=True) == json.dumps(other.state_dict(), sort_keys=True)
 
 
+def _path_active_one_favourite(**extra):
+    """PATH:Active on sources 0..9 (successor of i: 100 + i, then 200 + i), buffer [0, 1, 2, 3] with entry 2 (depth 3)
+    so far ahead in rank that every draw of three overlapping batches A, B, C (B = 2 each) is entry 2."""
+    dag = ExplicitDAG([(i, 100 + i) for i in range(10)] + [(100 + i, 200 + i) for i in range(10)])
+    cur = make("path-active", dag, b=2, buffer_size=4, eps_es=0.5, replay_rate=1.0, temperature=0.01, staleness=0.0,
+               **extra)
+    for i in range(4):
+        cur._set_level(i, i)
+    cur.weights[:] = 0.1
+    cur.weights[2], cur.depth[2] = 0.9, 3
+    batches = [cur.sample(overlap=True) for _ in range(3)]
+    assert all(b.slots.tolist() == [2, 2] for b in batches)
+    return cur, batches
+
+
+def _deliver(cur, batch, slot, ret, score):
+    mask = np.zeros(2, dtype=bool)
+    mask[slot] = True
+    cur.update(batch, returns=np.full(2, ret), scores=np.full(2, score), episodes=np.ones(2, dtype=int), mask=mask)
+
+
+def _buffer(cur):
+    return (list(cur.levels), cur.weights.tolist(), cur.depth.tolist(), cur.scored.tolist(), cur.advances,
+            json.dumps(cur.rng.bit_generator.state))
+
+
+def test_path_active_late_mastery_of_a_level_mastered_away_confirms_it_and_changes_nothing():
+    cur, (a, b, c) = _path_active_one_favourite()
+    _deliver(cur, a, 0, 1.0, 0.3)  # mastered: entry 2 advances to 102, one successor 102 (L: one delivered entry)
+    assert 2 not in cur.levels and cur.advances == 2 and 2 in cur._mastered_away
+    before = _buffer(cur)
+    _deliver(cur, a, 1, 1.0, 0.8)  # the same batch's other draw of level 2: a mastery too
+    _deliver(cur, b, 0, 0.9, 0.8)  # and another batch's
+    assert _buffer(cur) == before  # no second set of successors, no weight changed, no draw made
+    assert cur.late_results_used == 2 and cur.stats()["late_results_confirming"] == 2 and cur.stale_results == 0
+    previous, (a, b, c) = _path_active_one_favourite()
+    previous.mastered_in_flight = False  # the rule before: stale
+    _deliver(previous, a, 0, 1.0, 0.3)
+    _deliver(previous, a, 1, 1.0, 0.8)
+    assert previous.stale_results == 1 and previous.late_results_used == 0 and not previous._mastered_away
+    assert previous.stats()["late_results_confirming"] == 0
+    reused, (a, b, c) = _path_active_one_favourite()
+    _deliver(reused, a, 0, 1.0, 0.3)
+    reused._set_level(2, 2)  # level 2 back in the drawn slot (a re-offer may reuse it): the group still confirms
+    before = _buffer(reused)
+    _deliver(reused, b, 0, 1.0, 0.8)
+    assert _buffer(reused) == before and reused.late_results_confirming == 1
+
+
+def test_path_active_late_failures_of_a_level_mastered_away_re_offer_it_once():
+    cur, (a, b, c) = _path_active_one_favourite()
+    _deliver(cur, a, 0, 1.0, 0.3)
+    advances = cur.advances
+    cur.update(b, returns=np.array([0.2, 0.0]), scores=np.array([0.6, 0.4]), episodes=np.ones(2, dtype=int),
+               mask=np.ones(2, dtype=bool))  # two failures in one delivery: one entry, at its depth, with their score
+    assert cur.levels.count(2) == 1 and cur.advances == advances  # not mastered: no successors
+    back = cur.levels.index(2)
+    assert cur.weights[back] == pytest.approx(0.5) and cur.scored[back] and cur.depth[back] == 3
+    assert cur.late_results_used == 2 and cur.stale_results == 0 and cur._mastered_away[2][3]  # re-offered
+    _deliver(cur, c, 0, 0.0, 0.2)  # a later failure of the group: the entry that holds level 2 now
+    assert cur.levels.count(2) == 1 and cur.weights[cur.levels.index(2)] == 0.2
+    before = _buffer(cur)
+    _deliver(cur, c, 1, 1.0, 0.7)  # a later mastery of the group: still a confirmation, no second set
+    _deliver(cur, a, 1, 1.0, 0.7)
+    assert _buffer(cur) == before and cur.late_results_confirming == 2 and cur.stale_results == 0
+    assert cur.num_updates == 3 and not cur._mastered_away  # no open batch drew level 2 any more: cut
+
+
+def test_path_active_levels_mastered_away_resume_exactly_mid_flight():
+    cur, (a, b, c) = _path_active_one_favourite()
+    _deliver(cur, a, 0, 1.0, 0.3)
+    _deliver(cur, b, 0, 0.0, 0.6)  # re-offered
+    state = json.loads(json.dumps(cur.state_dict()))
+    assert state["state"]["mastered_in_flight"] == [[2, 3, 3, True]]
+    other = make("path-active", cur.family, b=2, buffer_size=4, eps_es=0.5, replay_rate=1.0, temperature=0.01,
+                 staleness=0.0, seed=7)
+    other.load_state_dict(state)
+    assert other._mastered_away == cur._mastered_away
+    for x in (cur, other):
+        _deliver(x, a, 1, 1.0, 0.9)
+        _deliver(x, b, 1, 0.0, 0.1)
+        _deliver(x, c, 0, 1.0, 0.9)
+        _deliver(x, x.sample(overlap=True), 0, 1.0, 0.5)
+    assert json.dumps(cur.state_dict(), sort_keys=True) == json.dumps(other.state_dict(), sort_keys=True)
+    assert cur.stats() == other.stats() and cur.late_results_confirming == 2
+
+
+def test_path_active_ignores_levels_mastered_away_with_late_results_ignored():
+    cur, (a, b, c) = _path_active_one_favourite()
+    cur.late_results = "ignore"
+    _deliver(cur, a, 0, 1.0, 0.3)
+    before = _buffer(cur)
+    _deliver(cur, a, 1, 1.0, 0.8)
+    _deliver(cur, b, 0, 0.0, 0.6)
+    assert _buffer(cur) == before and cur.stale_results == 2 and cur.late_results_used == 0
+    assert not cur._mastered_away and "mastered_in_flight" not in cur.state_dict()["state"]
+
+
+@pytest.mark.parametrize("name", ["path", "path-active"])
+def test_path_batches_delivered_whole_are_the_full_update_under_every_late_rule(name):
+    """Rollout mode (every slot of a batch at once, one batch at a time): the late-result rules never act, so the
+    full update, an all-True mask under each rule and ``mastered_in_flight`` off end in one state; masteries happen
+    (returns 1 on about half the slots), so the mastered-away record is made and cut at each batch."""
+    states = []
+    for masked, rule, keep in ((False, "use", True), (True, "use", True), (True, "use", False), (True, "ignore", True)):
+        cur, rng = make(name, layered(layers=8, width=3), b=4, buffer_size=16, eps_es=0.5), np.random.default_rng(3)
+        cur.late_results, cur.mastered_in_flight = rule, keep
+        for _ in range(60):
+            batch = cur.sample(overlap=masked)
+            kw = {"mask": np.ones(4, dtype=bool)} if masked else {}
+            cur.update(batch, **results(rng, 4), **kw)
+        assert cur.phase == "active" and cur.advances > 20 and not cur._mastered_away
+        state = cur.state_dict()
+        states.append(json.dumps([state["state"], state["rng"], state["num_updates"]], sort_keys=True))
+        assert state.get("late_results_used", 0) == 0  # (PATH:Random's repeated draws of a pointer that moved are
+        # stale here as in a full update: Algorithm 2's rule for one batch, module docstring of path.py)
+    assert len(set(states)) == 1
+
+
 def _episode_dealing(cur, b, episodes, rollout, seed):
     """The dealing and delivery of ``switch="episode"`` (:mod:`pathcl.integrations.feedback`) without an env:
     each of ``b`` workers plays one dealt level per episode (length 1..3 rollouts' worth of steps, at random) and

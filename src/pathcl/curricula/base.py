@@ -222,13 +222,14 @@ class Curriculum(ABC):
       is a sample of ``theta`` whichever pointer drew it;
     - PATH:Active (and PATH:Random results that arrive after PATH's switch): the entry that holds the level now
       gets the active-phase update of a replayed entry (``w <- S(theta)``, mastery, successors of ``theta``); a
-      level evicted while in flight is re-offered with its result, as a rolled-out new entry (``path.py``);
-    - a result whose level no pointer or entry holds any more (PATH: a pointer that moved on, a level the buffer
-      left because it was mastered) is *stale*: nothing the algorithm keeps is about that level, and it is
-      ignored.
+      level evicted while in flight is re-offered with its result, as a rolled-out new entry; for a level mastered
+      away while in flight, a late mastery confirms that (it changes nothing: ``stats()["late_results_confirming"]``)
+      and a late non-mastery re-offers the level once (``path.py``, late results);
+    - a result whose level no pointer or entry holds any more and that the algorithm keeps nothing about (PATH: a
+      random-phase pointer that moved on) is *stale*, and it is ignored.
 
-    ``stats()["late_results_used"]`` counts the late results used so, ``stats()["stale_results"]`` the ignored
-    ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead,
+    ``stats()["late_results_used"]`` counts the late results used so (confirmations included),
+    ``stats()["stale_results"]`` the ignored ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead,
     the rule before late results were used (benchmarks/episode_feedback.py compares the two). A full update of a
     batch that was sampled without overlap, with no ``mask`` (every trainer of pathcl), is exactly the update it
     always was: there a pointer drawn twice in one batch moves at most once (Algorithm 2's rule, ``path.py``).

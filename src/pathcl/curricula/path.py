@@ -89,14 +89,35 @@ random-phase results that arrive after the switch (the switch keeps every level,
 holds it). An active-phase entry *evicted* while its draw was in flight was evicted on the weight it had before
 this result: its level is re-offered with the result, as a rolled-out new entry (the ``"rollout"`` fresh branch's
 rule: inserted with ``w <- S(theta)`` at its old depth, successors if mastered, then the minimum-weight
-evictions), which is the update it would have had had the result come before the eviction. What stays stale and
-ignored (``stats()["stale_results"]``): a random-phase result whose level no pointer is on any more (its pointer
-moved on and Algorithm 2 keeps nothing about the node it left), and an active-phase result for a level that the
-buffer left because it was mastered (its successors were spawned already; counting the same mastery again would
-dispatch a second set). ``stats()["late_results_used"]`` counts the others. The level -> slots index this needs is
-built at the first late result (O(N)) and kept on every pointer move after that; the evicted in-flight levels
-(``state_dict``: ``evicted_in_flight``) are cut to the levels of open batches at every completed batch. A full
-update never builds either.
+evictions), which is the update it would have had had the result come before the eviction.
+
+An active-phase level *mastered away* (a mastered pointer advanced off it and no entry holds it) while other draws
+of it were in flight - the usual case with a sharp replay distribution, where the top entry takes most of a
+batch's draws and its first mastered episode moves it - is kept with its depth until no open batch sampled before
+the mastery drew it (``state_dict``: ``mastered_in_flight``). Algorithm 2's batch form would have decided mastery
+once, on the mean of those draws; per episode the first mastered one decided, and the others are read against that
+decision. A late *mastery* (``eps_es`` met, as ``_mastered`` reads it) confirms it: counted used and
+``stats()["late_results_confirming"]``, and nothing changes (its successors were spawned; a second set would
+dispatch the level's paths twice). A late *non-mastery* says the batch form's mean would have been lower: the
+level is re-offered once per in-flight group, as a rolled-out new entry by the evicted level's rule (``w <-
+S(theta)``, its old depth, no successors since it is not mastered, then the minimum-weight evictions; the
+non-mastery results of one delivery are one entry, with their mean score). Later non-mastery results of the group
+update the entry that then holds the level (``w <- S(theta)``), or, if the re-offered entry was evicted again,
+re-offer it by the evicted rule; later masteries of the group stay confirmations, wherever the level is. A
+``mastered_pointer="stay"`` entry keeps its level, so its results are never late.
+
+What stays stale and ignored (``stats()["stale_results"]``) is what Algorithm 2 keeps no state about: a
+random-phase result whose level no pointer is on any more (its pointer moved on - early stop, patience, a sink -
+and Algorithm 2 keeps nothing about the node it left; within one batch its rule ignores a moved pointer's later
+draws too), and a result of a random batch delivered after the switch for a level that a random-phase move took out
+of the buffer. Every active-phase departure of a level (eviction, mastery) is kept while draws of it are in
+flight, so no result of an active-phase draw is stale. ``stats()["late_results_used"]`` counts
+the others, confirmations included. The level -> slots index this needs is built at the first late result or
+mastery under overlap (O(N)) and kept on every pointer move after that; the evicted and mastered-away in-flight
+levels (``state_dict``: ``evicted_in_flight``, ``mastered_in_flight``) are cut to the levels of open batches at
+every completed batch. A full update never builds any of them. ``late_results = "ignore"`` ignores every late
+result, ``mastered_in_flight = False`` (a class attribute, set on the instance) counts those of levels mastered away
+as stale (``benchmarks/episode_feedback.py`` compares the three).
 
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
@@ -129,6 +150,7 @@ from pathcl.dag import LevelFamily
 __all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
 
 RANDOM, ACTIVE = "random", "active"
+CONFIRMS = -2  # _late_target: a late mastery of a level mastered away (used, changes nothing)
 _NEVER = np.iinfo(np.int64).max  # an insertion time later than any
 NEW_WEIGHT_RULES = ("parent", "constant")
 FRESH_BRANCHES = ("append", "rollout")
@@ -180,6 +202,11 @@ class PathCurriculum(Curriculum):
     name = "path"
     start_phase = RANDOM
     can_switch = True
+    #: True (default): a late result for a level mastered away while its draws were in flight confirms the mastery or
+    #: re-offers the level (module docstring, late results); False: it is stale, the rule before
+    #: (``benchmarks/episode_feedback.py`` compares them). Read only with ``late_results = "use"``; not part of
+    #: ``state_dict``.
+    mastered_in_flight = True
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
                  eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int | None = 200,
@@ -222,6 +249,11 @@ class PathCurriculum(Curriculum):
         # level key -> (level, depth) of entries evicted while batches overlap, whose draws may still be in flight
         # (late results: module docstring); cut to the levels of open batches at each completed batch
         self._evicted: dict[Any, tuple[Any, int]] = {}
+        # level key -> (level, depth, token, re-offered) of levels that a mastery moved out of the buffer while
+        # batches overlap: ``token`` is the latest batch sampled then (its draws and earlier ones are the in-flight
+        # group), ``re-offered`` whether a late non-mastery result of that group brought it back (late results)
+        self._mastered_away: dict[Any, tuple[Any, int, int, bool]] = {}
+        self.late_results_confirming = 0  # late masteries of a level mastered away: used, change nothing
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -420,6 +452,23 @@ class PathCurriculum(Curriculum):
         self._insert_and_evict(new_levels, np.asarray(new_weights, dtype=np.float64),
                                np.asarray(new_depths, dtype=np.int64),
                                n_scored=len(uniq) if kind == "fresh" else 0)
+        if len(mastered) and self.mastered_pointer == "advance" and self._overlap and self.late_results == "use" \
+                and self.mastered_in_flight:
+            self._note_mastered_away([entry_levels[j] for j in mastered.tolist()], entry_depths[mastered])
+
+    def _note_mastered_away(self, levels: list[Any], depths: np.ndarray) -> None:
+        """Keep the levels that a mastery just moved out of the buffer (no entry holds them now), for the late results
+        of their in-flight draws (module docstring, late results)."""
+        fam = self.family
+        for level, depth in zip(levels, depths.tolist(), strict=True):
+            if self._holder(level) is None:
+                self._mastered_away[level_key(fam, level)] = (level, int(depth), self._token, False)
+
+    def _departed(self, batch: Batch, key: Any) -> tuple[Any, int, int, bool] | None:
+        """The mastered-away record of level ``key`` that ``batch``'s draw of it belongs to (``batch`` was sampled
+        before the mastery moved the level out), or None."""
+        rec = self._mastered_away.get(key)
+        return rec if rec is not None and batch.token <= rec[2] else None
 
     def _end_active(self) -> None:
         """One active-phase update done."""
@@ -560,10 +609,12 @@ class PathCurriculum(Curriculum):
             return
         # the active phase (a replay batch, or a random batch drawn before the switch): the delivered entries as one
         # batch, each result on the entry that holds its level when the delivery comes; the results of evicted
-        # entries are then re-offered as rolled-out new entries (the "rollout" fresh branch's rule)
-        targets = [self._late_target(batch, j) for j in idx.tolist()]
+        # entries, and the non-mastery results of levels mastered away, are then re-offered as rolled-out new
+        # entries (the "rollout" fresh branch's rule); a mastery of a level mastered away changes nothing
+        wins = self._mastered_mask(returns, episodes).tolist()
+        targets = [self._late_target(batch, j, won) for j, won in zip(idx.tolist(), wins, strict=True)]
         held = np.fromiter((t is not None and t >= 0 for t in targets), dtype=bool, count=len(targets))
-        offered = np.fromiter((t is not None and t < 0 for t in targets), dtype=bool, count=len(targets))
+        offered = np.fromiter((t == NOT_IN_BUFFER for t in targets), dtype=bool, count=len(targets))
         scores = np.maximum(scores, 0.0)
         if held.any():
             slots = np.asarray([t for t, h in zip(targets, held.tolist(), strict=True) if h], dtype=np.int64)
@@ -573,7 +624,7 @@ class PathCurriculum(Curriculum):
             groups: dict[Any, list[int]] = {}
             for k in np.flatnonzero(offered).tolist():
                 groups.setdefault(level_key(self.family, batch.levels[int(idx[k])]), []).append(k)
-            back = [self._evicted.pop(key) for key in groups]
+            back = [self._reoffer(batch, key) for key in groups]
             eps = np.asarray([episodes[ks].sum() for ks in groups.values()], dtype=np.int64)
             ret = np.asarray([(returns[ks] * episodes[ks]).sum() / max(int(episodes[ks].sum()), 1)
                               for ks in groups.values()])
@@ -581,24 +632,43 @@ class PathCurriculum(Curriculum):
                                  np.asarray([scores[ks].mean() for ks in groups.values()]), eps,
                                  depths=np.asarray([d for _, d in back], dtype=np.int64))
 
-    def _late_target(self, batch: Batch, j: int) -> int | None:
+    def _late_target(self, batch: Batch, j: int, mastered: bool = False) -> int | None:
         """The buffer slot that slot ``j`` of ``batch``'s result is about now: the drawn slot while it holds the
-        level drawn there, else a slot holding that level (a late result, counted used), else in the active phase
-        ``NOT_IN_BUFFER`` for a level evicted while in flight (re-offered, counted used), else None (stale)."""
+        level drawn there, else (a late result, counted used) in the active phase ``CONFIRMS`` for a mastery
+        (``mastered``: the result meets ``eps_es``) of a level mastered away while this draw was in flight, else a
+        slot holding that level, else in the active phase ``NOT_IN_BUFFER`` for a level evicted while in flight or
+        mastered away and not yet re-offered (re-offered), else None (stale). A mastery of a level mastered away
+        confirms even where the drawn slot holds the level again (a re-offer may reuse the slot)."""
         slot, level = int(batch.slots[j]), batch.levels[j]
         held = self.levels[slot]
         fam = self.family
-        holds = held is level or level_key(fam, held) == level_key(fam, level)
+        key = level_key(fam, level)
+        holds = held is level or level_key(fam, held) == key
+        # (checked first: the entry a re-offer put in the drawn slot must not spawn the group's successors again)
+        gone = self._departed(batch, key) if self._mastered_away and self.phase == ACTIVE else None
+        if gone is not None and mastered:  # its successors were spawned: it confirms what the curriculum did
+            self.late_results_used += 1
+            self.late_results_confirming += 1
+            return CONFIRMS
         if holds and not (batch.kind == "random" and self.phase == ACTIVE):
             return slot
         target = slot if holds else self._holder(level)
-        if target is None and self.phase == ACTIVE and level_key(fam, level) in self._evicted:
-            target = NOT_IN_BUFFER  # evicted on its weight before this result: re-offered with it
+        if target is None and self.phase == ACTIVE and ((gone is not None and not gone[3]) or key in self._evicted):
+            target = NOT_IN_BUFFER  # evicted on its weight, or mastered, before this result: re-offered with it
         if target is None:
             self.stale_results += 1
         else:
             self.late_results_used += 1
         return target
+
+    def _reoffer(self, batch: Batch, key: Any) -> tuple[Any, int]:
+        """The (level, depth) that a late non-mastery result of level ``key`` re-offers (``_late_target`` gave it
+        ``NOT_IN_BUFFER``): a level mastered away, once per in-flight group (marked re-offered), else an evicted one."""
+        gone = self._departed(batch, key)
+        if gone is not None and not gone[3]:
+            self._mastered_away[key] = (*gone[:3], True)
+            return gone[0], gone[1]
+        return self._evicted.pop(key)
 
     def _update_slots_ignoring_late(self, batch, idx, returns, scores, episodes) -> None:
         """``late_results = "ignore"``: every late result is stale (:class:`~pathcl.curricula.base.Curriculum`)."""
@@ -621,10 +691,14 @@ class PathCurriculum(Curriculum):
 
     def _complete(self, batch, returns, scores, episodes) -> None:
         """The batch's last result is in: it counts as one update (``s``, the switch check)."""
-        if self._evicted:  # only levels that an open batch drew can still get a late result
+        if self._evicted or self._mastered_away:  # only levels that an open batch drew can still get a late result
             fam = self.family
-            flight = {level_key(fam, lv) for e in self._open.values() for lv in e.batch.levels}
-            self._evicted = {k: v for k, v in self._evicted.items() if k in flight}
+            first: dict[Any, int] = {}  # level key -> the oldest open batch that drew it
+            for token, e in self._open.items():
+                for lv in e.batch.levels:
+                    first.setdefault(level_key(fam, lv), token)
+            self._evicted = {k: v for k, v in self._evicted.items() if k in first}
+            self._mastered_away = {k: v for k, v in self._mastered_away.items() if first.get(k, _NEVER) <= v[2]}
         if batch.kind == "random":
             self._end_random()
         else:
@@ -651,6 +725,10 @@ class PathCurriculum(Curriculum):
             "replay_batches": self.replay_batches,
             **({"evicted_in_flight": [[self.family.encode(lv), d] for lv, d in self._evicted.values()]}
                if self._evicted else {}),
+            **({"mastered_in_flight": [[self.family.encode(lv), d, t, again]
+                                       for lv, d, t, again in self._mastered_away.values()]}
+               if self._mastered_away else {}),
+            **({"late_results_confirming": self.late_results_confirming} if self.late_results_confirming else {}),
         }
 
     def _load_state(self, state: dict) -> None:
@@ -665,6 +743,9 @@ class PathCurriculum(Curriculum):
         fam = self.family
         self._evicted = {level_key(fam, lv): (lv, int(d)) for lv, d in
                          ((fam.decode(e), d) for e, d in state.get("evicted_in_flight", []))}
+        self._mastered_away = {level_key(fam, lv): (lv, int(d), int(t), bool(again)) for lv, d, t, again in
+                               ((fam.decode(e), d, t, again) for e, d, t, again in state.get("mastered_in_flight", []))}
+        self.late_results_confirming = int(state.get("late_results_confirming", 0))
         self.weights = np.asarray(state["weights"], dtype=np.float64)
         self.counters = np.asarray(state["counters"], dtype=np.int64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
@@ -695,6 +776,7 @@ class PathCurriculum(Curriculum):
             "weight_max": float(w.max()),
             "replay_batches": self.replay_batches,
             "fresh_batches": self.fresh_batches,
+            **({"late_results_confirming": self.late_results_confirming} if self._overlap else {}),
             **self._instrument_stats(),
         }
 
