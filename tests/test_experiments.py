@@ -189,6 +189,113 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     assert (run / "eval" / "update_6.json").read_text() == (tmp_path / "ref" / "eval" / "update_6.json").read_text()
 
 
+# A run function whose main thread sits in a C call with the signals blocked at update STUB_STICK_AT of a fresh run,
+# as in an XLA compilation (Python's handler cannot run); its checkpoint (ckpt/latest.npz) holds only the counters.
+_STICKY_RUN = """
+import ctypes, json, os, signal
+from pathlib import Path
+import numpy as np
+from pathcl.train import interrupts
+from pathcl.train.rundir import CHECKPOINT_NAME, checkpoint_update, write_atomic
+
+def run(env, curriculum, updates, seed, out, preset="cpu", overrides=None, resume=False, eval_interval=None):
+    out = Path(out)
+    start = checkpoint_update(out / "ckpt") if resume else 0
+    (out / "ckpt").mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps({"config": {"env": env, "curriculum": curriculum, "seed": seed,
+                                                           "updates": updates, "preset": preset},
+                                                "pathcl_version": "0.1.0"}))
+    for u in range(start + 1, updates + 1):
+        if str(u) == os.environ.get("STUB_STICK_AT") and not resume:
+            print("stub: compiling", flush=True)
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+            ctypes.CDLL(None).sleep(120)
+        with open(out / "metrics.jsonl", "a") as fh:
+            fh.write(json.dumps({"update": u}) + "\\n")
+        meta = np.frombuffer(json.dumps({"counters": {"update": u}}).encode(), np.uint8)
+        write_atomic(out / "ckpt" / CHECKPOINT_NAME, lambda fh: np.savez(fh, meta=meta), binary=True)
+        interrupts.keep(f"the checkpoint of update {u} in {out / 'ckpt'}")
+    return out
+"""
+
+
+def _sticky_sweep(tmp_path: Path, stick: int | None) -> tuple[subprocess.Popen, Path, Path]:
+    """``pathcl sweep`` of the sticky run function (dr, then path; one worker) as a process of its own, which a test
+    can signal; (process, its output, the sweep root)."""
+    (tmp_path / "sticky_run.py").write_text(_STICKY_RUN)
+    config = tmp_path / "sticky.toml"
+    config.write_text('[sweep]\nname = "sticky"\nenv = "maze"\ncurricula = ["dr", "path"]\nseeds = 1\n'
+                      'updates = 4\nrun_fn = "sticky_run:run"\njax_cache = false\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    env.pop("STUB_STICK_AT", None)
+    if stick is not None:
+        env["STUB_STICK_AT"] = str(stick)
+    out = tmp_path / f"sweep-{len(list(tmp_path.glob('sweep-*.log')))}.log"
+    with open(out, "w") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "pathcl", "sweep", str(config), "--out", str(tmp_path / "root"),
+                                 "--workers", "1"], stdout=fh, stderr=subprocess.STDOUT, env=env)
+    return proc, out, tmp_path / "root"
+
+
+def _compiling_worker(proc: subprocess.Popen, log: Path) -> int:
+    """The pid of the sweep's worker once it is in its C call (its log says so, then a second more)."""
+    import time
+
+    deadline = time.monotonic() + 300
+    while not (log.is_file() and "stub: compiling" in log.read_text()):
+        assert proc.poll() is None and time.monotonic() < deadline, "the worker never reached its C call"
+        time.sleep(0.05)
+    time.sleep(1.0)
+    return int(re.search(r" pid (\d+)", log.read_text()).group(1))
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_sigterm_to_the_sweep_during_a_workers_compilation_ends_it_within_10_s_and_the_run_resumes(tmp_path):
+    """Issue 25 item 6: the sweep passes the signal on; the worker's own watchdog ends it 5 s later, its checkpoint
+    kept; the sweep waits for it (its watchdog used to cut the wait at 5 s saying "Kept: nothing"), starts no new
+    run and its last line says what each stopped run keeps."""
+    import signal
+    import time
+
+    proc, out, root = _sticky_sweep(tmp_path, stick=3)
+    worker = _compiling_worker(proc, root / "maze-dr-s0" / "log.txt")
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    code = proc.wait(timeout=60)
+    took = time.monotonic() - sent
+    text = out.read_text()
+    assert code == 128 + signal.SIGTERM, text
+    assert took < 10, (took, text)
+    assert text.rstrip().splitlines()[-1] == (
+        f"pathcl: interrupted (SIGTERM). Kept: maze-dr-s0 at its checkpoint of update 2; the same sweep command "
+        f"(--out {root}) resumes it"), text
+    assert "exiting now. Kept: the checkpoint of update 2" in (root / "maze-dr-s0" / "log.txt").read_text()
+    with pytest.raises(ProcessLookupError):
+        os.kill(worker, 0)
+    assert not (root / "maze-path-s0").exists() and not list(root.glob("*.lock"))
+    proc, out, root = _sticky_sweep(tmp_path, stick=None)
+    assert proc.wait(timeout=300) == 0, out.read_text()
+    run = root / "maze-dr-s0"
+    assert [json.loads(x)["update"] for x in (run / "metrics.jsonl").read_text().splitlines()] == [1, 2, 3, 4]
+    assert "maze-dr-s0 resumed" in (run / "log.txt").read_text()
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_a_worker_stopped_by_its_own_sigterm_starts_no_new_run(tmp_path):
+    """The signal reached the worker alone: it ends (its watchdog, 5 s later), the sweep starts nothing more and
+    says what is kept and what did not start."""
+    import signal
+
+    proc, out, root = _sticky_sweep(tmp_path, stick=3)
+    os.kill(_compiling_worker(proc, root / "maze-dr-s0" / "log.txt"), signal.SIGTERM)
+    assert proc.wait(timeout=120) == 1, out.read_text()
+    text = out.read_text()
+    assert "sweep: maze-dr-s0 interrupted by SIGTERM: no new run starts; kept: maze-dr-s0 at its checkpoint of " \
+           "update 2" in text, text
+    assert "1 interrupted, 1 not started" in text and "maze-path-s0: not started: maze-dr-s0 was interrupted" in text
+    assert not (root / "maze-path-s0").exists()
+
+
 def test_a_longer_budget_extends_finished_runs(tmp_path):
     cfg = _cfg(tmp_path, sweep={"curricula": ["path"], "seeds": [1], "updates": 3})
     sweep.run_sweep(cfg, tmp_path / "root", stream=None)

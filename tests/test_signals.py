@@ -160,6 +160,31 @@ def test_deferred_interrupt_takes_sigint_and_sigterm_and_restores_the_handlers()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_once_a_sweep_worker_acts_on_its_first_signal_only():
+    """A sweep passes its signal on to workers that may have had it already (Ctrl-C reaches the process group):
+    the copy must not count as a second signal, which interrupts at once, mid-batch."""
+    from pathcl.train.interrupts import DeferredInterrupt, SigtermAsInterrupt
+
+    with SigtermAsInterrupt(grace_s=None, once=True) as guard:
+        with DeferredInterrupt() as interrupt:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            os.kill(os.getpid(), signal.SIGTERM)  # the sweep's copy
+            time.sleep(0.05)
+        assert interrupt.requested and interrupt.signum == signal.SIGINT
+        os.kill(os.getpid(), signal.SIGTERM)  # outside the trainer's block: still only the first acts
+        time.sleep(0.05)
+    assert guard.kept is None
+    with pytest.raises(KeyboardInterrupt):  # a later command acts on every signal again
+        with SigtermAsInterrupt(grace_s=None):
+            with DeferredInterrupt():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 def test_a_signal_swallowed_by_a_gc_callback_still_ends_the_command(capsys):
     """CI saw SIGTERM land in JAX's GC callback during start-up: Python printed "Exception ignored" and the
     run went on to the end with exit 0. The record of the signal must survive and end the command."""

@@ -270,8 +270,9 @@ def one_line_warnings(env: str | None = None) -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    guard = interrupts.SigtermAsInterrupt()
     try:
-        with interrupts.SigtermAsInterrupt(), one_line_warnings(_command_env(args)):
+        with guard, one_line_warnings(_command_env(args)):
             code = _run(args)
             interrupts.raise_pending()  # a signal whose exception was swallowed (see pathcl.train.interrupts)
         return code
@@ -290,7 +291,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as err:
         # 128 + signal number, as a shell reports a signal's death: 130 for Ctrl-C, 143 for SIGTERM
         signum = getattr(err, "signum", signal.SIGINT)
-        print(f"pathcl: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        kept = f". Kept: {guard.kept}" if guard.kept else ""  # as the watchdog's line says it
+        print(f"pathcl: interrupted ({signal.Signals(signum).name}){kept}", file=sys.stderr)
         if argv is None:  # the program (``pathcl``, ``python -m pathcl``), not a call from Python
             _exit_now(128 + int(signum))
         return 128 + int(signum)

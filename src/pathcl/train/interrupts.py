@@ -19,6 +19,12 @@ prints one line saying what is kept (:func:`keep`) and ends the process with ``o
 run directory's own files (checkpoints, JSON, ``metrics.jsonl`` lines, evaluation results) go through an atomic
 rename or are marked with :func:`writing`, so the hard exit leaves each either as it was or whole; TensorBoard's
 event file may lose its last, buffered records (its readers skip a truncated record).
+
+A process whose children act on the signal themselves (a sweep and its workers, each with its own watchdog)
+marks its wait for them with :func:`waiting`, and a child whose parent passes the signal on, which it may have had
+already (Ctrl-C reaches the whole process group), acts on its first signal only
+(``SigtermAsInterrupt(once=True)``): a copy taken as a second signal would cut the checkpoint the first one
+asked for.
 """
 
 from __future__ import annotations
@@ -32,8 +38,8 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["DeferredInterrupt", "SigtermAsInterrupt", "pending", "raise_pending", "writing", "keep", "GRACE_S",
-           "WRITE_WAIT_S"]
+__all__ = ["DeferredInterrupt", "SigtermAsInterrupt", "pending", "raise_pending", "writing", "waiting", "keep",
+           "GRACE_S", "WRITE_WAIT_S"]
 
 #: seconds a command has after SIGINT/SIGTERM to end by itself before the watchdog ends it
 GRACE_S = 5.0
@@ -47,6 +53,9 @@ _pending: list[int] = []
 _writes = [0]  # file writes under way (a list: mutated under _lock from any thread)
 _lock = threading.Lock()
 _kept: list[str] = []  # what a hard exit keeps, as said by keep()
+_holds: list[float] = []  # seconds after the signal that waits under way (waiting()) may last
+_once = [False]  # act on the first signal only (SigtermAsInterrupt(once=True))
+_seen: list[int] = []  # the signals of the command so far (with _once)
 
 
 @contextlib.contextmanager
@@ -62,9 +71,22 @@ def writing() -> Iterator[None]:
             _writes[0] -= 1
 
 
+@contextlib.contextmanager
+def waiting(until_s: float) -> Iterator[None]:
+    """Mark a wait for child processes that end by themselves on the signal (a sweep's workers): the watchdog
+    holds its hard exit while the block runs, until ``until_s`` seconds after the signal at most. Any thread."""
+    with _lock:
+        _holds.append(float(until_s))
+    try:
+        yield
+    finally:
+        with _lock:
+            _holds.remove(float(until_s))
+
+
 def keep(what: str | None) -> None:
     """Say what a hard exit keeps from now on, for its message: e.g. ``"the checkpoint of PPO update 40 in
-    runs/x/ckpt"``; ``None``: nothing. Reset when the command's block ends."""
+    runs/x/ckpt"``; ``None``: nothing. Reset when the command's block starts and ends."""
     _kept[:] = [] if what is None else [what]
 
 
@@ -104,13 +126,17 @@ class SigtermAsInterrupt:
     "Exception ignored" traceback: the record stands for it.
 
     ``grace_s`` (default :data:`GRACE_S`; ``None``: no watchdog): the watchdog of the module docstring ends the
-    process that long after the first signal if the block has not ended by then (POSIX).
+    process that long after the first signal if the block has not ended by then (POSIX). ``once``: only the
+    first signal acts, here and in :class:`DeferredInterrupt` (a sweep worker: module docstring). :attr:`kept`:
+    what :func:`keep` said last, once the block has ended (``None``: nothing said).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self, grace_s: float | None = GRACE_S):
+    def __init__(self, grace_s: float | None = GRACE_S, *, once: bool = False):
         self.grace_s = grace_s
+        self.once = once
+        self.kept: str | None = None
 
     def __enter__(self):
         self._old: dict[int, Any] = {}
@@ -124,10 +150,14 @@ class SigtermAsInterrupt:
             sys.unraisablehook = self._unraisable
             if self.grace_s is not None:
                 self._watchdog = _Watchdog.start(self.grace_s)
+            _once[0] = self.once
+        keep(None)
         return self
 
     @staticmethod
     def _raise(signum, frame):
+        if _repeat(signum):
+            return
         _record(signum)
         raise _interrupt(signum)
 
@@ -146,8 +176,19 @@ class SigtermAsInterrupt:
         if self._old_hook is not None:
             sys.unraisablehook = self._old_hook
         _pending.clear()  # the command is over: acted on or not, the record ends with it
+        _once[0] = False
+        _seen.clear()
+        self.kept = _kept[0] if _kept else None
         keep(None)
         return False
+
+
+def _repeat(signum: int) -> bool:
+    """Whether a signal is to be ignored: a later one where only the first acts (``once``)."""
+    if not _once[0]:
+        return False
+    _seen.append(int(signum))
+    return len(_seen) > 1
 
 
 _armed: list[_Watchdog] = []
@@ -219,10 +260,11 @@ class _Watchdog:
             if not data or self._stop.is_set():
                 return
             signums = [b for b in data if b in (signal.SIGINT, signal.SIGTERM)]
+        start = time.monotonic()
         if self._stop.wait(self.grace_s):
             return  # the command ended by itself
         deadline = time.monotonic() + WRITE_WAIT_S
-        while _writes[0] and time.monotonic() < deadline:
+        while (_writes[0] and time.monotonic() < deadline) or (_holds and time.monotonic() < start + max(_holds)):
             if self._stop.wait(0.02):
                 return
         if self._stop.is_set():
@@ -242,8 +284,9 @@ class DeferredInterrupt:
     """Turn Ctrl-C (SIGINT) and SIGTERM into a flag checked between batches.
 
     The trainer finishes the batch, writes a checkpoint and raises ``KeyboardInterrupt``. A second signal of
-    either kind interrupts at once. A signal received before the block (during start-up or compilation) whose
-    exception was swallowed counts as already requested. The ``KeyboardInterrupt`` leaving the block carries
+    either kind interrupts at once (it is ignored where only the first acts: ``SigtermAsInterrupt(once=True)``).
+    A signal received before the block (during start-up or compilation) whose exception was swallowed counts as
+    already requested. The ``KeyboardInterrupt`` leaving the block carries
     the first signal's number as ``signum`` (the CLI exits with ``128 + signum``: 130 for SIGINT, 143 for
     SIGTERM, as a shell reports).
     """
@@ -259,6 +302,8 @@ class DeferredInterrupt:
         if threading.current_thread() is threading.main_thread():
 
             def handler(signum, frame):
+                if _repeat(signum):
+                    return
                 _record(signum)
                 if self.requested:  # a second signal interrupts at once
                     raise _interrupt(self.signum or signum)

@@ -48,7 +48,9 @@ Idempotent: a run whose ``done.json`` reaches its budget is skipped, one with a 
 (or written by an incompatible pathcl) is an error before anything is written. The lock
 (:class:`RunLock`, ``O_CREAT | O_EXCL``, stale-lock detection) is held from launch to end, so two sweeps
 sharing a root split the work instead of writing into the same directory. A failed run is reported with
-its error and log and does not stop the others.
+its error and log and does not stop the others. SIGINT / SIGTERM (to the sweep, or to a worker alone) start no
+new run: local workers act on the signal as the CLI does (:mod:`pathcl.train.interrupts`: a checkpoint, or the
+watchdog's exit 5 s later), the sweep passes its own on and waits for them, and says what each run keeps.
 
 Modules: :mod:`~pathcl.experiments.sweep.config` (the schema, validation, the grid), :mod:`.locks` (the files a sweep
 writes and the per-run lock), :mod:`.plan` (each run's state, the dry run's estimate), :mod:`.backends` (one run in

@@ -6,6 +6,7 @@ import inspect
 import math
 import multiprocessing as mp
 import os
+import signal
 import socket
 import sys
 import threading
@@ -16,7 +17,14 @@ from typing import Any
 
 from pathcl.experiments.sweep.config import RunSpec, resolve_run_fn
 from pathcl.experiments.sweep.locks import JAX_CACHE, LOG, REQUEST
+from pathcl.train import interrupts
 from pathcl.train.rundir import RunDir, is_run_dir, read_done, write_json_atomic
+
+#: seconds a local worker may take to end after the signal the sweep passes on: its watchdog's grace period and
+#: wait for a write under way (pathcl.train.interrupts), and a little for the process to exit
+WORKER_STOP_S = interrupts.GRACE_S + interrupts.WRITE_WAIT_S + 0.5
+#: exit codes of a worker ended by SIGINT / SIGTERM: by its watchdog (128 + signal) or by the signal itself
+_SIGNAL_EXITS = {code: s for s in (signal.SIGINT, signal.SIGTERM) for code in (128 + s, -s)}
 
 
 # --- executing one run (in a worker process) -------------------------------------------------------------
@@ -25,7 +33,6 @@ def _set_parent_death_signal() -> None:
     if sys.platform.startswith("linux"):
         try:
             import ctypes
-            import signal
 
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):
@@ -146,6 +153,10 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
                                      "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
         print(f"=== pathcl sweep: {spec.name} done in {wall:.1f} s", flush=True)
         result.update(status="done")
+    except KeyboardInterrupt as err:  # SIGINT / SIGTERM: the trainer has written its checkpoint
+        signum = int(getattr(err, "signum", signal.SIGINT))
+        print(f"=== pathcl sweep: {spec.name} interrupted ({_signame(signum)})", flush=True)
+        result.update(status="interrupted", error=f"by {_signame(signum)}", signum=signum)
     except BaseException as err:  # a failed run is reported, never allowed to stop the sweep
         traceback.print_exc()
         msg = f"{type(err).__name__}: {err}".splitlines()[0][:500] if str(err) else type(err).__name__
@@ -165,9 +176,27 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     return result
 
 
+def _signame(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
 def _local_child(task: dict[str, Any], conn: Any) -> None:
-    conn.send(execute_run(task))
+    # the CLI's handling of SIGINT / SIGTERM, watchdog included: a worker held in an XLA compilation ends within
+    # 10 s of the signal, its last checkpoint kept; only the first signal acts, as the sweep passes its own on
+    run_dir = Path(task["root"]) / task["spec"]["name"]
+    try:
+        with interrupts.SigtermAsInterrupt(once=True):
+            interrupts.keep(f"the checkpoint in {RunDir(run_dir).ckpt_dir} (a later sweep resumes it)"
+                            if task["resume"] else f"no checkpoint of {run_dir} yet")
+            result = execute_run(task)
+            conn.send(result)
+    except KeyboardInterrupt as err:  # outside the run's own handling: no result, the exit code says it
+        result = {"status": "interrupted", "signum": int(getattr(err, "signum", signal.SIGINT))}
     conn.close()
+    if result["status"] == "interrupted":  # past the interpreter's teardown, as the CLI (pathcl.cli._exit_now)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(128 + result["signum"])
 
 
 # --- backends ---------------------------------------------------------------------------------------------
@@ -210,7 +239,9 @@ class LocalBackend:
             self.cpus[name] = free
         return free
 
-    def poll(self) -> list[dict[str, Any]]:
+    def poll(self, join_s: float = 30.0) -> list[dict[str, Any]]:
+        """The results of the workers that ended; one that sent its result and has not exited ``join_s`` later is
+        killed."""
         out = []
         for name, (proc, recv) in list(self.procs.items()):
             try:
@@ -219,31 +250,45 @@ class LocalBackend:
                 result = None
             if result is None and proc.is_alive():
                 continue
-            proc.join(timeout=30)
+            proc.join(timeout=join_s)
+            if proc.is_alive():
+                proc.kill()
             if result is None:
                 d = self.logs[name]
                 log = d / LOG if (d / LOG).exists() else d.with_name(f"{d.name}.log")
                 result = {"name": name, "status": "failed", "wall_s": 0.0, "log": str(log),
                           "error": f"worker process died (exit code {proc.exitcode})"}
+                if proc.exitcode in _SIGNAL_EXITS:  # its watchdog's hard exit, or the signal before the handler
+                    signum = _SIGNAL_EXITS[proc.exitcode]
+                    result.update(status="interrupted", error=f"by {_signame(signum)}", signum=signum)
             recv.close()
             del self.procs[name]
             self.cpus.pop(name, None)
             out.append(result)
         return out
 
-    def shutdown(self, grace_s: float = 0.0) -> None:
-        """Stop the workers; with ``grace_s`` (after Ctrl-C, which they got too) let them checkpoint first."""
-        deadline = time.monotonic() + grace_s
-        for proc, _ in self.procs.values():
-            proc.join(timeout=max(0.0, deadline - time.monotonic()))
-        for proc, _ in self.procs.values():
-            proc.terminate()
+    def shutdown(self, signum: int | None = None) -> list[dict[str, Any]]:
+        """Stop the workers; the results of those that ended. ``signum`` (the sweep got it): each worker gets it
+        too and has :data:`WORKER_STOP_S` to write its checkpoint and end; what is left then is killed."""
+        if signum is not None:
+            for proc, _ in self.procs.values():
+                if proc.is_alive():
+                    try:
+                        os.kill(proc.pid, signum)
+                    except OSError:  # ended meanwhile
+                        pass
+        deadline = time.monotonic() + (WORKER_STOP_S if signum is not None else 0.0)
+        results = self.poll(join_s=0.0)
+        while self.procs and time.monotonic() < deadline:
+            time.sleep(0.05)
+            results += self.poll(join_s=max(0.0, deadline - time.monotonic()))
         for proc, recv in self.procs.values():
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.kill()
+            proc.kill()
+            proc.join(timeout=5)
             recv.close()
         self.procs.clear()
+        self.cpus.clear()
+        return results
 
 
 def _check_reachable(address: str) -> None:
@@ -308,11 +353,12 @@ class RayBackend:
                             "error": f"{type(err).__name__}: {str(err).splitlines()[0][:300]}"})
         return out
 
-    def shutdown(self, grace_s: float = 0.0) -> None:
+    def shutdown(self, signum: int | None = None) -> list[dict[str, Any]]:
         for ref in self.refs:
             self.ray.cancel(ref, force=True)
         self.refs.clear()
         if self.started:
             self.ray.shutdown()
+        return []
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from dataclasses import asdict
@@ -10,10 +11,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from pathcl import __version__
-from pathcl.experiments.sweep.backends import LocalBackend, RayBackend
+from pathcl.experiments.sweep.backends import WORKER_STOP_S, LocalBackend, RayBackend
 from pathcl.experiments.sweep.config import SweepConfig, check_run_fn, jsonable
 from pathcl.experiments.sweep.live import LiveView, Outcome, format_eta, status_line
-from pathcl.experiments.sweep.locks import ABORTED, RunLock
+from pathcl.experiments.sweep.locks import ABORTED, RunLock, has_checkpoint
 from pathcl.experiments.sweep.plan import (
     EVAL_S,
     START_S,
@@ -23,7 +24,8 @@ from pathcl.experiments.sweep.plan import (
     plan,
     seconds_per_update,
 )
-from pathcl.train.rundir import write_json_atomic
+from pathcl.train import interrupts
+from pathcl.train.rundir import RunDir, checkpoint_update, write_json_atomic
 
 
 # --- the driver -------------------------------------------------------------------------------------------
@@ -94,10 +96,13 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
     total_updates = sum(p.spec.updates - p.at for p in pending)
     t0, beat = time.monotonic(), time.monotonic()
     by_name = {p.spec.name: p for p in planned}
+    stopped: str | None = None  # a run interrupted by a signal of its own: no new run starts
+    interrupts.keep(f"the checkpoints the runs in {root} wrote (the same sweep command resumes them)")
     try:
-        while pending or locks:
+        while (pending and stopped is None) or locks:
+            interrupts.raise_pending()  # a signal whose exception was swallowed must not let a run start
             # launch what fits; dependent runs wait for their parent
-            for p in list(pending):
+            for p in list(pending) if stopped is None else []:
                 if len(be_running(be)) >= be.workers:
                     break
                 parent = p.spec.init_from
@@ -110,10 +115,12 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
                 launch(root, cfg, p, be, locks, outcomes, started, view, by_name)
             for result in be.poll():
                 name = result["name"]
-                locks.pop(name).release()
-                outcomes[name] = Outcome(name, result["status"], result.get("error"),
-                                         float(result.get("wall_s", 0.0)), result.get("log"))
-                if result["status"] != "done":
+                record(result, locks, outcomes)
+                if result["status"] == "interrupted":
+                    stopped = name
+                    view.message(f"sweep: {name} interrupted {result['error']}: no new run starts; kept: "
+                                 f"{kept_line(root, [name])}")
+                elif result["status"] != "done":
                     view.message(f"sweep: {name} failed: {result.get('error')} (log: {result.get('log')})")
             if time.monotonic() - beat > 30:
                 for lock in locks.values():
@@ -122,18 +129,29 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
             view.show(status_line(planned, outcomes, locks, root, total_updates, t0))
             if pending or locks:
                 time.sleep(poll_s)
-    except KeyboardInterrupt:
-        view.message("sweep: interrupted; the runs write their checkpoints (a later sweep resumes them)")
-        be.shutdown(grace_s=30.0)
+    except KeyboardInterrupt as err:  # SIGINT / SIGTERM: no new run starts, the running ones checkpoint and end
+        running = sorted(locks)
+        signum = int(getattr(err, "signum", signal.SIGINT))
+        view.message(f"sweep: interrupted ({signal.Signals(signum).name}): stopping {len(running)} running run(s), "
+                     "each writes its checkpoint")
+        if be is not None:
+            with interrupts.waiting(WORKER_STOP_S + 0.3):
+                for result in be.shutdown(signum):
+                    record(result, locks, outcomes)
+        interrupts.keep(kept_line(root, running) if running else None)  # the CLI's last line says it
         raise
     except BaseException:
-        be.shutdown()
+        if be is not None:
+            be.shutdown(signal.SIGTERM)
         raise
     finally:
         for lock in locks.values():
             lock.release()
     if be is not None:
         be.shutdown()
+    interrupts.keep(None)
+    for p in pending:
+        outcomes[p.spec.name] = Outcome(p.spec.name, "not started", f"{stopped} was interrupted")
     view.show(status_line(planned, outcomes, {}, root, total_updates, t0), force=True)
     view.close()
     result = [outcomes[p.spec.name] for p in planned]
@@ -141,6 +159,25 @@ def run_sweep(cfg: SweepConfig, root: str | Path | None, *, backend: str = "loca
         "name": cfg.name, "pathcl_version": __version__, "config": jsonable(asdict(cfg)),
         "runs": [p.spec.name for p in planned], "outcomes": [asdict(o) for o in result]})
     return result
+
+
+def record(result: dict[str, Any], locks: dict[str, RunLock], outcomes: dict[str, Outcome]) -> None:
+    """A finished worker's result: its run's lock released, its outcome kept."""
+    name = result["name"]
+    locks.pop(name).release()
+    outcomes[name] = Outcome(name, result["status"], result.get("error"), float(result.get("wall_s", 0.0)),
+                             result.get("log"))
+
+
+def kept_line(root: Path, names: list[str]) -> str:
+    """What the stopped runs ``names`` keep: each one's checkpoint, which the same sweep resumes."""
+    parts = []
+    for name in names:
+        update = checkpoint_update(RunDir(root / name).ckpt_dir)
+        parts.append(f"{name} at its checkpoint of update {update}" if update is not None
+                     else f"{name} at its checkpoint" if has_checkpoint(root / name)
+                     else f"{name} with no checkpoint yet (it starts again)")
+    return f"{', '.join(parts)}; the same sweep command (--out {root}) resumes {'it' if len(names) == 1 else 'them'}"
 
 
 def be_running(be: Any) -> dict:

@@ -16,7 +16,8 @@ from pathcl.experiments.sweep.plan import Planned
 @dataclass
 class Outcome:
     name: str
-    status: str  # "done" (ran now), "skipped" (already finished), "failed", "locked", "blocked"
+    status: str  # "done" (ran now), "skipped" (already finished), "failed", "locked", "blocked", "interrupted"
+    # (by a signal: its checkpoint resumes it), "not started" (after an interruption)
     error: str | None = None
     wall_s: float = 0.0
     log: str | None = None
@@ -62,6 +63,10 @@ class LiveView:
             self.stream.flush()
 
 
+#: outcomes of runs that did not finish (each listed by the summary)
+_UNFINISHED = ("failed", "locked", "blocked", "interrupted", "not started")
+
+
 def format_eta(seconds: float | None) -> str:
     if seconds is None or not math.isfinite(seconds):
         return "?"
@@ -71,8 +76,7 @@ def format_eta(seconds: float | None) -> str:
 
 def status_line(planned: list[Planned], outcomes: dict[str, Outcome], running: dict, root: Path,
                  total_updates: int, t0: float) -> str:
-    counts = {k: sum(o.status == k for o in outcomes.values()) for k in ("done", "skipped", "failed", "locked",
-                                                                           "blocked")}
+    counts = {k: sum(o.status == k for o in outcomes.values()) for k in ("done", "skipped", *_UNFINISHED)}
     finished = counts["done"] + counts["skipped"]
     done_updates = 0
     for p in planned:
@@ -85,7 +89,7 @@ def status_line(planned: list[Planned], outcomes: dict[str, Outcome], running: d
     eta = (total_updates - done_updates) * elapsed / done_updates if done_updates > 0 else None
     if done_updates >= total_updates:
         eta = 0.0
-    bad = "".join(f", {counts[k]} {k}" for k in ("failed", "locked", "blocked") if counts[k])
+    bad = "".join(f", {counts[k]} {k}" for k in _UNFINISHED if counts[k])
     queued = len(planned) - len(outcomes) - len(running)
     return (f"sweep: {finished}/{len(planned)} finished ({counts['skipped']} skipped), {len(running)} running, "
             f"{queued} queued{bad} | ETA {format_eta(eta)}")
@@ -94,11 +98,12 @@ def status_line(planned: list[Planned], outcomes: dict[str, Outcome], running: d
 def summarize(outcomes: list[Outcome], root: Path, stream: TextIO | None = None) -> int:
     """Print (to ``stream``, default stderr) one line per unfinished run; 0 when every run finished, else 1."""
     stream = stream or sys.stderr
-    counts = {k: sum(o.status == k for o in outcomes) for k in ("done", "skipped", "failed", "locked", "blocked")}
+    counts = {k: sum(o.status == k for o in outcomes) for k in ("done", "skipped", *_UNFINISHED)}
+    stopped = "".join(f", {counts[k]} {k}" for k in ("interrupted", "not started") if counts[k])
     print(f"sweep {root}: {counts['done']} ran, {counts['skipped']} already finished, {counts['failed']} failed, "
-          f"{counts['locked']} locked by another sweep, {counts['blocked']} blocked", file=stream)
+          f"{counts['locked']} locked by another sweep, {counts['blocked']} blocked{stopped}", file=stream)
     for o in outcomes:
-        if o.status in ("failed", "locked", "blocked"):
+        if o.status in _UNFINISHED:
             log = f" (log: {o.log})" if o.log else ""
             print(f"  {o.name}: {o.status}: {o.error}{log}", file=stream)
     return 0 if all(o.status in ("done", "skipped", "pending") for o in outcomes) else 1
