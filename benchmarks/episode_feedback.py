@@ -62,6 +62,10 @@ from minigrid.wrappers import ImgObsWrapper
 from pathcl.curricula import make_curriculum, paper_hparams
 from pathcl.integrations import CurriculumVectorEnv, KwargsLevels
 
+#: the rules compared: every late result stale; late results used except those of levels mastered away (active
+#: phase) or left (random phase) while in flight; all of them used (the default)
+RULES = ("ignore", "previous", "use")
+
 #: action probabilities of the scripted policy: left, right, forward, pickup, drop, toggle, done
 ACTION_P = np.array([0.2, 0.2, 0.5, 0.05, 0.0, 0.05, 0.0])
 
@@ -102,7 +106,9 @@ def run(name: str, num_envs: int, rollouts: int, rule: str, *, seed: int = 0, st
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a budget-scaled buffer's fill warnings are not what is measured here
         curriculum = make_curriculum(name, minigrid_dag(), batch_size=num_envs, seed=seed, **hparams)
-    curriculum.late_results = rule
+    curriculum.late_results = "ignore" if rule == "ignore" else "use"
+    if rule == "previous":  # late results used, but those of levels mastered away or left in flight stale
+        curriculum.mastered_in_flight = curriculum.left_in_flight = False
     vec = SyncVectorEnv([make_sub_env for _ in range(num_envs)], autoreset_mode=AutoresetMode.SAME_STEP)
     envs = CurriculumVectorEnv(vec, curriculum, switch="episode")
     rng = np.random.default_rng(seed)
@@ -118,7 +124,7 @@ def run(name: str, num_envs: int, rollouts: int, rule: str, *, seed: int = 0, st
     envs.close()
     stale, used = int(stats.get("stale_results", 0)), int(stats.get("late_results_used", 0))
     return {"curriculum": name, "envs": num_envs, "rule": rule, "rollouts": rollouts, "delivered": delivered,
-            "late_used": used, "stale": stale, "discarded_share": stale / delivered if delivered else 0.0,
+            "late_used": used, "confirming": int(stats.get("late_results_confirming", 0)), "stale": stale, "discarded_share": stale / delivered if delivered else 0.0,
             "advances": stats.get("advances"), "phase": stats.get("phase"), "num_updates": stats["num_updates"],
             "cpu_s": time.process_time() - start}
 
@@ -127,7 +133,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, nargs="+", default=[8, 32])
     parser.add_argument("--rollouts", type=int, default=60, help="rollouts per run (default 60)")
-    parser.add_argument("--curricula", nargs="+", default=["path", "path-active", "robust-plr"])
+    parser.add_argument("--curricula", nargs="+", default=["path-random", "path", "path-active", "robust-plr"])
     parser.add_argument("--eps-es", type=float, default=0.1, help="PATH's early-stop return (default 0.1)")
     parser.add_argument("--buffer-size", type=int, default=None,
                         help="every curriculum's buffer (default: the budget rule's, 32 at B=8 and 60 rollouts)")
@@ -137,16 +143,13 @@ def main() -> None:
     rows = []
     for num_envs in args.envs:
         for name in args.curricula:
-            pair = [run(name, num_envs, args.rollouts, rule, seed=args.seed, eps_es=args.eps_es,
-                        buffer_size=args.buffer_size) for rule in ("ignore", "use")]
-            rows.extend(pair)
+            trio = [run(name, num_envs, args.rollouts, rule, seed=args.seed, eps_es=args.eps_es,
+                        buffer_size=args.buffer_size) for rule in RULES]
+            rows.extend(trio)
             if not args.json:
-                old, new = pair
-                print(f"{name:12s} B={num_envs:<3d} delivered {old['delivered']:6d} / {new['delivered']:6d}   "
-                      f"used late {old['late_used']:5d} / {new['late_used']:5d}   "
-                      f"discarded {old['stale']:5d} ({old['discarded_share']:6.1%}) / "
-                      f"{new['stale']:5d} ({new['discarded_share']:6.1%})   "
-                      f"advances {old['advances']} / {new['advances']}   (old rule / new)", flush=True)
+                cells = "   ".join(f"{r['rule']:>8s} {r['stale']:5d}/{r['delivered']:5d} ({r['discarded_share']:6.1%}) "
+                                   f"used {r['late_used']:5d} (confirming {r['confirming']:5d})" for r in trio)
+                print(f"{name:12s} B={num_envs:<3d} discarded: {cells}", flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))
 

@@ -19,7 +19,10 @@ hardest level.
 **Methods**, all SB3 ``PPO("MlpPolicy")`` with SB3's defaults except ``n_steps`` (128) and the seed:
 
 - ``path``: PATH over the DAG (``paper_hparams("minigrid", "path", ...)``: the budget rule's buffer, T_switch by
-  Algorithm 2's count trigger, ``switch_rule="count"``, the default for a user's own budget);
+  Algorithm 2's count trigger, ``switch_rule="count"``, the default for a user's own budget). The budget is given
+  in curriculum updates, which per-episode switching makes about ``total_timesteps / (num_envs * mean episode
+  length)`` (``pathcl.curricula.curriculum_updates(..., episode_steps=)``; ``--episode-steps``, default 10: the
+  seed-0 runs' episodes had 8.7 steps on average under PATH, 14.7 under PATH:Random and DR);
 - ``path-random``: PATH:Random, the random phase only (what PATH is when it never switches);
 - ``dr``: uniform over every level of the DAG;
 - ``sb3``: no curriculum: the hardest config with a new random layout every episode (what a plain SB3 script does
@@ -54,7 +57,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from pathcl.curricula import make_curriculum, paper_hparams
+from pathcl.curricula import curriculum_updates, make_curriculum, paper_hparams
 from pathcl.dag import ExplicitDAG
 from pathcl.integrations import KwargsLevels
 from pathcl.integrations.sb3 import CurriculumCallback
@@ -129,7 +132,6 @@ def evaluate(model: PPO, layouts: int, seed: int) -> dict[str, float]:
 def run(method: str, seed: int, args: argparse.Namespace) -> dict:
     """Train one method on one seed; its evaluation and curriculum figures."""
     torch.set_num_threads(1)  # an MLP this small runs fastest on one thread
-    rollouts = max(1, args.total_timesteps // (args.num_envs * args.n_steps))
     callbacks, curriculum, counter = [], None, EpisodeCounter()
     if method == "sb3":
         def sub_env():
@@ -137,7 +139,8 @@ def run(method: str, seed: int, args: argparse.Namespace) -> dict:
         env = DummyVecEnv([sub_env] * args.num_envs)
         env.seed(seed)
     else:
-        hparams = paper_hparams("minigrid", method, batch_size=args.num_envs, updates=rollouts)
+        updates = curriculum_updates(args.total_timesteps, args.num_envs, episode_steps=args.episode_steps)
+        hparams = paper_hparams("minigrid", method, batch_size=args.num_envs, updates=updates)
         if "eps_es" in hparams:
             hparams["eps_es"] = args.eps_es
         curriculum = make_curriculum(method, multiroom_dag(args.layouts), batch_size=args.num_envs, seed=seed,
@@ -163,8 +166,10 @@ def run(method: str, seed: int, args: argparse.Namespace) -> dict:
     if curriculum is not None:
         stats = curriculum.stats()
         out["hparams"] = {k: v for k, v in hparams.items() if isinstance(v, int | float | str | bool | None)}
+        out["budget"] = {"episode_steps": args.episode_steps, "updates": updates}  # what the hparams were scaled to
         out["curriculum"] = {k: stats.get(k) for k in ("phase", "switched_at", "num_updates", "advances",
-                                                       "terminated_paths", "stale_results", "late_results_used")}
+                                                       "terminated_paths", "stale_results", "late_results_used",
+                                                       "late_results_confirming")}
         out["discarded_share"] = stats.get("stale_results", 0) / max(counter.episodes, 1)
     return out
 
@@ -211,6 +216,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-steps", type=int, default=128)
     parser.add_argument("--layouts", type=int, default=32, help="training layouts per config (default 32)")
     parser.add_argument("--eval-layouts", type=int, default=100, help="unseen layouts per config (default 100)")
+    parser.add_argument("--episode-steps", type=float, default=10.0,
+                        help="expected mean episode length, for the curricula's budget (default 10)")
     parser.add_argument("--eps-es", type=float, default=0.5, help="PATH's mastery return (returns are in [0, 1])")
     parser.add_argument("--report", action="store_true", help="only print the table of the runs in --out")
     args = parser.parse_args(argv)

@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from pathcl.curricula import NAMES, make_curriculum, paper_hparams
+from pathcl.curricula import NAMES, curriculum_updates, make_curriculum, paper_hparams
 from pathcl.curricula.budget import BudgetWarning, budget_fraction, budget_invariants
 from pathcl.curricula.columns import COLUMNS
 from pathcl.dag import ExplicitDAG
@@ -221,3 +221,25 @@ def test_budgets_the_paper_reports_keep_the_papers_values():
         assert paper_hparams("minigrid", "path", batch_size=32, updates=updates) == paper
     # the same number of updates with other workers is another budget, and is scaled
     assert paper_hparams("minigrid", "path", batch_size=16, updates=10_000)["buffer_size"] == 1000
+
+
+def test_curriculum_updates_counts_batches_of_draws_in_either_mode():
+    """U is the curriculum's own updates: PPO updates per rollout, completed batches of B episodes per episode."""
+    assert curriculum_updates(500_000, 8, rollout_steps=128) == 488
+    assert curriculum_updates(500_000, 8, episode_steps=10) == 6250
+    assert curriculum_updates(10, 8, episode_steps=10) == 1  # at least one
+    # scaled for the episodes it will really see, the buffer keeps the paper's draws per slot (maze: 160)
+    hp = paper_hparams("minigrid", "path", batch_size=8, updates=curriculum_updates(500_000, 8, episode_steps=10))
+    assert hp["buffer_size"] == 312 and 6250 * 8 / hp["buffer_size"] == pytest.approx(160, rel=0.01)
+    assert hp["switch_check_interval"] == 312  # every 1/20 of the run, as Algorithm 2's 1000 of 20k
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({}, "exactly one of rollout_steps"),
+    ({"rollout_steps": 128, "episode_steps": 10}, "exactly one of rollout_steps"),
+    ({"episode_steps": 0}, "episode_steps must be a number > 0"),
+    ({"rollout_steps": float("nan")}, "rollout_steps must be a number > 0"),
+])
+def test_curriculum_updates_refuses_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        curriculum_updates(1000, 8, **kwargs)

@@ -193,19 +193,75 @@ def test_plr_scores_a_late_replay_result_where_its_level_is_now():
     assert cur.late_results_used == 1 and cur.stale_results == 0
 
 
-def test_path_random_moves_a_pointer_once_across_overlapping_batches():
-    """A late return on the level the pointer left is about that level only: it does not count towards the
-    successor's early stop (and with no other pointer on level 0 it is stale)."""
+def _chain_pointer_drawn_twice(**extra):
+    """PATH:Random with one pointer on a chain and two open batches that both drew it at the source."""
     dag = ExplicitDAG([(i, i + 1) for i in range(10)])
-    cur = make("path-random", dag, b=1, buffer_size=1, eps_es=0.5, eps_p=5)
+    cur = make("path-random", dag, b=1, buffer_size=1, eps_es=0.5, eps_p=extra.pop("eps_p", 5), **extra)
     a = cur.sample(overlap=True)
     b = cur.sample(overlap=True)  # the same pointer, at the same level
     assert a.slots.tolist() == b.slots.tolist() == [0] and a.levels == b.levels == [0]
+    return cur, a, b
+
+
+@pytest.mark.parametrize("late, confirms", [(1.0, True), (0.0, False)])
+def test_path_random_moves_a_pointer_once_across_overlapping_batches(late, confirms):
+    """A late return on the level the pointer left is about that level only: it never counts towards the
+    successor's early stop. With no other pointer on level 0, a late mastery confirms the mastered move (used,
+    nothing changes) and a late non-mastery contradicts it (stale)."""
+    cur, a, b = _chain_pointer_drawn_twice()
     cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # mastered: moves to 1
     assert cur.levels[0] == 1 and cur.advances == 1
-    cur.update(b, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # about level 0: stale
-    assert cur.levels[0] == 1 and cur.advances == 1 and cur.stale_results == 1 and cur.late_results_used == 0
+    before = _buffer(cur), cur.counters.tolist()
+    cur.update(b, returns=[late], scores=[0.0], episodes=[1], mask=np.array([True]))  # about level 0
+    assert (_buffer(cur), cur.counters.tolist()) == before and cur.advances == 1
+    assert cur.late_results_used == cur.late_results_confirming == int(confirms)
+    assert cur.stale_results == int(not confirms)
+    assert cur.stats()["late_results_confirming"] == int(confirms)
     assert cur.steps == 2 and cur.counters[0] == 0  # both batches count as updates
+    assert not cur._left  # no open batch drew level 0 any more: the record is gone
+
+
+@pytest.mark.parametrize("late, confirms", [(0.0, True), (1.0, False)])
+def test_path_random_late_result_after_a_patience_restart(late, confirms):
+    """A pointer out of patience restarts; a late non-mastery of the level it left agrees with that (confirms), a
+    late mastery contradicts it (stale: the pointer is on a new source, whose early stop it does not inform)."""
+    dag = ExplicitDAG([(i, 100 + i) for i in range(50)])  # 50 sources: the restart lands on another one
+    for seed in range(20):
+        cur = make("path-random", dag, b=1, seed=seed, buffer_size=1, eps_es=0.5, eps_p=1)
+        a, b = cur.sample(overlap=True), cur.sample(overlap=True)
+        source = a.levels[0]
+        cur.update(a, returns=[0.0], scores=[0.0], episodes=[1], mask=np.array([True]))  # c = 1 = eps_p: restart
+        if cur.levels[0] != source:
+            break
+    assert cur.instruments["patience_restarts"] == 1 and b.levels == [source] != cur.levels
+    before = _buffer(cur), cur.counters.tolist(), cur.terminated_paths
+    cur.update(b, returns=[late], scores=[0.0], episodes=[1], mask=np.array([True]))
+    assert (_buffer(cur), cur.counters.tolist(), cur.terminated_paths) == before
+    assert (cur.late_results_confirming, cur.stale_results) == (int(confirms), int(not confirms))
+
+
+def test_path_random_left_in_flight_off_is_the_rule_before():
+    """``left_in_flight = False``: a late result of a level its pointer left is stale, whatever it says."""
+    cur, a, b = _chain_pointer_drawn_twice()
+    cur.left_in_flight = False
+    cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    cur.update(b, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    assert (cur.stale_results, cur.late_results_used, cur.late_results_confirming) == (1, 0, 0)
+
+
+def test_path_random_left_in_flight_survives_a_resume():
+    """The record of a level left while in flight is part of the state: a resumed curriculum confirms the late
+    result as the uninterrupted one does."""
+    cur, a, b = _chain_pointer_drawn_twice()
+    cur.update(a, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    state = json.loads(json.dumps(cur.state_dict()))
+    assert state["state"]["left_in_flight"] == [[0, b.token, True]]  # level 0, left after b was sampled, mastered
+    other, _, _ = _chain_pointer_drawn_twice()
+    other.load_state_dict(state)
+    (b2,) = other.open_batches.values()
+    for c, batch in ((cur, b), (other, b2)):
+        c.update(batch, returns=[1.0], scores=[0.0], episodes=[1], mask=np.array([True]))
+    assert cur.state_dict() == other.state_dict() and other.late_results_confirming == 1
 
 
 def _path_random_drawn_twice(eps_p=5):

@@ -8,8 +8,9 @@ All share one interface (:class:`~pathcl.curricula.base.Curriculum`)::
     cur.update(batch, returns=R, scores=S, episodes=K)   # per-slot numpy arrays of length B
 
 ``paper_hparams(column, curriculum, batch_size=, updates=)`` gives the paper's hyperparameters of one curriculum
-hyperparameter column (:mod:`pathcl.curricula.columns`), scaled to a budget (:mod:`pathcl.curricula.budget`);
-``preset`` is its deprecated old name.
+hyperparameter column (:mod:`pathcl.curricula.columns`), scaled to a budget (:mod:`pathcl.curricula.budget`;
+``updates`` counts curriculum updates, which :func:`curriculum_updates` gives for per-rollout and per-episode
+switching).
 
 Workers that finish their levels at different times (per-episode switching in :mod:`pathcl.integrations`) use
 partial updates: ``cur.sample(overlap=True)`` while earlier batches still run, and ``cur.update(batch, ...,
@@ -26,6 +27,7 @@ import warnings
 from typing import Any
 
 from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, CurriculumWarning
+from pathcl.curricula.budget import curriculum_updates
 from pathcl.curricula.columns import COLUMNS, paper_hparams, register_column
 from pathcl.curricula.dr import DomainRandomization
 from pathcl.curricula.path import PathActive, PathCurriculum, PathRandom
@@ -96,4 +98,5 @@ __all__ = [
     "ACCEL", "PLR", "Batch", "COLUMNS", "CURRICULA", "Curriculum", "CurriculumWarning", "DomainRandomization",
     "NAMES", "NOT_IN_BUFFER", "PATH_FAMILY", "PathActive", "PathCurriculum", "PathRandom", "RobustPLR",
     "hyperparameters", "make_curriculum", "paper_hparams", "register_column", "check_curriculum",
+    "curriculum_updates",
 ]

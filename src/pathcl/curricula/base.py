@@ -219,20 +219,22 @@ class Curriculum(ABC):
     - PATH:Random: the result counts for a pointer that sits on the played level now (the drawn one if it is back
       there, else the lowest such slot): ``c += 1``, early stop and patience as for its own draws. Algorithm 2's
       counters and early stop are about the node ``theta = b_i`` a pointer is on, and a rollout on ``theta``
-      is a sample of ``theta`` whichever pointer drew it;
+      is a sample of ``theta`` whichever pointer drew it; where no pointer sits on it, a result that agrees with the
+      move that took its pointer away while it was in flight (a mastery after a mastered move, a non-mastery after
+      a patience restart) confirms that move (``stats()["late_results_confirming"]``, nothing changes);
     - PATH:Active (and PATH:Random results that arrive after PATH's switch): the entry that holds the level now
       gets the active-phase update of a replayed entry (``w <- S(theta)``, mastery, successors of ``theta``); a
       level evicted while in flight is re-offered with its result, as a rolled-out new entry; for a level mastered
       away while in flight, a late mastery confirms that (it changes nothing: ``stats()["late_results_confirming"]``)
       and a late non-mastery re-offers the level once (``path.py``, late results);
     - a result whose level no pointer or entry holds any more and that the algorithm keeps nothing about (PATH: a
-      random-phase pointer that moved on) is *stale*, and it is ignored.
+      random-phase result that contradicts the move that took its pointer away) is *stale*, and it is ignored.
 
     ``stats()["late_results_used"]`` counts the late results used so (confirmations included),
-    ``stats()["stale_results"]`` the ignored ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead,
-    the rule before late results were used (benchmarks/episode_feedback.py compares the two). A full update of a
-    batch that was sampled without overlap, with no ``mask`` (every trainer of pathcl), is exactly the update it
-    always was: there a pointer drawn twice in one batch moves at most once (Algorithm 2's rule, ``path.py``).
+    ``stats()["stale_results"]`` the ignored ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead
+    (``benchmarks/episode_feedback.py`` compares the rules). A full update of a batch that was sampled without
+    overlap, with no ``mask`` (every trainer of pathcl), uses none of this: there a pointer drawn twice in one
+    batch moves at most once (Algorithm 2's rule, ``path.py``).
     """
 
     #: ``"use"`` (default): late results go to the entry that holds their level now; ``"ignore"``: every late
@@ -251,6 +253,7 @@ class Curriculum(ABC):
         self._overlap = False  # sample(overlap=True) or update(mask=) was used: state_dict holds the open batches
         self.stale_results = 0  # partial updates: delivered slots ignored as stale (class docstring)
         self.late_results_used = 0  # partial updates: late results given to the entry now holding their level
+        self.late_results_confirming = 0  # of those, results that confirm a decision made while they were in flight
         #: completed training batches (:meth:`stats`): the curriculum's clock, not the trainer's
         self.num_updates = 0
         self._last_levels: list[Any] = []
@@ -376,7 +379,7 @@ class Curriculum(ABC):
         """JSON-safe state; ``load_state_dict`` of it makes the next samples identical.
 
         With partial updates in use (class docstring) it also holds every open batch and the results its updated
-        slots got (key ``"open"``), ``stale_results`` and ``late_results_used``."""
+        slots got (key ``"open"``), ``stale_results``, ``late_results_used`` and ``late_results_confirming``."""
         latest = self._open.get(self._token)
         state = {
             "curriculum": self.name,
@@ -392,6 +395,7 @@ class Curriculum(ABC):
                               "episodes": e.episodes.tolist(), "clean": e.clean} for e in self._open.values()]
             state["stale_results"] = self.stale_results
             state["late_results_used"] = self.late_results_used
+            state["late_results_confirming"] = self.late_results_confirming
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -406,6 +410,7 @@ class Curriculum(ABC):
             self._overlap = "open" in state
             self.stale_results = int(state.get("stale_results", 0))
             self.late_results_used = int(state.get("late_results_used", 0))
+            self.late_results_confirming = int(state.get("late_results_confirming", 0))
             if self._overlap:
                 for data in state["open"]:
                     entry = _OpenBatch(self._decode_batch(data["batch"]))
@@ -435,8 +440,9 @@ class Curriculum(ABC):
         slot); exploratory batches (``train`` False) are not counted. It is the curriculum's clock (PATH's ``s``),
         not the trainer's update count: where a trainer updates once per batch (``switch="rollout"``, pathcl's
         trainers) the two agree, up to the exploratory batches it does not train on; with per-episode switching
-        (``switch="episode"``) a batch completes only once all B of its levels have ended an episode, so over
-        episodes longer than a rollout it counts several times fewer.
+        (``switch="episode"``) a batch completes once all B of its levels have ended an episode, so it counts
+        completed batches of B episodes: more than the PPO updates where episodes are shorter than a rollout, fewer
+        where they are longer (:func:`pathcl.curricula.curriculum_updates` estimates it for a budget).
         Count trainer updates in the trainer (SB3: its rollouts, ``num_timesteps // (n_envs * n_steps)``)."""
         out: dict[str, Any] = {"curriculum": self.name, "num_updates": self.num_updates}
         if self._overlap:

@@ -46,6 +46,15 @@ For a paper sweep, which is meant as a smaller copy of the paper's runs, that ma
 cpu scale (8 workers x 200 updates, ``f = 1/200``) is such a sweep. A user's own budget is their experiment: no
 warning.
 
+**The unit of U.** The rule counts U in *curriculum updates*: batches of B draws whose results are all in. With
+one level per worker per rollout (``switch="rollout"``, pathcl's trainers) that is the PPO update count. With
+per-episode switching (``switch="episode"``) every finished episode is a draw, and a batch completes once B episodes
+are in, so a run makes ``total_steps / (B * mean episode length)`` of them: on MiniGrid MultiRoom (SB3, 8 envs,
+``n_steps`` 128) about 15 per PPO update. Passing the PPO update count there sizes the buffer for 1/15 of the draws
+(each slot drawn ~15 times the paper's 160) and spaces the switch checks 15 times too close, so PATH's count trigger
+fires early in the run. :func:`curriculum_updates` gives U in either mode; in episode mode it needs the expected mean
+episode length, which a short pilot run's ``stats()["num_updates"]`` (or its episode count) measures.
+
 At or above the paper's budget, at a smaller budget at which the paper itself reports results
 (:data:`PAPER_REPORTED_BUDGETS`: the maze's 32 x 10k and 32 x 5k of the shortened-horizon table), or without a
 budget, the paper's values come back unchanged.
@@ -64,7 +73,8 @@ from typing import Any
 from pathcl.curricula.base import caller_stacklevel
 
 __all__ = ["PAPER_BUDGETS", "PAPER_REPORTED_BUDGETS", "PAPER_SWITCH_POINTS", "SWITCH_RULES", "BudgetWarning",
-           "register_paper_budget", "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES"]
+           "register_paper_budget", "budget_fraction", "scale_hparams", "budget_invariants", "MIN_BUFFER_BATCHES",
+           "curriculum_updates"]
 
 #: (B workers, U PPO updates) of the paper's runs, per curriculum hyperparameter column.
 PAPER_BUDGETS: dict[str, tuple[int, int]] = {
@@ -127,6 +137,30 @@ def budget_fraction(env: str, batch_size: int | None, updates: int | None) -> fl
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1 or None, got {value!r}")
     return (batch_size * updates) / (b0 * u0)
+
+
+def curriculum_updates(total_steps: int, batch_size: int, *, rollout_steps: int | None = None,
+                       episode_steps: float | None = None) -> int:
+    """U for :func:`scale_hparams` / ``paper_hparams(updates=)``: the curriculum updates of a run of
+    ``total_steps`` environment steps (all workers together) on ``batch_size`` workers (module docstring, the unit
+    of U).
+
+    Give exactly one of ``rollout_steps`` (``switch="rollout"``: steps per worker per rollout, SB3's ``n_steps``;
+    U is the PPO update count ``total_steps // (batch_size * rollout_steps)``) or ``episode_steps``
+    (``switch="episode"``: the expected mean episode length in steps; U = ``total_steps // (batch_size *
+    episode_steps)``, the number of completed batches of B episodes). At least 1.
+    """
+    if (rollout_steps is None) == (episode_steps is None):
+        raise ValueError("give exactly one of rollout_steps (switch='rollout': steps per worker per rollout) or "
+                         "episode_steps (switch='episode': the expected mean episode length in steps)")
+    for name, value in (("total_steps", total_steps), ("batch_size", batch_size)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    per = rollout_steps if rollout_steps is not None else episode_steps
+    name = "rollout_steps" if rollout_steps is not None else "episode_steps"
+    if isinstance(per, bool) or not isinstance(per, int | float) or not per > 0 or not math.isfinite(per):
+        raise ValueError(f"{name} must be a number > 0, got {per!r}")
+    return max(1, int(total_steps // (batch_size * per)))
 
 
 def scale_hparams(env: str, hparams: dict[str, Any], *, batch_size: int | None = None,

@@ -106,18 +106,26 @@ update the entry that then holds the level (``w <- S(theta)``), or, if the re-of
 re-offer it by the evicted rule; later masteries of the group stay confirmations, wherever the level is. A
 ``mastered_pointer="stay"`` entry keeps its level, so its results are never late.
 
+A random-phase level *left* (its pointer moved on - early stop, patience, a sink - and no pointer is on it now)
+while other draws of it were in flight is read the same way: per episode the first decisive result moved the
+pointer, where the batch form would have decided once on the draws of one batch. A late result that agrees with
+that move (a mastery after a mastered move, a non-mastery after a patience restart) confirms it: counted used and
+``stats()["late_results_confirming"]``, and nothing changes. The level is kept with the move's reason until no
+open batch sampled before the move drew it (``state_dict``: ``left_in_flight``); so are a moved pointer's later
+results in the same delivery (Algorithm 2's batch rule moves a pointer at most once per batch).
+
 What stays stale and ignored (``stats()["stale_results"]``) is what Algorithm 2 keeps no state about: a
-random-phase result whose level no pointer is on any more (its pointer moved on - early stop, patience, a sink -
-and Algorithm 2 keeps nothing about the node it left; within one batch its rule ignores a moved pointer's later
-draws too), and a result of a random batch delivered after the switch for a level that a random-phase move took out
-of the buffer. Every active-phase departure of a level (eviction, mastery) is kept while draws of it are in
-flight, so no result of an active-phase draw is stale. ``stats()["late_results_used"]`` counts
+random-phase result whose level no pointer is on any more and that contradicts the move that left it (a mastery
+after a patience restart, a non-mastery after a mastered move: the pointer is on another node, whose early stop it
+does not inform, and Algorithm 2 keeps nothing of the node it left). Every active-phase departure of a level
+(eviction, mastery) is kept while draws of it are in flight, so no result of an active-phase draw is stale. ``stats()["late_results_used"]`` counts
 the others, confirmations included. The level -> slots index this needs is built at the first late result or
-mastery under overlap (O(N)) and kept on every pointer move after that; the evicted and mastered-away in-flight
-levels (``state_dict``: ``evicted_in_flight``, ``mastered_in_flight``) are cut to the levels of open batches at
+mastery under overlap (O(N)) and kept on every pointer move after that; the evicted, mastered-away and left in-flight
+levels (``state_dict``: ``evicted_in_flight``, ``mastered_in_flight``, ``left_in_flight``) are cut to the levels of open batches at
 every completed batch. A full update never builds any of them. ``late_results = "ignore"`` ignores every late
-result, ``mastered_in_flight = False`` (a class attribute, set on the instance) counts those of levels mastered away
-as stale (``benchmarks/episode_feedback.py`` compares the three).
+result, ``mastered_in_flight = False`` and ``left_in_flight = False`` (class attributes, set on the instance) count
+those of levels mastered away (active phase) or left (random phase) as stale (``benchmarks/episode_feedback.py``
+compares the rules).
 
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
@@ -150,7 +158,7 @@ from pathcl.dag import LevelFamily
 __all__ = ["PathCurriculum", "PathRandom", "PathActive", "NEW_WEIGHT_RULES", "FRESH_BRANCHES"]
 
 RANDOM, ACTIVE = "random", "active"
-CONFIRMS = -2  # _late_target: a late mastery of a level mastered away (used, changes nothing)
+CONFIRMS = -2  # _late_target: a late result that confirms a move made while it was in flight (used, changes nothing)
 _NEVER = np.iinfo(np.int64).max  # an insertion time later than any
 NEW_WEIGHT_RULES = ("parent", "constant")
 FRESH_BRANCHES = ("append", "rollout")
@@ -207,6 +215,12 @@ class PathCurriculum(Curriculum):
     #: (``benchmarks/episode_feedback.py`` compares them). Read only with ``late_results = "use"``; not part of
     #: ``state_dict``.
     mastered_in_flight = True
+    #: True (default): a late random-phase result for a level a pointer left while its draws were in flight (no
+    #: pointer on it now) confirms the move when it agrees with it (a mastery after a mastered move, a non-mastery
+    #: after a patience restart) and is stale otherwise (module docstring, late results); False: every such result is
+    #: stale, the rule before (``benchmarks/episode_feedback.py`` compares them). Read only with ``late_results =
+    #: "use"``; not part of ``state_dict``.
+    left_in_flight = True
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
                  eps_es: float | None = 0.7, eps_p: int = 25, switch_after: int | None = 200,
@@ -253,7 +267,10 @@ class PathCurriculum(Curriculum):
         # batches overlap: ``token`` is the latest batch sampled then (its draws and earlier ones are the in-flight
         # group), ``re-offered`` whether a late non-mastery result of that group brought it back (late results)
         self._mastered_away: dict[Any, tuple[Any, int, int, bool]] = {}
-        self.late_results_confirming = 0  # late masteries of a level mastered away: used, change nothing
+        # level key -> (level, token, mastered) of levels a random-phase pointer moved off while batches overlap:
+        # ``token`` the latest batch sampled then (its draws and earlier ones are the in-flight group), ``mastered`` whether a
+        # mastery moved it (else patience); cut to the levels of open batches at each completed batch
+        self._left: dict[Any, tuple[Any, int, bool]] = {}
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
                             "sink_endings": 0, "patience_restarts": 0}
@@ -353,6 +370,8 @@ class PathCurriculum(Curriculum):
             if not (mastered or out_of_patience):
                 continue
             level = self.levels[i]
+            if self._overlap and self.late_results == "use" and self.left_in_flight:
+                self._left[level_key(self.family, level)] = (level, self._token, mastered)
             if self.family.is_sink(level):
                 self.instruments["sink_endings"] += 1
                 self._restart(i, terminated=True)
@@ -595,13 +614,14 @@ class PathCurriculum(Curriculum):
             # a pointer drawn twice in this delivery moves at most once (Algorithm 2's rule for one batch, so that an
             # all-True mask is the full update): its later results here are stale once it has moved
             moved: set[int] = set()
+            wins = self._mastered_mask(returns, episodes).tolist()
             for k, j in enumerate(idx.tolist()):
                 drawn = int(batch.slots[j])
-                if drawn in moved:
-                    self.stale_results += 1
+                if drawn in moved:  # its pointer moved in this delivery: a confirmation of that move, or stale
+                    self._count_left(batch, level_key(self.family, batch.levels[j]), wins[k])
                     continue
-                target = self._late_target(batch, j)
-                if target is None:
+                target = self._late_target(batch, j, wins[k])
+                if target is None or target == CONFIRMS:
                     continue
                 self._random_moves(np.array([target]), returns[k:k + 1], episodes[k:k + 1])
                 if target == drawn and self.counters[target] == 0:  # it moved (a sample that does not, counts)
@@ -656,10 +676,21 @@ class PathCurriculum(Curriculum):
         if target is None and self.phase == ACTIVE and ((gone is not None and not gone[3]) or key in self._evicted):
             target = NOT_IN_BUFFER  # evicted on its weight, or mastered, before this result: re-offered with it
         if target is None:
-            self.stale_results += 1
-        else:
-            self.late_results_used += 1
+            return CONFIRMS if self._count_left(batch, key, mastered) else None
+        self.late_results_used += 1
         return target
+
+    def _count_left(self, batch: Batch, key: Any, mastered: bool) -> bool:
+        """Count a late result of level ``key`` that no entry holds: a confirmation (True) where a random-phase
+        pointer left the level while ``batch``'s draw was in flight and the result agrees with why (a mastery after
+        a mastered move, a non-mastery after a patience restart), else stale (module docstring, late results)."""
+        rec = self._left.get(key)
+        if rec is not None and batch.token <= rec[1] and rec[2] == mastered:
+            self.late_results_used += 1
+            self.late_results_confirming += 1
+            return True
+        self.stale_results += 1
+        return False
 
     def _reoffer(self, batch: Batch, key: Any) -> tuple[Any, int]:
         """The (level, depth) that a late non-mastery result of level ``key`` re-offers (``_late_target`` gave it
@@ -691,7 +722,7 @@ class PathCurriculum(Curriculum):
 
     def _complete(self, batch, returns, scores, episodes) -> None:
         """The batch's last result is in: it counts as one update (``s``, the switch check)."""
-        if self._evicted or self._mastered_away:  # only levels that an open batch drew can still get a late result
+        if self._evicted or self._mastered_away or self._left:  # only levels an open batch drew can still be late
             fam = self.family
             first: dict[Any, int] = {}  # level key -> the oldest open batch that drew it
             for token, e in self._open.items():
@@ -699,6 +730,7 @@ class PathCurriculum(Curriculum):
                     first.setdefault(level_key(fam, lv), token)
             self._evicted = {k: v for k, v in self._evicted.items() if k in first}
             self._mastered_away = {k: v for k, v in self._mastered_away.items() if first.get(k, _NEVER) <= v[2]}
+            self._left = {k: v for k, v in self._left.items() if first.get(k, _NEVER) <= v[1]}
         if batch.kind == "random":
             self._end_random()
         else:
@@ -728,7 +760,8 @@ class PathCurriculum(Curriculum):
             **({"mastered_in_flight": [[self.family.encode(lv), d, t, again]
                                        for lv, d, t, again in self._mastered_away.values()]}
                if self._mastered_away else {}),
-            **({"late_results_confirming": self.late_results_confirming} if self.late_results_confirming else {}),
+            **({"left_in_flight": [[self.family.encode(lv), t, won] for lv, t, won in self._left.values()]}
+               if self._left else {}),
         }
 
     def _load_state(self, state: dict) -> None:
@@ -745,7 +778,8 @@ class PathCurriculum(Curriculum):
                          ((fam.decode(e), d) for e, d in state.get("evicted_in_flight", []))}
         self._mastered_away = {level_key(fam, lv): (lv, int(d), int(t), bool(again)) for lv, d, t, again in
                                ((fam.decode(e), d, t, again) for e, d, t, again in state.get("mastered_in_flight", []))}
-        self.late_results_confirming = int(state.get("late_results_confirming", 0))
+        self._left = {level_key(fam, lv): (lv, int(t), bool(won)) for lv, t, won in
+                      ((fam.decode(e), t, won) for e, t, won in state.get("left_in_flight", []))}
         self.weights = np.asarray(state["weights"], dtype=np.float64)
         self.counters = np.asarray(state["counters"], dtype=np.int64)
         self.last_sampled = np.asarray(state["last_sampled"], dtype=np.int64)
