@@ -124,7 +124,8 @@ def run(name: str, num_envs: int, rollouts: int, rule: str, *, seed: int = 0, st
     envs.close()
     stale, used = int(stats.get("stale_results", 0)), int(stats.get("late_results_used", 0))
     return {"curriculum": name, "envs": num_envs, "rule": rule, "rollouts": rollouts, "delivered": delivered,
-            "late_used": used, "confirming": int(stats.get("late_results_confirming", 0)), "stale": stale, "discarded_share": stale / delivered if delivered else 0.0,
+            "late_used": used, "confirming": int(stats.get("late_results_confirming", 0)), "stale": stale,
+            "discarded_share": stale / delivered if delivered else 0.0,
             "advances": stats.get("advances"), "phase": stats.get("phase"), "num_updates": stats["num_updates"],
             "cpu_s": time.process_time() - start}
 

@@ -222,7 +222,7 @@ def test_the_env_name_comes_from_the_registry(toyrooms, tmp_path):
     from pathcl.commands import run_config
 
     assert TrainConfig().env is None and not hasattr(TrainConfig, "ENV")  # the trainer never names itself
-    assert run_config("toyrooms", "dr", 4, 0).env == "toyrooms"  # the registry's EnvSpec.name
+    assert run_config("toyrooms", "dr", 4, 0).env == "toyrooms"  # the registry's Environment.name
     with pytest.raises(ValueError, match=r"names no environment \(env=None\); build it with pathcl.commands"):
         generic.train(toyrooms, TrainConfig.from_preset("cpu", curriculum="dr"), tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()

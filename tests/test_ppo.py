@@ -9,8 +9,8 @@ import pytest
 
 from pathcl import scores as ref
 from pathcl.agents.networks import (
+    GridLSTMActorCritic,
     LSTMState,
-    MazeActorCritic,
     MLPGaussianActorCritic,
     _scan_forward,
     gaussian_entropy,
@@ -148,7 +148,7 @@ def _obs(num_t, num_b, seed=0):
 def test_maze_network_stepwise_equals_sequence():
     """Acting one step at a time (rollout) and re-running the sequence (update) give the same outputs."""
     num_t, num_b = 6, 3
-    net = MazeActorCritic(lstm_features=8)
+    net = GridLSTMActorCritic(lstm_features=8)
     obs = _obs(num_t, num_b)
     resets = jnp.array(np.random.default_rng(1).random((num_t, num_b)) < 0.3).at[0].set(True)
     params = net.init(jax.random.key(0), obs, resets, net.initial_carry(num_b))
@@ -173,7 +173,7 @@ def rollout():
     from pathcl.envs.maze import MazeFamily, MazeParams
     from pathcl.train.maze import make_rollout
 
-    net = MazeActorCritic(lstm_features=8)
+    net = GridLSTMActorCritic(lstm_features=8)
     family = MazeFamily()
     rng = np.random.default_rng(0)
     levels = family.stack([family.sample_uniform(rng) for _ in range(SMALL.num_workers)])

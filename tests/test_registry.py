@@ -276,20 +276,12 @@ def test_capabilities_are_attributes_not_signatures(tmp_path):
     assert not any("signature(" in p.read_text() for p in (SRC / "commands.py", *(SRC / "train").rglob("*.py")))
 
 
-def test_the_old_names_of_a_column_still_work_with_a_warning():
-    from typing import ClassVar
+def test_names_renamed_before_the_first_release_are_gone():
+    """0.1.0 was never released: renamed names have no shims (docs/design.md)."""
+    import pathcl.curricula
+    import pathcl.registry
 
-    from pathcl.curricula import paper_hparams, preset
-    from pathcl.train.config import RunConfig
-
-    with pytest.warns(DeprecationWarning, match="use pathcl.curricula.paper_hparams"):
-        old = preset("minigrid", "path", batch_size=16, updates=1600, warn=False)
-    assert old == paper_hparams("minigrid", "path", batch_size=16, updates=1600, warn=False)
-    with pytest.warns(DeprecationWarning, match="CURRICULUM_PRESET is deprecated: rename it CURRICULUM_COLUMN"):
-        @dataclasses.dataclass(frozen=True)
-        class OldConfig(RunConfig):  # a plug-in's TrainConfig written against the old name
-            CURRICULUM_PRESET: ClassVar[str] = "minigrid"
-    assert OldConfig.CURRICULUM_COLUMN == "minigrid"
+    assert not hasattr(pathcl.curricula, "preset") and not hasattr(pathcl.registry, "EnvSpec")
 
 
 def _definitions() -> dict[str, set[str]]:
@@ -326,7 +318,7 @@ def test_one_meaning_per_name():
     assert defs["read_run"] == defs["read_runs"] == {"pathcl.experiments.report"}
     # "preset" is a trainer preset; the curriculum columns and the paper sweeps have their own names
     assert defs["PRESETS"] == trainers
-    assert defs["preset"] == {"pathcl.curricula"}  # the deprecated alias of paper_hparams, nothing else
+    assert "preset" not in defs  # the name of paper_hparams before 0.1.0, gone
     assert defs["COLUMNS"] == defs["paper_hparams"] == {"pathcl.curricula.columns"}
     assert defs["PAPER_SWEEPS"] == defs["paper_sweep"] == {"pathcl.experiments.paper_sweeps"}
     assert not [p for p in SRC.rglob("presets.py")]
@@ -337,6 +329,9 @@ def test_one_meaning_per_name():
                                                                   "WalkerPPOConfig"]
     assert (defs["MazePPOConfig"], defs["WalkerPPOConfig"], defs["LeaperPPOConfig"]) == (
         {"pathcl.train.maze"}, {"pathcl.train.bipedal"}, {"pathcl.train.leaper"})
+    env_names = ("Maze", "Walker", "Bipedal", "Leaper")
+    assert not [n for n, mods in defs.items() if n.startswith(env_names)
+                and any(m.startswith("pathcl.agents") for m in mods)]  # e.g. the grid view's GridLSTMActorCritic
 
 
 # --- (d) nothing above the registry names an environment -----------------------------------------------------

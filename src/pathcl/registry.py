@@ -31,7 +31,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 from pathcl.entrypoints import resolve
 from pathcl.environments import BenchOption, BenchSpec, Environment, ReportSpec, SweepKnobs
 
-__all__ = ["register_env", "TrainerModule", "TrainConfigType", "check_trainer", "Environment", "EnvSpec", "BenchSpec",
+__all__ = ["register_env", "TrainerModule", "TrainConfigType", "check_trainer", "Environment", "BenchSpec",
            "BenchOption", "SweepKnobs", "ReportSpec", "unregister", "get_env", "env_names", "report_spec", "resolve",
            "DEFAULT_ENV"]
 
@@ -44,9 +44,6 @@ _REGISTRY: dict[str, str | type[Environment]] = {
     "leaper": "pathcl.environments.leaper:Leaper",
 }
 _LOADED: dict[str, Environment] = {}
-
-#: the name README and older plug-ins know the environment object by
-EnvSpec = Environment
 
 
 @runtime_checkable

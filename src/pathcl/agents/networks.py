@@ -1,6 +1,7 @@
 """Actor-critic networks (Flax linen).
 
-``MazeActorCritic`` is the student of dcd's ``MultigridNetwork`` / JaxUED's maze ``ActorCritic``:
+``GridLSTMActorCritic`` is dcd's ``MultigridNetwork`` / JaxUED's ``ActorCritic`` for an egocentric grid view and a
+heading (the maze trainer's student, at its 5x5 view):
 
     image 5x5x3 -> Conv 16 filters 3x3 VALID -> flatten (144) -> ReLU  \
                                                                         concat -> LSTM(256) -> actor, critic
@@ -33,7 +34,7 @@ from flax.linen.initializers import constant, lecun_normal, orthogonal
 
 __all__ = [
     "LSTMState",
-    "MazeActorCritic",
+    "GridLSTMActorCritic",
     "MLPGaussianActorCritic",
     "lstm_scan",
     "categorical_sample",
@@ -164,19 +165,20 @@ class _LSTM(nn.Module):
         return LSTMState(c, h), hs
 
 
-class MazeActorCritic(nn.Module):
-    """Recurrent actor-critic for the 15x15 maze's 5x5 egocentric view (dcd / JaxUED architecture).
+class GridLSTMActorCritic(nn.Module):
+    """Recurrent actor-critic for an egocentric grid view and a heading (dcd / JaxUED architecture).
 
     Attributes:
-        num_actions: 3 (left, right, forward), ``pathcl.envs.maze.NUM_ACTIONS``.
+        num_actions: size of the discrete action space, 3 (turn left, turn right, forward).
         conv_features: conv filters, 16 (dcd ``conv_filters``).
         direction_features: width of the direction embedding, 5 (dcd ``scalar_fc``).
         lstm_features: LSTM hidden size, 256 (dcd ``recurrent_hidden_size``).
         head_features: width of the actor and critic hidden layers, 32.
 
     Call: ``model.apply(params, obs, resets, carry) -> (carry, logits, value)`` with ``obs.image``
-    ``(T, B, 5, 5, 3)`` (any integer or float dtype; the raw object/colour/state codes, unscaled, as dcd's
-    ``MultigridNetwork`` takes them; JaxUED's ``maze_plr.py`` divides them by 10), ``obs.direction`` ``(T, B)``
+    ``(T, B, H, W, 3)`` (the maze's view: 5x5; any integer or float dtype; the raw object/colour/state codes,
+    unscaled, as dcd's ``MultigridNetwork`` takes them; JaxUED's ``maze_plr.py`` divides them by 10),
+    ``obs.direction`` ``(T, B)``
     int in 0..3, ``resets`` ``(T, B)`` bool (carry reset before that step), ``carry`` an :class:`LSTMState` of
     ``(B, lstm_features)``. Outputs: ``logits (T, B, num_actions)``, ``value (T, B)``.
     """

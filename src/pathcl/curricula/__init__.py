@@ -23,7 +23,6 @@ This package imports numpy only: any trainer (JAX, PyTorch, SB3, RLlib) can driv
 from __future__ import annotations
 
 import inspect
-import warnings
 from typing import Any
 
 from pathcl.curricula.base import NOT_IN_BUFFER, Batch, Curriculum, CurriculumWarning
@@ -84,14 +83,6 @@ def make_curriculum(name: str, family: LevelFamily, *, batch_size: int, seed: in
         raise ValueError(f"unknown hyperparameter(s) {', '.join(unknown)} for curriculum {name!r}; "
                          f"allowed: {', '.join(allowed) or 'none'}")
     return cls(family, batch_size, seed, **hparams)
-
-
-def preset(env: str, curriculum: str, **budget: Any) -> dict[str, Any]:
-    """Deprecated: the old name of :func:`paper_hparams` (the word "preset" now means a trainer's ``paper`` /
-    ``cpu`` configuration only)."""
-    warnings.warn("pathcl.curricula.preset is deprecated: use pathcl.curricula.paper_hparams (same arguments)",
-                  DeprecationWarning, stacklevel=2)
-    return paper_hparams(env, curriculum, **budget)
 
 
 __all__ = [

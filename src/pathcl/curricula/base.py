@@ -231,7 +231,8 @@ class Curriculum(ABC):
       random-phase result that contradicts the move that took its pointer away) is *stale*, and it is ignored.
 
     ``stats()["late_results_used"]`` counts the late results used so (confirmations included),
-    ``stats()["stale_results"]`` the ignored ones. ``late_results = "ignore"`` (an attribute: set it on the instance) ignores every late result instead
+    ``stats()["stale_results"]`` the ignored ones. ``late_results = "ignore"`` (an attribute: set it on the
+    instance) ignores every late result instead
     (``benchmarks/episode_feedback.py`` compares the rules). A full update of a batch that was sampled without
     overlap, with no ``mask`` (every trainer of pathcl), uses none of this: there a pointer drawn twice in one
     batch moves at most once (Algorithm 2's rule, ``path.py``).
@@ -242,6 +243,8 @@ class Curriculum(ABC):
     late_results = "use"
 
     name = "base"
+    #: the name the paper's tables and figures give it (reports and plots print it)
+    display_name = "base"
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int):
         self.family = family

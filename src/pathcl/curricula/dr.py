@@ -16,6 +16,7 @@ class DomainRandomization(Curriculum):
     (readers use ``stats().get(...)``, which gives None)."""
 
     name = "dr"
+    display_name = "DR"
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int):
         super().__init__(family, batch_size, seed)

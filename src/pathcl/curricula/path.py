@@ -118,14 +118,14 @@ What stays stale and ignored (``stats()["stale_results"]``) is what Algorithm 2 
 random-phase result whose level no pointer is on any more and that contradicts the move that left it (a mastery
 after a patience restart, a non-mastery after a mastered move: the pointer is on another node, whose early stop it
 does not inform, and Algorithm 2 keeps nothing of the node it left). Every active-phase departure of a level
-(eviction, mastery) is kept while draws of it are in flight, so no result of an active-phase draw is stale. ``stats()["late_results_used"]`` counts
-the others, confirmations included. The level -> slots index this needs is built at the first late result or
-mastery under overlap (O(N)) and kept on every pointer move after that; the evicted, mastered-away and left in-flight
-levels (``state_dict``: ``evicted_in_flight``, ``mastered_in_flight``, ``left_in_flight``) are cut to the levels of open batches at
-every completed batch. A full update never builds any of them. ``late_results = "ignore"`` ignores every late
-result, ``mastered_in_flight = False`` and ``left_in_flight = False`` (class attributes, set on the instance) count
-those of levels mastered away (active phase) or left (random phase) as stale (``benchmarks/episode_feedback.py``
-compares the rules).
+(eviction, mastery) is kept while draws of it are in flight, so no result of an active-phase draw is stale.
+``stats()["late_results_used"]`` counts the others, confirmations included. The level -> slots index this needs is
+built at the first late result or mastery under overlap (O(N)) and kept on every pointer move after that; the
+evicted, mastered-away and left in-flight levels (``state_dict``: ``evicted_in_flight``, ``mastered_in_flight``,
+``left_in_flight``) are cut to the levels of open batches at every completed batch. A full update never builds
+any of them. ``late_results = "ignore"`` ignores every late result, ``mastered_in_flight = False`` and
+``left_in_flight = False`` (class attributes, set on the instance) count those of levels mastered away (active
+phase) or left (random phase) as stale (``benchmarks/episode_feedback.py`` compares the rules).
 
 *Instruments* (``stats()``, so the trainers log them): ``depth_*`` - DAG steps from the entry's source over
 the buffer (mean, median, max); ``scored_share`` - fraction of entries whose weight is a measured score
@@ -208,6 +208,7 @@ class PathCurriculum(Curriculum):
     """
 
     name = "path"
+    display_name = "PATH"
     start_phase = RANDOM
     can_switch = True
     #: True (default): a late result for a level mastered away while its draws were in flight confirms the mastery or
@@ -268,8 +269,8 @@ class PathCurriculum(Curriculum):
         # group), ``re-offered`` whether a late non-mastery result of that group brought it back (late results)
         self._mastered_away: dict[Any, tuple[Any, int, int, bool]] = {}
         # level key -> (level, token, mastered) of levels a random-phase pointer moved off while batches overlap:
-        # ``token`` the latest batch sampled then (its draws and earlier ones are the in-flight group), ``mastered`` whether a
-        # mastery moved it (else patience); cut to the levels of open batches at each completed batch
+        # ``token`` the latest batch sampled then (its draws and earlier ones are the in-flight group), ``mastered``
+        # whether a mastery moved it (else patience); cut to the levels of open batches at each completed batch
         self._left: dict[Any, tuple[Any, int, bool]] = {}
         self.instruments = {"replay_draws": 0, "replay_to_unscored": 0, "anchors": 0, "active_updates": 0,
                             "evicted": 0, "evicted_scored": 0, "evicted_depth_sum": 0, "appended_sources": 0,
@@ -840,6 +841,7 @@ class PathRandom(PathCurriculum):
     """PATH:Random: the random phase forever (``switch_after`` etc. are accepted and unused)."""
 
     name = "path-random"
+    display_name = "PATH:Random"
     can_switch = False
 
 
@@ -847,4 +849,5 @@ class PathActive(PathCurriculum):
     """PATH:Active: the active phase from the start, on a buffer of N sources with weight 1."""
 
     name = "path-active"
+    display_name = "PATH:Active"
     start_phase = ACTIVE

@@ -162,6 +162,7 @@ class PLR(Curriculum):
     """
 
     name = "plr"
+    display_name = "PLR"
     train_on_new = True
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, buffer_size: int = 4000,
@@ -536,6 +537,7 @@ class RobustPLR(PLR):
     """PLR that takes gradients only on replayed levels (Robust PLR, "PLR-perp")."""
 
     name = "robust-plr"
+    display_name = "Robust PLR"
     train_on_new = False
 
 
@@ -554,6 +556,7 @@ class ACCEL(RobustPLR):
     """
 
     name = "accel"
+    display_name = "ACCEL"
 
     def __init__(self, family: LevelFamily, batch_size: int, seed: int, *, num_edits: int = 5,
                  edit_base: str = "batch", generator: str = "easy", replay_rate: float = 0.8, **kwargs: Any):

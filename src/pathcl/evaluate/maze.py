@@ -83,7 +83,7 @@ def oracle_policy() -> MazePolicy:
 
 def trained_policy(model: Any, params: Any, init_carry: Callable[[int], Any]) -> MazePolicy:
     """A recurrent actor-critic ``model.apply(params, obs, resets, carry) -> (carry, logits, value)``
-    over time-major inputs (``pathcl.agents.networks.MazeActorCritic``)."""
+    over time-major inputs (``pathcl.agents.networks.GridLSTMActorCritic``)."""
 
     def act(p, carry, obs, state, resets, key, deterministic):
         obs_t = jax.tree.map(lambda x: x[None], obs)

@@ -67,7 +67,7 @@ PAPER_SEEDS = 5  # every table: 5 runs per method
 PAPER_EVAL_INTERVAL = 1_000  # Figure fig:bw_robust_train_curve: "evaluated every 1k PPO updates"
 
 CPU_SEEDS = 5
-# the cpu scale's budget, evaluation points and suite sizes per environment: EnvSpec.sweep
+# the cpu scale's budget, evaluation points and suite sizes per environment: Environment.sweep
 # (pathcl.registry.SweepKnobs); the early-stop variants too
 
 NOTES: list[str] = []  # what a paper sweep left out, and why (filled by paper_sweep)
@@ -138,7 +138,7 @@ def _base(name: str, scale: str, env: str, curricula: list[str], updates: int) -
 def paper_sweep(name: str, scale: str = "cpu", env: str = DEFAULT_ENV,
                  run_fn: str = "pathcl.commands:train_run") -> dict[str, Any]:
     """The sweep config (TOML schema, as a dict) of paper sweep ``name`` at ``scale`` for ``env`` (a registered
-    environment, :mod:`pathcl.registry`; its ``EnvSpec.sweep`` gives the cpu-scale budget)."""
+    environment, :mod:`pathcl.registry`; its ``Environment.sweep`` gives the cpu-scale budget)."""
     if name not in PAPER_SWEEPS:
         raise ValueError(f"unknown paper sweep {name!r}; allowed: {', '.join(PAPER_SWEEPS)}")
     if scale not in SCALES:

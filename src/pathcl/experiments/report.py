@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from pathcl import __version__
-from pathcl.curricula import NAMES
+from pathcl.curricula import CURRICULA, NAMES
 from pathcl.experiments.tasks import score_values, task_values
 from pathcl.registry import report_spec
 from pathcl.train.rundir import (
@@ -48,9 +48,8 @@ __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "
            "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
            "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
 
-#: Column names as the paper writes them.
-DISPLAY = {"dr": "DR", "plr": "PLR", "robust-plr": "Robust PLR", "accel": "ACCEL", "path": "PATH",
-           "path-random": "PATH:Random", "path-active": "PATH:Active"}
+#: Column names as the paper writes them (each curriculum class's ``display_name``).
+DISPLAY = {name: cls.display_name for name, cls in CURRICULA.items()}
 _PATH_COLUMNS = ("path-active", "path-random", "path")  # the paper's tables put PATH:Active before PATH:Random
 _ORDER = (*(n for n in NAMES if n not in _PATH_COLUMNS), *_PATH_COLUMNS)
 

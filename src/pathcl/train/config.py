@@ -86,15 +86,6 @@ class RunConfig:
     def __post_init__(self) -> None:
         self._check_common()
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "CURRICULUM_PRESET" in vars(cls) and "CURRICULUM_COLUMN" not in vars(cls):  # a plug-in's old name
-            import warnings
-
-            warnings.warn(f"{cls.__module__}.{cls.__qualname__}.CURRICULUM_PRESET is deprecated: rename it "
-                          "CURRICULUM_COLUMN (a column of pathcl.curricula.columns)", DeprecationWarning, stacklevel=2)
-            cls.CURRICULUM_COLUMN = cls.CURRICULUM_PRESET
-
     @classmethod
     def presets(cls) -> dict[str, Any]:
         """The named presets: the ``PRESETS`` dict of the module that defines the subclass (built after the

@@ -58,7 +58,7 @@ import jax
 import jax.numpy as jnp
 
 from pathcl.agents.networks import (
-    MazeActorCritic,
+    GridLSTMActorCritic,
     categorical_log_prob,
     categorical_sample,
 )
@@ -146,7 +146,7 @@ class MazePPOConfig(PPOConfigBase):
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """Sizes of :class:`~pathcl.agents.networks.MazeActorCritic` (dcd / JaxUED student).
+    """Sizes of :class:`~pathcl.agents.networks.GridLSTMActorCritic` (dcd / JaxUED student).
 
     Attributes:
         conv_features: 16; direction_features: 5; lstm_features: 256; head_features: 32.
@@ -245,16 +245,16 @@ PRESETS: dict[str, TrainConfig] = {
 
 
 # --- building blocks -------------------------------------------------------------------------------
-def make_network(config: TrainConfig) -> MazeActorCritic:
+def make_network(config: TrainConfig) -> GridLSTMActorCritic:
     """The student network of ``config`` (one shared instance per network config, see :func:`_network`)."""
     return _network(config.network)
 
 
 @functools.lru_cache(maxsize=8)
-def _network(n: NetworkConfig) -> MazeActorCritic:
+def _network(n: NetworkConfig) -> GridLSTMActorCritic:
     # One instance per config: its bound ``apply`` is a static field of the train state, and bound methods
     # compare by the identity of their instance, so sharing it lets jit reuse compilations.
-    return MazeActorCritic(
+    return GridLSTMActorCritic(
         num_actions=n.num_actions,
         conv_features=n.conv_features,
         direction_features=n.direction_features,
@@ -277,7 +277,7 @@ def make_family(config: TrainConfig):
     return generic.perturbed(family, config.p_perturb)
 
 
-def init_train_state(config: TrainConfig, network: MazeActorCritic, key: jax.Array) -> TrainState:
+def init_train_state(config: TrainConfig, network: GridLSTMActorCritic, key: jax.Array) -> TrainState:
     """Fresh parameters (from ``key``) and Adam state for ``network``."""
     from pathcl.envs.maze import MazeObs
 
@@ -302,7 +302,7 @@ def time_limited(rewards, dones, ppo):
 
 
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
-def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
+def make_rollout(network: GridLSTMActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
     """A jitted ``rollout(params, levels, key) -> (RolloutBatch, SlotStats)``.
 
     B = ``levels``' leading axis workers run ``ppo.rollout_len`` steps each on their own level, starting
@@ -343,7 +343,7 @@ def make_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) 
 
 
 @functools.lru_cache(maxsize=8)  # one compilation per (network, env, PPO settings) and process
-def make_episode_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
+def make_episode_rollout(network: GridLSTMActorCritic, env_params: Any, ppo: MazePPOConfig) -> Callable:
     """A jitted ``rollout(params, levels, queue, key) -> (RolloutBatch, SlotStats, Segments)`` for per-episode
     replay (``TrainConfig.replay_mode="episode"``; dcd's runner).
 
@@ -411,7 +411,7 @@ def make_episode_rollout(network: MazeActorCritic, env_params: Any, ppo: MazePPO
 
 
 # --- training -----------------------------------------------------------------------------------------
-def make_hooks(config: TrainConfig, network: MazeActorCritic, curriculum: Any) -> Hooks:
+def make_hooks(config: TrainConfig, network: GridLSTMActorCritic, curriculum: Any) -> Hooks:
     """The maze's rollout (``replay_mode="episode"``: also the per-episode replay rollout) and PPO update for
     :func:`pathcl.train.loop.train_loop`; ``curriculum`` (None in a benchmark) is checked against the replay mode.
 
@@ -444,7 +444,7 @@ def train(config: TrainConfig, out_dir: str | Path, **options: Any) -> TrainResu
     return generic.train(Maze, config, out_dir, **options)
 
 
-def load_policy(run_dir: str | Path) -> tuple[TrainConfig, MazeActorCritic, Any, dict[str, Any]]:
+def load_policy(run_dir: str | Path) -> tuple[TrainConfig, GridLSTMActorCritic, Any, dict[str, Any]]:
     """``(config, network, params, counters)`` of the latest checkpoint in a run directory
     (:func:`pathcl.train.generic.load_policy`); ``pathcl.evaluate.maze.trained_policy(network, params,
     network.initial_carry)`` is the trained policy."""
