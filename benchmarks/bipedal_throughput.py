@@ -10,6 +10,26 @@ presets, in one process:
     PYTHONPATH=src python3 benchmarks/bipedal_throughput.py --preset cpu --updates 3
     PYTHONPATH=src python3 benchmarks/bipedal_throughput.py --preset paper --updates 1 --json
     PYTHONPATH=src python3 benchmarks/bipedal_throughput.py --preset cpu --vector async
+
+Measured 2026-12-15 on this project's 2-core machine, shared with a background job loading both cores, DR levels,
+a fresh policy:
+
+- sync against async (``benchmark`` with 256-step rollouts), raw env steps/s / training steps/s: 8 workers sync
+  6.6k / 4.2k, async 3.5k / 2.8k; 16 workers sync 6.3k / 4.3k, async 2.5k / 3.1k. Hence sync is the trainer's
+  default. Each Box2D step is ~0.15-0.25 ms of one core, so with 16 cores 16 async processes could step many
+  times faster than one; no machine with that many cores was at hand to measure it.
+- ``--preset cpu`` (8 x 2000, sync): ~3.8 s per update (rollout ~3.7 s at ~4.2k env steps/s including the
+  policy, PPO update ~0.15 s); an unloaded machine should take about half. This is the walker's
+  ``seconds_per_update`` for ``pathcl sweep --dry-run`` (:class:`pathcl.environments.bipedal.Bipedal`). At that
+  rate the cpu-scale sweeps' 200 updates are ~13 min of training per run, and one evaluation at the paper's sizes
+  (768 robustness + 2 x 1000 generalization episodes of up to 2000 steps, one process) would cost up to ~12 min
+  for a policy that survives the whole horizon; the sweeps' smaller suites (at most ~600 episodes) take ~4 min of
+  one core, and a walker ``main`` at cpu scale ~3-4 h on 2 cores (an estimate, not measured end to end;
+  ``results/walker-cpu/README.md`` has measured 313-update runs, evaluated once at the paper's sizes: ~35-42 min
+  each, ~15 min of it evaluation).
+- 16 x 512, a shorter rollout the cpu preset had first: ~1.7 s per update, but a PATH run's completed episodes
+  per slot fell from 3.4 to 0.02 within 60 updates (the student learns not to fall and its episodes outlast the
+  rollout), so the preset keeps the paper's 2000 steps.
 """
 
 from __future__ import annotations

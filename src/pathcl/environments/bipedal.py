@@ -27,15 +27,14 @@ class Bipedal(Environment):
                       options=(BenchOption("--vector", "vector", ("sync", "async"),
                                            "vector env (default: the preset's, sync)"),))
     sweep = SweepKnobs(
-        # The walker's cpu trainer preset (8 workers x 2000 steps) takes ~3.8 s per update on the 2-core machine,
-        # so 200 updates (3.2M env steps, 1/100 of the paper's budget) are ~13 min of training per run; each
-        # evaluation (768 robustness + 2 x 1000 generalization episodes of up to 2000 steps, one process per run)
-        # would cost up to ~12 min for a policy that survives the whole horizon, hence 2 evaluations per run
-        # (half-way and the end) on smaller suites: 32 terrains per robustness class (not 128) and 200
-        # generalization terrains per set (not 1000), at most ~600 episodes (~4 min of one core). A walker
-        # main at cpu scale is still a ~3-4 h job on 2 cores (not measured end to end). 200 divides into the
-        # paper sweeps' budgets (1/2, 1/4, 2/5, 1/20). At this budget the budget rule clamps the curricula's buffers
-        # (BudgetWarning): the walker's cpu-scale sweeps are a smoke test, not a reproduction.
+        # 200 updates of the cpu trainer preset (3.2M env steps, 1/100 of the paper's budget) keep a cpu-scale run
+        # short; an evaluation at the paper's sizes (768 robustness + 2 x 1000 generalization episodes of up to
+        # 2000 steps, one process per run) would cost about as much as the training for a policy that survives the
+        # whole horizon, hence 2 evaluations per run (half-way and the end) on smaller suites: 32 terrains per
+        # robustness class (not 128) and 200 generalization terrains per set (not 1000). The times are in
+        # benchmarks/bipedal_throughput.py. 200 divides into the paper sweeps' budgets (1/2, 1/4, 2/5, 1/20). At
+        # this budget the budget rule clamps the curricula's buffers (BudgetWarning): the walker's cpu-scale
+        # sweeps are a smoke test, not a reproduction.
         cpu_updates=200, cpu_evals=2, cpu_eval_sizes={"eval_episodes": 32, "eval_layouts": 200},
         # Appendix "Hyperparameter ablation": eps_es 100/150/200, eps_p 20/30, no early stop
         early_stop=(("es150-p20", 150.0, 20, "PATH^20_150"), ("es150-p30", 150.0, 30, "PATH^30_150"),
@@ -51,5 +50,6 @@ class Bipedal(Environment):
         # GENERALIZATION_UPPER), written out so a report needs no Box2D install
         radar_axes=(("roughness", 10.0), ("pit_gap", 10.0), ("stump_height", 5.0), ("stair_height", 5.0),
                     ("stair_steps", 9.0)))
-    #: ~3.8 s on the loaded 2-core machine of the cpu preset's note (:data:`pathcl.train.bipedal.PRESETS`)
+    #: wall seconds per PPO update of one cpu-preset run, for ``pathcl sweep --dry-run``'s estimate (measured by
+    #: ``benchmarks/bipedal_throughput.py``; its docstring says where)
     seconds_per_update = {"cpu": 3.8}

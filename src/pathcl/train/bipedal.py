@@ -23,13 +23,9 @@ level (with the next walker push from the env's own generator). Every rollout st
 B seeds come from the rollout key (the levels change from one batch to the next). ``TrainConfig.vector``:
 ``"sync"`` (all workers in this process, :class:`gymnasium.vector.SyncVectorEnv`) or ``"async"`` (one
 ``spawn``-ed process per worker, :class:`gymnasium.vector.AsyncVectorEnv`; scripts need the usual
-``if __name__ == "__main__":`` guard). Measured on the 2-core machine this was written on (shared with a
-background job using both cores; :func:`benchmark`, 256-step rollouts on DR levels), raw env steps/s with
-random actions and training steps/s (rollout + update): 8 workers sync 6.6k / 4.2k, async 3.5k / 2.8k;
-16 workers sync 6.3k / 4.3k, async 2.5k / 3.1k. Sync is the default: with 2 cores the pipes and process
-switches of async cost more than they parallelize. With 16 cores async is expected to win (each Box2D step is
-~0.15-0.25 ms of one core, so 16 processes could step many times faster than one), which could not be
-measured here.
+``if __name__ == "__main__":`` guard). Sync is the default: on few cores the pipes and process switches of
+async cost more than they parallelize; with a core per worker async should win, since each worker's Box2D step
+is all CPU (``benchmarks/bipedal_throughput.py`` times both and has the figures).
 
 Return normalization (dcd ``VecNormalize(ob=False, ret=True)``, i.e. baselines'): a running discounted return
 ``G <- gamma G + r`` per worker (zeroed at episode ends and at each rollout's fresh reset) feeds a running
@@ -237,12 +233,9 @@ class TrainConfig(RunConfig):
 #: samples per update, half the paper's), 5 epochs x 16 minibatches (the paper's minibatch size, 1000), 2000
 #: updates, evaluation every 250. The rollout keeps the full 2000-step length on purpose: every rollout starts
 #: with a fresh reset and the time limit is 2000, so each slot completes at least one episode per rollout and
-#: the curriculum gets a return for every level, as in the paper. Shorter rollouts were measured too and lose
-#: this: with 16 x 512 (~1.7 s per update) a PATH run's completed episodes per slot fell from 3.4 to 0.02
-#: within 60 updates (the student first learns not to fall, so episodes outlast the rollout), leaving PATH's
-#: early stop without returns. Measured on a shared 2-core machine (a background job loading both cores), DR
-#: levels, a fresh policy, the sync vector env: ~3.8 s per update (rollout ~3.7 s at ~4.2k env steps/s
-#: including the policy, PPO update ~0.15 s); an unloaded machine should take about half.
+#: the curriculum gets a return for every level, as in the paper. Shorter rollouts lose this: the student first
+#: learns not to fall, its episodes then outlast a short rollout, and PATH's early stop is left without returns.
+#: ``benchmarks/bipedal_throughput.py`` has this preset's seconds per update and the shorter rollout's figures.
 #:
 #: The budget rule (:mod:`pathcl.curricula.budget`) scales the walker's buffer of 1000 to 1000 x (8 x 2000) /
 #: (16 x 20k) = 50 for this preset's 2000 updates (draws per slot: the paper's 320). The cpu *sweeps* run 200
