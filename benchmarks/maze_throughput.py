@@ -10,6 +10,23 @@ implementation choices (hoisted LSTM input projection, custom LSTM VJP, unrolled
 
     PYTHONPATH=src python3 benchmarks/maze_throughput.py --preset paper --updates 5 --baseline
     PYTHONPATH=src python3 benchmarks/maze_throughput.py --preset cpu --json
+
+Measured 2026-12-15 on this project's shared 2-core Xeon (Sapphire Rapids, other jobs running):
+
+- ``--preset cpu``: 15k-18k env steps/s in the training loop, ~3.5 PPO updates/s. The same day's first
+  ``pathcl train maze --preset cpu`` runs, seed 0, mean training return (completed episodes on the sampled
+  levels): PATH 0.17 at update 20 -> 0.80 at update 100 (45 s) -> 0.84 at 1800 (8.3 min), the sampled levels
+  growing from 0 to 19 blocks; DR 0.09 -> 0.62 at 320 -> 0.71 at 1800 (7.8 min). A uniformly random policy
+  scores 0.13 on PATH's empty rooms and 0.12 on DR levels.
+- Two cpu-preset runs at once, as a sweep with ``--workers 2`` runs them: 0.32 s per update for each of two
+  unpinned runs, 0.17-0.19 s for each of two runs pinned one per core. Hence the sweep's local backend pins each
+  run to its own cores (:mod:`pathcl.experiments.sweep.backends`): the PPO update is a sequential LSTM scan that
+  XLA's thread pool barely speeds up, and unpinned runs fight over every core. The maze's ``seconds_per_update``
+  for ``pathcl sweep --dry-run`` (:class:`pathcl.environments.maze.Maze`, 0.3 s) is the slow end of this range;
+  ``results/maze-cpu/main/runs/*/done.json`` hold the wall seconds of a whole cpu-scale sweep's runs.
+- One evaluation of a cpu-preset run (both suites at the paper's sizes) inside those sweeps: ~5 s, about as long
+  as 15 updates; the sweeps' default ``EVAL_S`` (:mod:`pathcl.experiments.sweep.plan`). The later 5k sweep's
+  runs took ~12 s (``results/maze-paper-5k/README.md``).
 """
 
 from __future__ import annotations

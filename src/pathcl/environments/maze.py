@@ -23,9 +23,9 @@ class Maze(Environment):
     bench = BenchSpec(function="pathcl.train.maze:benchmark", help="maze training throughput (rollout + PPO update)",
                       updates=5, updates_help="timed updates after compilation")
     sweep = SweepKnobs(
-        # 1600 updates x 20 runs of main finish on 2 cores in about two hours (the measured arithmetic is in
-        # pathcl.experiments.paper_sweeps); 1600 also divides into the paper sweeps' budgets (1/2, 1/4, 2/5, 1/20).
-        # 5 evaluations per run (both suites: ~5 s, about 15 updates)
+        # 1600 updates keep the 20 runs of a cpu-scale main within an afternoon of a 2-core CPU (the measured
+        # times: results/maze-cpu/main); 1600 also divides into the paper sweeps' budgets (1/2, 1/4, 2/5, 1/20).
+        # 5 evaluations per run: both suites cost about as much as 15 updates, so the curve is cheap to draw
         cpu_updates=1600, cpu_evals=5,
         # the paper ablates the walker only; the same ratios around the maze defaults (eps_es 0.7, eps_p 25)
         early_stop=(("es0.7-p25", 0.7, 25, "PATH^25_0.7"), ("es0.7-p38", 0.7, 38, "PATH^38_0.7"),
@@ -38,5 +38,6 @@ class Maze(Environment):
         train_plot_keys=(("level_blocks", "blocks (sampled levels)"),
                          ("level_shortest_path", "shortest path (sampled levels)"),
                          ("mean_return", "training return")))
-    #: measured on a shared 2-core CPU with one run per core (~0.2-0.32 s, :mod:`pathcl.experiments.paper_sweeps`)
+    #: wall seconds per PPO update of one cpu-preset run, one run per core, for ``pathcl sweep --dry-run``'s
+    #: estimate (measured by ``benchmarks/maze_throughput.py``; its docstring says where)
     seconds_per_update = {"cpu": 0.3}

@@ -224,11 +224,8 @@ class TrainConfig(RunConfig):
 #:
 #: ``cpu``: the same algorithm sized for a 2-core laptop CPU: 16 workers (not 32) x 256 steps (the paper's
 #: rollout length, so a whole 250-step episode fits in a rollout), LSTM 64 (not 256), Adam lr 3e-4 (not 1e-4)
-#: and 2000 updates. Measured on a shared 2-core Xeon (Sapphire Rapids, other jobs running): 15k-18k env
-#: steps/s in the training loop, ~3.5 PPO updates/s. Mean training return (completed episodes on the sampled
-#: levels), seed 0: PATH 0.17 at update 20 -> 0.80 at update 100 (45 s) -> 0.84 at 1800 (8.3 min), the sampled
-#: levels growing from 0 to 19 blocks; DR 0.09 -> 0.62 at 320 -> 0.71 at 1800 (7.8 min). A uniformly random
-#: policy scores 0.13 on PATH's empty rooms and 0.12 on DR levels.
+#: and 2000 updates, so that a run takes minutes, not hours. Its throughput and first learning curves are in
+#: ``benchmarks/maze_throughput.py``, the cpu-scale sweeps' results in ``results/maze-cpu``.
 PRESETS: dict[str, TrainConfig] = {
     "paper": TrainConfig(),
     "cpu": TrainConfig(

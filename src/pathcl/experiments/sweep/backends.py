@@ -114,8 +114,8 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     if task.get("cpus") and "jax" not in sys.modules and hasattr(os, "sched_setaffinity"):
         # Several runs share the machine: each is pinned to its own cores before JAX starts, so XLA sizes its
         # thread pool to them. The maze's PPO update is a sequential LSTM scan that XLA's thread pool barely
-        # speeds up, and unpinned multithreaded runs fight over every core (measured on 2 cores: 0.32 s per
-        # update for each of two unpinned runs, 0.17-0.19 s for each of two pinned ones).
+        # speeds up, and unpinned multithreaded runs fight over every core, each slower than a pinned one
+        # (benchmarks/maze_throughput.py has the figures).
         try:
             os.sched_setaffinity(0, set(task["cpus"]))
         except OSError:
