@@ -32,10 +32,9 @@ class Leaper(Environment):
                       updates=3, updates_help="timed rollout + PPO updates after a warm-up update")
     sweep = SweepKnobs(
         # the paper's own budget, 1000 PPO updates of 32 workers x 256 steps, also at the cpu scale (the cpu
-        # trainer preset changes the student only); 5 evaluations per run on the full suites: 4400 episodes
-        # (100 test + 300 training levels x 11), ~25 s of one core for a student that solves ~30% (60 s for one
-        # that idles to the time limit); a run of the cpu main sweep takes ~7 min, ~5 of them training
-        # (results/leaper-cpu/main)
+        # trainer preset changes the student only); 5 evaluations per run on the full suites, 4400 episodes
+        # (100 test + 300 training levels x 11): with the frog-window student they cost a fraction of the training
+        # (seconds_per_evaluation below)
         cpu_updates=1000, cpu_evals=5,
         # around the paper's eps_es 10 / eps_p 20 (Appendix "Leaper"). Returns are 0 or 10 per episode, so a mean
         # return above 10 never happens: the thresholds go down (7.5, 5), not up; eps_p x1.5
@@ -54,11 +53,10 @@ class Leaper(Environment):
                                 ("mean_return", "Return (sampled)")),
         train_plot_keys=(("level_depth", "bucket depth (sampled levels)"),
                          ("solved_rate", "training solved rate"), ("mean_return", "training return")))
-    #: one run pinned to each of the 2 cores of a shared CPU machine, the frog-window student of the cpu-scale ``main``
-    #: sweep (results/leaper-cpu/main): 3.2-3.6 updates/s, 1000 updates in ~5 min; Robust PLR's exploratory batches
-    #: add ~20%
+    #: wall seconds per PPO update of one cpu-preset run (the frog-window student), one run per core, for ``pathcl
+    #: sweep --dry-run``'s estimate, from the cpu-scale ``main`` sweep (``results/leaper-cpu/main/README.md``, "Cost")
     seconds_per_update = {"cpu": 0.3}
-    #: one evaluation (100 test + 300 training levels x 11 episodes, one core) of a student that solves ~30% of its
-    #: episodes: ~25 s inside that sweep (a run's 440 s = ~45 s start-up, ~280 s training, five evaluations); a
-    #: student that idles plays every episode to the 1000-step limit and takes ~60 s
+    #: wall seconds of one evaluation (100 test + 300 training levels x 11 episodes, one core) in that sweep, of a
+    #: student that solves about a third of its episodes; one that idles plays every episode to the 1000-step limit
+    #: and takes more than twice as long
     seconds_per_evaluation = 25.0

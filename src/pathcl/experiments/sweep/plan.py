@@ -61,8 +61,10 @@ def plan(cfg: SweepConfig, root: str | Path | None) -> list[Planned]:
     return [inspect_run(Path(root), s) for s in specs]
 
 
-#: Seconds to start a run (imports, compilation) and per evaluation, for ``pathcl sweep --dry-run``'s estimate
-#: (measured on a shared 2-core CPU with one run per core: :mod:`pathcl.experiments.paper_sweeps`).
+#: Wall seconds to start a run (imports, compilation) and per evaluation where the environment gives no
+#: ``seconds_per_evaluation``, for ``pathcl sweep --dry-run``'s estimate, as cpu-scale sweeps' runs (one per core)
+#: took them: start-up ``results/leaper-cpu/main/README.md`` ("Cost"), the maze's evaluation
+#: ``benchmarks/maze_throughput.py``.
 START_S, EVAL_S = 45.0, 5.0
 
 
