@@ -54,18 +54,17 @@ phase is a frontier: the regret scores decide which mastered entries spawn succe
 are replayed. ``"parent"`` puts newcomers on the score's scale instead - a successor inherits its parent's
 fresh score S(theta) (the paper's premise that "a high regret node implies that its successor region contains
 further under-mastered nodes"), an appended source gets the buffer's median weight - so scored entries compete
-with newcomers on one scale. It was measured and is *not* the default: on the simulated student (B = 32, 4000
-updates, 2 seeds; ``benchmarks/budget_rule_sim.py``) PATH:Active's coverage fell from 0.195-0.205 (constant) to
-0.094-0.118 (parent) and the buffer's mean depth from 3.9-4.5 to 0.5-2.7; with the real maze student (cpu
-scale, seed 0) PATH's sampled levels fell from 35 blocks at the switch to 6 and PATH:Active's stayed at 3-11
-(``results/maze-cpu/budget/``): the positive value loss is highest on shallow levels that the student solves
-quickly, so on one scale the shallow lineages win every eviction and the frontier collapses to the sources.
+with newcomers on one scale. It is *not* the default: the positive value loss is highest on shallow levels that
+the student solves quickly, so on one scale the shallow lineages win every eviction and the frontier collapses to
+the sources - PATH:Active's coverage and buffer depth fall, on the simulated student
+(``benchmarks/budget_rule_sim.py``) and on the maze (``results/maze-cpu/budget/README.md``, section 2, has the
+figures of both).
 
 *A mastered pointer* (``mastered_pointer``). Section 3.2's text: "if the policy's recent reward on theta
 reaches eps_es, we advance by sampling an outgoing edge from theta" - ``"advance"`` (default): the pointer
 moves to a successor in place (a source at a sink), weighted as a new entry; Algorithm 2's pseudo-code leaves
 it at theta with w = S(theta) (``"stay"``), so mastered levels keep being replayed. On the simulated student
-``"advance"`` gave the highest PATH:Active coverage (0.205 vs 0.181 with ``"stay"``, constant weights, append).
+``"advance"`` gives PATH:Active the higher coverage (``results/maze-cpu/budget/README.md``, section 2).
 
 *Weights to probabilities*: the hyperparameter table gives PATH a temperature and a staleness
 coefficient, so by default the replay distribution is PLR's: rank transform with temperature

@@ -38,8 +38,8 @@ __all__ = ["DEFAULT_BUDGETS", "coverage_benchmark", "format_coverage_table", "pl
 # ---------------------------------------------------------------------------------------------------
 # Benchmark
 # ---------------------------------------------------------------------------------------------------
-#: Default testbed of ``pathcl bench curricula``: 7 curricula x 5 budgets x 3 seeds in about a minute
-#: on a 2-core laptop.
+#: Default testbed of ``pathcl bench curricula``: 7 curricula x 5 budgets x 3 seeds, small enough to run in a
+#: minute or two (``benchmarks/curricula_coverage.py`` gives its time).
 DEFAULT_BUDGETS = (500, 1000, 2000, 3000, 4000)
 
 

@@ -14,7 +14,8 @@ import numpy as np
 
 from pathcl.registry import DEFAULT_ENV, get_env
 
-#: PPO updates of the demo: the cpu preset's budget; 5.1 min of training + ~15 s of evaluation on a 2-core CPU
+#: PPO updates of the demo: the cpu preset's budget, minutes of training on a laptop CPU (README.md gives the
+#: measured times)
 DEMO_UPDATES = 2000
 
 def learning_curve_png(metrics: list[dict[str, Any]], evals: list[dict[str, Any]], path: Path) -> Path:

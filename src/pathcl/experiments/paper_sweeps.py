@@ -1,5 +1,5 @@
 """Paper sweeps: the paper's experiments (Section 4, Appendix C) as sweep configs, at two scales
-(``pathcl sweep --preset NAME``, ``pathcl reproduce --preset NAME``: the flag keeps its old name).
+(``pathcl sweep --preset NAME``, ``pathcl reproduce --preset NAME``).
 
 Each paper sweep is a dict in the TOML schema of :mod:`pathcl.experiments.sweep` (``examples/sweeps/*.toml`` use
 the same), built by :func:`paper_sweep` ``(name, scale, env)``:
@@ -24,12 +24,11 @@ the same), built by :func:`paper_sweep` ``(name, scale, env)``:
   both suites at the paper's sizes every 1000 updates. PATH is not run: at 5k the paper's PATH is still in its
   random phase and equals PATH:Random (the table says so), which our PATH does draw for draw before its switch.
   The curricula take Table ``tab:hyperparams``' values unscaled (N 4000): 32 x 5k is a budget the paper reports
-  (:data:`pathcl.curricula.budget.PAPER_REPORTED_BUDGETS`). The table first published in ``results/maze-paper-5k``
-  was run before that rule, with the budget rule's f = 1/4 from 32 x 20k (N 1000). At the ``cpu`` scale the
-  student is the cpu preset's network (LSTM 64: the paper's LSTM 256 costs ~4x the CPU time per update, which
-  puts 15 runs of 5000 updates out of reach of a 2-core machine) with every other PPO setting the paper's
-  (Table ``tab:hyperparams``: 32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the student's
-  width is the one difference from the paper's runs.
+  (:data:`pathcl.curricula.budget.PAPER_REPORTED_BUDGETS`). At the ``cpu`` scale the student is the cpu preset's
+  network (LSTM 64: the paper's LSTM 256 costs several times the CPU time per update, too much for 15 runs of
+  5000 updates on a CPU of a few cores; ``results/maze-paper-5k`` has the cost) with every other PPO setting the
+  paper's (Table ``tab:hyperparams``: 32 workers, Adam lr 1e-4 rather than the cpu preset's 3e-4), so that the
+  student's width is the one difference from the paper's runs.
 - ``short-horizon-10k`` (the maze): the whole shortened-horizon table at the paper's own budget, 32 x 256 x 10k
   updates (Table ``tab:hyperparams`` unscaled: a budget the paper reports), PATH:Random, PATH:Active, DR, Robust
   PLR, ACCEL and PATH x 3 seeds, both suites every 1000 updates (its 5k and 10k columns). PATH's switch is forced
@@ -42,10 +41,9 @@ Scales (maze; the walker uses the same structure):
 - ``paper``: 20k PPO updates, 5 seeds, evaluation every 1k updates (the paper's budgets), trainer preset
   ``paper``.
 - ``cpu``: trainer preset ``cpu`` (16 workers x 256 steps, LSTM 64, Adam 3e-4), 5 seeds, 1600 PPO updates, 5
-  evaluations per run (``main`` on the maze: about an hour and ten minutes on a 2-core machine with the local backend
-  pinning each of its two workers to one core; the measured times are in ``results/maze-cpu/main``). The
-  curricula's buffers, T_switch, switch checks and top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no
-  paper sweep overrides them. 1600 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
+  evaluations per run (the times of the maze's ``main`` are in ``results/maze-cpu/main``). The curricula's
+  buffers, T_switch, switch checks and top-k follow the budget rule (:mod:`pathcl.curricula.budget`): no paper
+  sweep overrides them. 1600 divides into the budgets below (1/2, 1/4, 2/5, 1/20).
 
 A forced switch at update S uses PATH's own hyperparameters: ``switch_after = 0`` (no terminated paths
 required) and ``switch_check_interval = S`` (the first check is at update S).

@@ -22,8 +22,8 @@ from pathcl.train.rundir import RunDir, is_run_dir, read_config_json
 
 __all__ = ["REPRODUCE_SWEEPS", "REPRODUCE_CPU_SEEDS", "add_reproduce_arguments", "reproduce_main"]
 
-#: the paper sweeps ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: the paper's
-#: 5 cost 2 h more on 2 cores; 3 show whether the phases differ, and the report says 3)
+#: the paper sweeps ``pathcl reproduce`` publishes, and the seeds each uses at the cpu scale (components: 3, not the
+#: paper's 5, which would add two thirds to the sweep's runs; 3 show whether the phases differ, and the report says 3)
 REPRODUCE_SWEEPS = ("main", "components", "short-horizon", "short-horizon-5k")
 REPRODUCE_CPU_SEEDS = {"main": 5, "components": 3, "short-horizon": 3, "short-horizon-5k": 3}
 

@@ -47,8 +47,8 @@ def checked_family(env: Any, config: Any) -> Any:
     :func:`pathcl.dag.check_family`, so a family that breaks the protocol is refused before a run directory is
     written, not found out mid-run. The registry cannot check at :func:`pathcl.register_env`: it names the trainer
     by a dotted path and would have to import it (and JAX). pathcl's own families are not checked here: the tests
-    check them (``tests/test_registry.py``, ``tests/test_dag.py``), and the check costs up to a second (the maze's,
-    on a loaded 2-core machine) that every ``pathcl train`` would pay.
+    check them (``tests/test_registry.py``, ``tests/test_dag.py``), and every ``pathcl train`` would pay for the
+    check's few hundred protocol calls.
 
     Raises:
         ValueError: one line naming the environment, the family and every problem the check found.
