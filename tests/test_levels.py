@@ -233,7 +233,7 @@ def test_minigrid_dict_observations_warn_with_the_factory_that_flattens_them():
     from gymnasium.wrappers import FlattenObservation
     from minigrid.wrappers import ImgObsWrapper
 
-    with pytest.warns(DictObservationWarning) as got:
+    with pytest.warns(DictObservationWarning, match="MlpPolicy") as got:
         KwargsLevels(("MiniGrid-Empty-5x5-v0", 0)).close()
     (message,) = [str(w.message) for w in got if w.category is DictObservationWarning]
     assert "\n" not in message and "MlpPolicy" in message  # one line, saying who needs what
@@ -257,7 +257,7 @@ class DictCorridor(Corridor):
 def test_dict_observations_warn_once_in_one_line_and_box_ones_do_not():
     import warnings
 
-    with pytest.warns(DictObservationWarning) as got:
+    with pytest.warns(DictObservationWarning, match=r"\(dir, pos\)") as got:
         KwargsLevels(({"length": 3}, 0), factory=DictCorridor).close()
     (message,) = [str(w.message) for w in got if w.category is DictObservationWarning]
     assert "\n" not in message and "(dir, pos)" in message
