@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pathcl.dag import LevelFamily
+from pathcl.dag import LevelFamily, check_family
 from pathcl.experiments.coverage import (
     add_bench_curricula_arguments,
     bench_curricula_main,
@@ -60,7 +60,7 @@ def _undirected_distances(graph, u: int, t: int) -> dict[int, int]:
 @pytest.mark.parametrize("name", ["layered", "grid"])
 def test_families_satisfy_the_protocol(name, layered, grid):
     graph = layered if name == "layered" else grid
-    assert isinstance(graph, LevelFamily)
+    assert isinstance(graph, LevelFamily) and check_family(graph) == []  # the protocol's behaviour
     assert graph.num_nodes >= 100_000
     rng = np.random.default_rng(0)
     for _ in range(200):
