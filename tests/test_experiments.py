@@ -915,3 +915,24 @@ def test_eval_sizes_reach_the_run_function_and_are_checked(tmp_path):
     walker = paper_sweeps.paper_sweep("main", "cpu", "bipedal")["sweep"]
     assert (walker["eval_episodes"], walker["eval_layouts"]) == (32, 200)
     assert "eval_episodes" not in paper_sweeps.paper_sweep("main", "cpu", "maze")["sweep"]
+
+
+def test_frontier_lines_average_the_training_log_up_to_each_evaluation(tmp_path):
+    """What the curricula trained on: per evaluation point U, each run's log averaged over (U - 100, U], then the
+    mean over seeds with their range; terminated paths are the count by U; PATH's active share counts its seeds."""
+    for seed in (0, 1):
+        logs = [{"update": u, "train_level_blocks": 10.0 * seed + u / 100, "solved_rate": 0.5, "terminated_paths": u,
+                 "phase": "active" if (seed == 1 and u >= 200) else "random",
+                 "curriculum": {"depth_mean": float(seed)}} for u in range(10, 201, 10)]
+        _fixture_run(tmp_path, f"maze-path-s{seed}", "maze", "path", seed, dict.fromkeys(LAYOUTS, 0.5), update=100,
+                     metrics=logs)
+        (tmp_path / f"maze-path-s{seed}" / "eval" / "update_200.json").write_text(json.dumps(
+            {"update": 200, "env": "maze", "robustness": {"solved_rate": dict.fromkeys(LAYOUTS, 0.5)}}))
+    lines = report.frontier_lines(report.group_runs(report.read_runs([tmp_path])))
+    text = "\n".join(lines)
+    # blocks at 100: seed 0 mean of 0.1..1.0 = 0.55, seed 1 10.55: mean 5.55 [0.55, 10.55]
+    assert "| PATH | 5.55 [0.55, 10.6] | 6.55 [1.55, 11.6] |" in text
+    assert "**Terminated paths (so far)**" in text and "| PATH | 100 | 200 |" in text
+    assert "**Share of seeds in the active phase**" in text and "| PATH | 0 | 0.5 [0, 1] |" in text
+    assert "**Buffer entries' mean DAG depth**" in text and "| PATH | 0.5 [0, 1] | 0.5 [0, 1] |" in text
+    assert report.frontier_lines([]) == []

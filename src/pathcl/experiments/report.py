@@ -45,8 +45,8 @@ from pathcl.train.rundir import (
 
 __all__ = ["RunData", "Group", "Table", "read_run", "read_runs", "group_runs", "robustness_table", "RUN_FILES",
            "copy_run_files", "find_run_dirs", "count_rule_settings", "count_rule_switch", "generalization_table",
-           "over_updates_table", "aggregate_stats", "write_report", "DISPLAY", "read_config", "read_evals",
-           "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
+           "over_updates_table", "frontier_lines", "aggregate_stats", "write_report", "DISPLAY", "read_config",
+           "read_evals", "read_metrics_tolerant", "last_update", "check_version", "task_values", "score_values"]
 
 #: Column names as the paper writes them (each curriculum class's ``display_name``).
 DISPLAY = {name: cls.display_name for name, cls in CURRICULA.items()}
@@ -550,6 +550,54 @@ def curriculum_settings_lines(groups: list[Group]) -> list[str]:
     return lines
 
 
+#: the training-log measures of the curriculum's frontier: (metrics key or prefix, what the table calls it)
+_FRONTIER = (("train_level_", "training levels' mean {}"), ("solved_rate", "training solved rate"),
+             ("terminated_paths", "terminated paths (so far)"),
+             ("curriculum.depth_mean", "buffer entries' mean DAG depth"),
+             ("phase", "share of seeds in the active phase"))
+
+
+def frontier_lines(groups: list[Group], window: int = 100) -> list[str]:
+    """Markdown: what each curriculum trained on over the run, at every evaluation point U: the mean of the
+    training log over updates (U - ``window``, U] per run (``train_level_<key>``: the training batches' level
+    complexity, e.g. the maze's blocks and shortest path; the training solved rate), the terminated paths by U, and
+    for PATH the share of its seeds past the switch; each cell the mean over seeds with their range. Shows what
+    PATH's active phase did after its switch beside PATH:Random's random phase."""
+    ups = sorted({u for g in groups for r in g.runs for u in r.evals})
+    keys = sorted({k for g in groups for r in g.runs for m in r.metrics[-1:] for k in m
+                   if k.startswith("train_level_")})
+    if not ups or not any(r.metrics for g in groups for r in g.runs):
+        return []
+    measures = [(k, _FRONTIER[0][1].format(k.removeprefix("train_level_").replace("_", " "))) for k in keys]
+    measures += list(_FRONTIER[1:])
+    lines = []
+    for key, title in measures:
+        rows = []
+        for g in groups:
+            cells = []
+            for u in ups:
+                per_run = []
+                for r in g.runs:
+                    logs = [m for m in r.metrics if u - window < m.get("update", -1) <= u]
+                    if key == "phase":
+                        if logs and g.curriculum == "path":
+                            per_run.append(float(logs[-1].get("phase") == "active"))
+                        continue
+                    if key.startswith("curriculum."):
+                        logs = [m.get("curriculum") or {} for m in logs]
+                    k = key.removeprefix("curriculum.")
+                    vals = [m[k] for m in logs if isinstance(m.get(k), int | float) and not isinstance(m[k], bool)]
+                    if vals:
+                        per_run.append(float(vals[-1] if key == "terminated_paths" else np.mean(vals)))
+                cells.append(_mean_text(per_run))
+            if any(c != "-" for c in cells):
+                rows.append(f"| {g.name} | " + " | ".join(cells) + " |")
+        if rows:
+            lines += [f"**{title[0].upper() + title[1:]}**", "", "| Group | " + " | ".join(map(str, ups)) + " |",
+                      "|---" * (len(ups) + 1) + "|", *rows, ""]
+    return lines
+
+
 def count_rule_settings(run: RunData) -> tuple[int | None, int | None]:
     """``(T_switch, check interval)`` of Algorithm 2's count rule for a PATH-family run: the run's own, or, when
     the run resolved ``switch_rule="fraction"`` (no switch, or a switch forced at the paper's point), the ones
@@ -759,6 +807,12 @@ def write_report(paths: list[str | Path], out: str | Path, *, at: int | None = N
                    "paper's budget by the rule of `pathcl.curricula.budget`), the draws per buffer slot B x U / N "
                    "that the rule holds at the paper's value, and what the curriculum did by the end of the run "
                    "(values of different seeds separated by /; `-`: not applicable).", "", *settings, ""]
+        frontier = frontier_lines(eg)
+        if frontier:
+            md += ["### What the curricula trained on", "",
+                   "From the training log: per evaluation point U, the mean over the 100 updates up to U of each run "
+                   "(terminated paths: the count by U), then the mean over seeds with their range in brackets.", "",
+                   *frontier]
         stats = aggregate_stats(eg, at, reps)
         if stats:
             md += [f"### Aggregate {task_title[0].lower() + task_title[1:]} statistics (rliable)", "",
