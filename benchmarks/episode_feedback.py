@@ -8,12 +8,13 @@ Run (``pip install minigrid``)::
 
 With ``switch="episode"`` (:class:`pathcl.integrations.CurriculumVectorEnv`) a sub-env takes its next level when
 its episode ends, so batches overlap and an episode is delivered after other results may have moved its PATH
-pointer on (early stop, patience) or evicted its buffer entry. Such a *late* result went unused before (all of it
-``stats()["stale_results"]``); now it goes to the entry that holds its level
-(:class:`pathcl.curricula.base.Curriculum`, late results), and only a result whose level no entry holds is stale.
-Each curriculum runs twice on the same seeds, ``late_results = "ignore"`` (the old rule) and ``"use"`` (the
-default), and the table puts them side by side: delivered episodes, late results used, stale (discarded), and
-the discarded share of delivered episodes.
+pointer on (early stop, patience) or evicted its buffer entry. Each curriculum runs three times on the same seeds,
+one per rule (:data:`RULES`), side by side: ``ignore`` (every late result stale), ``previous`` (late results go to
+the entry that holds their level, :class:`pathcl.curricula.base.Curriculum`; those of levels mastered away in
+PATH's active phase, or left by a random-phase pointer, stale) and ``use`` (the default: those confirm the move
+that took the level away when they agree with it, and PATH:Active re-offers a level a late non-mastery contradicts;
+:mod:`pathcl.curricula.path`, late results). Per rule: stale (discarded) of delivered episodes, the late results
+used and, of those, the confirmations.
 
 Setup: ``KwargsLevels`` sub-envs over the MiniGrid ladder of ``examples/cleanrl_minigrid.py`` (Empty 5/6/8 ->
 larger Empty, Empty n -> DoorKey n -> larger DoorKey, layout seeds 0-3: 24 levels, 4 sources), ``SyncVectorEnv``
@@ -27,19 +28,22 @@ MiniGrid's return is ``1 - 0.9 * steps / max_steps`` at the goal, else 0) the po
 the DoorKey ones run into patience: the timing of episode ends against pointer moves, which is what the share
 depends on, without a trainer. Values are zero (the score is the positive part of the discounted rewards' GAE).
 
-Measured (seed 0, T = 128; a 2-core AMD EPYC VM whose cores were both busy with training runs, this benchmark
-niced; discarded = ``stale_results`` / delivered episodes, old rule -> new):
+Measured (seed 0, T = 128, 60 rollouts; a 2-core AMD EPYC VM whose cores were both busy with training runs, this
+benchmark niced; discarded = ``stale_results`` / delivered episodes, rules ``ignore`` -> ``previous`` -> ``use``):
 
-- B = 8, 60 rollouts (budget rule: 32-entry buffers): PATH (switches to its active phase) 100 of 282 (35.5%) ->
-  29 of 301 (9.6%), 121 late results used; PATH:Active 299 of 524 (57.1%) -> 29 of 355 (8.2%), 221 used; Robust
-  PLR 0 of 274 either way (24 levels in a 32-entry buffer: nothing is ever evicted, so no result is late).
-- B = 32, 20 rollouts (``--envs 32 --rollouts 20``; 128-entry buffers): PATH 153 of 574 (26.7%) -> 67 of 515
-  (13.0%), 107 used; PATH:Active 396 of 710 (55.8%) -> 42 of 642 (6.5%), 389 used. (Robust PLR not run: a
-  128-entry buffer over 24 levels never evicts either.)
+- B = 8 (budget rule: 32-entry buffers): PATH:Random 21.3% -> 12.2% -> **2.4%** (6 of 245; 55 late results used,
+  24 of them confirmations); PATH (switches to its active phase) 35.5% -> 9.6% -> **1.6%** (5 of 313; 153 used, 33
+  confirming); PATH:Active 57.1% -> 8.2% -> **0.0%** (0 of 297; 162 used, 37 confirming); Robust PLR 0% under every
+  rule (24 levels in a 32-entry buffer: nothing is evicted, so no result is late).
+- B = 32 (128-entry buffers): PATH:Random 18.8% -> 7.7% -> **1.4%** (13 of 935; 206 used, 59 confirming); PATH
+  30.1% -> 7.2% -> **1.0%** (10 of 959; 320 used, 60 confirming).
 
-What stays discarded under the new rule is what Algorithm 2 keeps no state about: PATH:Random results whose
-pointer moved on with no other pointer on their level, and PATH:Active results for levels the buffer left because
-they were mastered (:mod:`pathcl.curricula.path`, late results). The figures move with the seed by a few points.
+With a learning student (SB3 PPO on MiniGrid MultiRoom, ``examples/sb3_multiroom.py``, ``results/minigrid-sb3``)
+the default rule discards 0.01% (PATH) to 0.07% (PATH:Random) of the episodes at 8 envs.
+
+What stays discarded under the default rule is what Algorithm 2 keeps no state about: PATH:Random results that
+contradict the move that took their pointer off their level, with no other pointer on it (:mod:`pathcl.curricula.path`,
+late results). The figures move with the seed by a few points.
 """
 
 from __future__ import annotations
