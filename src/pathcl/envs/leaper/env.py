@@ -268,6 +268,15 @@ def transition(
 
     For planners and evaluation loops that read the state, not the picture (drawing is most of a step's cost).
     """
+    return transition_with_uniforms(params, state, action, traffic_uniforms(state.level, state.t))
+
+
+def transition_with_uniforms(
+    params: LeaperParams, state: EnvState, action: jnp.ndarray, u: jnp.ndarray
+) -> tuple[EnvState, jnp.ndarray, jnp.ndarray, StepInfo]:
+    """:func:`transition` with the spawn uniforms ``u = traffic_uniforms(state.level, state.t)`` (float32[3, 3])
+    given: a planner stepping many copies of one state at the same ``t`` draws them once, not once per copy
+    (the draw is most of a transition's cost). Any other ``u`` is a different traffic."""
     level = state.level
     a = jnp.asarray(action, jnp.int32)
     m = jnp.where(a >= 9, 4, a % 9)
@@ -298,7 +307,7 @@ def transition(
     out1 = _out_of_bounds(x, y)
 
     # 7. spawn (against the frog's new position)
-    traffic = spawn_traffic(traffic, level, traffic_uniforms(level, state.t), x, y)
+    traffic = spawn_traffic(traffic, level, u, x, y)
 
     # 8-10. on a log? drown on landing in water; ride the log
     wy = water_lane_y(level)
