@@ -38,11 +38,82 @@ def test_the_scripted_planner_plays_one_episode_per_level_with_the_numbers_of_al
     levels = list(paper_dataset().test[:2])
     planner = L.scripted_policy(LeaperParams(max_episode_steps=60))
     assert planner.same_every_episode and not L.random_policy().same_every_episode
-    once = L.play(planner, levels, 3)
-    every = L.play(replace(planner, same_every_episode=False), levels, 3)  # 3 sampled + 1 argmax per level
+    once = L.play(planner, levels, 3)  # the batched planner path (play_planner_levels)
+    # 3 sampled + 1 argmax per level in the per-step pool with the plainly written planner
+    reference = L.scripted_policy(LeaperParams(max_episode_steps=60), reference=True)
+    every = L.play(replace(reference, same_every_episode=False), levels, 3)
     assert once.keys() == every.keys() and once["success"].shape == (2, 3)
     for k in once:
         np.testing.assert_array_equal(once[k], every[k], err_msg=k)
+
+
+def test_the_prefix_tree_planner_scores_every_candidate_as_the_plain_one():
+    """planner_action's prefix tree with shared spawn draws gives each candidate the score, to the bit, of
+    planner_action_reference's candidate-by-candidate simulation: on start states, mid-hop states, states after
+    deaths and resets (random actions), and states whose 24-step horizon crosses the time limit (30 steps)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from pathcl.envs.leaper import build_level_arrays, paper_dataset, transition
+    from pathcl.envs.leaper import policies as P
+    from pathcl.envs.leaper.env import _start_state
+
+    params = LeaperParams(max_episode_steps=30)
+    data = paper_dataset()
+    arrays = build_level_arrays(list(data.train[:6]) + list(data.test[:6]))
+    cands = jnp.asarray(P._candidates(4))
+
+    @jax.jit
+    def both(states):
+        ref = jax.vmap(lambda s: jax.vmap(P._score, in_axes=(None, None, 0))(params, s, cands))(states)
+        tree = jax.vmap(lambda s: P._tree_scores(params, s, 4))(states)
+        acts = (jax.vmap(P.planner_action_reference, in_axes=(None, 0))(params, states),
+                jax.vmap(P.planner_action, in_axes=(None, 0))(params, states))
+        return ref, tree, acts
+
+    @jax.jit
+    def advance(states, key):  # 5 random steps: new times, hops under way, some episodes ended and reset
+        def body(s, k):
+            a = jax.random.randint(k, s.t.shape, 0, 15)
+            return jax.vmap(transition, in_axes=(None, 0, 0))(params, s, a)[0], None
+        return jax.lax.scan(body, states, jax.random.split(key, 5))[0]
+
+    states = jax.vmap(_start_state)(arrays)
+    key = jax.random.PRNGKey(3)
+    seen_t, mid_hop = set(), 0
+    for _ in range(6):
+        ref, tree, (a_ref, a_tree) = both(states)
+        np.testing.assert_array_equal(np.asarray(tree), np.asarray(ref))
+        np.testing.assert_array_equal(np.asarray(a_tree), np.asarray(a_ref))
+        seen_t |= set(np.asarray(states.t).tolist())
+        mid_hop += int(np.sum((np.asarray(states.vx) != 0) | (np.asarray(states.vy) != 0)))
+        key, k = jax.random.split(key)
+        states = advance(states, k)
+    assert max(seen_t) + 24 > params.max_episode_steps and mid_hop > 0  # the horizon crossed the limit
+
+
+#: run_suites' 400 levels are the 300 training levels then the 100 test levels; these five, at the default time
+#: limit (1000 steps): the longest episode of the 400, three that die, a short one. (success, return, length)
+#: of the per-step pool with planner_action_reference, computed once (it costs minutes of CPU)
+_REFERENCE_EPISODES = {("test", 8): (True, 10.0, 561), ("test", 17): (False, 0.0, 109),
+                       ("train", 128): (False, 0.0, 53), ("train", 233): (False, 0.0, 275),
+                       ("test", 9): (True, 10.0, 68)}
+
+
+def test_the_batched_planner_evaluation_has_the_reference_episodes():
+    """play_planner_levels (what run_suites uses for the scripted policy) gives, level by level, the success,
+    return and length of the per-step pool with the plainly written planner, at the full time limit."""
+    from pathcl.envs.leaper import paper_dataset
+
+    data = paper_dataset()
+    levels = [getattr(data, part)[i] for part, i in _REFERENCE_EPISODES]
+    res = L.play(L.scripted_policy(), levels, 2)
+    got = [(bool(s), float(r), int(n)) for s, r, n in zip(res["success"][:, 0], res["returns"][:, 0],
+                                                           res["lengths"][:, 0], strict=True)]
+    assert got == list(_REFERENCE_EPISODES.values())
+    assert (res["success"][:, 1] == res["success"][:, 0]).all()
+    assert (res["argmax_success"] == res["success"][:, 0]).all()
 
 
 def test_results_shape_json_markdown_and_png(tmp_path):

@@ -26,9 +26,12 @@ results are those of one uninterrupted loop). A reference policy's evaluation (n
 command line, not inside training) prints a line before compiling, and every evaluation prints progress lines
 (:data:`PROGRESS_EVERY_S`). A policy whose episode on a level is always the same
 (:attr:`LeaperPolicy.same_every_episode`: the scripted planner) plays one episode per level, which stands for
-its sampled and argmax episodes alike: the same numbers, at 1/11 of the cost with 10 sampled episodes per level
-(the full evaluation of 400 levels takes minutes on a CPU instead of the best part of an hour). Policies are
-:class:`LeaperPolicy`:
+its sampled and argmax episodes alike: the same numbers, at 1/11 of the cost with 10 sampled episodes per level.
+The scripted planner's levels are played by :func:`play_planner_levels` rather than the per-step pool: the
+planner runs only where the frog is at rest (the only time its action is read), on its candidates' prefix tree
+with shared spawn draws (:func:`pathcl.envs.leaper.planner_action`), one level after another, with the same
+per-level results as the pool and the plain planner (``benchmarks/leaper_scripted_eval.py`` times both).
+Policies are :class:`LeaperPolicy`:
 ``act(params, key, obs, states, deterministic) -> actions`` over a batch (``deterministic``: bool per environment,
 argmax instead of sampling), with ``obs`` rendered only for policies that need it. Reference policies:
 :func:`random_policy` (uniform actions, the floor) and :func:`scripted_policy`
@@ -49,9 +52,11 @@ import numpy as np
 
 from pathcl.envs.leaper import NUM_ACTIONS, LeaperParams, build_level_arrays, observe, paper_dataset, planner_action
 from pathcl.envs.leaper.dataset import AXES, NUM_TEST, NUM_TRAIN
-from pathcl.envs.leaper.env import _start_state, transition
+from pathcl.envs.leaper.env import NOOP, _start_state, transition
+from pathcl.envs.leaper.policies import planner_action_reference, planner_best_action
 
-__all__ = ["LeaperPolicy", "random_policy", "scripted_policy", "trained_policy", "play", "evaluate_levels",
+__all__ = ["LeaperPolicy", "random_policy", "scripted_policy", "trained_policy", "play", "play_planner_levels",
+           "evaluate_levels",
            "policy_of_run", "run_suites", "markdown_table", "EPISODES_PER_LEVEL", "TEST_LEVELS", "AXIS_NAMES"]
 
 EPISODES_PER_LEVEL = 10  # spec section 9: 10 sampled episodes per level
@@ -76,6 +81,9 @@ class LeaperPolicy:
     env_params: LeaperParams = field(default_factory=LeaperParams)
     needs_obs: bool = False
     same_every_episode: bool = False
+    #: with ``same_every_episode``: plays one episode on each level of a stacked batch, ``(env_params, levels,
+    #: stream) -> (success, returns, lengths)`` per level, in place of :func:`play`'s per-step pool
+    play_levels: Callable[..., tuple[Any, Any, Any]] | None = None
 
 
 def _random_act(params, key, obs, states, deterministic):
@@ -91,12 +99,23 @@ def _scripted_act(env_params, params, key, obs, states, deterministic):
     return jax.vmap(planner_action, in_axes=(None, 0))(env_params, states)
 
 
-def scripted_policy(env_params: LeaperParams | None = None) -> LeaperPolicy:
+def _scripted_reference_act(env_params, params, key, obs, states, deterministic):
+    return jax.vmap(planner_action_reference, in_axes=(None, 0))(env_params, states)
+
+
+def scripted_policy(env_params: LeaperParams | None = None, *, reference: bool = False) -> LeaperPolicy:
     """The scripted planner (full state, receding-horizon search on the true simulator): the ceiling. It ignores
-    the key: every episode on a level is the same (:attr:`LeaperPolicy.same_every_episode`)."""
+    the key: every episode on a level is the same (:attr:`LeaperPolicy.same_every_episode`). Its evaluation
+    plays the levels with :func:`play_planner_levels` (the planner only where the frog is at rest, on the
+    prefix tree); ``reference=True``: in :func:`play`'s per-step pool with
+    :func:`~pathcl.envs.leaper.policies.planner_action_reference`, the same results at several times the cost
+    (the definition the fast path is tested against)."""
     env_params = env_params or LeaperParams()
+    if reference:
+        return LeaperPolicy("scripted", partial(_scripted_reference_act, env_params), env_params=env_params,
+                            same_every_episode=True)
     return LeaperPolicy("scripted", partial(_scripted_act, env_params), env_params=env_params,
-                        same_every_episode=True)
+                        same_every_episode=True, play_levels=play_planner_levels)
 
 
 @lru_cache(maxsize=16)
@@ -185,19 +204,27 @@ def _run_pool(policy: LeaperPolicy, arrays, level_idx, argmax, key, env_params: 
               chunk: int = CHUNK_STEPS, stream: Any = None):
     """The pool run chunk by chunk (see :data:`CHUNK_STEPS`); one progress line about every
     :data:`PROGRESS_EVERY_S` once it has run that long. Returns (success, returns, lengths) per episode."""
+    def run_chunk(carry, n):
+        return _play_chunk(policy.act, policy.params, arrays, level_idx, argmax, carry, env_params,
+                           policy.needs_obs, n)
+
+    return _run_chunks(policy.name, run_chunk, _play_start(arrays, level_idx, key, slots), int(level_idx.shape[0]),
+                       chunk, stream)
+
+
+def _run_chunks(name: str, run_chunk: Callable, carry, num_e: int, chunk: int, stream: Any):
+    """``carry = run_chunk(carry, chunk)`` until no slot holds an episode (the carry of :func:`_play_start`), the
+    chunk resized towards :data:`CHUNK_TARGET_S`, with progress lines (see :func:`_run_pool`)."""
     import os
     import sys
     import time
 
     stream = sys.stderr if stream is None else stream
     every = float(os.environ.get("PATHCL_LEAPER_PROGRESS_EVERY_S", PROGRESS_EVERY_S))
-    num_e = int(level_idx.shape[0])
-    carry = _play_start(arrays, level_idx, key, slots)
     start = last = time.perf_counter()
     while True:
         t0 = time.perf_counter()
-        carry = _play_chunk(policy.act, policy.params, arrays, level_idx, argmax, carry, env_params,
-                            policy.needs_obs, jnp.asarray(chunk, jnp.int32))
+        carry = run_chunk(carry, jnp.asarray(chunk, jnp.int32))
         ep, nxt = np.asarray(carry[1]), int(carry[2])  # waits for the chunk: a signal is handled here
         if not (ep < num_e).any():
             break
@@ -206,10 +233,90 @@ def _run_pool(policy: LeaperPolicy, arrays, level_idx, argmax, key, env_params: 
             chunk = int(np.clip(chunk * CHUNK_TARGET_S / (now - t0), 1, 4 * chunk if chunk > 1 else 4))
         if now - last >= every:
             done = max(0, min(nxt, num_e) - int((ep < num_e).sum()))
-            print(f"leaper evaluation ({policy.name}): {done}/{num_e} episodes ({100 * done / num_e:.0f}%), "
+            print(f"leaper evaluation ({name}): {done}/{num_e} episodes ({100 * done / num_e:.0f}%), "
                   f"{now - start:.0f} s", file=stream, flush=True)
             last = now
     return carry[5], carry[6], carry[7]
+
+
+#: environment slots of :func:`play_planner_levels`. A planner call is already a batch (its 256 candidates), so
+#: on a CPU more slots save nothing per call and cost the calls of slots left idle, their queue empty, while the
+#: last long episodes end; an accelerator would want more
+PLANNER_SLOTS = 1
+
+
+@partial(jax.jit, static_argnames=("env_params", "depth"))
+def _planner_chunk(levels, carry, env_params: LeaperParams, depth: int, chunk: jax.Array):
+    """Up to ``chunk`` planner decisions of every slot of the pool of :func:`_play_start` (episode ``e`` on
+    ``levels[e]``; its key is unused). A decision: the planner's action for the slot's frog, at rest, then no-ops
+    until the frog is at rest again or the episode ends; a slot waits for the others' hops to end, so the
+    planner runs for all slots at once and only at rest, where :func:`planner_action` reads it. Each slot's
+    episode has the steps it would have in :func:`play`'s pool with :func:`planner_action`."""
+    num_e = levels.n_road.shape[0]
+    vstep = jax.vmap(transition, in_axes=(None, 0, 0))
+
+    def level_of(ep):
+        return jax.tree.map(lambda a: a[jnp.minimum(ep, num_e - 1)], levels)
+
+    def cond(c):
+        return jnp.any(c[1][1] < num_e) & (c[0] < chunk)
+
+    def body(ic):
+        i, (states, ep, nxt, ret, length, success, returns, lengths, key) = ic
+        action = jax.vmap(planner_best_action, in_axes=(None, 0, None))(env_params, states, depth)
+        live = ep < num_e
+
+        def hop_cond(h):
+            return jnp.any(h[1])
+
+        def hop_body(h):
+            states, going, first, fin, ret, length, success, returns, lengths = h
+            s2, r, done, info = vstep(env_params, states, jnp.where(first, action, NOOP))
+            states = jax.tree.map(lambda a, b: jnp.where(going.reshape(going.shape + (1,) * (a.ndim - 1)), a, b),
+                                  s2, states)
+            ret = ret + jnp.where(going, r, 0.0)
+            length = length + going.astype(jnp.int32)
+            ended = going & done
+            slot_ep = jnp.where(ended, ep, num_e)
+            success = success.at[slot_ep].set(info.success, mode="drop")
+            returns = returns.at[slot_ep].set(ret, mode="drop")
+            lengths = lengths.at[slot_ep].set(length, mode="drop")
+            at_rest = (s2.vx == 0) & (s2.vy == 0)
+            return (states, going & ~done & ~at_rest, jnp.zeros_like(first), fin | ended, ret, length, success,
+                    returns, lengths)
+
+        h = (states, live, live, jnp.zeros_like(live), ret, length, success, returns, lengths)
+        states, _, _, fin, ret, length, success, returns, lengths = jax.lax.while_loop(hop_cond, hop_body, h)
+        # finished slots take the next episodes of the queue, in slot order
+        new_ep = jnp.where(fin, jnp.minimum(nxt + jnp.cumsum(fin) - 1, num_e), ep)
+        nxt = nxt + jnp.sum(fin).astype(jnp.int32)
+        fresh = jax.vmap(_start_state)(level_of(new_ep))
+        refill = fin & (new_ep < num_e)
+        states = jax.tree.map(lambda a, b: jnp.where(refill.reshape(refill.shape + (1,) * (a.ndim - 1)), a, b),
+                              fresh, states)
+        ret = jnp.where(fin, 0.0, ret)
+        length = jnp.where(fin, 0, length)
+        return i + 1, (states, new_ep, nxt, ret, length, success, returns, lengths, key)
+
+    return jax.lax.while_loop(cond, body, (jnp.asarray(0, jnp.int32), carry))[1]
+
+
+def play_planner_levels(env_params: LeaperParams, arrays: Any, stream: Any = None, *, depth: int = 4,
+                        slots: int = PLANNER_SLOTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One episode of the scripted planner (:func:`~pathcl.envs.leaper.planner_action`, ``depth`` macros) on
+    each level of the stacked ``arrays``, batched over ``slots`` environments that take the levels in turn
+    (:func:`_planner_chunk`), interruptible between chunks, with progress lines on ``stream`` (stderr).
+    Returns numpy ``success`` (bool), ``returns`` (float32), ``lengths`` (int32, steps) per level, equal to
+    :func:`play`'s with the per-step planner."""
+    num_e = int(arrays.n_road.shape[0])
+    level_idx = jnp.arange(num_e, dtype=jnp.int32)
+    carry = _play_start(arrays, level_idx, jax.random.PRNGKey(0), min(slots, num_e))
+
+    def run_chunk(carry, n):
+        return _planner_chunk(arrays, carry, env_params, depth, n)
+
+    success, returns, lengths = _run_chunks("scripted", run_chunk, carry, num_e, 1, stream)
+    return np.asarray(success), np.asarray(returns), np.asarray(lengths)
 
 
 def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, max_steps: int | None = None,
@@ -228,19 +335,22 @@ def play(policy: LeaperPolicy, levels: list, episodes: int, *, seed: int = 0, ma
     if max_steps is not None:
         env_params = replace(env_params, max_episode_steps=int(max_steps))
     n = len(levels)
-    arrays = _stacked(tuple(levels))
     once = policy.same_every_episode
     per = 1 if once else episodes + 1  # the last episode of each level is the argmax one
-    level_idx = jnp.repeat(jnp.arange(n, dtype=jnp.int32), per)
-    argmax = jnp.tile(jnp.arange(per) == per - 1, n)
     if policy.params is None:  # from the command line, a silent minute of compilation looks like a hang
         every = float(os.environ.get("PATHCL_LEAPER_PROGRESS_EVERY_S", PROGRESS_EVERY_S))
         why = f" (one per level: every {policy.name} episode on a level is the same)" if once else ""
         print(f"leaper evaluation ({policy.name}) started: {n * per} episodes on {n} levels{why}; compiling first "
               f"(a minute or more on a CPU), then a progress line about every {every:g} s", file=sys.stderr,
               flush=True)
-    success, returns, lengths = _run_pool(policy, arrays, level_idx, argmax, jax.random.PRNGKey(seed), env_params,
-                                          min(slots, n * per))
+    arrays = _stacked(tuple(levels))
+    if once and policy.play_levels is not None:
+        success, returns, lengths = policy.play_levels(env_params, arrays)
+    else:
+        level_idx = jnp.repeat(jnp.arange(n, dtype=jnp.int32), per)
+        argmax = jnp.tile(jnp.arange(per) == per - 1, n)
+        success, returns, lengths = _run_pool(policy, arrays, level_idx, argmax, jax.random.PRNGKey(seed),
+                                              env_params, min(slots, n * per))
     success, returns, lengths = (np.asarray(x).reshape(n, per) for x in (success, returns, lengths))
     if once:
         success, returns, lengths = (np.repeat(x, episodes + 1, axis=1) for x in (success, returns, lengths))
