@@ -157,6 +157,19 @@ def _play_start(levels, level_idx, key, slots: int):
             jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
 
 
+def _next_episodes(fin, ep, nxt, num_e, level_of, states, ret, length):
+    """Finished slots (``fin``) take the next episodes of the queue, in slot order, from their start states; a slot
+    past the queue's end (episode ``num_e``) keeps its state and idles. Returns (states, episodes, next, returns,
+    lengths), the finished slots' running return and length reset."""
+    new_ep = jnp.where(fin, jnp.minimum(nxt + jnp.cumsum(fin) - 1, num_e), ep)
+    nxt = nxt + jnp.sum(fin).astype(jnp.int32)
+    fresh = jax.vmap(_start_state)(level_of(new_ep))
+    refill = fin & (new_ep < num_e)
+    states = jax.tree.map(lambda a, b: jnp.where(refill.reshape(refill.shape + (1,) * (a.ndim - 1)), a, b),
+                          fresh, states)
+    return states, new_ep, nxt, jnp.where(fin, 0.0, ret), jnp.where(fin, 0, length)
+
+
 @partial(jax.jit, static_argnames=("act", "env_params", "needs_obs"))
 def _play_chunk(act, params, levels, level_idx, argmax, carry, env_params: LeaperParams, needs_obs: bool,
                 chunk: jax.Array):
@@ -186,15 +199,7 @@ def _play_chunk(act, params, levels, level_idx, argmax, carry, env_params: Leape
         success = success.at[slot_ep].set(info.success, mode="drop")
         returns = returns.at[slot_ep].set(ret, mode="drop")
         lengths = lengths.at[slot_ep].set(length, mode="drop")
-        # finished slots take the next episodes of the queue, in slot order
-        new_ep = jnp.where(fin, jnp.minimum(nxt + jnp.cumsum(fin) - 1, num_e), ep)
-        nxt = nxt + jnp.sum(fin).astype(jnp.int32)
-        fresh = jax.vmap(_start_state)(level_of(new_ep))
-        refill = fin & (new_ep < num_e)
-        states = jax.tree.map(lambda a, b: jnp.where(refill.reshape(refill.shape + (1,) * (a.ndim - 1)), a, b),
-                              fresh, s2)
-        ret = jnp.where(fin, 0.0, ret)
-        length = jnp.where(fin, 0, length)
+        states, new_ep, nxt, ret, length = _next_episodes(fin, ep, nxt, num_e, level_of, s2, ret, length)
         return i + 1, (states, new_ep, nxt, ret, length, success, returns, lengths, key)
 
     return jax.lax.while_loop(cond, body, (jnp.asarray(0, jnp.int32), carry))[1]
@@ -287,15 +292,7 @@ def _planner_chunk(levels, carry, env_params: LeaperParams, depth: int, chunk: j
 
         h = (states, live, live, jnp.zeros_like(live), ret, length, success, returns, lengths)
         states, _, _, fin, ret, length, success, returns, lengths = jax.lax.while_loop(hop_cond, hop_body, h)
-        # finished slots take the next episodes of the queue, in slot order
-        new_ep = jnp.where(fin, jnp.minimum(nxt + jnp.cumsum(fin) - 1, num_e), ep)
-        nxt = nxt + jnp.sum(fin).astype(jnp.int32)
-        fresh = jax.vmap(_start_state)(level_of(new_ep))
-        refill = fin & (new_ep < num_e)
-        states = jax.tree.map(lambda a, b: jnp.where(refill.reshape(refill.shape + (1,) * (a.ndim - 1)), a, b),
-                              fresh, states)
-        ret = jnp.where(fin, 0.0, ret)
-        length = jnp.where(fin, 0, length)
+        states, new_ep, nxt, ret, length = _next_episodes(fin, ep, nxt, num_e, level_of, states, ret, length)
         return i + 1, (states, new_ep, nxt, ret, length, success, returns, lengths, key)
 
     return jax.lax.while_loop(cond, body, (jnp.asarray(0, jnp.int32), carry))[1]
