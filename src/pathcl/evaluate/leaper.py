@@ -157,6 +157,14 @@ def _play_start(levels, level_idx, key, slots: int):
             jnp.zeros(slots, jnp.int32), zeros_e.astype(bool), zeros_e, zeros_e.astype(jnp.int32), key)
 
 
+def _record(ended, ep, num_e, won, ret, length, success, returns, lengths):
+    """Write the episodes that ``ended`` in their slots (episode ``ep``) into the per-episode results; the other
+    slots write nothing (index ``num_e`` is dropped)."""
+    slot_ep = jnp.where(ended, ep, num_e)
+    return (success.at[slot_ep].set(won, mode="drop"), returns.at[slot_ep].set(ret, mode="drop"),
+            lengths.at[slot_ep].set(length, mode="drop"))
+
+
 def _next_episodes(fin, ep, nxt, num_e, level_of, states, ret, length):
     """Finished slots (``fin``) take the next episodes of the queue, in slot order, from their start states; a slot
     past the queue's end (episode ``num_e``) keeps its state and idles. Returns (states, episodes, next, returns,
@@ -195,10 +203,7 @@ def _play_chunk(act, params, levels, level_idx, argmax, carry, env_params: Leape
         ret = ret + jnp.where(live, r, 0.0)
         length = length + live.astype(jnp.int32)
         fin = done & live
-        slot_ep = jnp.where(fin, ep, num_e)
-        success = success.at[slot_ep].set(info.success, mode="drop")
-        returns = returns.at[slot_ep].set(ret, mode="drop")
-        lengths = lengths.at[slot_ep].set(length, mode="drop")
+        success, returns, lengths = _record(fin, ep, num_e, info.success, ret, length, success, returns, lengths)
         states, new_ep, nxt, ret, length = _next_episodes(fin, ep, nxt, num_e, level_of, s2, ret, length)
         return i + 1, (states, new_ep, nxt, ret, length, success, returns, lengths, key)
 
@@ -282,10 +287,8 @@ def _planner_chunk(levels, carry, env_params: LeaperParams, depth: int, chunk: j
             ret = ret + jnp.where(going, r, 0.0)
             length = length + going.astype(jnp.int32)
             ended = going & done
-            slot_ep = jnp.where(ended, ep, num_e)
-            success = success.at[slot_ep].set(info.success, mode="drop")
-            returns = returns.at[slot_ep].set(ret, mode="drop")
-            lengths = lengths.at[slot_ep].set(length, mode="drop")
+            success, returns, lengths = _record(ended, ep, num_e, info.success, ret, length, success, returns,
+                                                lengths)
             at_rest = (s2.vx == 0) & (s2.vy == 0)
             return (states, going & ~done & ~at_rest, jnp.zeros_like(first), fin | ended, ret, length, success,
                     returns, lengths)
